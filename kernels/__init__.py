@@ -1,0 +1,8 @@
+"""Pure JAX array kernels of mjxgrasp (shipped as ``mjxgrasp.kernels``).
+
+No mujoco, no file I/O, no rerun: arrays in, arrays out, jit- and vmap-able.
+"""
+
+from . import depth, plane, suction
+
+__all__ = ["depth", "plane", "suction"]

@@ -1,0 +1,183 @@
+"""Depth-image kernels: missing-pixel handling, inpainting, back-projection, normals.
+
+Pure JAX array functions, no I/O. Conventions used throughout ``mjxgrasp.kernels``:
+
+* ``depth``: (H, W) float32, metres along the optical axis (z); a pixel is *missing*
+  when its value is 0, negative, NaN or infinite.
+* ``intrinsics``: (4,) float32 ``(fx, fy, cx, cy)`` in pixels. Pixel ``(u, v)`` =
+  (column, row); the centre of pixel ``(u, v)`` sits at integer coordinates (OpenCV).
+* Camera frame: x right, y down, z forward (optical axis). Points are (..., 3) metres.
+
+Every function works on one image; batch with ``jax.vmap``.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+__all__ = [
+    "observed_mask",
+    "inpaint",
+    "box_mean",
+    "pixel_grid",
+    "backproject",
+    "project",
+    "smoothed_depth_and_gradients",
+    "normals_from_depth",
+]
+
+
+def observed_mask(depth: jax.Array) -> jax.Array:
+    """(H, W) bool: True where ``depth`` holds a finite, positive measurement."""
+    return jnp.isfinite(depth) & (depth > 0)
+
+
+def _block_sum2(x: jax.Array) -> jax.Array:
+    """Sum over 2x2 blocks of an (H, W) array, zero-padding odd sizes: (ceil(H/2), ceil(W/2))."""
+    h, w = x.shape
+    x = jnp.pad(x, ((0, h % 2), (0, w % 2)))
+    return x.reshape(x.shape[0] // 2, 2, x.shape[1] // 2, 2).sum(axis=(1, 3))
+
+
+def _push_pull(values: jax.Array, weights: jax.Array) -> jax.Array:
+    """Fill pixels of zero weight from a pyramid of weighted block means (push-pull).
+
+    Recursion runs at trace time over static shapes, so the result compiles to a fixed
+    graph: log2(max(H, W)) levels of 2x2 pooling and nearest upsampling.
+    """
+    h, w = values.shape
+    has = weights > 0
+    if h == 1 and w == 1:
+        return values
+    sums = _block_sum2(values * weights)
+    wsum = _block_sum2(weights)
+    coarse = jnp.where(wsum > 0, sums / jnp.maximum(wsum, 1e-12), 0.0)
+    coarse = _push_pull(coarse, jnp.minimum(wsum, 1.0))
+    up = jnp.repeat(jnp.repeat(coarse, 2, axis=0), 2, axis=1)[:h, :w]
+    return jnp.where(has, values, up)
+
+
+def inpaint(depth: jax.Array, *, smoothing_iterations: int = 32) -> jax.Array:
+    """Fill missing depth: push-pull pyramid fill, then harmonic smoothing of the holes.
+
+    Chosen instead of Telea's fast-marching inpainting (used by the suction paper)
+    because fast marching is a sequential priority-queue algorithm with no static-shape
+    formulation; push-pull is a fixed graph of poolings that jit-compiles and vmaps.
+    The pyramid gives every hole a value from its nearest surroundings at the coarsest
+    scale that contains valid pixels; ``smoothing_iterations`` Jacobi sweeps of the
+    4-neighbour Laplace equation (observed pixels held fixed) then remove the block
+    artefacts, so small holes come out as the smooth (harmonic) interpolation of their
+    border. ``tests/test_depth.py`` compares the result with OpenCV's Telea on the
+    same holes.
+
+    Args:
+      depth: (H, W) float depth in metres; missing = 0 / NaN / inf / negative.
+      smoothing_iterations: static number of Jacobi sweeps over the hole pixels.
+
+    Returns:
+      (H, W) float32 depth with every pixel finite and positive (if any pixel was
+      observed; an all-missing image stays all zero).
+    """
+    depth = jnp.asarray(depth, jnp.float32)
+    known = observed_mask(depth)
+    clean = jnp.where(known, depth, 0.0)
+    filled = _push_pull(clean, known.astype(jnp.float32))
+
+    def sweep(_, z):
+        p = jnp.pad(z, 1, mode="edge")
+        mean4 = 0.25 * (p[:-2, 1:-1] + p[2:, 1:-1] + p[1:-1, :-2] + p[1:-1, 2:])
+        return jnp.where(known, clean, mean4)
+
+    return jax.lax.fori_loop(0, smoothing_iterations, sweep, filled)
+
+
+def _window_sum_1d(x: jax.Array, radius: int, axis: int, weights=None) -> jax.Array:
+    """Sum of ``x`` over a window of 2*radius+1 along ``axis`` (edge-padded), optionally weighted."""
+    pad = [(0, 0)] * x.ndim
+    pad[axis] = (radius, radius)
+    p = jnp.pad(x, pad, mode="edge")
+    n = x.shape[axis]
+    total = jnp.zeros_like(x)
+    for i, offset in enumerate(range(-radius, radius + 1)):
+        w = 1.0 if weights is None else weights[i]
+        total = total + w * jax.lax.slice_in_dim(p, i, i + n, axis=axis)
+    return total
+
+
+def box_mean(x: jax.Array, size: int) -> jax.Array:
+    """Mean of an (H, W) array over a ``size`` x ``size`` window (odd ``size``, edge-padded)."""
+    r = size // 2
+    return _window_sum_1d(_window_sum_1d(x, r, 0), r, 1) / float(size * size)
+
+
+def pixel_grid(height: int, width: int) -> tuple[jax.Array, jax.Array]:
+    """(H, W) float32 column (u) and row (v) coordinates of the pixel centres."""
+    v, u = jnp.meshgrid(jnp.arange(height, dtype=jnp.float32),
+                        jnp.arange(width, dtype=jnp.float32), indexing="ij")
+    return u, v
+
+
+def backproject(depth: jax.Array, intrinsics: jax.Array) -> jax.Array:
+    """(H, W) depth + (4,) intrinsics -> (H, W, 3) camera-frame points in metres."""
+    fx, fy, cx, cy = intrinsics
+    u, v = pixel_grid(*depth.shape)
+    return jnp.stack([(u - cx) * depth / fx, (v - cy) * depth / fy, depth], axis=-1)
+
+
+def project(points: jax.Array, intrinsics: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """(..., 3) camera-frame points -> ((..., 2) pixel (u, v), (...,) depth z in metres)."""
+    fx, fy, cx, cy = intrinsics
+    z = points[..., 2]
+    safe = jnp.where(jnp.abs(z) > 1e-9, z, 1e-9)
+    uv = jnp.stack([fx * points[..., 0] / safe + cx, fy * points[..., 1] / safe + cy], axis=-1)
+    return uv, z
+
+
+def smoothed_depth_and_gradients(depth: jax.Array, window: int):
+    """Least-squares local plane fit of depth over a ``window`` x ``window`` pixel patch.
+
+    Fits ``z(u + i, v + j) ~ z0 + i*dz_du + j*dz_dv`` around every pixel; with a square,
+    symmetric patch the fit separates into a box mean (``z0``) and two first-derivative
+    Savitzky-Golay filters. A 7x7 patch averages 49 samples, which takes 1 mm depth
+    noise at 0.6 m (about 1 px = 1 mm there) down to a normal error of about 4 degrees.
+
+    Returns:
+      ``(z0, dz_du, dz_dv)``: (H, W) float32 each; metres and metres per pixel.
+    """
+    r = window // 2
+    offsets = [float(i) for i in range(-r, r + 1)]
+    norm = float(sum(i * i for i in offsets) * window)
+    z0 = box_mean(depth, window)
+    dz_du = _window_sum_1d(_window_sum_1d(depth, r, 1, offsets), r, 0) / norm
+    dz_dv = _window_sum_1d(_window_sum_1d(depth, r, 0, offsets), r, 1) / norm
+    return z0, dz_du, dz_dv
+
+
+def normals_from_depth(depth: jax.Array, intrinsics: jax.Array, window: int = 7):
+    """Unit surface normals from a filled depth image, oriented towards the camera.
+
+    The surface is ``P(u, v) = z(u, v) * ((u - cx)/fx, (v - cy)/fy, 1)``; its normal is
+    ``dP/du x dP/dv`` with the depth derivatives from :func:`smoothed_depth_and_gradients`.
+    Normals are flipped so that ``n . P < 0`` (facing the camera at the origin).
+
+    Args:
+      depth: (H, W) float32 depth in metres, without holes (see :func:`inpaint`).
+      intrinsics: (4,) ``(fx, fy, cx, cy)``.
+      window: odd patch size of the local plane fit (static).
+
+    Returns:
+      ``(normals, points)``: (H, W, 3) unit normals and (H, W, 3) points of the smoothed
+      surface, camera frame, metres.
+    """
+    fx, fy, cx, cy = intrinsics
+    z, zu, zv = smoothed_depth_and_gradients(depth, window)
+    u, v = pixel_grid(*depth.shape)
+    ru, rv = (u - cx) / fx, (v - cy) / fy
+    du = jnp.stack([z / fx + ru * zu, rv * zu, zu], axis=-1)
+    dv = jnp.stack([ru * zv, z / fy + rv * zv, zv], axis=-1)
+    n = jnp.cross(du, dv)
+    points = jnp.stack([ru * z, rv * z, z], axis=-1)
+    n = jnp.where(jnp.sum(n * points, axis=-1, keepdims=True) > 0, -n, n)
+    n = n / jnp.maximum(jnp.linalg.norm(n, axis=-1, keepdims=True), 1e-12)
+    return n, points

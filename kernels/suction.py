@@ -1,0 +1,405 @@
+"""Suction grasp-quality heuristic on depth images (Knak et al., ICVS 2023; seed 002).
+
+Pure JAX, one image per call, fixed-size padded outputs; batch with :func:`suction_batch`
+(``jax.vmap``). Conventions as in :mod:`mjxgrasp.kernels.depth` (metres, camera frame
+x right / y down / z forward, pixel (u, v) = (column, row)).
+
+The paper names the hyperparameters (neighbourhood ``A`` = 5x5, threshold ``c`` = 0.9,
+``T`` = 5 iterations), ray-casting rejection against the cup and pruning by the cup
+diameter, but not the formulas. The choices made here:
+
+**Normals.** Missing depth is filled (:func:`~mjxgrasp.kernels.depth.inpaint`); normals
+come from a least-squares plane fit over a ``normal_window`` patch (default 7x7), which
+keeps the normal error of 1 mm depth noise at 0.6 m near 4 degrees.
+
+**Quality (the heuristic).** With ``A(p)`` the ``A x A`` pixels around ``p``,
+``obs`` the observed (non-missing) mask and ``n`` the unit normals::
+
+    s(p, p') = [n(p) . n(p') >= c]                             (consistent neighbour)
+    q_0(p)   = obs(p)
+    q_t+1(p) = obs(p) * mean_{observed p' in A(p)} s(p, p') * q_t(p')
+    Q        = q_T
+
+``q_T(p)`` is the probability that a ``T``-step random walk with uniform steps to the
+observed pixels of ``A`` starting at ``p`` only ever steps between mutually consistent
+normals. The mean runs over observed neighbours only, so scattered missing pixels (a few
+percent on real sensors) do not lower the quality; holes are kept away from grasps by
+the candidate and rim rules below. It is 1 inside a
+planar region farther than ``T * (A // 2)`` pixels from any crease, edge or hole and
+decays towards them, so each iteration pushes the maxima away from edges, into the
+middle of flat regions. Lowering ``c`` lets more tilted normals count as consistent, so
+quality stays high closer to rounded edges and grasps move towards them (the appendix's
+observation for c = 0.7). ``T = 0`` gives ``Q = obs``.
+
+**Score and centring.** Regions wider than ``2 T (A // 2)`` pixels have a plateau of
+``Q = 1``; to put the best grasp in the middle of such a face, the ranking score adds a
+small centring term: ``S = (1 - eps) Q + eps D / (D + D0)``, with ``D`` the Euclidean
+distance in pixels to the nearest pixel where ``Q < floor`` (isolated missing pixels,
+whose ``A x A`` window is at least half observed, do not count; exact distance transform
+on a grid coarsened to at most ``160`` cells a side, bilinearly upsampled), ``eps = 0.05``,
+``D0 = 16`` px. ``S`` is in [0, 1] and orders like ``Q`` except between near-equal values.
+
+**Candidates.** Local maxima of ``S`` over an ``A x A`` window with ``Q >= floor``, inside
+the caller's mask, at observed pixels whose ``A x A`` window is at least 90% observed
+(so hole borders never yield grasps); the ``max_candidates`` best go on.
+
+**Approach.** Each candidate's normal is refitted as the plane through the smoothed
+surface under the cup's footprint (:func:`footprint_normal`); approach = -normal.
+
+**Ray-casting rejection.** The cup (radius ``r``) is placed on the candidate's point with
+its axis along the normal. For each of ``n_rim`` rim points a ray is marched along
+``-n`` from ``+tol`` to ``-tol`` (``tol`` = lip tolerance) against the smoothed depth
+surface: the rim seals there only if the ray starts in free space and ends inside the
+surface, i.e. the surface lies within ``tol`` of the rim plane. Rim samples that land
+outside the image or in holes (window under 50% observed) do not seal. The approach
+column (radius ``r``, from ``2 tol`` up to ``column_height`` along the normal) must be
+free: every sample must lie in front of the observed surface. Out-of-view column samples
+count as blocked. A candidate survives only if all rim points seal and the column is free.
+
+**Pruning.** Greedy in score order: a candidate closer (3-D distance) than one cup
+diameter to a better surviving one is dropped.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from .depth import backproject, box_mean, inpaint, normals_from_depth, observed_mask, project
+
+__all__ = [
+    "SuctionParams",
+    "SuctionResult",
+    "quality_map",
+    "score_map",
+    "distance_to_outside",
+    "local_maxima",
+    "ray_check",
+    "prune_by_distance",
+    "suction_image",
+    "suction_batch",
+]
+
+CENTRING_WEIGHT = 0.05
+CENTRING_SCALE_PX = 16.0
+CANDIDATE_OBSERVED_FRACTION = 0.9
+RIM_OBSERVED_FRACTION = 0.5
+DISTANCE_GRID_CELLS = 160
+
+
+class SuctionParams(NamedTuple):
+    """Traced (non-static) parameters: changing them does not recompile.
+
+    Attributes:
+      c: normal-consistency threshold on the cosine, in (0, 1].
+      floor: minimum quality ``Q`` of a candidate, in [0, 1].
+      cup_radius: metres.
+      lip_tolerance: metres the surface may deviate from the rim plane and still seal.
+      column_height: metres of free approach column required above the cup.
+    """
+
+    c: jax.Array
+    floor: jax.Array
+    cup_radius: jax.Array
+    lip_tolerance: jax.Array
+    column_height: jax.Array
+
+
+class SuctionResult(NamedTuple):
+    """Ranked, padded candidates of one image (``K = top_k``), camera frame.
+
+    Attributes:
+      position: (K, 3) metres, contact point of the cup centre on the surface.
+      normal: (K, 3) unit surface normals facing the camera (approach = -normal).
+      score: (K,) ranking score ``S`` in [0, 1]; -inf where invalid.
+      quality: (K,) heuristic quality ``Q`` in [0, 1].
+      uv: (K, 2) float32 pixel (column, row).
+      valid: (K,) bool, True for real candidates; valid ones come first, best first.
+      quality_map: (H, W) ``Q``, or a (0, 0) array when maps are not requested.
+      score_map: (H, W) ``S``, or a (0, 0) array.
+    """
+
+    position: jax.Array
+    normal: jax.Array
+    score: jax.Array
+    quality: jax.Array
+    uv: jax.Array
+    valid: jax.Array
+    quality_map: jax.Array
+    score_map: jax.Array
+
+
+def _padded_shifts(x: jax.Array, r: int, fill):
+    """All shifts of ``x`` by up to ``r`` pixels from one padded copy.
+
+    Returns a function ``shifted(dv, du)`` with ``shifted(dv, du)[v, u] = x[v + dv, u + du]``
+    for the leading two axes and ``fill`` outside the image.
+    """
+    h, w = x.shape[:2]
+    p = jnp.pad(x, [(r, r), (r, r)] + [(0, 0)] * (x.ndim - 2), constant_values=fill)
+    return lambda dv, du: p[r + dv:r + dv + h, r + du:r + du + w]
+
+
+def quality_map(normals: jax.Array, observed: jax.Array, c, A: int, T: int) -> jax.Array:
+    """Iterated normal-consistency quality ``Q = q_T`` (formula in the module docstring).
+
+    Args:
+      normals: (H, W, 3) unit normals.
+      observed: (H, W) bool, measured pixels.
+      c: cosine threshold in (0, 1] (traced).
+      A: odd neighbourhood side (static).
+      T: number of iterations >= 0 (static).
+
+    Returns:
+      (H, W) float32 in [0, 1].
+    """
+    r = A // 2
+    obs = observed.astype(jnp.float32)
+    offsets = [(dv, du) for dv in range(-r, r + 1) for du in range(-r, r + 1)]
+    planes = [normals[..., i] for i in range(3)]                 # planar layout vectorises
+    planes_at = [_padded_shifts(x, r, 0.0) for x in planes]
+    obs_at = _padded_shifts(obs, r, 0.0)
+    consistent = [(sum(x * x_at(dv, du) for x, x_at in zip(planes, planes_at)) >= c)
+                  .astype(jnp.float32) for dv, du in offsets]
+    n_observed = sum(obs_at(dv, du) for dv, du in offsets)
+
+    def step(_, q):
+        q_at = _padded_shifts(q, r, 0.0)
+        acc = sum(s * q_at(dv, du) for s, (dv, du) in zip(consistent, offsets))
+        return obs * acc / jnp.maximum(n_observed, 1.0)
+
+    return jax.lax.fori_loop(0, T, step, obs)
+
+
+def _distance_1d(outside: jax.Array) -> jax.Array:
+    """Distance (in cells) along axis 0 to the nearest True of ``outside``; large if none."""
+    n = outside.shape[0]
+    idx = jnp.arange(n, dtype=jnp.float32)[:, None] * jnp.ones_like(outside, jnp.float32)
+    big = float(4 * sum(outside.shape))
+    before = jax.lax.cummax(jnp.where(outside, idx, -big), axis=0)
+    after = jax.lax.cummin(jnp.where(outside, idx, 2 * big), axis=0, reverse=True)
+    return jnp.minimum(idx - before, after - idx)
+
+
+def distance_to_outside(inside: jax.Array) -> jax.Array:
+    """Approximate Euclidean distance (pixels) from each inside pixel to the nearest outside one.
+
+    Exact separable distance transform on a grid coarsened by the smallest integer factor
+    ``f`` giving at most ``DISTANCE_GRID_CELLS`` cells a side (a cell is inside only if all
+    its pixels are), scaled by ``f`` and bilinearly upsampled. Outside pixels get 0; the
+    image border does not count as outside.
+
+    Args:
+      inside: (H, W) bool.
+
+    Returns:
+      (H, W) float32 pixels.
+    """
+    h, w = inside.shape
+    f = max(1, -(-max(h, w) // DISTANCE_GRID_CELLS))
+    hc, wc = -(-h // f), -(-w // f)
+    padded = jnp.pad(inside, ((0, hc * f - h), (0, wc * f - w)), constant_values=True)
+    cells = padded.reshape(hc, f, wc, f).all(axis=(1, 3))
+    g = _distance_1d(~cells)                                   # (hc, wc) along rows
+    x = jnp.arange(wc, dtype=jnp.float32)
+    d2 = jnp.min((x[None, :, None] - x[None, None, :]) ** 2 + g[:, None, :] ** 2, axis=-1)
+    d = jnp.sqrt(d2) * f
+    up = jax.image.resize(d, (hc * f, wc * f), method="linear")[:h, :w]
+    return jnp.where(inside, up, 0.0)
+
+
+def score_map(quality: jax.Array, floor, dropout: jax.Array | None = None) -> jax.Array:
+    """Ranking score ``S = (1 - eps) Q + eps D / (D + D0)`` (module docstring); (H, W) in [0, 1].
+
+    ``dropout`` (H, W) bool marks isolated missing pixels that count as inside for the
+    distance ``D`` (so scattered sensor dropouts do not pull the centre around).
+    """
+    inside = quality >= floor
+    d = distance_to_outside(inside if dropout is None else inside | dropout)
+    return (1.0 - CENTRING_WEIGHT) * quality + CENTRING_WEIGHT * d / (d + CENTRING_SCALE_PX)
+
+
+def local_maxima(score: jax.Array, size: int) -> jax.Array:
+    """(H, W) bool: pixels equal to the maximum of ``score`` over a ``size`` x ``size`` window."""
+    peak = jax.lax.reduce_window(score, -jnp.inf, jax.lax.max, (size, size), (1, 1), "SAME")
+    return score >= peak
+
+
+def _tangent_basis(n: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """Two unit vectors spanning the plane orthogonal to the unit vector ``n`` (3,)."""
+    helper = jnp.where(jnp.abs(n[0]) < 0.9, jnp.array([1.0, 0.0, 0.0]), jnp.array([0.0, 1.0, 0.0]))
+    e1 = jnp.cross(n, helper)
+    e1 = e1 / jnp.linalg.norm(e1)
+    return e1, jnp.cross(n, e1)
+
+
+def _lookup(surface: jax.Array, usable: jax.Array, uv: jax.Array):
+    """Nearest-pixel depth lookup: (..., 2) pixel coordinates -> (depth, usable) (...,)."""
+    h, w = surface.shape
+    col = jnp.round(uv[..., 0]).astype(jnp.int32)
+    row = jnp.round(uv[..., 1]).astype(jnp.int32)
+    inside = (col >= 0) & (col < w) & (row >= 0) & (row < h)
+    col, row = jnp.clip(col, 0, w - 1), jnp.clip(row, 0, h - 1)
+    return surface[row, col], usable[row, col] & inside
+
+
+def ray_check(point, normal, surface, usable, intrinsics, params: SuctionParams,
+              n_rim: int = 16, n_march: int = 9, n_column: int = 8) -> jax.Array:
+    """Does a cup placed at ``point`` along ``normal`` seal, with a free approach column?
+
+    Args:
+      point: (3,) candidate contact point, camera frame, metres.
+      normal: (3,) unit normal facing the camera.
+      surface: (H, W) smoothed, filled depth in metres (the surface rays are cast against).
+      usable: (H, W) bool, pixels whose depth may seal a rim (observed neighbourhood).
+      intrinsics: (4,) ``(fx, fy, cx, cy)``.
+      params: traced :class:`SuctionParams`.
+      n_rim, n_march, n_column: static sample counts (rim points, steps per rim ray,
+        heights in the approach column).
+
+    Returns:
+      () bool.
+    """
+    e1, e2 = _tangent_basis(normal)
+    theta = jnp.linspace(0.0, 2.0 * jnp.pi, n_rim, endpoint=False)
+    ring = jnp.cos(theta)[:, None] * e1 + jnp.sin(theta)[:, None] * e2          # (R, 3)
+    rim = point + params.cup_radius * ring                                      # (R, 3)
+
+    steps = jnp.linspace(1.0, -1.0, n_march) * params.lip_tolerance             # (M,)
+    ray = rim[:, None, :] + steps[None, :, None] * normal                       # (R, M, 3)
+    uv, z = project(ray, intrinsics)
+    depth, ok = _lookup(surface, usable, uv)
+    free = z < depth                                                            # (R, M)
+    seals = ok.all(axis=1) & free[:, 0] & ~free[:, -1]
+
+    heights = jnp.linspace(2.0 * params.lip_tolerance, params.column_height, n_column)
+    radial = jnp.concatenate([jnp.zeros((1, 3)), params.cup_radius * ring], axis=0)  # (R+1, 3)
+    column = point + heights[:, None, None] * normal + radial[None]             # (C, R+1, 3)
+    uv_c, z_c = project(column, intrinsics)
+    depth_c, in_view = _lookup(surface, jnp.ones_like(usable), uv_c)
+    column_free = (in_view & (z_c < depth_c) & (z_c > 0)).all()
+    return seals.all() & column_free
+
+
+def footprint_normal(point, normal, surface, intrinsics, radius, n_rings: int = 3,
+                     n_angles: int = 16) -> jax.Array:
+    """Normal of the plane fitted to the surface under a cup footprint of ``radius``.
+
+    Samples ``n_rings`` rings of ``n_angles`` points (plus the centre) on the disk in
+    the tangent plane of ``normal``, looks up the smoothed depth ``surface`` at their
+    pixels, back-projects and fits a plane by PCA. Averaging over the whole footprint
+    makes the approach direction far less sensitive to depth noise than a per-pixel
+    normal. Falls back to ``normal`` where the fit is degenerate.
+
+    Args:
+      point, normal: (3,) camera frame; surface: (H, W) metres; intrinsics: (4,);
+      radius: metres (traced).
+
+    Returns:
+      (3,) unit normal facing the camera.
+    """
+    fx, fy, cx, cy = intrinsics
+    e1, e2 = _tangent_basis(normal)
+    theta = jnp.linspace(0.0, 2.0 * jnp.pi, n_angles, endpoint=False)
+    radii = radius * jnp.arange(1, n_rings + 1) / n_rings
+    disk = (radii[:, None, None] * (jnp.cos(theta)[:, None] * e1 + jnp.sin(theta)[:, None] * e2)).reshape(-1, 3)
+    samples = point + jnp.concatenate([jnp.zeros((1, 3)), disk], axis=0)
+    uv, _ = project(samples, intrinsics)
+    h, w = surface.shape
+    col = jnp.clip(jnp.round(uv[:, 0]), 0, w - 1)
+    row = jnp.clip(jnp.round(uv[:, 1]), 0, h - 1)
+    z = surface[row.astype(jnp.int32), col.astype(jnp.int32)]
+    pts = jnp.stack([(col - cx) * z / fx, (row - cy) * z / fy, z], axis=-1)
+    centred = pts - pts.mean(axis=0)
+    vals, vecs = jnp.linalg.eigh(centred.T @ centred)
+    n = vecs[:, 0]
+    n = jnp.where(jnp.dot(n, point) > 0, -n, n)
+    ok = jnp.all(jnp.isfinite(n)) & (vals[1] > 1e-12)
+    return jnp.where(ok, n, normal)
+
+
+def prune_by_distance(positions: jax.Array, valid: jax.Array, min_distance) -> jax.Array:
+    """Greedy suppression in index order (best first): (K, 3), (K,) -> (K,) bool kept."""
+    k = positions.shape[0]
+    dist = jnp.linalg.norm(positions[:, None, :] - positions[None, :, :], axis=-1)
+    earlier = jnp.arange(k)[None, :] < jnp.arange(k)[:, None]
+
+    def body(i, keep):
+        clash = jnp.any(keep & earlier[i] & (dist[i] < min_distance))
+        return keep.at[i].set(valid[i] & ~clash)
+
+    return jax.lax.fori_loop(0, k, body, jnp.zeros_like(valid))
+
+
+def suction_image(depth: jax.Array, intrinsics: jax.Array, mask: jax.Array, params: SuctionParams,
+                  *, A: int = 5, T: int = 5, normal_window: int = 7, max_candidates: int = 256,
+                  top_k: int = 32, ray_check_enabled: bool = True, prune: bool = True,
+                  with_maps: bool = False) -> SuctionResult:
+    """The whole suction heuristic on one depth image.
+
+    Args:
+      depth: (H, W) float32 metres; 0 / NaN = missing.
+      intrinsics: (4,) float32 ``(fx, fy, cx, cy)``.
+      mask: (H, W) bool, pixels allowed to hold a grasp (e.g. object pixels).
+      params: traced :class:`SuctionParams`.
+      A, T, normal_window, max_candidates, top_k, ray_check_enabled, prune, with_maps:
+        static (each combination compiles once per image shape).
+
+    Returns:
+      :class:`SuctionResult` with ``top_k`` rows.
+    """
+    h, w = depth.shape
+    depth = jnp.asarray(depth, jnp.float32)
+    observed = observed_mask(depth)
+    filled = inpaint(depth)
+    normals, points = normals_from_depth(filled, intrinsics, normal_window)
+    q = quality_map(normals, observed, params.c, A, T)
+    density = box_mean(observed.astype(jnp.float32), A)
+    s = score_map(q, params.floor, ~observed & (density >= RIM_OBSERVED_FRACTION))
+    eligible = (mask & observed & (density >= CANDIDATE_OBSERVED_FRACTION) & (q >= params.floor)
+                & local_maxima(s, A))
+    flat = jnp.where(eligible, s, -jnp.inf).reshape(-1)
+    top_score, idx = jax.lax.top_k(flat, max_candidates)
+    valid = jnp.isfinite(top_score)
+    row, col = idx // w, idx % w
+    pos, surface = points[row, col], points[..., 2]
+    nrm = jax.vmap(footprint_normal, in_axes=(0, 0, None, None, None))(
+        pos, normals[row, col], surface, intrinsics, params.cup_radius)
+
+    if ray_check_enabled:
+        usable = density >= RIM_OBSERVED_FRACTION
+        ok = jax.vmap(ray_check, in_axes=(0, 0, None, None, None, None))(
+            pos, nrm, surface, usable, intrinsics, params)
+        valid = valid & ok
+    if prune:
+        valid = prune_by_distance(pos, valid, 2.0 * params.cup_radius)
+
+    ranked = jnp.where(valid, top_score, -jnp.inf)
+    best, order = jax.lax.top_k(ranked, top_k)
+    empty = jnp.zeros((0, 0), jnp.float32)
+    return SuctionResult(
+        position=pos[order], normal=nrm[order], score=best, quality=q[row, col][order],
+        uv=jnp.stack([col, row], axis=-1)[order].astype(jnp.float32), valid=jnp.isfinite(best),
+        quality_map=q if with_maps else empty, score_map=s if with_maps else empty)
+
+
+STATIC_ARGS = ("A", "T", "normal_window", "max_candidates", "top_k", "ray_check_enabled",
+               "prune", "with_maps")
+
+
+@functools.partial(jax.jit, static_argnames=STATIC_ARGS)
+def suction_batch(depth: jax.Array, intrinsics: jax.Array, mask: jax.Array, params: SuctionParams,
+                  *, A: int = 5, T: int = 5, normal_window: int = 7, max_candidates: int = 256,
+                  top_k: int = 32, ray_check_enabled: bool = True, prune: bool = True,
+                  with_maps: bool = False) -> SuctionResult:
+    """:func:`suction_image` vmapped over a batch: (B, H, W), (B, 4), (B, H, W) -> (B, ...) results.
+
+    ``params`` is shared by the batch; the keywords are static, as in :func:`suction_image`.
+    """
+    single = functools.partial(
+        suction_image, A=A, T=T, normal_window=normal_window, max_candidates=max_candidates,
+        top_k=top_k, ray_check_enabled=ray_check_enabled, prune=prune, with_maps=with_maps)
+    return jax.vmap(single, in_axes=(0, 0, 0, None))(depth, intrinsics, mask, params)

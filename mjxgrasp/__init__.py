@@ -1,0 +1,19 @@
+"""mjxgrasp: GPU-vectorised, simulation-based grasp evaluation.
+
+``import mjxgrasp as mg``. Units: metres, radians, pascals, newtons. Camera frame:
+x right, y down, z forward. rerun is imported only by :mod:`mjxgrasp.log`.
+"""
+
+from .camera import Camera, DepthFrame
+from .grasps import GraspSet, frames_from_approach
+from .grippers import SuctionCup
+from .suction import SuctionDetection, detect_suction, detect_suction_batch, suction_grasps
+from .support import SupportPlane, fit_support_plane, remove_support
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "Camera", "DepthFrame", "GraspSet", "SuctionCup", "SuctionDetection", "SupportPlane",
+    "detect_suction", "detect_suction_batch", "fit_support_plane", "frames_from_approach",
+    "remove_support", "suction_grasps",
+]

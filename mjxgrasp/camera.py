@@ -1,0 +1,167 @@
+"""Pinhole cameras and depth frames."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ._checks import bool_array, fail, float_array, positive_number
+
+__all__ = ["Camera", "DepthFrame", "transform_points", "transform_directions"]
+
+
+def _rigid_pose(pose) -> np.ndarray:
+    """Check a 4x4 homogeneous rigid transform (orthonormal rotation, det +1)."""
+    m = float_array("pose", pose, (4, 4)).astype(np.float64)
+    r = m[:3, :3]
+    if not np.allclose(m[3], [0, 0, 0, 1], atol=1e-6) or not np.allclose(r.T @ r, np.eye(3), atol=1e-4) \
+            or np.linalg.det(r) < 0:
+        fail("pose", "a 4x4 rigid transform (orthonormal rotation with det +1, last row 0 0 0 1)",
+             np.array2string(m, precision=3))
+    return m
+
+
+@dataclass(frozen=True)
+class Camera:
+    """A pinhole depth camera.
+
+    Attributes:
+      fx, fy: focal lengths in pixels (> 0).
+      cx, cy: principal point in pixels; pixel (u, v) = (column, row) has its centre at
+        integer coordinates.
+      width, height: image size in pixels.
+      pose: (4, 4) float64 camera-to-world transform, or ``None`` (grasps then stay in
+        the camera frame). Camera frame: x right, y down, z forward (optical axis).
+    """
+
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    width: int
+    height: int
+    pose: np.ndarray | None = field(default=None, compare=False)
+
+    def __post_init__(self):
+        for name in ("fx", "fy"):
+            object.__setattr__(self, name, positive_number(name, getattr(self, name)))
+        for name in ("cx", "cy"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not np.isscalar(value) or not np.isfinite(value):
+                fail(name, "a finite number (pixels)", repr(value))
+            object.__setattr__(self, name, float(value))
+        for name in ("width", "height"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+                fail(name, "a positive integer number of pixels", repr(value))
+            object.__setattr__(self, name, int(value))
+        if self.pose is not None:
+            object.__setattr__(self, "pose", _rigid_pose(self.pose))
+
+    @property
+    def intrinsics(self) -> np.ndarray:
+        """(4,) float32 ``(fx, fy, cx, cy)``."""
+        return np.array([self.fx, self.fy, self.cx, self.cy], np.float32)
+
+    @property
+    def K(self) -> np.ndarray:
+        """(3, 3) float64 intrinsic matrix."""
+        return np.array([[self.fx, 0, self.cx], [0, self.fy, self.cy], [0, 0, 1.0]])
+
+    def with_pose(self, pose) -> "Camera":
+        """The same intrinsics with another camera-to-world ``pose`` (4, 4)."""
+        return Camera(self.fx, self.fy, self.cx, self.cy, self.width, self.height, pose)
+
+    def to_dict(self) -> dict:
+        """JSON-ready dict (the format of ``CAMERA.json`` for the CLI)."""
+        d = {k: getattr(self, k) for k in ("fx", "fy", "cx", "cy", "width", "height")}
+        if self.pose is not None:
+            d["pose"] = self.pose.tolist()
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "Camera":
+        """Inverse of :meth:`to_dict`; unknown keys are an error."""
+        if not isinstance(d, dict):
+            fail("camera", "a JSON object with fx, fy, cx, cy, width, height[, pose]", type(d).__name__)
+        known = {"fx", "fy", "cx", "cy", "width", "height", "pose"}
+        unknown = sorted(set(d) - known)
+        if unknown:
+            fail("camera", f"only the keys {sorted(known)}", f"unknown keys {unknown}")
+        missing = sorted({"fx", "fy", "cx", "cy", "width", "height"} - set(d))
+        if missing:
+            fail("camera", "the keys fx, fy, cx, cy, width, height", f"missing {missing}")
+        return cls(**d)
+
+
+def transform_points(pose: np.ndarray | None, points: np.ndarray) -> np.ndarray:
+    """Apply a 4x4 transform to (..., 3) points; ``None`` is the identity."""
+    if pose is None:
+        return points
+    return points @ pose[:3, :3].T.astype(points.dtype) + pose[:3, 3].astype(points.dtype)
+
+
+def transform_directions(pose: np.ndarray | None, vectors: np.ndarray) -> np.ndarray:
+    """Rotate (..., 3) direction vectors by a 4x4 transform's rotation; ``None`` is the identity."""
+    if pose is None:
+        return vectors
+    return vectors @ pose[:3, :3].T.astype(vectors.dtype)
+
+
+@dataclass(frozen=True)
+class DepthFrame:
+    """A depth image with its camera.
+
+    Attributes:
+      depth: (H, W) float32 metres along the optical axis; 0, NaN or +inf = missing.
+        Negative depth is rejected. Integer images (e.g. 16-bit millimetres) must be
+        converted first (``mjxgrasp.io.load_depth`` does this with a depth scale).
+      camera: the :class:`Camera` that took it; ``(camera.height, camera.width) == depth.shape``.
+      mask: optional (H, W) bool, pixels that may hold grasps (True = allowed).
+    """
+
+    depth: np.ndarray
+    camera: Camera
+    mask: np.ndarray | None = None
+
+    def __post_init__(self):
+        if not isinstance(self.camera, Camera):
+            fail("camera", "an mjxgrasp.Camera", type(self.camera).__name__)
+        d = np.asarray(self.depth)
+        if d.ndim != 2 or d.dtype.kind != "f":
+            fail("depth", "a 2-D floating array of metres (H, W) (convert integer millimetres "
+                 "with a depth scale)", f"array of shape {d.shape} and dtype {d.dtype}")
+        want = (self.camera.height, self.camera.width)
+        if d.shape != want:
+            fail("depth", f"shape (height, width) = {want} to match the camera", f"shape {d.shape}")
+        d = d.astype(np.float32)
+        if np.any(d < 0):
+            fail("depth", "non-negative metres (0 or NaN mark missing pixels)",
+                 f"{int(np.sum(d < 0))} negative pixels")
+        if not np.any(np.isfinite(d) & (d > 0)):
+            fail("depth", "at least one valid (finite, > 0) pixel", "an image with all pixels missing")
+        object.__setattr__(self, "depth", d)
+        if self.mask is not None:
+            object.__setattr__(self, "mask", bool_array("mask", self.mask, want))
+
+    @property
+    def observed(self) -> np.ndarray:
+        """(H, W) bool, pixels with a finite, positive depth."""
+        return np.isfinite(self.depth) & (self.depth > 0)
+
+    @property
+    def allowed(self) -> np.ndarray:
+        """(H, W) bool, ``mask`` or all True."""
+        return np.ones(self.depth.shape, bool) if self.mask is None else self.mask
+
+    def with_mask(self, mask) -> "DepthFrame":
+        """The same frame with another mask (combine masks with ``&`` before calling)."""
+        return DepthFrame(self.depth, self.camera, mask)
+
+    def points(self) -> np.ndarray:
+        """(M, 3) float32 camera-frame points of the observed pixels (row-major order)."""
+        v, u = np.nonzero(self.observed)
+        z = self.depth[v, u]
+        c = self.camera
+        return np.stack([(u - c.cx) * z / c.fx, (v - c.cy) * z / c.fy, z], axis=-1).astype(np.float32)

@@ -1,0 +1,120 @@
+"""Grasp sets: padded batches of tool poses with scores."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+
+import numpy as np
+
+from ._checks import bool_array, fail, float_array
+
+__all__ = ["GraspSet", "frames_from_approach"]
+
+
+def frames_from_approach(approach: np.ndarray, reference: np.ndarray | None = None) -> np.ndarray:
+    """Right-handed gripper frames whose z column is ``approach``.
+
+    x is ``reference`` (default: the frame's x axis) projected onto the plane orthogonal
+    to z; where that is degenerate (approach within ~8 degrees of ``reference``) the
+    frame's y axis is projected instead. y = z x x. This is the "arbitrary but fixed"
+    closing direction of a suction cup: deterministic for a given approach.
+
+    Args:
+      approach: (N, 3) unit vectors.
+      reference: (3,) preferred x direction.
+
+    Returns:
+      (N, 3, 3) float32 rotations, columns (x, y, z).
+    """
+    z = approach / np.linalg.norm(approach, axis=-1, keepdims=True)
+    ref = np.array([1.0, 0.0, 0.0]) if reference is None else np.asarray(reference, float)
+    alt = np.array([0.0, 1.0, 0.0]) if abs(ref[1]) < 0.9 else np.array([0.0, 0.0, 1.0])
+    use = np.where(np.abs(z @ ref)[:, None] > 0.99, alt, ref)
+    x = use - np.sum(use * z, axis=-1, keepdims=True) * z
+    x /= np.linalg.norm(x, axis=-1, keepdims=True)
+    y = np.cross(z, x)
+    return np.stack([x, y, z], axis=-1).astype(np.float32)
+
+
+@dataclass(frozen=True)
+class GraspSet:
+    """N grasp candidates (possibly padded), best first among the valid ones.
+
+    All vectors are in ``frame`` ("world" when the camera has a pose, else "camera").
+
+    Attributes:
+      position: (N, 3) metres, tool centre point: for suction the cup centre's contact
+        point on the surface, for a jaw the point midway between the pad centres.
+      approach: (N, 3) unit vectors from the gripper into the surface.
+      rotation: (N, 3, 3) gripper frames, columns x = closing direction (jaw axis;
+        arbitrary but fixed for suction), y = z x x, z = approach.
+      score: (N,) ranking score (higher is better; -inf on padding).
+      uv: (N, 2) pixel (column, row) the grasp came from, or NaN where it has none.
+      valid: (N,) bool, False on padding rows.
+      frame: "world" or "camera".
+    """
+
+    position: np.ndarray
+    approach: np.ndarray
+    rotation: np.ndarray
+    score: np.ndarray
+    uv: np.ndarray
+    valid: np.ndarray
+    frame: str = "world"
+
+    def __post_init__(self):
+        pos = np.asarray(self.position)
+        if pos.ndim != 2 or pos.shape[1] != 3:
+            fail("position", "an (N, 3) array of metres", f"shape {pos.shape}")
+        n = pos.shape[0]
+        valid = bool_array("valid", self.valid, (n,))
+        object.__setattr__(self, "valid", valid)
+        object.__setattr__(self, "position", float_array("position", np.where(valid[:, None], pos, 0), (n, 3)))
+        object.__setattr__(self, "approach", float_array(
+            "approach", np.where(valid[:, None], self.approach, 0), (n, 3)))
+        object.__setattr__(self, "rotation", float_array(
+            "rotation", np.where(valid[:, None, None], self.rotation, 0), (n, 3, 3)))
+        score = np.asarray(self.score, np.float32)
+        if score.shape != (n,) or np.any(np.isnan(score)):
+            fail("score", f"({n},) numbers without NaN", f"shape {score.shape}")
+        object.__setattr__(self, "score", score)
+        uv = np.asarray(self.uv, np.float32)
+        if uv.shape != (n, 2):
+            fail("uv", f"shape ({n}, 2)", f"shape {uv.shape}")
+        object.__setattr__(self, "uv", uv)
+        if self.frame not in ("world", "camera"):
+            fail("frame", '"world" or "camera"', repr(self.frame))
+
+    def __len__(self) -> int:
+        return int(self.position.shape[0])
+
+    @property
+    def n_valid(self) -> int:
+        """Number of real (non-padding) grasps."""
+        return int(self.valid.sum())
+
+    def compact(self) -> "GraspSet":
+        """Only the valid rows, in score order (best first)."""
+        keep = np.flatnonzero(self.valid)
+        keep = keep[np.argsort(-self.score[keep], kind="stable")]
+        return GraspSet(self.position[keep], self.approach[keep], self.rotation[keep], self.score[keep],
+                        self.uv[keep], self.valid[keep], self.frame)
+
+    def top(self, k: int) -> "GraspSet":
+        """The ``k`` best valid grasps (fewer if there are fewer)."""
+        c = self.compact()
+        return GraspSet(c.position[:k], c.approach[:k], c.rotation[:k], c.score[:k], c.uv[:k],
+                        c.valid[:k], c.frame)
+
+    def to_records(self) -> list[dict]:
+        """The valid grasps, best first, as JSON-ready dicts (metres, unit vectors, pixels)."""
+        c = self.compact()
+        return [{"rank": i, "score": float(c.score[i]), "position": c.position[i].tolist(),
+                 "approach": c.approach[i].tolist(), "rotation": c.rotation[i].tolist(),
+                 "uv": c.uv[i].tolist(), "frame": c.frame} for i in range(len(c))]
+
+    def to_json(self, path) -> None:
+        """Write :meth:`to_records` to ``path`` as a JSON list."""
+        with open(path, "w") as f:
+            json.dump(self.to_records(), f, indent=1)
