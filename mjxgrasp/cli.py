@@ -1,2 +1,119 @@
-def main():
-    pass
+"""Command line: ``mjxgrasp demo | suction | bench``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+__all__ = ["main"]
+
+
+def _add_suction_settings(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("suction heuristic")
+    g.add_argument("--A", type=int, default=5, help="odd neighbourhood side in pixels (default 5)")
+    g.add_argument("--c", type=float, default=0.9, help="normal-consistency cosine threshold (default 0.9)")
+    g.add_argument("--T", type=int, default=5, help="refinement iterations (default 5)")
+    g.add_argument("--top-k", type=int, default=32, help="number of grasps returned (default 32)")
+    g.add_argument("--cup-diameter", type=float, default=0.02, help="suction cup diameter in metres")
+    g.add_argument("--no-ray-check", dest="ray_check", action="store_false", help="skip ray-casting rejection")
+    g.add_argument("--no-prune", dest="prune", action="store_false", help="keep candidates closer than a cup")
+    g.add_argument("--keep-support", dest="remove_support", action="store_false",
+                   help="allow grasps on the dominant plane (table) too")
+    p.add_argument("--out", help="write the ranked grasps as JSON")
+    p.add_argument("--rrd", help="write a rerun recording (.rrd)")
+
+
+def _detect(frame, args):
+    import mjxgrasp as mg
+
+    if args.remove_support:
+        frame = mg.remove_support(frame)
+    det = mg.detect_suction(frame, mg.SuctionCup(diameter=args.cup_diameter), A=args.A, c=args.c, T=args.T,
+                            ray_check=args.ray_check, prune=args.prune, top_k=args.top_k)
+    return frame, det
+
+
+def _finish(frame, det, args, segmentation=None) -> None:
+    from .report import grasp_table
+
+    print(grasp_table(det.grasps, segmentation))
+    if args.out:
+        det.grasps.to_json(args.out)
+        print(f"wrote {args.out}")
+    if args.rrd:
+        from . import log
+
+        rec = log.recording(path=args.rrd)
+        log.log_suction(rec, frame, det)
+        rec.disconnect()
+        print(f"wrote {args.rrd} (open with: rerun {args.rrd})")
+
+
+def _cmd_demo(args) -> None:
+    from .synthetic import packaged_food_depth_scene
+
+    frame, seg = packaged_food_depth_scene(seed=args.seed)
+    print(f"packaged-food tray: {frame.camera.width}x{frame.camera.height} depth, "
+          f"{int(seg.max()) + 1} objects, seed {args.seed}")
+    frame, det = _detect(frame, args)
+    _finish(frame, det, args, seg)
+
+
+def _cmd_suction(args) -> None:
+    from .io import load_frame
+
+    frame = load_frame(args.depth, args.camera, args.depth_scale)
+    frame, det = _detect(frame, args)
+    _finish(frame, det, args)
+
+
+def _cmd_bench(args) -> None:
+    from .bench import suction as bench_suction
+
+    rows = bench_suction.run(batch_sizes=tuple(args.batch_sizes), quick=args.quick)
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(rows, f, indent=1)
+        print(f"wrote {args.json}")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="mjxgrasp", description="Simulation-based grasp evaluation.")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    demo = sub.add_parser("demo", help="the suction pipeline on the built-in packaged-food scene")
+    demo.add_argument("--seed", type=int, default=0, help="sensor-noise seed")
+    _add_suction_settings(demo)
+    demo.set_defaults(func=_cmd_demo, rrd="mjxgrasp_demo.rrd")
+
+    suction = sub.add_parser("suction", help="suction grasps on a depth image")
+    suction.add_argument("depth", help=".npy (metres) or 16-bit .png (millimetres unless --depth-scale)")
+    suction.add_argument("--camera", required=True, help="JSON with fx, fy, cx, cy, width, height[, pose]")
+    suction.add_argument("--depth-scale", type=float, default=None,
+                         help="metres per unit of integer depth (default 0.001)")
+    _add_suction_settings(suction)
+    suction.set_defaults(func=_cmd_suction)
+
+    bench = sub.add_parser("bench", help="speed benchmarks")
+    bench.add_argument("target", choices=["suction"], help="what to measure")
+    bench.add_argument("--batch-sizes", type=int, nargs="+", default=[1, 64])
+    bench.add_argument("--quick", action="store_true", help="few repeats (a smoke run)")
+    bench.add_argument("--json", help="also write the rows as JSON")
+    bench.set_defaults(func=_cmd_bench)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``mjxgrasp`` command; returns the exit status."""
+    args = build_parser().parse_args(argv)
+    try:
+        args.func(args)
+    except (ValueError, ImportError) as e:
+        print(f"mjxgrasp {args.command}: error: {e}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

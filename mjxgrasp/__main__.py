@@ -1,0 +1,7 @@
+"""``python -m mjxgrasp`` = the ``mjxgrasp`` command."""
+
+import sys
+
+from .cli import main
+
+sys.exit(main())

@@ -1,0 +1,46 @@
+"""Shared scenes of known geometry (analytic depth) for the tests.
+
+All single-object scenes use one 320x240 overhead camera, so every call of the suction
+kernels with default settings reuses one compiled function.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import mjxgrasp as mg
+from mjxgrasp import synthetic as sy
+
+TABLE = sy.Primitive("box", (0.0, 0.0, -0.01), (0.4, 0.3, 0.01), support=True)
+CAMERA_HEIGHT = 0.45
+
+
+def test_camera() -> mg.Camera:
+    """320x240, f = 400 px, 0.45 m above the table: about 1.1 mm per pixel on the table."""
+    return sy.overhead_camera(CAMERA_HEIGHT, 320, 240, 400.0)
+
+
+test_camera.__test__ = False
+
+
+def scene(*objects: sy.Primitive, camera: mg.Camera | None = None):
+    """(frame with the support masked out by segmentation, segmentation) of objects on the table."""
+    frame, seg = sy.render(camera or test_camera(), [TABLE, *objects])
+    return frame.with_mask(seg >= 0), seg
+
+
+@pytest.fixture(scope="session")
+def box():
+    """A 100 x 80 x 60 mm box, top face at z = 0.06 m."""
+    return sy.Primitive("box", (0.0, 0.0, 0.03), (0.05, 0.04, 0.03))
+
+
+@pytest.fixture(scope="session")
+def box_scene(box):
+    return scene(box)
+
+
+@pytest.fixture(scope="session")
+def cup():
+    return mg.SuctionCup()

@@ -1,0 +1,76 @@
+"""The command line, the demo, the packaged assets and the built wheel."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from mjxgrasp import cli, scenes
+from mjxgrasp import synthetic as sy
+
+from conftest import scene
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_suction_command_on_png_and_camera_json(tmp_path, box_scene, capsys):
+    frame, _ = box_scene
+    Image.fromarray(np.round(frame.depth * 1000).astype(np.uint16)).save(tmp_path / "depth.png")
+    (tmp_path / "camera.json").write_text(json.dumps(frame.camera.to_dict()))
+    out, rrd = tmp_path / "grasps.json", tmp_path / "run.rrd"
+    status = cli.main(["suction", str(tmp_path / "depth.png"), "--camera", str(tmp_path / "camera.json"),
+                       "--out", str(out), "--rrd", str(rrd)])
+    assert status == 0
+    grasps = json.loads(out.read_text())
+    assert grasps and grasps[0]["rank"] == 0 and grasps[0]["frame"] == "world"
+    assert abs(grasps[0]["position"][2] - 0.06) < 0.003       # the box top, table removed
+    assert rrd.stat().st_size > 0
+    assert "rank" in capsys.readouterr().out
+
+
+def test_suction_command_reports_bad_input(tmp_path, capsys):
+    np.save(tmp_path / "depth.npy", np.full((240, 320), 0.5, np.float32))
+    (tmp_path / "camera.json").write_text(json.dumps({"fx": -1, "fy": 400, "cx": 160, "cy": 120,
+                                                      "width": 320, "height": 240}))
+    status = cli.main(["suction", str(tmp_path / "depth.npy"), "--camera", str(tmp_path / "camera.json")])
+    assert status == 2
+    assert "fx: expected a finite number > 0" in capsys.readouterr().err
+
+
+def test_demo_prints_ranked_grasps_and_writes_a_recording(tmp_path, capsys):
+    rrd = tmp_path / "demo.rrd"
+    assert cli.main(["demo", "--rrd", str(rrd), "--out", str(tmp_path / "g.json")]) == 0
+    text = capsys.readouterr().out
+    assert "object" in text and "grasps (world frame)" in text
+    grasps = json.loads((tmp_path / "g.json").read_text())
+    assert len(grasps) >= 8
+    frame, seg = sy.packaged_food_depth_scene()
+    hit = {int(seg[int(round(g["uv"][1])), int(round(g["uv"][0]))]) for g in grasps}
+    assert -1 not in hit and len(hit) >= 6                # grasps on most objects, none on the tray
+    assert rrd.stat().st_size > 0
+
+
+def test_scenes_are_packaged_and_load_in_mujoco():
+    mujoco = pytest.importorskip("mujoco")
+    model = mujoco.MjModel.from_xml_path(str(scenes.path("table.xml")))
+    assert model.ngeom >= 1 and model.ncam == 1
+    assert json.loads(scenes.path("packaged_food_depth.json").read_text())["primitives"]
+
+
+def test_built_wheel_ships_kernels_and_scenes(tmp_path):
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q",
+                    "-w", str(tmp_path), str(ROOT)], check=True, capture_output=True)
+    wheel = next(tmp_path.glob("mjxgrasp-*.whl"))
+    names = set(zipfile.ZipFile(wheel).namelist())
+    for required in ("mjxgrasp/__init__.py", "mjxgrasp/kernels/__init__.py", "mjxgrasp/kernels/suction.py",
+                     "mjxgrasp/kernels/depth.py", "mjxgrasp/scenes/table.xml",
+                     "mjxgrasp/scenes/packaged_food_depth.json", "mjxgrasp/bench/__init__.py"):
+        assert required in names, required
+    assert not any(n.startswith(("kernels/", "scenes/", "tests/")) for n in names)
