@@ -34,8 +34,9 @@ observation for c = 0.7). ``T = 0`` gives ``Q = obs``.
 **Score and centring.** Regions wider than ``2 T (A // 2)`` pixels have a plateau of
 ``Q = 1``; to put the best grasp in the middle of such a face, the ranking score adds a
 small centring term: ``S = (1 - eps) Q + eps D / (D + D0)``, with ``D`` the Euclidean
-distance in pixels to the nearest pixel where ``Q < floor`` (isolated missing pixels,
-whose ``A x A`` window is at least half observed, do not count; exact distance transform
+distance in pixels to the nearest pixel outside the caller's mask or with ``Q < floor``
+(isolated missing pixels, whose ``A x A`` window is at least half observed, do not count;
+exact distance transform
 on a grid coarsened to at most ``160`` cells a side, bilinearly upsampled), ``eps = 0.05``,
 ``D0 = 16`` px. ``S`` is in [0, 1] and orders like ``Q`` except between near-equal values.
 
@@ -75,6 +76,7 @@ __all__ = [
     "SuctionResult",
     "quality_map",
     "score_map",
+    "centring_region",
     "distance_to_outside",
     "local_maxima",
     "ray_check",
@@ -162,13 +164,17 @@ def quality_map(normals: jax.Array, observed: jax.Array, c, A: int, T: int) -> j
     planes = [normals[..., i] for i in range(3)]                 # planar layout vectorises
     planes_at = [_padded_shifts(x, r, 0.0) for x in planes]
     obs_at = _padded_shifts(obs, r, 0.0)
-    consistent = [(sum(x * x_at(dv, du) for x, x_at in zip(planes, planes_at)) >= c)
-                  .astype(jnp.float32) for dv, du in offsets]
+    # the A*A consistency flags, packed 32 to a uint32 word: 1/32 of the memory of float maps
+    words = [jnp.zeros(obs.shape, jnp.uint32) for _ in range(-(-len(offsets) // 32))]
+    for k, (dv, du) in enumerate(offsets):
+        flag = sum(x * x_at(dv, du) for x, x_at in zip(planes, planes_at)) >= c
+        words[k // 32] = words[k // 32] | (flag.astype(jnp.uint32) << (k % 32))
     n_observed = sum(obs_at(dv, du) for dv, du in offsets)
 
     def step(_, q):
         q_at = _padded_shifts(q, r, 0.0)
-        acc = sum(s * q_at(dv, du) for s, (dv, du) in zip(consistent, offsets))
+        acc = sum(jnp.where((words[k // 32] >> (k % 32)) & 1, q_at(dv, du), 0.0)
+                  for k, (dv, du) in enumerate(offsets))
         return obs * acc / jnp.maximum(n_observed, 1.0)
 
     return jax.lax.fori_loop(0, T, step, obs)
@@ -211,15 +217,26 @@ def distance_to_outside(inside: jax.Array) -> jax.Array:
     return jnp.where(inside, up, 0.0)
 
 
-def score_map(quality: jax.Array, floor, dropout: jax.Array | None = None) -> jax.Array:
+def score_map(quality: jax.Array, inside: jax.Array) -> jax.Array:
     """Ranking score ``S = (1 - eps) Q + eps D / (D + D0)`` (module docstring); (H, W) in [0, 1].
 
-    ``dropout`` (H, W) bool marks isolated missing pixels that count as inside for the
-    distance ``D`` (so scattered sensor dropouts do not pull the centre around).
+    ``inside`` (H, W) bool is the region whose centre is favoured: ``D`` is the distance
+    to its complement (see :func:`centring_region`).
     """
-    inside = quality >= floor
-    d = distance_to_outside(inside if dropout is None else inside | dropout)
+    d = distance_to_outside(inside)
     return (1.0 - CENTRING_WEIGHT) * quality + CENTRING_WEIGHT * d / (d + CENTRING_SCALE_PX)
+
+
+def centring_region(quality: jax.Array, floor, observed: jax.Array, density: jax.Array,
+                    mask: jax.Array) -> jax.Array:
+    """Pixels that count as inside for the centring distance: (H, W) bool.
+
+    Allowed pixels (``mask``) with ``Q >= floor``, plus isolated missing pixels (window at
+    least half observed) so that scattered sensor dropouts do not pull centres around;
+    the mask is not trusted at missing pixels.
+    """
+    dropout = ~observed & (density >= RIM_OBSERVED_FRACTION)
+    return ((quality >= floor) | dropout) & (mask | ~observed)
 
 
 def local_maxima(score: jax.Array, size: int) -> jax.Array:
@@ -358,7 +375,7 @@ def suction_image(depth: jax.Array, intrinsics: jax.Array, mask: jax.Array, para
     normals, points = normals_from_depth(filled, intrinsics, normal_window)
     q = quality_map(normals, observed, params.c, A, T)
     density = box_mean(observed.astype(jnp.float32), A)
-    s = score_map(q, params.floor, ~observed & (density >= RIM_OBSERVED_FRACTION))
+    s = score_map(q, centring_region(q, params.floor, observed, density, mask))
     eligible = (mask & observed & (density >= CANDIDATE_OBSERVED_FRACTION) & (q >= params.floor)
                 & local_maxima(s, A))
     flat = jnp.where(eligible, s, -jnp.inf).reshape(-1)

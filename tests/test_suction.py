@@ -23,9 +23,10 @@ def _edge_distance(xy, half_extents) -> np.ndarray:
     return np.min(np.asarray(half_extents)[:2] - np.abs(np.asarray(xy)[..., :2]), axis=-1)
 
 
-def test_best_grasp_on_box_top_is_inside_the_face(box_scene, box, cup):
+@pytest.mark.parametrize("T", [5, 0])
+def test_best_grasp_on_box_top_is_inside_the_face(box_scene, box, cup, T):
     frame, _ = box_scene
-    g = mg.suction_grasps(frame, cup)
+    g = mg.suction_grasps(frame, cup, T=T)
     assert g.frame == "world" and g.n_valid >= 1
     best = g.compact()
     assert abs(best.position[0, 2] - TOP_Z) < 0.002

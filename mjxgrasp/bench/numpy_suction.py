@@ -263,15 +263,17 @@ def distance_to_outside(inside: np.ndarray) -> np.ndarray:
     return np.where(inside, up[:h, :w], F32(0.0)).astype(F32)
 
 
-def score_map(quality: np.ndarray, floor: float, dropout: np.ndarray | None = None) -> np.ndarray:
-    """``S = (1 - eps) Q + eps D / (D + D0)``: (H, W) float32 in [0, 1].
-
-    ``dropout`` (H, W) bool marks isolated missing pixels counted as inside for ``D``.
-    """
-    inside = quality >= F32(floor)
-    d = distance_to_outside(inside if dropout is None else inside | dropout)
+def score_map(quality: np.ndarray, inside: np.ndarray) -> np.ndarray:
+    """``S = (1 - eps) Q + eps D / (D + D0)`` with ``D`` the distance to the outside of ``inside``."""
+    d = distance_to_outside(inside)
     return (F32(1.0 - CENTRING_WEIGHT) * quality
-            + F32(CENTRING_WEIGHT) * d / (d + F32(CENTRING_SCALE_PX))).astype(F32)
+            + F32(CENTRING_WEIGHT) * d / (d + F32(CENTRING_SCALE_PX))).astype(np.float32)
+
+
+def centring_region(quality, floor, observed, density, mask) -> np.ndarray:
+    """Allowed pixels with ``Q >= floor`` plus isolated dropouts (mask ignored where missing)."""
+    dropout = ~observed & (density >= F32(RIM_OBSERVED_FRACTION))
+    return ((quality >= F32(floor)) | dropout) & (mask | ~observed)
 
 
 def local_maxima(score: np.ndarray, size: int) -> np.ndarray:
@@ -442,7 +444,7 @@ def suction_image_numpy(depth, intrinsics, mask, *, c: float = 0.9, floor: float
     normals, points = normals_from_depth(filled, intrinsics, normal_window)
     q = quality_map(normals, observed, c, A, T)
     density = box_mean(observed.astype(F32), A)
-    s = score_map(q, floor, ~observed & (density >= RIM_OBSERVED_FRACTION))
+    s = score_map(q, centring_region(q, floor, observed, density, mask))
     eligible = (mask & observed & (density >= CANDIDATE_OBSERVED_FRACTION) & (q >= F32(floor))
                 & local_maxima(s, A))
     flat = np.where(eligible, s, -np.inf).astype(F32).reshape(-1)
