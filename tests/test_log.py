@@ -117,16 +117,20 @@ def test_camera_pose_and_pinhole(scene, logged):
     assert data["/world/camera/image"]["Pinhole:camera_xyz"][1].as_py() == [[3, 2, 5]]
 
 
+def _image(data, entity, archetype, dtype, camera):
+    """The pixel buffer of an image archetype at ``entity``, after checking its size."""
+    fmt = data[entity][f"{archetype}:format"][1].as_py()[0]
+    assert (fmt["width"], fmt["height"]) == (camera.width, camera.height)
+    raw = data[entity][f"{archetype}:buffer"][1].values[0].values.to_numpy(zero_copy_only=False)
+    return np.frombuffer(bytes(raw), dtype)
+
+
 @needs_rerun
 def test_depth_and_points(scene, logged):
     frame, _ = scene
     data, _ = logged
-    depth = data["/world/camera/image/depth"]
-    fmt = depth["DepthImage:format"][1].as_py()[0]
-    assert (fmt["width"], fmt["height"]) == (frame.camera.width, frame.camera.height)
-    assert depth["DepthImage:meter"][1].as_py() == [1.0]
-    buf = np.frombuffer(bytes(depth["DepthImage:buffer"][1].values[0].values.to_numpy(zero_copy_only=False)),
-                        np.float32).reshape(frame.depth.shape)
+    assert data["/world/camera/image/depth"]["DepthImage:meter"][1].as_py() == [1.0]
+    buf = _image(data, "/world/camera/image/depth", "DepthImage", np.float32, frame.camera).reshape(frame.depth.shape)
     np.testing.assert_array_equal(buf, np.where(frame.observed, frame.depth, 0))
     pts = _array(data["/world/camera/points"]["Points3D:positions"][1], 3)
     assert pts.shape == (int(frame.observed.sum()), 3)
@@ -137,10 +141,7 @@ def test_depth_and_points(scene, logged):
 def test_quality_image(scene, logged):
     frame, det = scene
     data, _ = logged
-    q = data["/world/camera/image/quality"]
-    fmt = q["Image:format"][1].as_py()[0]
-    assert (fmt["width"], fmt["height"]) == (frame.camera.width, frame.camera.height)
-    buf = np.frombuffer(bytes(q["Image:buffer"][1].values[0].values.to_numpy(zero_copy_only=False)), np.uint8)
+    buf = _image(data, "/world/camera/image/quality", "Image", np.uint8, frame.camera)
     np.testing.assert_array_equal(buf.reshape(*frame.depth.shape, 3), mlog.viridis(det.quality))
 
 
