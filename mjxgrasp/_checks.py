@@ -41,8 +41,8 @@ def nonnegative_int(name: str, value) -> int:
     return int(value)
 
 
-def float_array(name: str, value, shape: tuple) -> np.ndarray:
-    """A finite floating or integer array of ``shape`` (``None`` entries match any size), as float32."""
+def float_array(name: str, value, shape: tuple, dtype=np.float32) -> np.ndarray:
+    """A finite floating or integer array of ``shape`` (``None`` entries match any size), as ``dtype``."""
     arr = np.asarray(value)
     if arr.dtype.kind not in "fiu" or arr.ndim != len(shape) or any(
             s is not None and s != a for s, a in zip(shape, arr.shape)):
@@ -50,7 +50,7 @@ def float_array(name: str, value, shape: tuple) -> np.ndarray:
         fail(name, f"a real array of shape {want}", _describe(arr))
     if not np.all(np.isfinite(arr)):
         fail(name, "finite values", f"{int(np.sum(~np.isfinite(arr)))} non-finite entries")
-    return arr.astype(np.float32)
+    return arr.astype(dtype)
 
 
 def bool_array(name: str, value, shape: tuple) -> np.ndarray:

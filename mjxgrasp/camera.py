@@ -13,7 +13,7 @@ __all__ = ["Camera", "DepthFrame", "transform_points", "transform_directions"]
 
 def _rigid_pose(pose) -> np.ndarray:
     """Check a 4x4 homogeneous rigid transform (orthonormal rotation, det +1)."""
-    m = float_array("pose", pose, (4, 4)).astype(np.float64)
+    m = float_array("pose", pose, (4, 4), np.float64)
     r = m[:3, :3]
     if not np.allclose(m[3], [0, 0, 0, 1], atol=1e-6) or not np.allclose(r.T @ r, np.eye(3), atol=1e-4) \
             or np.linalg.det(r) < 0:
@@ -119,11 +119,14 @@ class DepthFrame:
         converted first (``mjxgrasp.io.load_depth`` does this with a depth scale).
       camera: the :class:`Camera` that took it; ``(camera.height, camera.width) == depth.shape``.
       mask: optional (H, W) bool, pixels that may hold grasps (True = allowed).
+      segmentation: optional (H, W) int32 ground truth of rendered frames: object index,
+        -1 for the support, -2 where no surface was hit.
     """
 
     depth: np.ndarray
     camera: Camera
     mask: np.ndarray | None = None
+    segmentation: np.ndarray | None = None
 
     def __post_init__(self):
         if not isinstance(self.camera, Camera):
@@ -144,6 +147,11 @@ class DepthFrame:
         object.__setattr__(self, "depth", d)
         if self.mask is not None:
             object.__setattr__(self, "mask", bool_array("mask", self.mask, want))
+        if self.segmentation is not None:
+            seg = np.asarray(self.segmentation)
+            if seg.shape != want or seg.dtype.kind not in "iu":
+                fail("segmentation", f"an integer array of shape {want}", f"shape {seg.shape}, dtype {seg.dtype}")
+            object.__setattr__(self, "segmentation", seg.astype(np.int32))
 
     @property
     def observed(self) -> np.ndarray:
@@ -157,7 +165,11 @@ class DepthFrame:
 
     def with_mask(self, mask) -> "DepthFrame":
         """The same frame with another mask (combine masks with ``&`` before calling)."""
-        return DepthFrame(self.depth, self.camera, mask)
+        return DepthFrame(self.depth, self.camera, mask, self.segmentation)
+
+    def with_depth(self, depth) -> "DepthFrame":
+        """The same frame (camera, mask, segmentation) with another depth image."""
+        return DepthFrame(depth, self.camera, self.mask, self.segmentation)
 
     def points(self) -> np.ndarray:
         """(M, 3) float32 camera-frame points of the observed pixels (row-major order)."""

@@ -19,7 +19,7 @@ def _add_suction_settings(p: argparse.ArgumentParser) -> None:
     g.add_argument("--no-ray-check", dest="ray_check", action="store_false", help="skip ray-casting rejection")
     g.add_argument("--no-prune", dest="prune", action="store_false", help="keep candidates closer than a cup")
     g.add_argument("--keep-support", dest="remove_support", action="store_false",
-                   help="allow grasps on the dominant plane (table) too")
+                   help="without a mask, allow grasps on the dominant plane (table) too")
     p.add_argument("--out", help="write the ranked grasps as JSON")
     p.add_argument("--rrd", help="write a rerun recording (.rrd)")
 
@@ -27,7 +27,7 @@ def _add_suction_settings(p: argparse.ArgumentParser) -> None:
 def _detect(frame, args):
     import mjxgrasp as mg
 
-    if args.remove_support:
+    if args.remove_support and frame.mask is None:
         frame = mg.remove_support(frame)
     det = mg.detect_suction(frame, mg.SuctionCup(diameter=args.cup_diameter), A=args.A, c=args.c, T=args.T,
                             ray_check=args.ray_check, prune=args.prune, top_k=args.top_k)
@@ -51,13 +51,48 @@ def _finish(frame, det, args, segmentation=None) -> None:
 
 
 def _cmd_demo(args) -> None:
-    from .synthetic import packaged_food_depth_scene
+    import mjxgrasp as mg
 
-    frame, seg = packaged_food_depth_scene(seed=args.seed)
-    print(f"packaged-food tray: {frame.camera.width}x{frame.camera.height} depth, "
-          f"{int(seg.max()) + 1} objects, seed {args.seed}")
+    scene = mg.Scene.packaged_food(n_objects=args.n_objects, seed=args.seed)
+    frame = scene.render_depth(noise=mg.DepthNoise(), seed=args.seed)
+    # the simulated camera's instance masks restrict grasps to objects (without them: mg.remove_support)
+    frame = frame.with_mask(frame.segmentation >= 0)
+    names = ", ".join(o.name for o in scene.objects)
+    print(f"packaged food on a {scene.support}: {names} (seed {args.seed}); "
+          f"{frame.camera.width}x{frame.camera.height} depth from the overhead D435-like camera")
     frame, det = _detect(frame, args)
-    _finish(frame, det, args, seg)
+    _finish(frame, det, args, frame.segmentation)
+
+
+def _cmd_scene(args) -> None:
+    import mjxgrasp as mg
+
+    scene = mg.Scene.packaged_food(n_objects=args.n_objects, seed=args.seed, support=args.support)
+    with open(args.out, "w") as f:
+        f.write(scene.to_mjcf())
+    from .report import table
+
+    rows = [[i, o.name, o.shape, f"{1000 * 2 * max(o.half_extents()):.0f}", f"{1000 * o.mass:.0f}",
+             *(f"{1000 * x:.1f}" for x in p[:3])] for i, (o, p) in enumerate(zip(scene.objects, scene.poses))]
+    print(table(["id", "object", "shape", "size mm", "mass g", "x mm", "y mm", "z mm"], rows))
+    print(f"wrote {args.out} (view with: python -m mujoco.viewer --mjcf={args.out})")
+    camera = scene.cameras(args.profile)[args.camera]
+    if args.render or args.rrd:
+        frame = scene.render_depth(camera, noise=mg.DepthNoise() if args.noise else None, seed=args.seed)
+    if args.render:
+        import numpy as np
+
+        np.save(args.render, frame.depth)
+        print(f"wrote {args.render} ({camera.width}x{camera.height} depth in metres, 0 = missing)")
+    if args.rrd:
+        from . import log
+
+        rec = log.recording(path=args.rrd)
+        log.log_scene(rec, scene)
+        log.log_depth_frame(rec, frame)
+        log.log_segmentation(rec, frame, names=[o.name for o in scene.objects])
+        rec.disconnect()
+        print(f"wrote {args.rrd} (open with: rerun {args.rrd})")
 
 
 def _cmd_suction(args) -> None:
@@ -83,9 +118,23 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
 
     demo = sub.add_parser("demo", help="the suction pipeline on the built-in packaged-food scene")
-    demo.add_argument("--seed", type=int, default=0, help="sensor-noise seed")
+    demo.add_argument("--seed", type=int, default=0, help="scene and sensor-noise seed")
+    demo.add_argument("--n-objects", type=int, default=6, help="number of packaged-food items")
     _add_suction_settings(demo)
     demo.set_defaults(func=_cmd_demo, rrd="mjxgrasp_demo.rrd")
+
+    scene = sub.add_parser("scene", help="build a scene, write its MJCF, optionally render it")
+    scene.add_argument("--preset", choices=["packaged_food"], default="packaged_food")
+    scene.add_argument("--seed", type=int, default=0)
+    scene.add_argument("--n-objects", type=int, default=6)
+    scene.add_argument("--support", choices=["tray", "table", "bin"], default="tray")
+    scene.add_argument("--out", default="scene.xml", help="MJCF file to write")
+    scene.add_argument("--render", help="also render depth (metres) to this .npy file")
+    scene.add_argument("--camera", choices=["overhead", "angled"], default="overhead")
+    scene.add_argument("--profile", choices=["d435", "test"], default="d435")
+    scene.add_argument("--noise", action="store_true", help="apply the D435 sensor model")
+    scene.add_argument("--rrd", help="write a rerun recording of scene, depth and segmentation")
+    scene.set_defaults(func=_cmd_scene)
 
     suction = sub.add_parser("suction", help="suction grasps on a depth image")
     suction.add_argument("depth", help=".npy (metres) or 16-bit .png (millimetres unless --depth-scale)")

@@ -164,7 +164,7 @@ def add_noise(frame: DepthFrame, sigma: float = 0.001, missing_fraction: float =
     d = frame.depth + rng.normal(0.0, sigma, frame.depth.shape).astype(np.float32)
     d = np.where(frame.observed, np.maximum(d, 1e-6), 0.0)
     d[rng.random(d.shape) < missing_fraction] = 0.0
-    return DepthFrame(d.astype(np.float32), frame.camera, frame.mask)
+    return frame.with_depth(d.astype(np.float32))
 
 
 def load_primitives(spec: dict) -> tuple[Camera, list[Primitive]]:

@@ -60,7 +60,7 @@ def test_demo_prints_ranked_grasps_and_writes_a_recording(tmp_path, capsys):
 def test_scenes_are_packaged_and_load_in_mujoco():
     mujoco = pytest.importorskip("mujoco")
     model = mujoco.MjModel.from_xml_path(str(scenes.path("table.xml")))
-    assert model.ngeom >= 1 and model.ncam == 1
+    assert model.ngeom >= 1 and model.site("placement_area").size[0] > 0
     assert json.loads(scenes.path("packaged_food_depth.json").read_text())["primitives"]
 
 

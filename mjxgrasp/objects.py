@@ -1,0 +1,235 @@
+"""Objects to grasp: primitives and meshes, with mass, inertia and collision geometry."""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from ._checks import fail, positive_number
+
+__all__ = ["Object", "MeshGeometry", "PRIMITIVES"]
+
+# MuJoCo size conventions (metres): what each number of ``Object.size`` means.
+PRIMITIVES = {
+    "box": ("half_x", "half_y", "half_z"),
+    "cylinder": ("radius", "half_height"),
+    "sphere": ("radius",),
+    "capsule": ("radius", "half_length"),
+    "ellipsoid": ("semi_x", "semi_y", "semi_z"),
+}
+MAX_EXTENT = 2.0          # metres; a larger object is most likely in millimetres
+DEFAULT_DENSITY = 500.0   # kg/m^3, packaged food with air inside (cartons, cups, bottles ~300-1000)
+
+
+def _volume(shape: str, size) -> float:
+    """Volume in m^3 of a primitive with MuJoCo ``size``."""
+    if shape == "box":
+        return 8.0 * size[0] * size[1] * size[2]
+    if shape == "cylinder":
+        return math.pi * size[0] ** 2 * 2.0 * size[1]
+    if shape == "sphere":
+        return 4.0 / 3.0 * math.pi * size[0] ** 3
+    if shape == "capsule":
+        return math.pi * size[0] ** 2 * 2.0 * size[1] + 4.0 / 3.0 * math.pi * size[0] ** 3
+    return 4.0 / 3.0 * math.pi * size[0] * size[1] * size[2]
+
+
+@dataclass(frozen=True)
+class MeshGeometry:
+    """A triangle mesh in the object's body frame (origin = centre of mass, axes = principal axes).
+
+    Attributes:
+      vertices: (V, 3) float64 metres; faces: (F, 3) int32 (the visual surface, also used by
+        depth rendering).
+      hulls: convex pieces for collision, each (Vi, 3) float64 metres. MuJoCo collides meshes
+        as their convex hulls, so a concave object needs several pieces to be grasped in its
+        concavities; one piece (the hull) otherwise.
+      inertia: (3,) principal moments in kg m^2 for the object's mass.
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    hulls: tuple
+    inertia: np.ndarray
+
+
+@dataclass(frozen=True)
+class Object:
+    """A rigid object.
+
+    Build with :meth:`box`, :meth:`cylinder`, :meth:`sphere`, :meth:`capsule`,
+    :meth:`ellipsoid` or :meth:`from_mesh`.
+
+    Attributes:
+      name: unique name in a scene (MJCF body name).
+      shape: "box", "cylinder", "sphere", "capsule", "ellipsoid" or "mesh".
+      size: MuJoCo geom size of a primitive in metres (see ``PRIMITIVES``); for a mesh the
+        half extents of its bounding box in the body frame.
+      mass: kg (> 0).
+      friction: sliding friction coefficient (> 0), MuJoCo's first friction number.
+      rgba: colour.
+      mesh: the :class:`MeshGeometry` of a mesh object, else ``None``.
+    """
+
+    name: str
+    shape: str
+    size: tuple
+    mass: float
+    friction: float = 0.6
+    rgba: tuple = (0.85, 0.65, 0.35, 1.0)
+    mesh: MeshGeometry | None = field(default=None, compare=False, repr=False)
+
+    def __post_init__(self):
+        if not isinstance(self.name, str) or not self.name or not self.name.replace("_", "").isalnum():
+            fail("name", "a non-empty name of letters, digits and _", repr(self.name))
+        if self.shape not in (*PRIMITIVES, "mesh"):
+            fail("shape", f"one of {(*PRIMITIVES, 'mesh')}", repr(self.shape))
+        n = len(PRIMITIVES.get(self.shape, (0, 0, 0)))
+        size = tuple(float(s) for s in np.atleast_1d(np.asarray(self.size, float)))
+        if len(size) != n or not all(np.isfinite(s) and s > 0 for s in size):
+            names = ", ".join(PRIMITIVES.get(self.shape, ("half_x", "half_y", "half_z")))
+            fail("size", f"{n} positive finite numbers ({names}) in metres for {self.name!r}", repr(self.size))
+        if max(size) > MAX_EXTENT / 2:
+            fail("size", f"an object smaller than {MAX_EXTENT} m for {self.name!r} (sizes are metres; "
+                 "millimetres need a scale of 0.001)", f"a largest dimension of {2 * max(size):.3g} m")
+        object.__setattr__(self, "size", size)
+        object.__setattr__(self, "mass", positive_number("mass", self.mass))
+        object.__setattr__(self, "friction", positive_number("friction", self.friction))
+        if self.shape == "mesh" and self.mesh is None:
+            fail("mesh", f"mesh geometry for the mesh object {self.name!r}", None)
+
+    # ---- constructors -------------------------------------------------------------------
+    @classmethod
+    def _primitive(cls, shape, size, name, mass, density, **kw) -> "Object":
+        size = tuple(np.atleast_1d(np.asarray(size, float)))
+        if mass is None:
+            density = positive_number("density", density)
+            if len(size) == len(PRIMITIVES[shape]) and all(s > 0 for s in size):
+                mass = density * _volume(shape, size)
+        return cls(name=name or shape, shape=shape, size=size, mass=mass, **kw)
+
+    @classmethod
+    def box(cls, half_extents, *, name=None, mass=None, density=DEFAULT_DENSITY, **kw) -> "Object":
+        """A box with ``half_extents`` (3,) metres; mass in kg, or from ``density`` (kg/m^3)."""
+        return cls._primitive("box", half_extents, name, mass, density, **kw)
+
+    @classmethod
+    def cylinder(cls, radius, half_height, *, name=None, mass=None, density=DEFAULT_DENSITY, **kw) -> "Object":
+        """A cylinder along the body z axis (metres)."""
+        return cls._primitive("cylinder", (radius, half_height), name, mass, density, **kw)
+
+    @classmethod
+    def sphere(cls, radius, *, name=None, mass=None, density=DEFAULT_DENSITY, **kw) -> "Object":
+        """A sphere (metres)."""
+        return cls._primitive("sphere", (radius,), name, mass, density, **kw)
+
+    @classmethod
+    def capsule(cls, radius, half_length, *, name=None, mass=None, density=DEFAULT_DENSITY, **kw) -> "Object":
+        """A capsule along the body z axis; ``half_length`` of the cylindrical part (metres)."""
+        return cls._primitive("capsule", (radius, half_length), name, mass, density, **kw)
+
+    @classmethod
+    def ellipsoid(cls, semi_axes, *, name=None, mass=None, density=DEFAULT_DENSITY, **kw) -> "Object":
+        """An ellipsoid with ``semi_axes`` (3,) metres."""
+        return cls._primitive("ellipsoid", semi_axes, name, mass, density, **kw)
+
+    @classmethod
+    def from_mesh(cls, path, *, name=None, scale: float = 1.0, mass: float | None = None,
+                  density: float = DEFAULT_DENSITY, decompose: bool = False, **kw) -> "Object":
+        """An object from a mesh file (OBJ, STL, PLY, GLB, ... through trimesh).
+
+        Units: the file's numbers times ``scale`` are metres (``scale=0.001`` for millimetres);
+        an object larger than 2 m is rejected as most likely in millimetres.
+
+        Mass: ``mass`` (kg), or ``density`` (kg/m^3) times the mesh volume. Inertia from the
+        mesh (trimesh's exact polyhedral integrals). The body frame is the centre of mass
+        with the principal axes. A mesh that is not watertight has no defined volume: a
+        warning names it and its convex hull gives volume and inertia instead.
+
+        Collision: MuJoCo collides meshes as convex hulls; with ``decompose=True`` the mesh
+        is split into several convex pieces with CoACD (``pip install coacd``), so that
+        concave shapes (bowls, mugs) are not filled in.
+        """
+        import trimesh
+
+        path = Path(path)
+        label = name or path.stem
+        if not path.is_file():
+            fail("path", f"an existing mesh file for {label!r}", f"{str(path)!r} (no such file)")
+        try:
+            loaded = trimesh.load(path, force="mesh")
+        except Exception as e:  # trimesh raises many types for unreadable files
+            fail("path", f"a mesh file trimesh can read for {label!r}", f"{str(path)!r}: {type(e).__name__}: {e}")
+        if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
+            fail("path", f"a mesh with triangles for {label!r}", f"{str(path)!r} with no faces")
+        mesh = loaded.copy()
+        mesh.apply_scale(positive_number("scale", scale))
+        extent = float(np.max(mesh.extents))
+        if extent > MAX_EXTENT:
+            fail("scale", f"a scale that makes {label!r} smaller than {MAX_EXTENT} m (is the file in "
+                 "millimetres? use scale=0.001)", f"{scale} giving a size of {extent:.3g} m")
+        solid = mesh
+        if not mesh.is_watertight:
+            warnings.warn(f"mesh {label!r} ({path.name}) is not watertight: using its convex hull for "
+                          "volume, mass and inertia", stacklevel=2)
+            solid = mesh.convex_hull
+        if solid.volume <= 1e-12:
+            fail("path", f"a mesh of non-zero volume for {label!r}", f"{str(path)!r} with volume {solid.volume:.3g}")
+        if mass is None:
+            mass = positive_number("density", density) * float(solid.volume)
+        # body frame: centre of mass, principal axes
+        moments, axes = trimesh.inertia.principal_axis(solid.moment_inertia)
+        frame = np.eye(4)
+        frame[:3, :3] = axes
+        frame[:3, 3] = solid.center_mass
+        if np.linalg.det(axes) < 0:
+            frame[:3, 2] *= -1
+        to_body = np.linalg.inv(frame)
+        mesh.apply_transform(to_body)
+        solid = solid.copy()
+        solid.apply_transform(to_body)
+        hulls = _convex_pieces(mesh, label) if decompose else (np.asarray(solid.convex_hull.vertices),)
+        inertia = np.asarray(moments) * (float(mass) / float(solid.mass))
+        geometry = MeshGeometry(np.asarray(mesh.vertices, float), np.asarray(mesh.faces, np.int32),
+                                tuple(hulls), inertia)
+        half = np.maximum(np.abs(mesh.bounds).max(axis=0), 1e-6)
+        return cls(name=label, shape="mesh", size=tuple(half), mass=mass, mesh=geometry, **kw)
+
+    # ---- derived geometry ---------------------------------------------------------------
+    def with_name(self, name: str) -> "Object":
+        """The same object under another name."""
+        return replace(self, name=name)
+
+    @property
+    def volume(self) -> float:
+        """m^3 (a mesh's from its bounding box extents is not used: its convex hull volume)."""
+        if self.shape == "mesh":
+            import trimesh
+
+            return float(sum(trimesh.convex.convex_hull(h).volume for h in self.mesh.hulls))
+        return _volume(self.shape, self.size)
+
+    def half_extents(self) -> np.ndarray:
+        """(3,) half extents of the body-frame bounding box, metres."""
+        s = self.size
+        if self.shape in ("box", "ellipsoid", "mesh"):
+            return np.asarray(s, float)
+        if self.shape == "sphere":
+            return np.full(3, s[0])
+        if self.shape == "cylinder":
+            return np.array([s[0], s[0], s[1]])
+        return np.array([s[0], s[0], s[1] + s[0]])          # capsule
+
+
+def _convex_pieces(mesh, label: str) -> list[np.ndarray]:
+    """Convex decomposition with CoACD (optional dependency)."""
+    try:
+        import coacd
+    except ImportError as e:
+        raise ImportError(f"decompose=True for {label!r} needs CoACD: pip install coacd") from e
+    parts = coacd.run_coacd(coacd.Mesh(np.asarray(mesh.vertices), np.asarray(mesh.faces)))
+    return [np.asarray(v, float) for v, _ in parts]

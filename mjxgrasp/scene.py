@@ -1,0 +1,341 @@
+"""Scenes: objects resting on a table, in a tray or in a bin, as MJCF / MuJoCo models."""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+
+from ._checks import fail, nonnegative_int
+from .camera import Camera, DepthFrame
+from .objects import Object
+from .scenes import path as asset_path
+from .synthetic import look_at
+
+__all__ = ["Scene", "SUPPORTS", "PACKAGED_FOOD", "camera_profile"]
+
+SUPPORTS = ("table", "tray", "bin")
+TIMESTEP = 0.002            # s
+SETTLE_SECONDS = 3.0        # simulated time at most
+SETTLED_SPEED = 0.005       # m/s and rad/s: every object slower than this counts as at rest
+PLACEMENT_GAP = 0.005       # m between the bounding rectangles of neighbouring objects
+DROP_HEIGHT = 0.002         # m above the support at which objects are released
+RENDER_GROUPS = (1, 0, 1, 0, 0, 0)   # geom groups seen by depth cameras: 0 primitives/support, 2 visual meshes
+
+# Packaged food of a meal-preparation line: (product, shape, size in metres, mass in kg, lying).
+# Sizes and masses of common retail products (EU), measured on the packs:
+PACKAGED_FOOD = (
+    ("yogurt_cup", "cylinder", (0.0375, 0.035), 0.165, False),     # 150 g yogurt, 75 mm x 70 mm cup
+    ("dessert_cup", "cylinder", (0.04, 0.025), 0.13, False),       # 125 g pudding, 80 mm x 50 mm
+    ("butter_portion", "box", (0.02, 0.015, 0.006), 0.021, False),  # 20 g portion, 40 x 30 x 12 mm
+    ("jam_portion", "box", (0.024, 0.0165, 0.0075), 0.028, False),  # 25 g tray portion, 48 x 33 x 15 mm
+    ("milk_carton", "box", (0.032, 0.02, 0.0475), 0.215, False),    # 200 ml carton, 64 x 40 x 95 mm
+    ("sandwich_box", "box", (0.0625, 0.035, 0.03), 0.19, False),    # wedge pack as a box, 125 x 70 x 60 mm
+    ("juice_bottle", "cylinder", (0.03, 0.09), 0.36, True),         # 330 ml PET bottle, 60 mm x 180 mm, lying
+    ("cheese_pouch", "box", (0.06, 0.04, 0.005), 0.1, False),       # sliced cheese, 120 x 80 x 10 mm
+)
+
+
+def camera_profile(profile: str) -> tuple[int, int, float]:
+    """(width, height, focal length in px) of a camera profile.
+
+    "d435": 640x480, f = 615 px, a RealSense D435 depth stream aligned to its colour camera;
+    "test": 160x120 with the same field of view (f = 153.75 px), for fast tests.
+    """
+    profiles = {"d435": (640, 480, 615.0), "test": (160, 120, 153.75)}
+    if profile not in profiles:
+        fail("profile", f"one of {sorted(profiles)}", repr(profile))
+    return profiles[profile]
+
+
+def _quat_from_matrix(r: np.ndarray) -> np.ndarray:
+    """(w, x, y, z) unit quaternion of a rotation matrix."""
+    import mujoco
+
+    q = np.zeros(4)
+    mujoco.mju_mat2Quat(q, np.asarray(r, float).reshape(-1))
+    return q
+
+
+def _rotation_z(yaw: float) -> np.ndarray:
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]])
+
+
+LYING = np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]])   # body z axis along world y
+
+
+def _fmt(values) -> str:
+    return " ".join(f"{float(v):.9g}" for v in np.asarray(values).reshape(-1))
+
+
+def _object_xml(obj: Object, index: int, pose: np.ndarray, assets: ET.Element) -> ET.Element:
+    """The MJCF body of one object (free joint) at ``pose`` (7,)."""
+    body = ET.Element("body", name=f"object{index}_{obj.name}", pos=_fmt(pose[:3]), quat=_fmt(pose[3:]))
+    ET.SubElement(body, "freejoint", name=f"object{index}_joint")
+    friction = f"{obj.friction:.6g} 0.005 0.0001"
+    rgba = _fmt(obj.rgba)
+    if obj.shape != "mesh":
+        ET.SubElement(body, "geom", name=f"object{index}_geom", type=obj.shape, size=_fmt(obj.size),
+                      mass=f"{obj.mass:.9g}", friction=friction, condim="4", rgba=rgba, group="0")
+        return body
+    m = obj.mesh
+    ET.SubElement(body, "inertial", pos="0 0 0", mass=f"{obj.mass:.9g}", diaginertia=_fmt(m.inertia))
+    ET.SubElement(assets, "mesh", name=f"object{index}_visual", vertex=_fmt(m.vertices), face=_fmt(m.faces))
+    ET.SubElement(body, "geom", name=f"object{index}_visual", type="mesh", mesh=f"object{index}_visual",
+                  contype="0", conaffinity="0", group="2", rgba=rgba)
+    for k, hull in enumerate(m.hulls):
+        ET.SubElement(assets, "mesh", name=f"object{index}_hull{k}", vertex=_fmt(hull))
+        ET.SubElement(body, "geom", name=f"object{index}_hull{k}", type="mesh", mesh=f"object{index}_hull{k}",
+                      friction=friction, condim="4", group="3", rgba=rgba)
+    return body
+
+
+def _support_tree(support: str) -> ET.Element:
+    if support not in SUPPORTS:
+        fail("support", f"one of {SUPPORTS}", repr(support))
+    return ET.fromstring(asset_path(f"{support}.xml").read_text())
+
+
+def _placement_area(root: ET.Element) -> tuple[np.ndarray, np.ndarray]:
+    site = root.find(".//site[@name='placement_area']")
+    return np.array(site.get("pos").split(), float), np.array(site.get("size").split(), float)[:2]
+
+
+def _footprint(obj: Object, rotation: np.ndarray) -> tuple[np.ndarray, float]:
+    """(xy half extents of the world-aligned bounding rectangle, half height) of a rotated object."""
+    half = np.abs(rotation) @ obj.half_extents()
+    return half[:2], float(half[2])
+
+
+def _try_place(objects, lying, area_centre, area_half, rng) -> np.ndarray | None:
+    """One attempt: largest footprint first, 200 random draws each; None if some object finds no room."""
+    order = sorted(range(len(objects)), key=lambda i: -float(np.prod(objects[i].half_extents()[:2])))
+    poses, rects = [None] * len(objects), []
+    for i in order:
+        obj = objects[i]
+        for _ in range(200):
+            rotation = _rotation_z(rng.uniform(-np.pi, np.pi)) @ (LYING if lying[i] else np.eye(3))
+            half_xy, half_z = _footprint(obj, rotation)
+            room = area_half - half_xy
+            if np.any(room < 0):
+                continue
+            xy = area_centre[:2] + rng.uniform(-room, room)
+            if all(np.any(np.abs(xy - c) >= h + half_xy + PLACEMENT_GAP) for c, h in rects):
+                break
+        else:
+            return None
+        rects.append((xy, half_xy))
+        poses[i] = np.concatenate([[*xy, area_centre[2] + half_z + DROP_HEIGHT], _quat_from_matrix(rotation)])
+    return np.array(poses).reshape(-1, 7)
+
+
+def _place(objects, area_centre, area_half, rng, lying, attempts: int = 50) -> np.ndarray:
+    """Random non-overlapping poses (n, 7) on the support's placement area (seeded ``rng``)."""
+    for obj in objects:
+        if np.any(np.sort(obj.half_extents())[:2] > np.sort(area_half)):
+            fail("objects", f"objects that fit the placement area ({2 * area_half} m)",
+                 f"{obj.name!r} with half extents {obj.half_extents()} m")
+    for _ in range(attempts):
+        poses = _try_place(objects, lying, area_centre, area_half, rng)
+        if poses is not None:
+            return poses
+    fail("objects", "objects that fit side by side on the support",
+         f"no arrangement of {len(objects)} objects found in {attempts} attempts (fewer objects or a larger support)")
+
+
+@dataclass(frozen=True, eq=False)
+class Scene:
+    """Objects resting on a support. Build with :meth:`from_objects` or :meth:`packaged_food`.
+
+    World frame: z up, metres; the support's top surface (table top, tray or bin floor) is
+    z = 0. Object ``i`` is the MJCF body ``object{i}_{name}`` with a free joint.
+
+    Attributes:
+      objects: the objects, in segmentation-id order.
+      support: "table", "tray" or "bin".
+      poses: (n, 7) settled poses, position (m) and quaternion (w, x, y, z).
+      seed: the placement seed.
+    """
+
+    objects: tuple
+    support: str
+    poses: np.ndarray
+    seed: int = 0
+
+    # ---- construction -------------------------------------------------------------------
+    @classmethod
+    def from_objects(cls, objects, support: str = "table", seed: int = 0, *, lying=None,
+                     settle: bool = True) -> "Scene":
+        """Place ``objects`` at random, without interpenetration, and let them settle.
+
+        Args:
+          objects: sequence of :class:`Object` (names are made unique by their index).
+          support: "table", "tray" or "bin".
+          seed: placement seed (deterministic).
+          lying: optional sequence of bools, True to lay an object on its side (body z
+            along the support); default upright.
+          settle: simulate (MuJoCo C) until every object rests, at most 3 s.
+        """
+        objects = tuple(objects)
+        if not objects or not all(isinstance(o, Object) for o in objects):
+            fail("objects", "a non-empty sequence of mjxgrasp.Object", [type(o).__name__ for o in objects])
+        seed = nonnegative_int("seed", seed)
+        lying = (False,) * len(objects) if lying is None else tuple(bool(x) for x in lying)
+        if len(lying) != len(objects):
+            fail("lying", f"{len(objects)} flags, one per object", f"{len(lying)}")
+        centre, half = _placement_area(_support_tree(support))
+        poses = _place(objects, centre, half, np.random.default_rng(seed), lying)
+        scene = cls(objects, support, poses, seed)
+        return scene.settled() if settle else scene
+
+    @classmethod
+    def packaged_food(cls, n_objects: int = 6, seed: int = 0, support: str = "tray") -> "Scene":
+        """A procedural tray of packaged food, as a meal-preparation line sees it.
+
+        ``n_objects`` products drawn (seeded) from ``PACKAGED_FOOD`` — without repetition up to
+        its length — with product sizes and masses of real packs, placed without
+        interpenetration on the ``support`` and settled by simulation.
+        """
+        n = nonnegative_int("n_objects", n_objects)
+        if n < 1:
+            fail("n_objects", "at least 1", n)
+        rng = np.random.default_rng(nonnegative_int("seed", seed))
+        picks = [int(i) for i in rng.permutation(len(PACKAGED_FOOD))[:n]]
+        picks += [int(i) for i in rng.integers(0, len(PACKAGED_FOOD), max(0, n - len(PACKAGED_FOOD)))]
+        colours = rng.uniform(0.3, 0.95, (n, 3))
+        objects, lying = [], []
+        for k, i in enumerate(picks):
+            name, shape, size, mass, lie = PACKAGED_FOOD[i]
+            maker = getattr(Object, shape)
+            args = (size,) if shape == "box" else size
+            objects.append(maker(*args, name=name, mass=mass, friction=0.5, rgba=(*colours[k], 1.0)))
+            lying.append(lie)
+        return cls.from_objects(objects, support, seed, lying=lying)
+
+    def settled(self) -> "Scene":
+        """The scene after simulating it (MuJoCo C) until all objects rest (at most 3 s)."""
+        import mujoco
+
+        model = mujoco.MjModel.from_xml_string(self.to_mjcf())
+        data = mujoco.MjData(model)
+        steps = int(SETTLE_SECONDS / model.opt.timestep)
+        for step in range(steps):
+            mujoco.mj_step(model, data)
+            if step * model.opt.timestep > 0.2 and np.max(np.abs(data.qvel), initial=0.0) < SETTLED_SPEED:
+                break
+        poses = data.qpos.reshape(-1, 7).copy()
+        if not np.all(np.isfinite(poses)) or np.any(poses[:, 2] < -0.05):
+            fail("objects", "objects that rest stably on the support",
+                 f"a simulation in which objects fell or diverged (z = {poses[:, 2].round(3)})")
+        poses[:, 3:] /= np.linalg.norm(poses[:, 3:], axis=1, keepdims=True)
+        return Scene(self.objects, self.support, poses, self.seed)
+
+    # ---- models -------------------------------------------------------------------------
+    def to_mjcf(self) -> str:
+        """The scene as an MJCF string; the objects' body poses are the settled ones."""
+        root = _support_tree(self.support)
+        root.set("model", f"mjxgrasp_{self.support}_scene")
+        root.insert(0, ET.Element("compiler", angle="radian", autolimits="true"))
+        root.insert(1, ET.Element("option", timestep=f"{TIMESTEP}", integrator="implicitfast", cone="elliptic",
+                                  impratio="10"))
+        visual = ET.Element("visual")
+        ET.SubElement(visual, "global", offwidth="1280", offheight="960")
+        root.insert(2, visual)
+        assets = ET.Element("asset")
+        root.insert(3, assets)
+        world = root.find("worldbody")
+        for name, cam in self.cameras().items():
+            world.append(_camera_xml(name, cam))
+        for i, (obj, pose) in enumerate(zip(self.objects, self.poses)):
+            world.append(_object_xml(obj, i, pose, assets))
+        if len(assets) == 0:
+            root.remove(assets)
+        ET.indent(root)
+        return ET.tostring(root, encoding="unicode")
+
+    def model(self):
+        """A ``mujoco.MjModel`` of the scene; its initial state (qpos0) is the settled one."""
+        import mujoco
+
+        return mujoco.MjModel.from_xml_string(self.to_mjcf())
+
+    def object_poses(self) -> np.ndarray:
+        """(n, 7) float64: position (m) and quaternion (w, x, y, z) of every object."""
+        return self.poses.copy()
+
+    # ---- cameras and rendering ----------------------------------------------------------
+    def cameras(self, profile: str = "d435") -> dict[str, Camera]:
+        """The camera rig: "overhead" (0.6 m above the placement area's centre, looking down)
+        and "angled" (45 degrees from the front, 0.7 m from the centre)."""
+        centre, _ = _placement_area(_support_tree(self.support))
+        w, h, f = camera_profile(profile)
+        intrinsics = dict(fx=f, fy=f, cx=(w - 1) / 2, cy=(h - 1) / 2, width=w, height=h)
+        return {
+            "overhead": Camera(**intrinsics, pose=look_at(centre + [0, 0, 0.6], centre)),
+            "angled": Camera(**intrinsics, pose=look_at(centre + [0, -0.495, 0.495], centre, up=(0, 0, 1))),
+        }
+
+    def default_camera(self, profile: str = "d435") -> Camera:
+        """The overhead camera of the rig (see :meth:`cameras`)."""
+        return self.cameras(profile)["overhead"]
+
+    @cached_property
+    def _render_model(self):
+        import mujoco
+
+        model = self.model()
+        data = mujoco.MjData(model)
+        mujoco.mj_forward(model, data)
+        return model, data
+
+    @cached_property
+    def _geometry(self):
+        from .render import scene_geometry
+
+        return scene_geometry(self)
+
+    def segment_of_geom(self) -> np.ndarray:
+        """(ngeom,) int32: object index of every geom, -1 for the support (world body)."""
+        model, _ = self._render_model
+        body_to_object = np.full(model.nbody, -1, np.int32)
+        for i in range(len(self.objects)):
+            body_to_object[model.body(f"object{i}_{self.objects[i].name}").id] = i
+        return body_to_object[model.geom_bodyid]
+
+    def render_depth(self, camera: Camera | None = None, *, noise=None, seed: int = 0,
+                     engine: str = "mujoco") -> DepthFrame:
+        """Depth and segmentation of the scene seen by ``camera`` (default: the overhead camera).
+
+        Args:
+          camera: a :class:`Camera` with a pose.
+          noise: optional :class:`mjxgrasp.noise.DepthNoise` sensor model (seeded by ``seed``).
+          engine: "mujoco" (MuJoCo C rays, ``mj_multiRay``) or "jax" (batched JAX ray casting
+            of :mod:`mjxgrasp.kernels.raycast`, the GPU path).
+
+        Returns:
+          :class:`DepthFrame` with ``segmentation``: object index, -1 support, -2 nothing hit.
+        """
+        from . import render
+
+        camera = camera or self.default_camera()
+        if camera.pose is None:
+            fail("camera", "a camera with a pose in the scene's world frame", "pose=None")
+        depth, geom = render.depth_and_geoms(self, camera, engine)
+        seg = np.where(geom >= 0, self.segment_of_geom()[np.maximum(geom, 0)], -2).astype(np.int32)
+        if not np.any(depth > 0):
+            fail("camera", "a camera that sees the scene", "a view in which no ray hits any geometry")
+        frame = DepthFrame(depth, camera, segmentation=seg)
+        if noise is not None:
+            frame = noise.apply(frame, seed)
+        return frame
+
+
+def _camera_xml(name: str, camera: Camera) -> ET.Element:
+    """MJCF camera (MuJoCo cameras look along -z with y up: our y and z axes flipped)."""
+    r = camera.pose[:3, :3]
+    fovy = np.degrees(2 * np.arctan(camera.height / 2 / camera.fy))
+    return ET.Element("camera", name=name, pos=_fmt(camera.pose[:3, 3]), xyaxes=_fmt([*r[:, 0], *(-r[:, 1])]),
+                      fovy=f"{fovy:.9g}", resolution=f"{camera.width} {camera.height}")
