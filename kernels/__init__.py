@@ -3,6 +3,6 @@
 No mujoco, no file I/O, no rerun: arrays in, arrays out, jit- and vmap-able.
 """
 
-from . import depth, plane, suction
+from . import depth, plane, raycast, suction
 
-__all__ = ["depth", "plane", "suction"]
+__all__ = ["depth", "plane", "raycast", "suction"]

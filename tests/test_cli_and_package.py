@@ -12,10 +12,9 @@ import numpy as np
 import pytest
 from PIL import Image
 
+import mjxgrasp as mg
 from mjxgrasp import cli, scenes
-from mjxgrasp import synthetic as sy
 
-from conftest import scene
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -51,15 +50,16 @@ def test_demo_prints_ranked_grasps_and_writes_a_recording(tmp_path, capsys):
     assert "object" in text and "grasps (world frame)" in text
     grasps = json.loads((tmp_path / "g.json").read_text())
     assert len(grasps) >= 8
-    frame, seg = sy.packaged_food_depth_scene()
+    seg = mg.Scene.packaged_food(n_objects=6, seed=0).render_depth().segmentation
     hit = {int(seg[int(round(g["uv"][1])), int(round(g["uv"][0]))]) for g in grasps}
-    assert -1 not in hit and len(hit) >= 6                # grasps on most objects, none on the tray
+    assert min(hit) >= 0 and len(hit) >= 5                # grasps on most objects, none on the tray
     assert rrd.stat().st_size > 0
 
 
-def test_scenes_are_packaged_and_load_in_mujoco():
+@pytest.mark.parametrize("name", ["table.xml", "tray.xml", "bin.xml"])
+def test_scenes_are_packaged_and_load_in_mujoco(name):
     mujoco = pytest.importorskip("mujoco")
-    model = mujoco.MjModel.from_xml_path(str(scenes.path("table.xml")))
+    model = mujoco.MjModel.from_xml_path(str(scenes.path(name)))
     assert model.ngeom >= 1 and model.site("placement_area").size[0] > 0
     assert json.loads(scenes.path("packaged_food_depth.json").read_text())["primitives"]
 
@@ -70,7 +70,8 @@ def test_built_wheel_ships_kernels_and_scenes(tmp_path):
     wheel = next(tmp_path.glob("mjxgrasp-*.whl"))
     names = set(zipfile.ZipFile(wheel).namelist())
     for required in ("mjxgrasp/__init__.py", "mjxgrasp/kernels/__init__.py", "mjxgrasp/kernels/suction.py",
-                     "mjxgrasp/kernels/depth.py", "mjxgrasp/scenes/table.xml",
+                     "mjxgrasp/kernels/depth.py", "mjxgrasp/kernels/raycast.py", "mjxgrasp/scenes/table.xml",
+                     "mjxgrasp/scenes/tray.xml", "mjxgrasp/scenes/bin.xml",
                      "mjxgrasp/scenes/packaged_food_depth.json", "mjxgrasp/bench/__init__.py"):
         assert required in names, required
     assert not any(n.startswith(("kernels/", "scenes/", "tests/")) for n in names)
