@@ -15,8 +15,14 @@ Entity layout (``camera`` = ``"world/camera"`` by default)::
     world/camera/image/depth DepthImage: (H, W) float32 metres (meter = 1.0)
     world/camera/image/quality  Image: (H, W, 3) uint8 viridis heat map of the quality map
     world/camera/image/grasps   Points2D: grasp pixels (u, v), coloured and labelled by rank
+    world/camera/image/segmentation  SegmentationImage: (H, W) uint16 class ids = segmentation
+                             + 2 (0 nothing, 1 support, 2 + i object i), with its AnnotationContext
     world/grasps             Arrows3D: world-frame grasps
     world/camera/grasps      Arrows3D: camera-frame grasps (camera without a pose)
+    world/scene/objects/<i>_<name>  Transform3D: body pose of object i (the only thing a
+                             trajectory needs to update); Boxes3D / Ellipsoids3D / Cylinders3D /
+                             Capsules3D / Mesh3D: its visible geoms in the body frame
+    world/scene/support      the same archetypes: the support's geoms (table, tray, bin), world frame
 
 The pinhole sits on its own child entity ``<camera>/image`` because rerun treats the
 pinhole entity and everything below it as 2-D image space: 3-D data (the point cloud,
@@ -24,7 +30,9 @@ camera-frame grasps) goes beside it, under ``<camera>``, where the camera pose p
 it in the world.
 
 Everything is logged at the stream's current time; set it with e.g.
-``rec.set_time("frame", sequence=i)`` to put several frames on a timeline.
+``rec.set_time("frame", sequence=i)`` to put several frames on a timeline. The one
+exception is the scene geometry of :func:`log_scene`, static by default (it never
+changes; its body transforms are logged at the current time).
 
 Colormap: scores and qualities are coloured with viridis (dark purple = low, yellow =
 high), evaluated with the degree-6 polynomial fit of matplotlib's viridis by Matt Zucker
@@ -40,9 +48,14 @@ from .camera import DepthFrame
 from .grasps import GraspSet
 
 __all__ = ["viridis", "blueprint", "recording", "log_depth_frame", "log_quality", "log_grasps",
-           "log_suction"]
+           "log_suction", "log_scene", "log_segmentation", "object_entity", "SEGMENTATION_OFFSET",
+           "VISIBLE_GEOM_GROUPS"]
 
 CAMERA = "world/camera"
+SCENE = "world/scene"
+SEGMENTATION_OFFSET = 2          # class id = DepthFrame.segmentation + 2: 0 nothing, 1 support, 2 + i object i
+VISIBLE_GEOM_GROUPS = (0, 2)     # MuJoCo geom groups drawn by log_scene (3 = collision hulls, not drawn)
+IMAGE_PLANE_DISTANCE = 0.1       # m: where rerun draws the camera frustum's image plane
 
 # Polynomial coefficients c0..c6 (rows) of viridis for (r, g, b) (columns), t in [0, 1].
 _VIRIDIS = np.array([
@@ -106,12 +119,14 @@ def viridis(values, vmin: float = 0.0, vmax: float = 1.0) -> np.ndarray:
 
 
 def blueprint(camera_entity: str = CAMERA):
-    """The default layout: a 3-D view of ``world`` beside 2-D views of depth and quality.
+    """The default layout: a 3-D view of ``world`` beside 2-D views of depth, quality and segmentation.
 
-    The 3-D view shows everything under ``world`` except the depth image (its point cloud
-    is already there as ``<camera>/points``). The 2-D views, rooted at the pinhole entity
-    ``<camera>/image``, show the depth image or the quality heat map, each with the grasp
-    pixels on top.
+    The 3-D view shows everything under ``world`` (scene geometry, camera frustum, point
+    cloud, grasps, the quality heat map on the image plane) except the depth image (its
+    point cloud is already there as ``<camera>/points``) and the segmentation (it would
+    cover the quality map on the image plane). The 2-D views, rooted at the pinhole entity
+    ``<camera>/image``, show the depth image, the quality heat map or the segmentation,
+    each with the grasp pixels on top.
 
     Returns:
       a ``rerun.blueprint.Blueprint`` (pass it to ``rec.spawn(default_blueprint=...)`` or
@@ -123,12 +138,15 @@ def blueprint(camera_entity: str = CAMERA):
     cam = _check_entity("camera_entity", camera_entity)
     return rrb.Blueprint(
         rrb.Horizontal(
-            rrb.Spatial3DView(name="3D", origin="/world", contents=["+ /world/**", f"- /{cam}/image/depth"]),
+            rrb.Spatial3DView(name="3D", origin="/world", contents=["+ /world/**", f"- /{cam}/image/depth",
+                                                                      f"- /{cam}/image/segmentation"]),
             rrb.Vertical(
                 rrb.Spatial2DView(name="depth", origin=f"/{cam}/image",
                                   contents=["+ $origin/depth", "+ $origin/grasps"]),
                 rrb.Spatial2DView(name="quality", origin=f"/{cam}/image",
                                   contents=["+ $origin/quality", "+ $origin/grasps"]),
+                rrb.Spatial2DView(name="segmentation", origin=f"/{cam}/image",
+                                  contents=["+ $origin/segmentation", "+ $origin/grasps"]),
             ),
             column_shares=[2, 1],
         ),
@@ -172,7 +190,8 @@ def recording(application_id: str = "mjxgrasp", path=None, *, recording_id: str 
     return rec
 
 
-def log_depth_frame(rec, frame: DepthFrame, entity: str = CAMERA, *, points: bool = True) -> None:
+def log_depth_frame(rec, frame: DepthFrame, entity: str = CAMERA, *, points: bool = True,
+                    image_plane_distance: float = IMAGE_PLANE_DISTANCE) -> None:
     """Log a depth frame with its camera.
 
     Logs (``<entity>`` = ``entity``):
@@ -181,8 +200,10 @@ def log_depth_frame(rec, frame: DepthFrame, entity: str = CAMERA, *, points: boo
       rotation as 3x3 matrix); the identity when ``frame.camera.pose`` is None, so the
       camera frame is then the world frame.
     - ``<entity>/image``: ``Pinhole`` with ``image_from_camera`` = K (pixels),
-      ``resolution`` = (W, H) and ``camera_xyz`` = RDF (x right, y down, z forward: the
-      mjxgrasp camera frame).
+      ``resolution`` = (W, H), ``camera_xyz`` = RDF (x right, y down, z forward: the
+      mjxgrasp camera frame) and ``image_plane_distance``; rerun draws the camera frustum
+      from it in 3-D, with the image plane (and the images under ``<entity>/image``) that
+      far in front of the camera.
     - ``<entity>/image/depth``: ``DepthImage`` (H, W) float32 metres, ``meter`` = 1.0;
       missing pixels (0, NaN, inf) are written as 0 (rerun's "no depth").
     - ``<entity>/points`` (with ``points``): ``Points3D`` (M, 3) float32 camera-frame
@@ -194,18 +215,22 @@ def log_depth_frame(rec, frame: DepthFrame, entity: str = CAMERA, *, points: boo
       frame: the :class:`DepthFrame`.
       entity: camera entity path.
       points: also log the point cloud.
+      image_plane_distance: metres (> 0) from the camera to the frustum's image plane;
+        the default 0.1 m suits table-top scenes seen from 0.4-1 m.
     """
     rr = _check_rec(rec)
     if not isinstance(frame, DepthFrame):
         fail("frame", "an mjxgrasp.DepthFrame", type(frame).__name__)
     entity = _check_entity("entity", entity)
+    image_plane_distance = positive_number("image_plane_distance", image_plane_distance)
     cam = frame.camera
     pose = np.eye(4) if cam.pose is None else cam.pose
     rec.log(entity, rr.Transform3D(translation=pose[:3, 3].astype(np.float32),
                                    mat3x3=pose[:3, :3].astype(np.float32)))
     rec.log(f"{entity}/image", rr.Pinhole(image_from_camera=cam.K.astype(np.float32),
                                           resolution=[cam.width, cam.height],
-                                          camera_xyz=rr.ViewCoordinates.RDF))
+                                          camera_xyz=rr.ViewCoordinates.RDF,
+                                          image_plane_distance=image_plane_distance))
     observed = frame.observed
     rec.log(f"{entity}/image/depth", rr.DepthImage(np.where(observed, frame.depth, 0).astype(np.float32),
                                                    meter=1.0))
@@ -329,3 +354,276 @@ def log_suction(rec, frame: DepthFrame, detection, *, camera_entity: str = CAMER
     log_depth_frame(rec, frame, cam)
     log_quality(rec, detection, f"{cam}/image/quality")
     log_grasps(rec, detection.grasps, length=length, camera_entity=cam)
+
+
+# ---- scenes ---------------------------------------------------------------------------------------
+
+_DEFAULT_GEOM_RGBA = np.array([0.5, 0.5, 0.5, 1.0], np.float32)   # MuJoCo's default: a material's colour shows
+PLANE_HALF_SIZE = 1.0    # m: half extent drawn for an infinite MuJoCo plane (size 0)
+
+
+def _geom_rgba(model, g: int) -> np.ndarray:
+    """The colour MuJoCo draws geom ``g`` with: its rgba, or its material's where rgba is the default."""
+    rgba = np.asarray(model.geom_rgba[g], np.float32)
+    mat = int(model.geom_matid[g])
+    if mat >= 0 and np.array_equal(rgba, _DEFAULT_GEOM_RGBA):
+        rgba = np.asarray(model.mat_rgba[mat], np.float32)
+    return rgba
+
+
+def _quat_wxyz(rotation: np.ndarray) -> np.ndarray:
+    import mujoco
+
+    q = np.zeros(4)
+    mujoco.mju_mat2Quat(q, np.asarray(rotation, np.float64).reshape(-1))
+    return q
+
+
+def _quat_matrix(q_wxyz) -> np.ndarray:
+    import mujoco
+
+    m = np.zeros(9)
+    mujoco.mju_quat2Mat(m, np.asarray(q_wxyz, np.float64))
+    return m.reshape(3, 3)
+
+
+def _xyzw(q_wxyz) -> np.ndarray:
+    q = np.asarray(q_wxyz, np.float64).reshape(-1, 4)
+    return q[:, [1, 2, 3, 0]].astype(np.float32)
+
+
+def _mesh_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Area-weighted vertex normals (V, 3) of a triangle mesh (rerun shades meshes with them)."""
+    tri = vertices[faces]
+    face_n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    normals = np.zeros_like(vertices)
+    for k in range(3):
+        np.add.at(normals, faces[:, k], face_n)
+    length = np.linalg.norm(normals, axis=1, keepdims=True)
+    return np.where(length > 0, normals / np.maximum(length, 1e-30), [0.0, 0.0, 1.0])
+
+
+def _log_geoms(rr, rec, path: str, model, geoms, static: bool) -> list[str]:
+    """Log geoms ``[(geom id, position (3,), rotation quat wxyz (4,))]`` (poses in the entity's
+    frame) at ``path``, one batch per archetype; returns the names of the archetypes logged."""
+    import mujoco
+
+    T = mujoco.mjtGeom
+    solid = rr.components.FillMode.Solid
+    batches = {k: {"size": [], "pos": [], "quat": [], "rgba": []}
+               for k in ("box", "ellipsoid", "cylinder", "capsule")}
+    mesh_v, mesh_f, mesh_n, mesh_c, n_vert = [], [], [], [], 0
+    for g, pos, quat in geoms:
+        kind, size = int(model.geom_type[g]), np.asarray(model.geom_size[g], np.float64)
+        rgba = np.clip(np.round(_geom_rgba(model, g) * 255), 0, 255).astype(np.uint8)
+        if kind in (T.mjGEOM_BOX, T.mjGEOM_PLANE):
+            half = size.copy() if kind == T.mjGEOM_BOX else np.array(
+                [size[0] or PLANE_HALF_SIZE, size[1] or PLANE_HALF_SIZE, 0.0])
+            key, size = "box", half
+        elif kind in (T.mjGEOM_SPHERE, T.mjGEOM_ELLIPSOID):
+            key, size = "ellipsoid", (np.full(3, size[0]) if kind == T.mjGEOM_SPHERE else size)
+        elif kind == T.mjGEOM_CYLINDER:
+            key, size = "cylinder", size[:2]
+        elif kind == T.mjGEOM_CAPSULE:
+            key, size = "capsule", size[:2]
+            # rerun's capsule starts at its origin and runs along +z: move it back by half its length.
+            pos = pos - _quat_matrix(quat)[:, 2] * size[1]
+        elif kind == T.mjGEOM_MESH:
+            mid = int(model.geom_dataid[g])
+            va, vn = int(model.mesh_vertadr[mid]), int(model.mesh_vertnum[mid])
+            fa, fn = int(model.mesh_faceadr[mid]), int(model.mesh_facenum[mid])
+            local = np.asarray(model.mesh_vert[va:va + vn], np.float64)
+            faces = np.asarray(model.mesh_face[fa:fa + fn], np.int64)
+            verts = local @ _quat_matrix(quat).T + pos
+            mesh_v.append(verts)
+            mesh_f.append(faces + n_vert)
+            mesh_n.append(_mesh_normals(verts, faces))
+            mesh_c.append(np.repeat(rgba[None], vn, axis=0))
+            n_vert += vn
+            continue
+        else:
+            import warnings
+
+            warnings.warn(f"mjxgrasp.log.log_scene: geom {model.geom(g).name or g!r} of type "
+                          f"{T(kind).name} is not drawn (only primitives and meshes are)", stacklevel=3)
+            continue
+        b = batches[key]
+        b["size"].append(size)
+        b["pos"].append(pos)
+        b["quat"].append(quat)
+        b["rgba"].append(rgba)
+    logged = []
+    for key, b in batches.items():
+        if not b["size"]:
+            continue
+        size = np.array(b["size"], np.float32)
+        pose = dict(quaternions=_xyzw(b["quat"]), colors=np.array(b["rgba"]), fill_mode=solid)
+        centres = np.array(b["pos"], np.float32)
+        if key == "box":
+            arch = rr.Boxes3D(half_sizes=size, centers=centres, **pose)
+        elif key == "ellipsoid":
+            arch = rr.Ellipsoids3D(half_sizes=size, centers=centres, **pose)
+        elif key == "cylinder":
+            arch = rr.Cylinders3D(radii=size[:, 0], lengths=2 * size[:, 1], centers=centres, **pose)
+        else:
+            arch = rr.Capsules3D(radii=size[:, 0], lengths=2 * size[:, 1], translations=centres, **pose)
+        rec.log(path, arch, static=static)
+        logged.append(type(arch).__name__)
+    if mesh_v:
+        rec.log(path, rr.Mesh3D(vertex_positions=np.concatenate(mesh_v).astype(np.float32),
+                                triangle_indices=np.concatenate(mesh_f).astype(np.uint32),
+                                vertex_normals=np.concatenate(mesh_n).astype(np.float32),
+                                vertex_colors=np.concatenate(mesh_c)), static=static)
+        logged.append("Mesh3D")
+    return logged
+
+
+def object_entity(scene, i: int, entity: str = SCENE) -> str:
+    """The entity path of object ``i`` of ``scene`` in :func:`log_scene`'s layout:
+    ``<entity>/objects/<i>_<name>`` (the name escaped for rerun)."""
+    rr = _rerun()
+    entity = _check_entity("entity", entity)
+    return f"{entity}/objects/{i}_{rr.escape_entity_path_part(scene.objects[i].name)}"
+
+
+def log_scene(rec, scene, entity: str = SCENE, *, static: bool = True) -> dict[str, list[str]]:
+    """Log a scene's geometry as rerun 3-D primitives with their poses.
+
+    The source is the compiled MuJoCo model (``scene.model()`` after ``mujoco.mj_forward``),
+    so what is drawn is exactly what is simulated and rendered: every geom of a visible
+    group (:data:`VISIBLE_GEOM_GROUPS` = 0 primitives and support, 2 visual meshes; not 3,
+    the collision hulls of mesh objects) whose colour is not fully transparent, in its
+    MuJoCo colour (geom rgba, or its material's).
+
+    Logs (``<entity>`` = ``entity``):
+
+    - ``<entity>/objects/<i>_<name>`` for object ``i`` (see :func:`object_entity`):
+      ``Transform3D`` of the body pose in the world (translation m, quaternion), logged at
+      the stream's current time, so that a trajectory moves the object by logging only a
+      new ``Transform3D`` here (e.g. ``rr.Transform3D(translation=p, quaternion=q)`` on
+      a rollout timeline). Its geoms are logged on the same entity, in the body frame.
+    - ``<entity>/support``: the geoms of every other body (the table, tray or bin: what
+      :attr:`DepthFrame.segmentation` calls -1), in the world frame, no transform.
+
+    Geoms are grouped by archetype, one batch per entity, each instance with its own
+    centre and rotation (rerun quaternions are x, y, z, w; MuJoCo's are w, x, y, z):
+
+    ===========================  ====================================================
+    MuJoCo geom                  rerun archetype
+    ===========================  ====================================================
+    box (size = half extents)    ``Boxes3D`` half_sizes = size, solid
+    plane                        ``Boxes3D`` half sizes (sx, sy, 0); an infinite plane
+                                 (size 0) is drawn 2 m wide
+    sphere, ellipsoid            ``Ellipsoids3D`` half_sizes = (r, r, r) or size
+    cylinder (radius, half h.)   ``Cylinders3D`` radii = r, lengths = 2 h, centred
+    capsule (radius, half l.)    ``Capsules3D`` radii = r, lengths = 2 l (the
+                                 translation is the centre of the -z cap: rerun's
+                                 capsule starts at its origin)
+    mesh                         ``Mesh3D`` of ``model.mesh_vert`` / ``mesh_face``
+                                 placed in the entity frame (MuJoCo re-centres meshes
+                                 and offsets the geom), vertex colours and normals
+    ===========================  ====================================================
+
+    Height fields and SDF geoms are not drawn (a warning says so).
+
+    Args:
+      rec: a ``rerun.RecordingStream``.
+      scene: a :class:`mjxgrasp.scene.Scene`.
+      entity: the scene's root entity (default ``"world/scene"``).
+      static: log the geometry (not the transforms) as static data, shown on every
+        timeline; pass False to log it at the current time, e.g. to put several scenes
+        on one timeline.
+
+    Returns:
+      {entity path: [archetype names]} of what was logged (objects without a visible geom
+      get their transform and an empty list).
+    """
+    rr = _check_rec(rec)
+    from .scene import Scene
+
+    if not isinstance(scene, Scene):
+        fail("scene", "an mjxgrasp.scene.Scene", type(scene).__name__)
+    entity = _check_entity("entity", entity)
+    import mujoco
+
+    model = scene.model()
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    body_object = {model.body(f"object{i}_{o.name}").id: i for i, o in enumerate(scene.objects)}
+    per_object: dict[int, list] = {i: [] for i in range(len(scene.objects))}
+    support = []
+    for g in range(model.ngeom):
+        if int(model.geom_group[g]) not in VISIBLE_GEOM_GROUPS or _geom_rgba(model, g)[3] <= 0:
+            continue
+        body = int(model.geom_bodyid[g])
+        if body in body_object:   # body frame: MuJoCo's compiled geom pose relative to its body
+            per_object[body_object[body]].append((g, np.asarray(model.geom_pos[g], np.float64),
+                                                  np.asarray(model.geom_quat[g], np.float64)))
+        else:                     # world frame
+            support.append((g, np.asarray(data.geom_xpos[g], np.float64), _quat_wxyz(data.geom_xmat[g])))
+    out = {}
+    for body, i in body_object.items():
+        path = object_entity(scene, i, entity)
+        rec.log(path, rr.Transform3D(translation=data.xpos[body].astype(np.float32),
+                                     quaternion=rr.Quaternion(xyzw=_xyzw(data.xquat[body])[0])))
+        out[path] = _log_geoms(rr, rec, path, model, per_object[i], static)
+    out[f"{entity}/support"] = _log_geoms(rr, rec, f"{entity}/support", model, support, static)
+    return out
+
+
+def log_segmentation(rec, frame: DepthFrame, entity: str = f"{CAMERA}/image/segmentation", *,
+                     names=None, colors=None) -> None:
+    """Log a rendered frame's segmentation as a rerun ``SegmentationImage``.
+
+    Class ids are ``frame.segmentation + SEGMENTATION_OFFSET`` (offset 2; rerun class ids
+    are unsigned): 0 = "nothing" (-2, no geometry hit; drawn transparent), 1 = "support"
+    (-1), ``2 + i`` = object ``i``.
+
+    Logs ``entity``: ``SegmentationImage`` (H, W) uint16 class ids, and an
+    ``AnnotationContext`` that labels them ("nothing", "support", then ``names[i]`` or
+    ``"object i"``) and colours them (``colors[i]`` for objects when given, else rerun's
+    automatic colours per class id). Put it under the pinhole entity
+    (``<camera>/image/...``) so it lines up with the depth image.
+
+    Args:
+      rec: a ``rerun.RecordingStream``.
+      frame: a :class:`DepthFrame` with ``segmentation`` (from ``Scene.render_depth``).
+      entity: entity path of the image.
+      names: optional object names in index order, e.g. ``[o.name for o in scene.objects]``;
+        at least as many as the segmentation's largest object index + 1.
+      colors: optional (n, 3) or (n, 4) object colours, floats in [0, 1] (e.g.
+        ``[o.rgba for o in scene.objects]``) or uint8.
+    """
+    rr = _check_rec(rec)
+    if not isinstance(frame, DepthFrame):
+        fail("frame", "an mjxgrasp.DepthFrame", type(frame).__name__)
+    if frame.segmentation is None:
+        fail("frame", "a DepthFrame with a segmentation (Scene.render_depth)", "segmentation=None")
+    entity = _check_entity("entity", entity)
+    seg = np.asarray(frame.segmentation, np.int64)
+    if seg.size and (seg.min() < -SEGMENTATION_OFFSET or seg.max() > np.iinfo(np.uint16).max - SEGMENTATION_OFFSET):
+        fail("frame", f"segmentation values in [-2, {np.iinfo(np.uint16).max - SEGMENTATION_OFFSET}]",
+             f"values in [{seg.min()}, {seg.max()}]")
+    n = int(seg.max()) + 1 if seg.size else 0
+    if names is not None:
+        if isinstance(names, str) or not all(isinstance(x, str) for x in names):
+            fail("names", "a sequence of object names (str)", repr(names))
+        names = list(names)
+        if len(names) < n:
+            fail("names", f"at least {n} names (the segmentation has object index {n - 1})", f"{len(names)}")
+        n = len(names)
+    if colors is not None:
+        c = np.asarray(colors)
+        if c.ndim != 2 or c.shape[1] not in (3, 4) or len(c) < n or c.dtype.kind not in "fiu":
+            fail("colors", f"an (n >= {n}, 3 or 4) array of colours", f"array of shape {c.shape}")
+        c = np.clip(np.round(c * 255), 0, 255) if c.dtype.kind == "f" else np.clip(c, 0, 255)
+        colors = c.astype(np.uint8)
+        n = max(n, len(colors))
+    infos = [rr.AnnotationInfo(id=0, label="nothing", color=(0, 0, 0, 0)),
+             rr.AnnotationInfo(id=1, label="support", color=(128, 128, 128))]
+    for i in range(n):
+        label = names[i] if names is not None and i < len(names) else f"object {i}"
+        color = tuple(int(x) for x in colors[i]) if colors is not None else None
+        infos.append(rr.AnnotationInfo(id=i + SEGMENTATION_OFFSET, label=label, color=color))
+    rec.log(entity, rr.AnnotationContext(infos))
+    rec.log(entity, rr.SegmentationImage((seg + SEGMENTATION_OFFSET).astype(np.uint16)))

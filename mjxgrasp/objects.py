@@ -49,12 +49,14 @@ class MeshGeometry:
         as their convex hulls, so a concave object needs several pieces to be grasped in its
         concavities; one piece (the hull) otherwise.
       inertia: (3,) principal moments in kg m^2 for the object's mass.
+      volume: m^3 of the solid (the mesh, or its convex hull if the mesh is open).
     """
 
     vertices: np.ndarray
     faces: np.ndarray
     hulls: tuple
     inertia: np.ndarray
+    volume: float
 
 
 @dataclass(frozen=True)
@@ -195,7 +197,7 @@ class Object:
         hulls = _convex_pieces(mesh, label) if decompose else (np.asarray(solid.convex_hull.vertices),)
         inertia = np.asarray(moments) * (float(mass) / float(solid.mass))
         geometry = MeshGeometry(np.asarray(mesh.vertices, float), np.asarray(mesh.faces, np.int32),
-                                tuple(hulls), inertia)
+                                tuple(hulls), inertia, float(solid.volume))
         half = np.maximum(np.abs(mesh.bounds).max(axis=0), 1e-6)
         return cls(name=label, shape="mesh", size=tuple(half), mass=mass, mesh=geometry, **kw)
 
@@ -206,12 +208,8 @@ class Object:
 
     @property
     def volume(self) -> float:
-        """m^3 (a mesh's from its bounding box extents is not used: its convex hull volume)."""
-        if self.shape == "mesh":
-            import trimesh
-
-            return float(sum(trimesh.convex.convex_hull(h).volume for h in self.mesh.hulls))
-        return _volume(self.shape, self.size)
+        """Volume in m^3."""
+        return self.mesh.volume if self.shape == "mesh" else _volume(self.shape, self.size)
 
     def half_extents(self) -> np.ndarray:
         """(3,) half extents of the body-frame bounding box, metres."""
