@@ -34,7 +34,7 @@ def _detect(frame, args):
     return frame, det
 
 
-def _finish(frame, det, args, segmentation=None) -> None:
+def _finish(frame, det, args, segmentation=None, scene=None) -> None:
     from .report import grasp_table
 
     print(grasp_table(det.grasps, segmentation))
@@ -46,6 +46,9 @@ def _finish(frame, det, args, segmentation=None) -> None:
 
         rec = log.recording(path=args.rrd)
         log.log_suction(rec, frame, det)
+        if scene is not None:
+            log.log_scene(rec, scene)
+            log.log_segmentation(rec, frame, names=[o.name for o in scene.objects])
         rec.disconnect()
         print(f"wrote {args.rrd} (open with: rerun {args.rrd})")
 
@@ -61,7 +64,7 @@ def _cmd_demo(args) -> None:
     print(f"packaged food on a {scene.support}: {names} (seed {args.seed}); "
           f"{frame.camera.width}x{frame.camera.height} depth from the overhead D435-like camera")
     frame, det = _detect(frame, args)
-    _finish(frame, det, args, frame.segmentation)
+    _finish(frame, det, args, frame.segmentation, scene)
 
 
 def _cmd_scene(args) -> None:
@@ -104,9 +107,13 @@ def _cmd_suction(args) -> None:
 
 
 def _cmd_bench(args) -> None:
-    from .bench import suction as bench_suction
+    if args.target == "render":
+        from .bench import render as bench
+    else:
+        from .bench import suction as bench
 
-    rows = bench_suction.run(batch_sizes=tuple(args.batch_sizes), quick=args.quick)
+    sizes = {} if args.batch_sizes is None else {"batch_sizes": tuple(args.batch_sizes)}
+    rows = bench.run(quick=args.quick, **sizes)
     if args.json:
         with open(args.json, "w") as f:
             json.dump(rows, f, indent=1)
@@ -145,8 +152,10 @@ def build_parser() -> argparse.ArgumentParser:
     suction.set_defaults(func=_cmd_suction)
 
     bench = sub.add_parser("bench", help="speed benchmarks")
-    bench.add_argument("target", choices=["suction"], help="what to measure")
-    bench.add_argument("--batch-sizes", type=int, nargs="+", default=[1, 64])
+    bench.add_argument("target", choices=["suction", "render"], help="what to measure")
+    bench.add_argument("--batch-sizes", type=int, nargs="+", default=None,
+                       help="JAX batch sizes (default: suction 1 64; render 1 256, the 256 capped at 16 on a "
+                            "CPU-only JAX; quick render 1 4)")
     bench.add_argument("--quick", action="store_true", help="few repeats (a smoke run)")
     bench.add_argument("--json", help="also write the rows as JSON")
     bench.set_defaults(func=_cmd_bench)
