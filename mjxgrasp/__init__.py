@@ -6,7 +6,7 @@ x right, y down, z forward. rerun is imported only by :mod:`mjxgrasp.log`.
 
 from .camera import Camera, DepthFrame
 from .grasps import GraspSet, frames_from_approach
-from .grippers import SuctionCup
+from .grippers import ParallelJaw, SuctionCup
 from .noise import DepthNoise
 from .objects import Object
 from .scene import Scene
@@ -16,7 +16,7 @@ from .support import SupportPlane, fit_support_plane, remove_support
 __version__ = "0.1.0"
 
 __all__ = [
-    "Camera", "DepthFrame", "DepthNoise", "GraspSet", "Object", "Scene", "SuctionCup", "SuctionDetection", "SupportPlane",
+    "Camera", "DepthFrame", "DepthNoise", "GraspSet", "Object", "ParallelJaw", "Scene", "SuctionCup", "SuctionDetection", "SupportPlane",
     "detect_suction", "detect_suction_batch", "fit_support_plane", "frames_from_approach",
     "remove_support", "suction_grasps",
 ]
