@@ -56,11 +56,13 @@ def test_demo_prints_ranked_grasps_and_writes_a_recording(tmp_path, capsys):
     assert rrd.stat().st_size > 0
 
 
-@pytest.mark.parametrize("name", ["table.xml", "tray.xml", "bin.xml"])
+@pytest.mark.parametrize("name", ["table.xml", "tray.xml", "bin.xml", "parallel_jaw.xml", "suction_gripper.xml"])
 def test_scenes_are_packaged_and_load_in_mujoco(name):
     mujoco = pytest.importorskip("mujoco")
     model = mujoco.MjModel.from_xml_path(str(scenes.path(name)))
-    assert model.ngeom >= 1 and model.site("placement_area").size[0] > 0
+    assert model.ngeom >= 1
+    if name in ("table.xml", "tray.xml", "bin.xml"):
+        assert model.site("placement_area").size[0] > 0
     assert json.loads(scenes.path("packaged_food_depth.json").read_text())["primitives"]
 
 
