@@ -15,9 +15,7 @@ Needs only numpy and jax (no mujoco, no rerun).
 from __future__ import annotations
 
 import json
-import math
 import os
-import statistics
 import time
 from importlib import resources
 from typing import Callable, Sequence
@@ -29,6 +27,8 @@ import numpy as np
 from ..grippers import SuctionCup
 from ..kernels import suction as ks
 from ..synthetic import add_noise, load_primitives, overhead_camera, render
+from . import common
+from .common import Column, cpu_label, device_name, median_seconds, ratio_cell
 from .numpy_suction import suction_image_numpy
 
 __all__ = ["scene_batch", "run", "format_table"]
@@ -58,30 +58,20 @@ def scene_batch(n: int, width: int = 640, height: int = 480, seed: int = 0):
     return depth, intrinsics, mask
 
 
-def _median_seconds(fn: Callable[[], object], repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
-
-
-def _device_name() -> str:
-    d = jax.devices()[0]
-    return str(getattr(d, "device_kind", "") or d.platform)
+COLUMNS = (
+    Column("backend", 8, "<", lambda r: r["backend"]),
+    Column("device", 22, "<", lambda r: r["device"][:22]),
+    Column("batch", 5, ">", lambda r: str(r["batch"])),
+    Column("ray", 5, ">", lambda r: str(r["ray_check"])),
+    Column("ms/image", 10, ">", lambda r: f"{r['ms_per_image']:.2f}"),
+    Column("images/s", 10, ">", lambda r: f"{r['images_per_s']:.1f}"),
+    Column("vs numpy", 9, ">", lambda r: ratio_cell(r["speedup_vs_numpy"])),
+)
 
 
 def format_table(rows: Sequence[dict]) -> str:
     """The rows of :func:`run` as a fixed-width text table."""
-    head = f"{'backend':<8} {'device':<22} {'batch':>5} {'ray':>5} {'ms/image':>10} {'images/s':>10} {'vs numpy':>9}"
-    lines = [head, "-" * len(head)]
-    for r in rows:
-        ratio = r["speedup_vs_numpy"]
-        lines.append(f"{r['backend']:<8} {r['device'][:22]:<22} {r['batch']:>5} {str(r['ray_check']):>5} "
-                     f"{r['ms_per_image']:>10.2f} {r['images_per_s']:>10.1f} "
-                     f"{('%.1fx' % ratio) if math.isfinite(ratio) else '-':>9}")
-    return "\n".join(lines)
+    return common.format_table(rows, COLUMNS)
 
 
 def run(batch_sizes: Sequence[int] = (1, 64), repeats: int | None = None, width: int = 640, height: int = 480,
@@ -122,7 +112,7 @@ def run(batch_sizes: Sequence[int] = (1, 64), repeats: int | None = None, width:
     params = ks.SuctionParams(c=jnp.float32(0.9), floor=jnp.float32(0.5), cup_radius=jnp.float32(cup.radius),
                               lip_tolerance=jnp.float32(cup.lip_tolerance),
                               column_height=jnp.float32(cup.column_height))
-    device = _device_name()
+    device = device_name()
     say(f"suction benchmark: {width}x{height} packaged-food depth, jax {jax.__version__} on {device}, "
         f"{os.cpu_count()} CPU cores")
 
@@ -133,8 +123,8 @@ def run(batch_sizes: Sequence[int] = (1, 64), repeats: int | None = None, width:
     np_call = lambda: suction_image_numpy(depth[0], intrinsics[0], mask[0], cup_radius=cup.radius,  # noqa: E731
                                           lip_tolerance=cup.lip_tolerance, column_height=cup.column_height,
                                           ray_check=ray_check)
-    np_s = _median_seconds(np_call, n_reps)
-    rows.append(dict(backend="numpy", device=f"cpu ({os.cpu_count()} cores)", batch=1, ray_check=bool(ray_check),
+    np_s = median_seconds(np_call, n_reps)
+    rows.append(dict(backend="numpy", device=cpu_label(), batch=1, ray_check=bool(ray_check),
                      ms_per_image=1e3 * np_s, images_per_s=1.0 / np_s, speedup_vs_numpy=1.0, repeats=n_reps,
                      compile_s=0.0, width=width, height=height))
     say(f"  numpy  batch 1: {1e3 * np_s:.1f} ms/image")
@@ -151,7 +141,7 @@ def run(batch_sizes: Sequence[int] = (1, 64), repeats: int | None = None, width:
         call()                                                       # compile (and run once)
         compile_s = time.perf_counter() - t0
         n_reps = reps("jax_small" if b <= 4 else "jax_large")
-        per_image = _median_seconds(call, n_reps) / b
+        per_image = median_seconds(call, n_reps) / b
         rows.append(dict(backend="jax", device=device, batch=b, ray_check=rc, ms_per_image=1e3 * per_image,
                          images_per_s=1.0 / per_image, speedup_vs_numpy=np_s / per_image, repeats=n_reps,
                          compile_s=compile_s, width=width, height=height))

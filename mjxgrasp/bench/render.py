@@ -1,0 +1,202 @@
+"""Speed of depth rendering: batched JAX ray casting against MuJoCo C rays (``mjxgrasp bench render``).
+
+The frame is the default scene's: :meth:`mjxgrasp.Scene.packaged_food` (6 objects, seed 0) on
+its tray, seen by the overhead camera of the rig (640x480, the "d435" profile). Measured, as
+median wall time per frame:
+
+* MuJoCo C rays on the CPU (:func:`mjxgrasp.render.render_depth_mujoco`, ``mj_multiRay``,
+  one frame at a time, pixel rays built with NumPy in the call): the baseline, ratio 1.0;
+* JAX ray casting (the jitted, vmapped renderer of :func:`mjxgrasp.render.render_depth_batch`)
+  at each batch size: B different scene states, the settled object poses and B - 1 copies
+  jittered by up to 3 mm and 3 degrees (seeded), seen by the overhead camera. Compiled before
+  timing, inputs already on the device, ``jax.block_until_ready``; the depth and geom-id
+  images stay on the device (no copy back to the host is timed).
+
+On a CPU-only JAX the default big batch (256) is capped at :data:`CPU_BATCH_CAP` frames (a
+CPU renders about as many frames per second at any batch size, and 256 frames would take
+minutes there); the row says so. Batch sizes passed explicitly are never capped.
+
+Imports mujoco (the scene's render model), not rerun.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Callable, Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .. import render as mr
+from ..scene import RENDER_GROUPS, Scene
+from . import common
+from .common import Column, cpu_label, cpu_name, device_name, median_seconds, ratio_cell, timed_first_call
+
+__all__ = ["CPU_BATCH_CAP", "benchmark_scene", "jittered_poses", "device_inputs", "render_jax", "run",
+           "format_table"]
+
+DEFAULT_BATCH_SIZES = (1, 256)
+QUICK_BATCH_SIZES = (1, 4)
+CPU_BATCH_CAP = 16                 # default big batch on a CPU-only JAX (explicit batch sizes are not capped)
+DEFAULT_REPEATS = {"mujoco": 10, "jax_small": 10, "jax_large": 5}  # batch <= 4 counts as small
+JITTER_M = 0.003                   # each position coordinate moves by up to 3 mm
+JITTER_DEG = 3.0                   # each object turns by up to 3 degrees about a random axis
+
+
+def benchmark_scene() -> Scene:
+    """The default scene: 6 packaged-food products (seed 0), settled on the tray."""
+    return Scene.packaged_food(6, seed=0)
+
+
+def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product of (..., 4) quaternions (w, x, y, z)."""
+    aw, av = a[..., :1], a[..., 1:]
+    bw, bv = b[..., :1], b[..., 1:]
+    return np.concatenate([aw * bw - np.sum(av * bv, -1, keepdims=True),
+                           aw * bv + bw * av + np.cross(av, bv)], -1)
+
+
+def jittered_poses(poses: np.ndarray, n: int, seed: int = 0, shift: float = JITTER_M,
+                   angle_deg: float = JITTER_DEG) -> np.ndarray:
+    """``n`` scene states near ``poses`` (k, 7): (n, k, 7), the first one ``poses`` itself.
+
+    The others move every object by up to ``shift`` metres along each world axis and turn it
+    by up to ``angle_deg`` degrees about a random axis (uniform, seeded). They are for
+    rendering only: the objects are not re-settled and may touch the support by a few mm.
+    """
+    poses = np.asarray(poses, np.float64).reshape(-1, 7)
+    rng = np.random.default_rng(seed)
+    out = np.broadcast_to(poses, (n, *poses.shape)).copy()
+    m = n - 1
+    if m > 0:
+        k = len(poses)
+        axis = rng.normal(size=(m, k, 3))
+        axis /= np.linalg.norm(axis, axis=-1, keepdims=True)
+        half = np.radians(rng.uniform(0.0, angle_deg, (m, k, 1))) / 2
+        dq = np.concatenate([np.cos(half), np.sin(half) * axis], -1)
+        out[1:, :, :3] += rng.uniform(-shift, shift, (m, k, 3))
+        q = _quat_mul(dq, out[1:, :, 3:])
+        out[1:, :, 3:] = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    return out
+
+
+def device_inputs(camera, object_poses: np.ndarray):
+    """The renderer's inputs for B scene states (B, k, 7) seen by ``camera``, on the default device.
+
+    Returns ``(object_poses, origins, rotations, intrinsics)`` as float32 device arrays with a
+    leading batch axis B (the camera repeated), as :func:`mjxgrasp.render.render_depth_batch` builds them.
+    """
+    b = len(object_poses)
+    args = (np.asarray(object_poses, np.float32),
+            np.broadcast_to(np.asarray(camera.pose[:3, 3], np.float32), (b, 3)),
+            np.broadcast_to(np.asarray(camera.pose[:3, :3], np.float32), (b, 3, 3)),
+            np.broadcast_to(np.asarray(camera.intrinsics, np.float32), (b, 4)))
+    return jax.block_until_ready(tuple(jnp.asarray(a) for a in args))
+
+
+def render_jax(scene: Scene, camera, inputs):
+    """Depth (B, H, W) float32 metres (0 = no hit) and geom ids (B, H, W) int32, as device arrays."""
+    return mr._render(*inputs, geometry=scene._geometry, height=camera.height, width=camera.width)
+
+
+COLUMNS = (
+    Column("backend", 7, "<", lambda r: r["backend"]),
+    Column("device", 22, "<", lambda r: r["device"][:22]),
+    Column("batch", 5, ">", lambda r: str(r["batch"])),
+    Column("ms/frame", 10, ">", lambda r: f"{r['ms_per_frame']:.2f}"),
+    Column("frames/s", 10, ">", lambda r: f"{r['frames_per_s']:.1f}"),
+    Column("vs mujoco", 9, ">", lambda r: ratio_cell(r["speedup_vs_mujoco"])),
+    Column("note", 0, "<", lambda r: r["note"]),
+)
+
+
+def format_table(rows: Sequence[dict]) -> str:
+    """The rows of :func:`run` as a fixed-width text table."""
+    return common.format_table(rows, COLUMNS)
+
+
+def run(batch_sizes: Sequence[int] | None = None, repeats: int | None = None, quick: bool = False,
+        out: Callable[[str], object] | None = print) -> list[dict]:
+    """Benchmark depth rendering of the default scene; prints a table through ``out`` and returns its rows.
+
+    Args:
+      batch_sizes: JAX batch sizes to time (each compiles once, outside the timing). ``None``:
+        (1, 256), the 256 capped at :data:`CPU_BATCH_CAP` on a CPU-only JAX; (1, 4) in quick mode.
+      repeats: timed calls per configuration (median reported); ``None`` picks 10 for MuJoCo
+        and for JAX batches up to 4, 5 for larger ones (under half a minute in all on a 2-core
+        CPU with the CPU batch cap; an uncapped batch of 256 there takes about half a minute a call).
+      quick: smoke-test mode: the "test" camera profile (160x120), one timed call each.
+      out: a ``print``-like function for progress and the table, or None for silence.
+
+    Returns:
+      One dict per configuration: ``backend`` ("mujoco" / "jax"), ``device``, ``batch``,
+      ``requested_batch`` (the batch asked for, before any CPU cap), ``ms_per_frame``,
+      ``frames_per_s``, ``speedup_vs_mujoco`` (MuJoCo time per frame over this one's),
+      ``repeats``, ``compile_s`` (first JAX call: compilation and one run; 0 for MuJoCo),
+      ``width``, ``height``, ``note``.
+    """
+    say = out if out is not None else (lambda *_: None)
+    if repeats is not None and (isinstance(repeats, bool) or int(repeats) != repeats or repeats < 1):
+        raise ValueError(f"repeats: expected an integer >= 1 or None, got {repeats!r}")
+    on_cpu = jax.default_backend() == "cpu"
+    if batch_sizes is None:
+        asked = QUICK_BATCH_SIZES if quick else DEFAULT_BATCH_SIZES
+        cap = CPU_BATCH_CAP if on_cpu and not quick else None
+    else:
+        asked, cap = batch_sizes, None
+    asked = [int(b) for b in asked]
+    if not asked or min(asked) < 1:
+        raise ValueError(f"batch_sizes: expected positive integers, got {list(batch_sizes)!r}")
+    configs = []                                             # (batch run, batch asked), without repeats
+    for b in asked:
+        run_b = min(b, cap) if cap else b
+        if run_b not in [c[0] for c in configs]:
+            configs.append((run_b, b))
+
+    def reps(kind: str) -> int:
+        return 1 if quick else int(repeats) if repeats is not None else DEFAULT_REPEATS[kind]
+
+    scene = benchmark_scene()
+    camera = scene.default_camera("test" if quick else "d435")
+    w, h = camera.width, camera.height
+    device = device_name()
+    import mujoco
+
+    say(f"render benchmark: {w}x{h} depth of the packaged-food tray (6 objects, seed 0), overhead camera; "
+        f"jax {jax.__version__} on {device}, mujoco {mujoco.__version__}; "
+        f"CPU {cpu_name() or 'unknown'}, {os.cpu_count()} cores")
+    common_row = dict(width=w, height=h)
+    rows = []
+
+    # MuJoCo C baseline: one frame at a time, on the CPU.
+    model, data = scene._render_model
+    n_reps = reps("mujoco")
+    mj_call = lambda: mr.render_depth_mujoco(model, data, camera, RENDER_GROUPS)  # noqa: E731
+    mj_call()                                                    # warm up (first-touch allocations)
+    mj_s = median_seconds(mj_call, n_reps)
+    rows.append(dict(backend="mujoco", device=cpu_label(), batch=1, requested_batch=1, ms_per_frame=1e3 * mj_s,
+                     frames_per_s=1.0 / mj_s, speedup_vs_mujoco=1.0, repeats=n_reps, compile_s=0.0,
+                     note="mj_multiRay, one frame at a time", **common_row))
+    say(f"  mujoco batch 1: {1e3 * mj_s:.1f} ms/frame")
+
+    all_poses = jittered_poses(scene.poses, max(b for b, _ in configs), seed=0)
+    for b, b_asked in configs:
+        inputs = device_inputs(camera, all_poses[:b])
+        call = lambda: jax.block_until_ready(render_jax(scene, camera, inputs))  # noqa: E731
+        compile_s = timed_first_call(call)
+        n_reps = reps("jax_small" if b <= 4 else "jax_large")
+        per_frame = median_seconds(call, n_reps) / b
+        note = f"batch capped at {b} on CPU ({b_asked} asked)" if b != b_asked else ""
+        rows.append(dict(backend="jax", device=device, batch=b, requested_batch=b_asked,
+                         ms_per_frame=1e3 * per_frame, frames_per_s=1.0 / per_frame,
+                         speedup_vs_mujoco=mj_s / per_frame, repeats=n_reps, compile_s=compile_s, note=note,
+                         **common_row))
+        say(f"  jax    batch {b}: {1e3 * per_frame:.2f} ms/frame (first call {compile_s:.1f} s)")
+
+    say(format_table(rows))
+    return rows
+
+
+if __name__ == "__main__":
+    run()
