@@ -174,6 +174,11 @@ class Object:
         if extent > MAX_EXTENT:
             fail("scale", f"a scale that makes {label!r} smaller than {MAX_EXTENT} m (is the file in "
                  "millimetres? use scale=0.001)", f"{scale} giving a size of {extent:.3g} m")
+        centred = mesh.vertices - mesh.vertices.mean(axis=0)
+        thinnest = float(np.linalg.svd(centred, compute_uv=False)[-1]) / np.sqrt(len(centred))
+        if thinnest < 1e-6:
+            fail("path", f"a mesh of non-zero volume for {label!r}",
+                 f"{str(path)!r} whose vertices lie in a plane or on a line")
         solid = mesh
         if not mesh.is_watertight:
             warnings.warn(f"mesh {label!r} ({path.name}) is not watertight: using its convex hull for "

@@ -56,6 +56,21 @@ def test_demo_prints_ranked_grasps_and_writes_a_recording(tmp_path, capsys):
     assert rrd.stat().st_size > 0
 
 
+def test_scene_command_writes_mjcf_depth_and_recording(tmp_path, capsys):
+    mujoco = pytest.importorskip("mujoco")
+    xml, depth, rrd = tmp_path / "scene.xml", tmp_path / "depth.npy", tmp_path / "scene.rrd"
+    assert cli.main(["scene", "--preset", "packaged_food", "--seed", "2", "--n-objects", "4", "--out", str(xml),
+                     "--render", str(depth), "--profile", "test", "--noise", "--rrd", str(rrd)]) == 0
+    model = mujoco.MjModel.from_xml_path(str(xml))
+    assert model.njnt == 4                                    # one free joint per object
+    d = np.load(depth)
+    assert d.shape == (120, 160) and 0.4 < np.median(d[d > 0]) < 0.65
+    assert rrd.stat().st_size > 0
+    printed = capsys.readouterr().out
+    names = [line.split()[1] for line in printed.splitlines()[2:6]]
+    assert all(n in dict.fromkeys(p[0] for p in mg.scene.PACKAGED_FOOD) for n in names)
+
+
 @pytest.mark.parametrize("name", ["table.xml", "tray.xml", "bin.xml", "parallel_jaw.xml", "suction_gripper.xml"])
 def test_scenes_are_packaged_and_load_in_mujoco(name):
     mujoco = pytest.importorskip("mujoco")

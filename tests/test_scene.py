@@ -67,6 +67,23 @@ def test_bad_mesh_files(tmp_path):
         mg.Object.from_mesh(tmp_path / "empty.obj")
 
 
+def test_flat_mesh_has_no_volume(tmp_path):
+    sheet = trimesh.Trimesh(vertices=[[0, 0, 0], [0.1, 0, 0], [0, 0.1, 0], [0.1, 0.1, 0]], faces=[[0, 1, 2], [1, 3, 2]])
+    sheet.export(tmp_path / "sheet.obj")
+    with pytest.raises(ValueError, match="^path: expected a mesh of non-zero volume"):
+        mg.Object.from_mesh(tmp_path / "sheet.obj")
+
+
+def test_convex_decomposition_of_a_concave_mesh(tmp_path):
+    pytest.importorskip("coacd")
+    floor = trimesh.creation.box((0.1, 0.1, 0.02), trimesh.transformations.translation_matrix((0, 0, -0.01)))
+    posts = [trimesh.creation.box((0.03, 0.1, 0.04), trimesh.transformations.translation_matrix((x, 0, 0.02)))
+             for x in (-0.035, 0.035)]
+    trimesh.util.concatenate([floor, *posts]).export(tmp_path / "u.obj")     # a U: the notch is concave
+    obj = mg.Object.from_mesh(tmp_path / "u.obj", decompose=True)
+    assert len(obj.mesh.hulls) >= 2                            # the notch stays open
+
+
 def test_open_mesh_warns_and_uses_its_hull(tmp_path):
     cup = trimesh.creation.box((0.08, 0.08, 0.08))
     cup.update_faces(np.arange(len(cup.faces)) > 1)      # remove two triangles: an open box
