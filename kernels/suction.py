@@ -339,16 +339,32 @@ def footprint_normal(point, normal, surface, intrinsics, radius, n_rings: int = 
 
 
 def prune_by_distance(positions: jax.Array, valid: jax.Array, min_distance) -> jax.Array:
-    """Greedy suppression in index order (best first): (K, 3), (K,) -> (K,) bool kept."""
+    """Greedy suppression in index order (best first): (K, 3), (K,) -> (K,) bool kept.
+
+    Candidate ``i`` is kept iff it is valid and no kept candidate ``j < i`` lies closer than
+    ``min_distance``. That recursion has exactly one solution, the greedy one; it is found
+    as the fixed point of applying the rule to all candidates at once (``keep_i <- valid_i
+    and no kept earlier neighbour``), which reaches it after as many rounds as the longest
+    chain of suppressions (a handful, instead of K sequential steps; at most K).
+    """
     k = positions.shape[0]
     dist = jnp.linalg.norm(positions[:, None, :] - positions[None, :, :], axis=-1)
-    earlier = jnp.arange(k)[None, :] < jnp.arange(k)[:, None]
+    blocks = (jnp.arange(k)[None, :] < jnp.arange(k)[:, None]) & (dist < min_distance) & valid[None, :]
 
-    def body(i, keep):
-        clash = jnp.any(keep & earlier[i] & (dist[i] < min_distance))
-        return keep.at[i].set(valid[i] & ~clash)
+    def rule(keep):
+        return valid & ~jnp.any(blocks & keep[None, :], axis=1)
 
-    return jax.lax.fori_loop(0, k, body, jnp.zeros_like(valid))
+    def changing(state):
+        keep, previous, rounds = state
+        return jnp.any(keep != previous) & (rounds < k)
+
+    def step(state):
+        keep, _, rounds = state
+        return rule(keep), keep, rounds + 1
+
+    first = rule(valid)
+    keep, _, _ = jax.lax.while_loop(changing, step, (rule(first), first, jnp.int32(1)))
+    return keep
 
 
 def suction_image(depth: jax.Array, intrinsics: jax.Array, mask: jax.Array, params: SuctionParams,

@@ -15,9 +15,11 @@ from mjxgrasp import synthetic as sy
 
 from mjxgrasp import log as mlog
 
+from rrd_reading import as_array, read_recording
+
 try:
     import rerun as rr
-    from rerun.chunk import RrdReader  # rerun-sdk >= 0.41
+    from rerun.chunk import RrdReader  # noqa: F401  rerun-sdk >= 0.41
 except ImportError:  # the tests of mjxgrasp without rerun still run
     rr = None
 
@@ -32,34 +34,6 @@ def scene():
     return frame, mg.detect_suction(frame)
 
 
-def _read(path):
-    """{entity path: {component: last logged value as a pyarrow scalar}} and the blueprint's views."""
-    reader = RrdReader(path)
-    out = {}
-    for chunk in reader.store().stream():
-        batch = chunk.to_record_batch()
-        for field, column in zip(batch.schema, batch.columns):
-            md = field.metadata or {}
-            if md.get(b"rerun:kind") != b"data":
-                continue
-            ent = out.setdefault(chunk.entity_path, {})
-            ent[md[b"rerun:component"].decode()] = (md[b"rerun:component_type"].decode(), column[-1])
-    views = {}
-    (bp,) = reader.blueprints()
-    for chunk in reader.stream(store=bp):
-        batch = chunk.to_record_batch()
-        for name in ("ViewBlueprint:display_name", "ViewBlueprint:space_origin",
-                     "ViewBlueprint:class_identifier"):
-            if name in batch.schema.names:
-                views.setdefault(chunk.entity_path, {})[name.split(":")[1]] = batch.column(name)[-1].as_py()[0]
-    return out, views
-
-
-def _array(scalar, width):
-    """A list-of-fixed-size-list component value as an (N, width) array."""
-    return np.asarray(scalar.values.flatten(), np.float64).reshape(-1, width)
-
-
 @pytest.fixture(scope="module")
 def logged(scene, tmp_path_factory):
     frame, det = scene
@@ -67,7 +41,7 @@ def logged(scene, tmp_path_factory):
     rec = mlog.recording("mjxgrasp_test", path)
     mlog.log_suction(rec, frame, det)
     rec.disconnect()  # finishes the file (footer / manifest)
-    return _read(path)
+    return read_recording(path)
 
 
 @needs_rerun
@@ -104,14 +78,14 @@ def test_camera_pose_and_pinhole(scene, logged):
     frame, _ = scene
     data, _ = logged
     cam = frame.camera
-    np.testing.assert_allclose(_array(data["/world/camera"]["Transform3D:translation"][1], 3)[0],
+    np.testing.assert_allclose(as_array(data["/world/camera"]["Transform3D:translation"][1], 3)[0],
                                cam.pose[:3, 3], atol=1e-6)
     # rerun stores 3x3 matrices column-major.
-    mat = _array(data["/world/camera"]["Transform3D:mat3x3"][1], 9)[0].reshape(3, 3).T
+    mat = as_array(data["/world/camera"]["Transform3D:mat3x3"][1], 9)[0].reshape(3, 3).T
     np.testing.assert_allclose(mat, cam.pose[:3, :3], atol=1e-6)
-    k = _array(data["/world/camera/image"]["Pinhole:image_from_camera"][1], 9)[0].reshape(3, 3).T
+    k = as_array(data["/world/camera/image"]["Pinhole:image_from_camera"][1], 9)[0].reshape(3, 3).T
     np.testing.assert_allclose(k, cam.K, atol=1e-4)
-    np.testing.assert_array_equal(_array(data["/world/camera/image"]["Pinhole:resolution"][1], 2)[0],
+    np.testing.assert_array_equal(as_array(data["/world/camera/image"]["Pinhole:resolution"][1], 2)[0],
                                   [cam.width, cam.height])
     # RDF = (Right, Down, Forward) = rerun ViewDir codes (3, 2, 5).
     assert data["/world/camera/image"]["Pinhole:camera_xyz"][1].as_py() == [[3, 2, 5]]
@@ -132,7 +106,7 @@ def test_depth_and_points(scene, logged):
     assert data["/world/camera/image/depth"]["DepthImage:meter"][1].as_py() == [1.0]
     buf = _image(data, "/world/camera/image/depth", "DepthImage", np.float32, frame.camera).reshape(frame.depth.shape)
     np.testing.assert_array_equal(buf, np.where(frame.observed, frame.depth, 0))
-    pts = _array(data["/world/camera/points"]["Points3D:positions"][1], 3)
+    pts = as_array(data["/world/camera/points"]["Points3D:positions"][1], 3)
     assert pts.shape == (int(frame.observed.sum()), 3)
     np.testing.assert_allclose(pts, frame.points(), atol=1e-6)
 
@@ -152,8 +126,8 @@ def test_grasp_arrows(scene, logged):
     g = det.grasps.compact()
     assert g.frame == "world" and g.n_valid > 0
     arrows = data["/world/grasps"]
-    origins = _array(arrows["Arrows3D:origins"][1], 3)
-    vectors = _array(arrows["Arrows3D:vectors"][1], 3)
+    origins = as_array(arrows["Arrows3D:origins"][1], 3)
+    vectors = as_array(arrows["Arrows3D:vectors"][1], 3)
     assert origins.shape == vectors.shape == (det.grasps.n_valid, 3)
     # Tip at the contact point, pointing along the approach, 5 cm long.
     np.testing.assert_allclose(origins + vectors, g.position, atol=1e-5)
@@ -161,7 +135,7 @@ def test_grasp_arrows(scene, logged):
     labels = arrows["Arrows3D:labels"][1].as_py()
     assert labels == [f"rank {i}: {s:.3f}" for i, s in enumerate(g.score)]
     assert len(arrows["Arrows3D:colors"][1].values) == g.n_valid
-    px = _array(data["/world/camera/image/grasps"]["Points2D:positions"][1], 2)
+    px = as_array(data["/world/camera/image/grasps"]["Points2D:positions"][1], 2)
     np.testing.assert_allclose(px, g.uv, atol=1e-4)
 
 
@@ -187,13 +161,13 @@ def test_camera_frame_grasps_go_under_the_camera(scene, tmp_path):
     mlog.log_grasps(rec, cam_frame, length=0.02, score_range=None)
     mlog.log_grasps(rec, cam_frame.top(0), entity="world/empty")
     rec.disconnect()
-    data, _ = _read(path)
+    data, _ = read_recording(path)
     assert "/world/grasps" not in data and "/world/camera/points" not in data
-    vectors = _array(data["/world/camera/grasps"]["Arrows3D:vectors"][1], 3)
+    vectors = as_array(data["/world/camera/grasps"]["Arrows3D:vectors"][1], 3)
     assert vectors.shape == (g.n_valid, 3)
     np.testing.assert_allclose(np.linalg.norm(vectors, axis=1), 0.02, rtol=1e-4)
     # Without a pose the camera entity is pinned to the world by an identity transform.
-    np.testing.assert_allclose(_array(data["/world/camera"]["Transform3D:mat3x3"][1], 9)[0],
+    np.testing.assert_allclose(as_array(data["/world/camera"]["Transform3D:mat3x3"][1], 9)[0],
                                np.eye(3).ravel())
     assert len(data["/world/empty"]["Arrows3D:vectors"][1].values) == 0
 

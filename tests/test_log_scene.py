@@ -10,9 +10,11 @@ from mjxgrasp import log as mlog
 from mjxgrasp.objects import Object
 from mjxgrasp.scene import Scene
 
+from rrd_reading import as_array, read_recording
+
 try:
     import rerun as rr
-    from rerun.chunk import RrdReader  # rerun-sdk >= 0.41
+    from rerun.chunk import RrdReader  # noqa: F401  rerun-sdk >= 0.41
 except ImportError:
     rr = None
 
@@ -20,28 +22,9 @@ pytestmark = pytest.mark.skipif(rr is None, reason="needs rerun-sdk >= 0.41 (rer
 
 
 def _read(path):
-    """({entity path: {component: last logged value (pyarrow scalar)}}, {view name: view fields})."""
-    reader = RrdReader(path)
-    out = {}
-    for chunk in reader.store().stream():
-        batch = chunk.to_record_batch()
-        for field, column in zip(batch.schema, batch.columns):
-            md = field.metadata or {}
-            if md.get(b"rerun:kind") == b"data":
-                out.setdefault(chunk.entity_path, {})[md[b"rerun:component"].decode()] = column[-1]
-    views = {}
-    (bp,) = reader.blueprints()
-    for chunk in reader.stream(store=bp):
-        batch = chunk.to_record_batch()
-        for name in ("ViewBlueprint:display_name", "ViewBlueprint:space_origin"):
-            if name in batch.schema.names:
-                views.setdefault(chunk.entity_path, {})[name.split(":")[1]] = batch.column(name)[-1].as_py()[0]
-    return out, {v["display_name"]: v for v in views.values() if "display_name" in v}
-
-
-def _array(scalar, width):
-    """A list-of-fixed-size-list component value as an (N, width) array."""
-    return np.asarray(scalar.values.flatten(), np.float64).reshape(-1, width)
+    """({entity: {component: last value}}, {view display name: view fields})."""
+    data, views = read_recording(path, with_types=False)
+    return data, {v["display_name"]: v for v in views.values() if "display_name" in v}
 
 
 def _floats(scalar):
@@ -88,15 +71,15 @@ def test_one_entity_per_object_with_its_archetype(scene, logged):
         comps = data[entity]
         if obj.shape == "box":
             assert returned[entity[1:]] == ["Boxes3D"]
-            np.testing.assert_allclose(_array(comps["Boxes3D:half_sizes"], 3), [obj.size], atol=1e-7)
-            np.testing.assert_allclose(_array(comps["Boxes3D:centers"], 3), [[0, 0, 0]], atol=1e-7)
+            np.testing.assert_allclose(as_array(comps["Boxes3D:half_sizes"], 3), [obj.size], atol=1e-7)
+            np.testing.assert_allclose(as_array(comps["Boxes3D:centers"], 3), [[0, 0, 0]], atol=1e-7)
             assert _floats(comps["Boxes3D:fill_mode"]).tolist() == [3]  # solid
         else:
             assert obj.shape == "cylinder" and returned[entity[1:]] == ["Cylinders3D"]
             np.testing.assert_allclose(_floats(comps["Cylinders3D:radii"]), [obj.size[0]], atol=1e-7)
             np.testing.assert_allclose(_floats(comps["Cylinders3D:lengths"]), [2 * obj.size[1]], atol=1e-7)
         arch = returned[entity[1:]][0]
-        _same_rotation(_array(comps[f"{arch}:quaternions"], 4), [[1, 0, 0, 0]])
+        _same_rotation(as_array(comps[f"{arch}:quaternions"], 4), [[1, 0, 0, 0]])
         # The object's colour (rerun packs RGBA into one u32, 0xRRGGBBAA).
         rgba = np.round(np.asarray(obj.rgba) * 255).astype(np.uint32)
         assert comps[f"{arch}:colors"].as_py() == [int((rgba[0] << 24) | (rgba[1] << 16) | (rgba[2] << 8) | rgba[3])]
@@ -106,8 +89,8 @@ def test_object_transforms_are_the_scene_poses(scene, logged):
     data, _, _ = logged
     for i, obj in enumerate(scene.objects):
         comps = data[f"/world/scene/objects/{i}_{obj.name}"]
-        np.testing.assert_allclose(_array(comps["Transform3D:translation"], 3)[0], scene.poses[i, :3], atol=1e-6)
-        _same_rotation(_array(comps["Transform3D:quaternion"], 4), scene.poses[i:i + 1, 3:])
+        np.testing.assert_allclose(as_array(comps["Transform3D:translation"], 3)[0], scene.poses[i, :3], atol=1e-6)
+        _same_rotation(as_array(comps["Transform3D:quaternion"], 4), scene.poses[i:i + 1, 3:])
 
 
 def test_support_geoms(scene, logged):
@@ -117,8 +100,8 @@ def test_support_geoms(scene, logged):
     assert scene.support == "tray" and len(world) == 6  # table, tray floor and four walls
     assert returned["world/scene/support"] == ["Boxes3D"]
     comps = data["/world/scene/support"]
-    np.testing.assert_allclose(_array(comps["Boxes3D:half_sizes"], 3), model.geom_size[world], atol=1e-7)
-    np.testing.assert_allclose(_array(comps["Boxes3D:centers"], 3), model.geom_pos[world], atol=1e-7)
+    np.testing.assert_allclose(as_array(comps["Boxes3D:half_sizes"], 3), model.geom_size[world], atol=1e-7)
+    np.testing.assert_allclose(as_array(comps["Boxes3D:centers"], 3), model.geom_pos[world], atol=1e-7)
     assert "Transform3D:translation" not in comps
 
 
@@ -160,27 +143,27 @@ def test_other_primitives_meshes_and_hidden_geoms(tmp_path):
     rec.disconnect()
     data, _ = _read(path)
     ent = {o.name: f"/world/other/objects/{i}_{o.name}" for i, o in enumerate(objects)}
-    np.testing.assert_allclose(_array(data[ent["ball"]]["Ellipsoids3D:half_sizes"], 3), [[0.02] * 3], atol=1e-7)
-    np.testing.assert_allclose(_array(data[ent["egg"]]["Ellipsoids3D:half_sizes"], 3), [[0.03, 0.02, 0.01]],
+    np.testing.assert_allclose(as_array(data[ent["ball"]]["Ellipsoids3D:half_sizes"], 3), [[0.02] * 3], atol=1e-7)
+    np.testing.assert_allclose(as_array(data[ent["egg"]]["Ellipsoids3D:half_sizes"], 3), [[0.03, 0.02, 0.01]],
                                atol=1e-7)
     pill = data[ent["pill"]]
     np.testing.assert_allclose(_floats(pill["Capsules3D:radii"]), [0.015], atol=1e-7)
     np.testing.assert_allclose(_floats(pill["Capsules3D:lengths"]), [0.06], atol=1e-7)
     # rerun's capsule starts at its translation and runs along +z: centred on the body = -half length.
-    np.testing.assert_allclose(_array(pill["Capsules3D:translations"], 3), [[0, 0, -0.03]], atol=1e-7)
+    np.testing.assert_allclose(as_array(pill["Capsules3D:translations"], 3), [[0, 0, -0.03]], atol=1e-7)
     # The visual mesh only (the group-3 collision hull is not drawn), in the body frame.
     assert returned[ent["wedge"][1:]] == ["Mesh3D"]
-    verts = _array(data[ent["wedge"]]["Mesh3D:vertex_positions"], 3)
+    verts = as_array(data[ent["wedge"]]["Mesh3D:vertex_positions"], 3)
     model = scene.model()
     visual = model.mesh("object3_visual").id
     assert len(verts) == model.mesh_vertnum[visual]
     want = objects[3].mesh.vertices
     assert np.max(np.min(np.linalg.norm(verts[:, None] - want[None], axis=2), axis=1)) < 1e-6
-    assert len(_array(data[ent["wedge"]]["Mesh3D:triangle_indices"], 3)) == model.mesh_facenum[visual]
+    assert len(as_array(data[ent["wedge"]]["Mesh3D:triangle_indices"], 3)) == model.mesh_facenum[visual]
     # A transparent geom is not drawn, but its object still gets a transform.
     assert returned[ent["ghost"][1:]] == []
     assert set(data[ent["ghost"]]) == {"Transform3D:translation", "Transform3D:quaternion"}
-    np.testing.assert_allclose(_array(data[ent["ghost"]]["Transform3D:translation"], 3)[0], scene.poses[4, :3],
+    np.testing.assert_allclose(as_array(data[ent["ghost"]]["Transform3D:translation"], 3)[0], scene.poses[4, :3],
                                atol=1e-6)
 
 

@@ -232,3 +232,16 @@ def test_bad_batches_name_the_argument(box_scene):
         mg.detect_suction_batch([])
     with pytest.raises(ValueError, match="^cup: expected"):
         mg.suction_grasps(frame, "cup")
+
+
+def test_parallel_pruning_equals_sequential_greedy():
+    rng = np.random.default_rng(0)
+    for trial in range(5):
+        pos = rng.uniform(0, 0.1, (64, 3)).astype(np.float32)
+        valid = rng.random(64) < 0.8
+        kept = np.asarray(ks.prune_by_distance(pos, valid, 0.02))
+        greedy = []
+        for i in range(64):
+            if valid[i] and all(np.linalg.norm(pos[i] - pos[j]) >= 0.02 for j in greedy):
+                greedy.append(i)
+        assert list(np.flatnonzero(kept)) == greedy
