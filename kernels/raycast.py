@@ -9,7 +9,9 @@ Rays are ``origin + t * direction``; directions need not be unit, and ``t`` is r
 units of the direction's length (so camera rays ``R @ ((u - cx)/fx, (v - cy)/fy, 1)`` give
 depth along the optical axis). ``t = inf`` where nothing is hit. MJX's own ``mjx.ray`` does
 not intersect cylinders, which packaged food is full of; this module does, and vmaps over
-pixels and over scenes.
+pixels and over scenes. Meshes are tested triangle by triangle (no acceleration structure),
+so their cost grows with rays x triangles: right for accelerators and simple meshes; for
+scanned meshes of 10^5 triangles on a CPU, MuJoCo's BVH-accelerated rays are far faster.
 """
 
 from __future__ import annotations
@@ -132,19 +134,41 @@ def ray_local(kind: str, size: jax.Array, origin: jax.Array, dirs: jax.Array) ->
     return _LOCAL[kind](size, origin, dirs)
 
 
-def _mesh(triangles, valid, o, d):
-    """Moller-Trumbore against (T, 3, 3) triangles: (N, 3) local rays -> (N,) first hits."""
+TRIANGLE_CHUNK = 128   # triangles tested together: memory (rays x chunk x 3), not rays x triangles
+
+
+def _mesh_chunk(triangles, valid, o, d):
+    """Moller-Trumbore against (C, 3, 3) triangles: (N, 3) local rays -> (N,) first hits."""
     v0, e1, e2 = triangles[:, 0], triangles[:, 1] - triangles[:, 0], triangles[:, 2] - triangles[:, 0]
-    p = jnp.cross(d[:, None, :], e2[None])                               # (N, T, 3)
+    p = jnp.cross(d[:, None, :], e2[None])                               # (N, C, 3)
     det = jnp.sum(e1[None] * p, -1)
     inv = 1.0 / _safe(det)
-    s = o - v0                                                           # (T, 3)
+    s = o - v0                                                           # (C, 3)
     u = jnp.sum(s[None] * p, -1) * inv
-    q = jnp.cross(s, e1)                                                 # (T, 3)
+    q = jnp.cross(s, e1)                                                 # (C, 3)
     v = jnp.sum(d[:, None, :] * q[None], -1) * inv
     t = jnp.sum(e2 * q, -1)[None] * inv
     hit = valid[None] & (jnp.abs(det) > 1e-14) & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > EPS)
     return jnp.min(jnp.where(hit, t, jnp.inf), axis=-1)
+
+
+def _mesh(triangles, valid, o, d):
+    """First hits against a (T, 3, 3) triangle soup, scanned in chunks of ``TRIANGLE_CHUNK``.
+
+    Scanned meshes have 10^4-10^5 triangles; testing all of them against every ray at once
+    would need rays x triangles memory.
+    """
+    t = triangles.shape[0]
+    chunk = min(TRIANGLE_CHUNK, t)
+    pad = -t % chunk
+    tris = jnp.pad(triangles, ((0, pad), (0, 0), (0, 0))).reshape(-1, chunk, 3, 3)
+    ok = jnp.pad(valid, (0, pad)).reshape(-1, chunk)
+
+    def one(best, part):
+        return jnp.minimum(best, _mesh_chunk(*part, o, d)), None
+
+    best, _ = jax.lax.scan(one, jnp.full(d.shape[:1], jnp.inf), (tris, ok))
+    return best
 
 
 def _closest(best, best_id, t, geom_id):

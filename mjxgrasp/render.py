@@ -7,6 +7,7 @@ meshes; not the convex collision hulls of meshes) and return depth along the opt
 from __future__ import annotations
 
 import functools
+import warnings
 
 import jax
 import jax.numpy as jnp
@@ -18,6 +19,7 @@ from .kernels import raycast as kr
 
 __all__ = ["depth_and_geoms", "render_depth_mujoco", "SceneGeometry", "scene_geometry", "render_depth_batch"]
 
+SLOW_CPU_TESTS = 2e9    # ray-triangle tests beyond which the JAX engine on a CPU takes minutes
 _MJ_TYPES = {0: "plane", 2: "sphere", 3: "capsule", 4: "ellipsoid", 5: "cylinder", 6: "box", 7: "mesh"}
 
 
@@ -74,9 +76,11 @@ class SceneGeometry:
         self.local_mat = np.einsum("gji,gjk->gik", body_xmat[self.body], geom_xmat)
         self.world_pos, self.world_mat = np.asarray(data.geom_xpos).copy(), geom_xmat.copy()
         self.size = np.asarray(model.geom_size, np.float32)
+        self.n_triangles = 0
         if "mesh" in self.types:
             tris = [self._triangles(model, g) for g in self.types["mesh"]]
             t_max = max(len(t) for t in tris)
+            self.n_triangles = len(tris) * t_max
             self.triangles = np.zeros((len(tris), t_max, 3, 3), np.float32)
             self.valid = np.zeros((len(tris), t_max), bool)
             for i, t in enumerate(tris):
@@ -156,6 +160,11 @@ def render_depth_batch(scene, cameras, object_poses=None):
              [(c.width, c.height, c.pose is not None) for c in cameras])
     b = len(cameras)
     geometry = scene._geometry
+    tests = b * cameras[0].width * cameras[0].height * geometry.n_triangles
+    if tests > SLOW_CPU_TESTS and jax.default_backend() == "cpu":
+        warnings.warn(f"JAX ray casting on the CPU against {geometry.n_triangles} mesh triangles "
+                      f"({tests:.1e} ray-triangle tests): expect minutes; engine='mujoco' (a BVH) is the "
+                      "CPU path, or decimate the mesh", stacklevel=3)
     poses = np.broadcast_to(scene.poses, (b, *scene.poses.shape)) if object_poses is None else object_poses
     poses = np.asarray(poses, np.float32)
     if poses.shape != (b, *scene.poses.shape):
