@@ -298,3 +298,15 @@ def test_noise_drops_edges_and_steep_surfaces(primitives):
     assert lost[v[r < 0.5 * r.max()], u[r < 0.5 * r.max()]].mean() == 0.0
     with pytest.raises(ValueError, match="^dropout: expected"):
         mg.DepthNoise(dropout=1.5)
+
+
+def test_mesh_ray_casting_over_several_triangle_chunks(tmp_path):
+    """320 triangles: three chunks of 128, the last one padded."""
+    trimesh.creation.icosphere(subdivisions=2, radius=0.04).export(tmp_path / "ball.obj")
+    ball = mg.Object.from_mesh(tmp_path / "ball.obj")
+    scene = mg.Scene((ball,), "table", np.array([[0.0, 0.0, 0.04, 1, 0, 0, 0]]))
+    cam = _camera_over(0.0, 0.0, 0.4)
+    c, j = scene.render_depth(cam, engine="mujoco"), scene.render_depth(cam, engine="jax")
+    np.testing.assert_array_equal(c.segmentation, j.segmentation)
+    assert np.abs(c.depth - j.depth)[c.observed].max() < 1e-4
+    assert abs(c.depth[60, 80] - (0.4 - 0.08)) < 2e-3            # the faceted sphere's top
