@@ -22,6 +22,8 @@ SETTLE_SECONDS = 3.0        # simulated time at most
 SETTLED_SPEED = 0.005       # m/s and rad/s: every object slower than this counts as at rest
 PLACEMENT_GAP = 0.005       # m between the bounding rectangles of neighbouring objects
 DROP_HEIGHT = 0.002         # m above the support at which objects are released
+DRAWS_PER_OBJECT = 300      # random positions tried for one object in one placement attempt
+YAW_JITTER_DEG = 20.0       # yaw = k * 90 degrees + up to this much
 RENDER_GROUPS = (1, 0, 1, 0, 0, 0)   # geom groups seen by depth cameras: 0 primitives/support, 2 visual meshes
 
 # Packaged food of a meal-preparation line: (product, shape, size in metres, mass in kg, lying).
@@ -111,13 +113,18 @@ def _footprint(obj: Object, rotation: np.ndarray) -> tuple[np.ndarray, float]:
 
 
 def _try_place(objects, lying, area_centre, area_half, rng) -> np.ndarray | None:
-    """One attempt: largest footprint first, 200 random draws each; None if some object finds no room."""
+    """One attempt: largest footprint first, random draws each; None if some object finds no room.
+
+    Yaw is a multiple of 90 degrees plus up to ``YAW_JITTER_DEG`` (packs on a line lie roughly
+    aligned, and aligned bounding rectangles pack densely).
+    """
     order = sorted(range(len(objects)), key=lambda i: -float(np.prod(objects[i].half_extents()[:2])))
     poses, rects = [None] * len(objects), []
     for i in order:
         obj = objects[i]
-        for _ in range(200):
-            rotation = _rotation_z(rng.uniform(-np.pi, np.pi)) @ (LYING if lying[i] else np.eye(3))
+        for _ in range(DRAWS_PER_OBJECT):
+            yaw = rng.integers(4) * np.pi / 2 + np.radians(rng.uniform(-YAW_JITTER_DEG, YAW_JITTER_DEG))
+            rotation = _rotation_z(yaw) @ (LYING if lying[i] else np.eye(3))
             half_xy, half_z = _footprint(obj, rotation)
             room = area_half - half_xy
             if np.any(room < 0):
@@ -132,7 +139,7 @@ def _try_place(objects, lying, area_centre, area_half, rng) -> np.ndarray | None
     return np.array(poses).reshape(-1, 7)
 
 
-def _place(objects, area_centre, area_half, rng, lying, attempts: int = 50) -> np.ndarray:
+def _place(objects, area_centre, area_half, rng, lying, attempts: int = 100) -> np.ndarray:
     """Random non-overlapping poses (n, 7) on the support's placement area (seeded ``rng``)."""
     for obj in objects:
         if np.any(np.sort(obj.half_extents())[:2] > np.sort(area_half)):
