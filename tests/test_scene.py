@@ -44,8 +44,11 @@ def box_mesh_file(tmp_path_factory):
     return path
 
 
-def test_mesh_object_mass_and_inertia_from_the_mesh(box_mesh_file):
-    obj = mg.Object.from_mesh(box_mesh_file, scale=0.001, density=500.0)
+@pytest.mark.parametrize("suffix", [".stl", ".obj", ".ply", ".glb"])
+def test_mesh_object_mass_and_inertia_from_the_mesh(box_mesh_file, suffix):
+    path = box_mesh_file.with_suffix(suffix)
+    trimesh.load(box_mesh_file).export(path)
+    obj = mg.Object.from_mesh(path, scale=0.001, density=500.0)
     assert obj.shape == "mesh" and obj.name == "carton"
     assert obj.mass == pytest.approx(500.0 * 0.1 * 0.06 * 0.04, rel=1e-6)
     m, (a, b, c) = obj.mass, (0.1, 0.06, 0.04)
