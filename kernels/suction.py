@@ -395,7 +395,9 @@ def suction_image(depth: jax.Array, intrinsics: jax.Array, mask: jax.Array, para
     eligible = (mask & observed & (density >= CANDIDATE_OBSERVED_FRACTION) & (q >= params.floor)
                 & local_maxima(s, A))
     flat = jnp.where(eligible, s, -jnp.inf).reshape(-1)
+    flat = jnp.pad(flat, (0, max(0, max_candidates - h * w)), constant_values=-jnp.inf)  # tiny images
     top_score, idx = jax.lax.top_k(flat, max_candidates)
+    idx = jnp.minimum(idx, h * w - 1)
     valid = jnp.isfinite(top_score)
     row, col = idx // w, idx % w
     pos, surface = points[row, col], points[..., 2]

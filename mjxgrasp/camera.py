@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numbers
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -22,7 +23,7 @@ def _rigid_pose(pose) -> np.ndarray:
     return m
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Camera:
     """A pinhole depth camera.
 
@@ -48,16 +49,31 @@ class Camera:
             object.__setattr__(self, name, positive_number(name, getattr(self, name)))
         for name in ("cx", "cy"):
             value = getattr(self, name)
-            if isinstance(value, bool) or not np.isscalar(value) or not np.isfinite(value):
+            if isinstance(value, bool) or not isinstance(value, numbers.Real) or not np.isfinite(value):
                 fail(name, "a finite number (pixels)", repr(value))
             object.__setattr__(self, name, float(value))
         for name in ("width", "height"):
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+            integral = isinstance(value, numbers.Integral) or (isinstance(value, float) and value.is_integer())
+            if isinstance(value, bool) or not integral or value < 1:
                 fail(name, "a positive integer number of pixels", repr(value))
             object.__setattr__(self, name, int(value))
         if self.pose is not None:
             object.__setattr__(self, "pose", _rigid_pose(self.pose))
+
+    def _key(self) -> tuple:
+        return (self.fx, self.fy, self.cx, self.cy, self.width, self.height)
+
+    def __eq__(self, other) -> bool:
+        """Equal intrinsics, image size and pose (both None, or the same 4x4 values)."""
+        if not isinstance(other, Camera) or self._key() != other._key():
+            return False
+        if self.pose is None or other.pose is None:
+            return self.pose is None and other.pose is None
+        return bool(np.array_equal(self.pose, other.pose))
+
+    def __hash__(self) -> int:
+        return hash(self._key())
 
     @property
     def intrinsics(self) -> np.ndarray:

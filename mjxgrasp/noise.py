@@ -19,11 +19,12 @@ Missing pixels are 0 (the RealSense convention).
 
 from __future__ import annotations
 
+import numbers
 from dataclasses import dataclass
 
 import numpy as np
 
-from ._checks import fail, positive_number
+from ._checks import fail, nonnegative_int, positive_number
 from .camera import DepthFrame
 
 __all__ = ["DepthNoise"]
@@ -60,12 +61,11 @@ class DepthNoise:
             positive_number(name, getattr(self, name))
         for name in ("edge_dropout", "dropout"):
             value = getattr(self, name)
-            if not 0 <= value <= 1:
+            if isinstance(value, bool) or not isinstance(value, numbers.Real) or not 0 <= value <= 1:
                 fail(name, "a probability in [0, 1]", repr(value))
-        if self.depth_unit < 0:
-            fail("depth_unit", "a step >= 0 metres", repr(self.depth_unit))
-        if int(self.edge_width) != self.edge_width or self.edge_width < 0:
-            fail("edge_width", "an integer >= 0 pixels", repr(self.edge_width))
+        if self.depth_unit != 0:
+            positive_number("depth_unit", self.depth_unit)
+        nonnegative_int("edge_width", self.edge_width)
 
     def sigma(self, depth: np.ndarray) -> np.ndarray:
         """Axial RMS noise in metres at ``depth`` metres."""

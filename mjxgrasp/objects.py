@@ -107,7 +107,10 @@ class Object:
     # ---- constructors -------------------------------------------------------------------
     @classmethod
     def _primitive(cls, shape, size, name, mass, density, **kw) -> "Object":
-        size = tuple(np.atleast_1d(np.asarray(size, float)))
+        try:
+            size = tuple(np.atleast_1d(np.asarray(size, float)))
+        except (TypeError, ValueError):
+            fail("size", f"numbers in metres ({', '.join(PRIMITIVES[shape])})", repr(size))
         if mass is None:
             density = positive_number("density", density)
             if len(size) == len(PRIMITIVES[shape]) and all(s > 0 for s in size):
@@ -179,6 +182,8 @@ class Object:
         if thinnest < 1e-6:
             fail("path", f"a mesh of non-zero volume for {label!r}",
                  f"{str(path)!r} whose vertices lie in a plane or on a line")
+        if mesh.is_watertight and mesh.volume < 0:     # inward-facing triangles: turn them out
+            mesh.invert()
         solid = mesh
         if not mesh.is_watertight:
             warnings.warn(f"mesh {label!r} ({path.name}) is not watertight: using its convex hull for "

@@ -141,10 +141,11 @@ def _try_place(objects, lying, area_centre, area_half, rng) -> np.ndarray | None
 
 def _place(objects, area_centre, area_half, rng, lying, attempts: int = 100) -> np.ndarray:
     """Random non-overlapping poses (n, 7) on the support's placement area (seeded ``rng``)."""
-    for obj in objects:
-        if np.any(np.sort(obj.half_extents())[:2] > np.sort(area_half)):
+    for obj, lie in zip(objects, lying):
+        half_xy, _ = _footprint(obj, LYING if lie else np.eye(3))
+        if np.any(np.sort(half_xy) > np.sort(area_half)):
             fail("objects", f"objects that fit the placement area ({2 * area_half} m)",
-                 f"{obj.name!r} with half extents {obj.half_extents()} m")
+                 f"{obj.name!r} with a footprint of {2 * half_xy} m{' lying' if lie else ''}")
     for _ in range(attempts):
         poses = _try_place(objects, lying, area_centre, area_half, rng)
         if poses is not None:
@@ -190,7 +191,12 @@ class Scene:
         if not objects or not all(isinstance(o, Object) for o in objects):
             fail("objects", "a non-empty sequence of mjxgrasp.Object", [type(o).__name__ for o in objects])
         seed = nonnegative_int("seed", seed)
-        lying = (False,) * len(objects) if lying is None else tuple(bool(x) for x in lying)
+        if lying is None:
+            lying = (False,) * len(objects)
+        elif isinstance(lying, (list, tuple, np.ndarray)):
+            lying = tuple(bool(x) for x in lying)
+        else:
+            fail("lying", f"a sequence of {len(objects)} bools", repr(lying))
         if len(lying) != len(objects):
             fail("lying", f"{len(objects)} flags, one per object", f"{len(lying)}")
         centre, half = _placement_area(_support_tree(support))

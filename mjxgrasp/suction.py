@@ -57,7 +57,7 @@ def _to_grasps(res, frame: DepthFrame, b: int | None) -> GraspSet:
     valid = pick(res.valid)
     return GraspSet(position=position, approach=approach,
                     rotation=frames_from_approach(np.where(valid[:, None], approach, [0, 0, 1.0])),
-                    score=pick(res.score), uv=pick(res.uv), valid=valid,
+                    score=pick(res.score), uv=np.where(valid[:, None], pick(res.uv), np.nan), valid=valid,
                     frame="camera" if pose is None else "world")
 
 

@@ -38,8 +38,9 @@ class SupportPlane:
 
 @jax.jit
 def _fit(depth, intrinsics, key, threshold):
-    pts = kd.backproject(depth, intrinsics).reshape(-1, 3)
-    normal, offset, inliers = kp.fit_plane(pts, kd.observed_mask(depth).reshape(-1), key, threshold)
+    observed = kd.observed_mask(depth)
+    pts = kd.backproject(jnp.where(observed, depth, 0.0), intrinsics).reshape(-1, 3)   # no NaN in sums
+    normal, offset, inliers = kp.fit_plane(pts, observed.reshape(-1), key, threshold)
     return normal, offset, inliers.reshape(depth.shape)
 
 

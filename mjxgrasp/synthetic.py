@@ -1,7 +1,8 @@
 """Depth images of known geometry: analytic ray casting of boxes, cylinders and spheres.
 
-Used for tests (the answer is known from geometry) and, until physics scenes exist, as
-the built-in packaged-food depth scene of ``mjxgrasp demo``. World frame: z up, metres.
+Used for tests (the answer is known from geometry) and as the fixed image set of the
+suction benchmark (``packaged_food_depth_scene``); the physics scenes of ``mjxgrasp demo`` are
+:class:`mjxgrasp.Scene`. World frame: z up, metres.
 """
 
 from __future__ import annotations
@@ -175,7 +176,7 @@ def load_primitives(spec: dict) -> tuple[Camera, list[Primitive]]:
 
 
 def packaged_food_depth_scene(noise: bool = True, seed: int = 0) -> tuple[DepthFrame, np.ndarray]:
-    """The built-in packaged-food tray (``scenes/packaged_food_depth.json``) rendered from overhead.
+    """A fixed packaged-food tray of primitives (``scenes/packaged_food_depth.json``) seen from overhead.
 
     Objects with sizes of real products (yogurt and dessert cups, butter and jam portions,
     a milk carton, a sandwich box, a bottle, a flat pouch) on a tray. With ``noise``, 1 mm

@@ -20,6 +20,7 @@ def _depth(value=0.5):
 
 @pytest.mark.parametrize("change, name", [
     (dict(fx=0.0), "fx"), (dict(fy=-1.0), "fy"), (dict(fx=float("nan")), "fx"), (dict(cx=float("inf")), "cx"),
+    (dict(cx="160"), "cx"), (dict(width=320.5), "width"),
     (dict(width=0), "width"), (dict(height=2.5), "height"),
     (dict(pose=np.eye(3)), "pose"), (dict(pose=np.diag([1.0, 1.0, -1.0, 1.0])), "pose"),
 ])
@@ -57,8 +58,12 @@ def test_depth_frame_keeps_missing_pixels_and_casts_to_float32():
 
 
 def test_camera_json_round_trip_and_unknown_keys(tmp_path):
-    cam = mg.Camera(**CAM, pose=np.eye(4))
+    pose = np.eye(4)
+    pose[:3, 3] = [0.1, -0.2, 0.6]
+    cam = mg.Camera(**CAM, pose=pose)
     assert mg.Camera.from_dict(json.loads(json.dumps(cam.to_dict()))) == cam
+    assert cam != mg.Camera(**CAM, pose=np.eye(4)) and cam != mg.Camera(**CAM)
+    assert mg.Camera.from_dict({**CAM, "width": 320.0}) == mg.Camera(**CAM)     # JSON floats
     with pytest.raises(ValueError, match="^camera: expected.*unknown keys \\['focal'\\]"):
         mg.Camera.from_dict({**CAM, "focal": 1})
     with pytest.raises(ValueError, match="^camera: expected.*missing \\['fy'\\]"):

@@ -30,6 +30,7 @@ def test_primitive_mass_from_density():
     (lambda: mg.Object.cylinder(0.03, 0.05, mass=-1), "mass"),
     (lambda: mg.Object.box((0.05, 0.04, 0.03), friction=0), "friction"),
     (lambda: mg.Object.box((0.05, 0.04, 0.03), name="a b"), "name"),
+    (lambda: mg.Object.box("abc"), "size"),
 ])
 def test_bad_objects_name_the_argument(make, name):
     with pytest.raises(ValueError, match=rf"^{name}: expected"):
@@ -87,6 +88,14 @@ def test_convex_decomposition_of_a_concave_mesh(tmp_path):
     assert len(obj.mesh.hulls) >= 2                            # the notch stays open
 
 
+def test_inside_out_mesh_is_turned_out(tmp_path, box_mesh_file):
+    inverted = trimesh.load(box_mesh_file)
+    inverted.invert()
+    inverted.export(tmp_path / "inverted.stl")
+    obj = mg.Object.from_mesh(tmp_path / "inverted.stl", scale=0.001, density=500.0)
+    assert obj.mass == pytest.approx(500.0 * 0.1 * 0.06 * 0.04, rel=1e-6)
+
+
 def test_open_mesh_warns_and_uses_its_hull(tmp_path):
     cup = trimesh.creation.box((0.08, 0.08, 0.08))
     cup.update_faces(np.arange(len(cup.faces)) > 1)      # remove two triangles: an open box
@@ -116,7 +125,8 @@ def test_settled_scene_rests_without_interpenetration(food):
     data = mujoco.MjData(model)
     np.testing.assert_allclose(data.qpos.reshape(-1, 7), food.poses, atol=1e-6)   # initial state = settled
     mujoco.mj_forward(model, data)
-    assert min((data.contact.dist[i] for i in range(data.ncon)), default=0.0) > -0.002
+    assert data.ncon >= len(food.objects)                                     # every object rests on something
+    assert min(data.contact.dist[i] for i in range(data.ncon)) > -0.002
     start = data.qpos.copy()
     for _ in range(250):                                                      # 0.5 s more
         mujoco.mj_step(model, data)
@@ -147,6 +157,10 @@ def test_bad_scene_arguments():
         mg.Scene.from_objects([mg.Object.box((0.4, 0.3, 0.02))], support="bin")
     with pytest.raises(ValueError, match="^n_objects: expected"):
         mg.Scene.packaged_food(n_objects=0)
+    with pytest.raises(ValueError, match="^lying: expected"):
+        mg.Scene.from_objects([box], lying=5)
+    with pytest.raises(ValueError, match="^objects: expected objects that fit.*lying"):
+        mg.Scene.from_objects([mg.Object.cylinder(0.02, 0.3)], support="bin", lying=[True])
 
 
 # ---- rendering -------------------------------------------------------------------------------
@@ -299,8 +313,10 @@ def test_noise_drops_edges_and_steep_surfaces(primitives):
     r = np.hypot(u - u.mean(), v - v.mean())
     assert lost[v[r > r.max() - 2], u[r > r.max() - 2]].mean() > 0.3
     assert lost[v[r < 0.5 * r.max()], u[r < 0.5 * r.max()]].mean() == 0.0
-    with pytest.raises(ValueError, match="^dropout: expected"):
-        mg.DepthNoise(dropout=1.5)
+    for bad, name in ((dict(dropout=1.5), "dropout"), (dict(dropout="a"), "dropout"),
+                      (dict(edge_width=None), "edge_width"), (dict(depth_unit=-1e-3), "depth_unit")):
+        with pytest.raises(ValueError, match=rf"^{name}: expected"):
+            mg.DepthNoise(**bad)
 
 
 def test_mesh_ray_casting_over_several_triangle_chunks(tmp_path):

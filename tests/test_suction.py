@@ -245,3 +245,27 @@ def test_parallel_pruning_equals_sequential_greedy():
             if valid[i] and all(np.linalg.norm(pos[i] - pos[j]) >= 0.02 for j in greedy):
                 greedy.append(i)
         assert list(np.flatnonzero(kept)) == greedy
+
+
+@pytest.mark.parametrize("radius, seals", [(0.030, True), (0.016, False)])
+def test_cup_seals_on_a_gentle_sphere_not_on_a_tight_one(cup, radius, seals):
+    """Rim sag r - sqrt(r^2 - a^2) for the 10 mm cup radius a: 1.7 mm (R = 30 mm) < 3 mm lip
+    tolerance < 3.5 mm (R = 16 mm)."""
+    ball = sy.Primitive("sphere", (0.0, 0.0, radius), (radius,))
+    frame, seg = scene(ball)
+    g = mg.suction_grasps(frame, cup).compact()
+    on_ball = [seg[int(v), int(u)] == 0 for u, v in g.uv]
+    assert any(on_ball) == seals
+
+
+def test_nan_depth_and_tiny_images_still_work(box_scene, cup):
+    frame, _ = box_scene
+    depth = frame.depth.copy()
+    depth[0, 0] = np.nan
+    depth[1, 1] = np.inf
+    bare = mg.DepthFrame(depth, frame.camera)
+    assert mg.remove_support(bare).mask.sum() > 1000                 # NaN does not poison the plane fit
+    assert mg.suction_grasps(mg.remove_support(bare), cup).n_valid >= 1
+    tiny = mg.DepthFrame(frame.depth[100:112, 150:162], mg.Camera(400.0, 400.0, 9.5, -0.5, 12, 12, frame.camera.pose))
+    g = mg.suction_grasps(tiny, cup, ray_check=False, prune=False, top_k=8)
+    assert len(g) == 8 and np.all(np.isnan(g.uv[~g.valid]))
