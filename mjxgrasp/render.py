@@ -17,7 +17,8 @@ from ._checks import fail
 from .camera import Camera
 from .kernels import raycast as kr
 
-__all__ = ["depth_and_geoms", "render_depth_mujoco", "SceneGeometry", "scene_geometry", "render_depth_batch"]
+__all__ = ["depth_and_geoms", "render_depth_mujoco", "SceneGeometry", "scene_geometry", "place", "render_arrays",
+           "render_depth_batch"]
 
 SLOW_CPU_TESTS = 2e9    # ray-triangle tests beyond which the JAX engine on a CPU takes minutes
 _MJ_TYPES = {0: "plane", 2: "sphere", 3: "capsule", 4: "ellipsoid", 5: "cylinder", 6: "box", 7: "mesh"}
@@ -51,40 +52,50 @@ def render_depth_mujoco(model, data, camera: Camera, groups) -> tuple[np.ndarray
 
 
 class SceneGeometry:
-    """The renderable geoms of a compiled MuJoCo model, grouped by type for :mod:`kernels.raycast`.
+    """The renderable geoms of a compiled MuJoCo model as arrays for :mod:`kernels.raycast`.
 
-    Geoms on object bodies move with the objects; ``place(object_poses)`` returns the
-    groups for (n, 7) poses (traceable, so it vmaps over a batch of scenes).
+    ``arrays`` is a pytree (dict of NumPy arrays, one entry per geom type present) that the
+    jitted renderer takes as a traced input: scenes of the same structure (geom types and
+    counts, triangle counts) share one compiled program, and nothing of a scene is baked
+    into the program. Geoms on object bodies move with the objects (:func:`place`).
+
+    Per type: ``size`` (G, 3), ``pos`` / ``mat`` (G, 3) / (G, 3, 3) world pose in the model's
+    state, ``local_pos`` / ``local_mat`` the pose in the geom's body frame, ``object`` (G,)
+    the object index (-1: static), ``ids`` (G,) MuJoCo geom ids; meshes add ``triangles``
+    (M, T, 3, 3) and ``valid`` (M, T).
     """
 
     def __init__(self, model, data, groups):
-        self.types: dict[str, list[int]] = {}
+        kinds: dict[str, list[int]] = {}
         for g in range(model.ngeom):
             kind = _MJ_TYPES.get(int(model.geom_type[g]))
-            if kind is None or not groups[int(model.geom_group[g])]:
-                continue
-            self.types.setdefault(kind, []).append(g)
-        self.body = np.asarray(model.geom_bodyid)
-        # object index of each body with a free joint (in joint order), -1 for static bodies
+            if kind is not None and groups[int(model.geom_group[g])]:
+                kinds.setdefault(kind, []).append(g)
+        body = np.asarray(model.geom_bodyid)
         free = [int(model.jnt_bodyid[j]) for j in range(model.njnt) if model.jnt_type[j] == 0]
-        self.object_of_body = np.full(model.nbody, -1)
-        self.object_of_body[free] = np.arange(len(free))
+        object_of_body = np.full(model.nbody, -1, np.int32)
+        object_of_body[free] = np.arange(len(free))
         body_xmat = np.asarray(data.xmat).reshape(-1, 3, 3)
         geom_xmat = np.asarray(data.geom_xmat).reshape(-1, 3, 3)
-        # geom pose relative to its body (world pose for static geoms)
-        self.local_pos = np.einsum("gji,gj->gi", body_xmat[self.body], data.geom_xpos - data.xpos[self.body])
-        self.local_mat = np.einsum("gji,gjk->gik", body_xmat[self.body], geom_xmat)
-        self.world_pos, self.world_mat = np.asarray(data.geom_xpos).copy(), geom_xmat.copy()
-        self.size = np.asarray(model.geom_size, np.float32)
+        local_pos = np.einsum("gji,gj->gi", body_xmat[body], data.geom_xpos - data.xpos[body])
+        local_mat = np.einsum("gji,gjk->gik", body_xmat[body], geom_xmat)
+        self.arrays: dict[str, dict[str, np.ndarray]] = {}
         self.n_triangles = 0
-        if "mesh" in self.types:
-            tris = [self._triangles(model, g) for g in self.types["mesh"]]
-            t_max = max(len(t) for t in tris)
-            self.n_triangles = len(tris) * t_max
-            self.triangles = np.zeros((len(tris), t_max, 3, 3), np.float32)
-            self.valid = np.zeros((len(tris), t_max), bool)
-            for i, t in enumerate(tris):
-                self.triangles[i, :len(t)], self.valid[i, :len(t)] = t, True
+        for kind, ids in sorted(kinds.items()):
+            ids = np.asarray(ids)
+            entry = dict(size=np.asarray(model.geom_size[ids], np.float32),
+                         pos=np.asarray(data.geom_xpos[ids], np.float32), mat=geom_xmat[ids].astype(np.float32),
+                         local_pos=local_pos[ids].astype(np.float32), local_mat=local_mat[ids].astype(np.float32),
+                         object=object_of_body[body[ids]], ids=ids.astype(np.int32))
+            if kind == "mesh":
+                tris = [self._triangles(model, g) for g in ids]
+                t_max = max(len(t) for t in tris)
+                entry["triangles"] = np.zeros((len(tris), t_max, 3, 3), np.float32)
+                entry["valid"] = np.zeros((len(tris), t_max), bool)
+                for i, t in enumerate(tris):
+                    entry["triangles"][i, :len(t)], entry["valid"][i, :len(t)] = t, True
+                self.n_triangles = len(tris) * t_max
+            self.arrays[kind] = entry
 
     @staticmethod
     def _triangles(model, g) -> np.ndarray:
@@ -94,52 +105,50 @@ class SceneGeometry:
         verts = model.mesh_vert[v0:v0 + nv]
         return verts[model.mesh_face[f0:f0 + nf]].astype(np.float32)
 
-    def _poses(self, ids, object_poses):
-        ids = np.asarray(ids)
-        obj = self.object_of_body[self.body[ids]]
-        moving = obj >= 0
-        pos, mat = jnp.asarray(self.world_pos[ids], jnp.float32), jnp.asarray(self.world_mat[ids], jnp.float32)
-        if not moving.any() or object_poses is None:
-            return pos, mat
-        p = object_poses[np.maximum(obj, 0)]
-        r = kr.quat_to_mat(p[:, 3:])
-        moved_pos = p[:, :3] + jnp.einsum("gij,gj->gi", r, jnp.asarray(self.local_pos[ids], jnp.float32))
-        moved_mat = r @ jnp.asarray(self.local_mat[ids], jnp.float32)
-        keep = jnp.asarray(moving)
-        return jnp.where(keep[:, None], moved_pos, pos), jnp.where(keep[:, None, None], moved_mat, mat)
 
-    def place(self, object_poses=None):
-        """(primitives dict, MeshGroup or None) with objects at ``object_poses`` (n, 7) (default: model pose)."""
-        prims = {}
-        for kind, ids in self.types.items():
-            if kind == "mesh":
-                continue
-            pos, mat = self._poses(ids, object_poses)
-            prims[kind] = kr.GeomGroup(jnp.asarray(self.size[ids]), pos, mat, jnp.asarray(ids, jnp.int32))
-        meshes = None
-        if "mesh" in self.types:
-            ids = self.types["mesh"]
-            pos, mat = self._poses(ids, object_poses)
-            meshes = kr.MeshGroup(jnp.asarray(self.triangles), jnp.asarray(self.valid), pos, mat,
-                                  jnp.asarray(ids, jnp.int32))
-        return prims, meshes
+def _moved(entry, object_poses):
+    """World poses of a geom group with the objects at ``object_poses`` (n, 7); traceable."""
+    moving = entry["object"] >= 0
+    p = object_poses[jnp.maximum(entry["object"], 0)]
+    r = kr.quat_to_mat(p[:, 3:])
+    pos = p[:, :3] + jnp.einsum("gij,gj->gi", r, entry["local_pos"])
+    mat = r @ entry["local_mat"]
+    return (jnp.where(moving[:, None], pos, entry["pos"]), jnp.where(moving[:, None, None], mat, entry["mat"]))
+
+
+def place(arrays, object_poses):
+    """(primitive groups, mesh group or None) of :class:`SceneGeometry` arrays at ``object_poses``."""
+    prims, meshes = {}, None
+    for kind, entry in arrays.items():
+        pos, mat = _moved(entry, object_poses)
+        if kind == "mesh":
+            meshes = kr.MeshGroup(entry["triangles"], entry["valid"], pos, mat, entry["ids"])
+        else:
+            prims[kind] = kr.GeomGroup(entry["size"], pos, mat, entry["ids"])
+    return prims, meshes
 
 
 def scene_geometry(scene) -> SceneGeometry:
-    """The :class:`SceneGeometry` of a scene's render model (cached on the scene)."""
+    """The :class:`SceneGeometry` of a scene's render model."""
     from .scene import RENDER_GROUPS
 
     model, data = scene._render_model
     return SceneGeometry(model, data, RENDER_GROUPS)
 
 
-@functools.partial(jax.jit, static_argnames=("geometry", "height", "width"))
-def _render(object_poses, origins, rotations, intrinsics, *, geometry, height, width):
+@functools.partial(jax.jit, static_argnames=("height", "width"))
+def render_arrays(arrays, object_poses, origins, rotations, intrinsics, *, height, width):
+    """Depth (B, H, W) metres (0: no hit) and geom ids (B, H, W) (-1: no hit) of B scene states.
+
+    Args:
+      arrays: :attr:`SceneGeometry.arrays` (shared by the batch).
+      object_poses: (B, n, 7); origins: (B, 3); rotations: (B, 3, 3) camera-to-world;
+      intrinsics: (B, 4) ``(fx, fy, cx, cy)``.
+    """
     def one(poses, origin, rotation, k):
-        prims, meshes = geometry.place(poses)
+        prims, meshes = place(arrays, poses)
         t, gid = kr.cast(origin, kr.camera_rays(k, rotation, height, width), prims, meshes)
-        return (jnp.where(jnp.isfinite(t), t, 0.0).reshape(height, width),
-                gid.reshape(height, width))
+        return jnp.where(jnp.isfinite(t), t, 0.0).reshape(height, width), gid.reshape(height, width)
     return jax.vmap(one)(object_poses, origins, rotations, intrinsics)
 
 
@@ -169,10 +178,11 @@ def render_depth_batch(scene, cameras, object_poses=None):
     poses = np.asarray(poses, np.float32)
     if poses.shape != (b, *scene.poses.shape):
         fail("object_poses", f"shape {(b, *scene.poses.shape)}", f"shape {poses.shape}")
-    depth, geom = _render(jnp.asarray(poses), jnp.asarray(np.stack([c.pose[:3, 3] for c in cameras]), jnp.float32),
-                          jnp.asarray(np.stack([c.pose[:3, :3] for c in cameras]), jnp.float32),
-                          jnp.asarray(np.stack([c.intrinsics for c in cameras])),
-                          geometry=geometry, height=cameras[0].height, width=cameras[0].width)
+    depth, geom = render_arrays(geometry.arrays, jnp.asarray(poses),
+                                jnp.asarray(np.stack([c.pose[:3, 3] for c in cameras]), jnp.float32),
+                                jnp.asarray(np.stack([c.pose[:3, :3] for c in cameras]), jnp.float32),
+                                jnp.asarray(np.stack([c.intrinsics for c in cameras])),
+                                height=cameras[0].height, width=cameras[0].width)
     return np.asarray(depth), np.asarray(geom)
 
 

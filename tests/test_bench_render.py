@@ -78,7 +78,8 @@ def test_jax_and_mujoco_depth_of_benchmark_frames_agree():
         hit_mj, hit_jax = d_mj > 0, depth[i] > 0
         both = hit_mj & hit_jax
         assert both.mean() > 0.9
-        assert np.abs(d_mj - depth[i])[both].max() < 1e-4     # 0.1 mm
+        same = both & (g_mj == geom[i])                       # silhouette pixels may graze another geom
+        assert np.abs(d_mj - depth[i])[same].max() < 1e-4     # 0.1 mm
         assert np.mean(hit_mj != hit_jax) < 1e-3
         assert np.mean(g_mj == geom[i]) > 0.99
     assert np.abs(depth[1] - depth[0]).max() > 1e-3            # the jittered state is another frame

@@ -329,3 +329,12 @@ def test_mesh_ray_casting_over_several_triangle_chunks(tmp_path):
     np.testing.assert_array_equal(c.segmentation, j.segmentation)
     assert np.abs(c.depth - j.depth)[c.observed].max() < 1e-4
     assert abs(c.depth[60, 80] - (0.4 - 0.08)) < 2e-3            # the faceted sphere's top
+
+
+def test_scenes_of_one_structure_share_the_compiled_renderer():
+    cam = mg.Scene.packaged_food(4, seed=0).cameras("test")["overhead"]
+    render.render_depth_batch(mg.Scene.packaged_food(4, seed=0), [cam])
+    compiled = render.render_arrays._cache_size()
+    other = mg.Scene.packaged_food(4, seed=0)                  # a new Scene object, same structure
+    render.render_depth_batch(other, [cam])
+    assert render.render_arrays._cache_size() == compiled

@@ -97,7 +97,7 @@ def device_inputs(camera, object_poses: np.ndarray):
 
 def render_jax(scene: Scene, camera, inputs):
     """Depth (B, H, W) float32 metres (0 = no hit) and geom ids (B, H, W) int32, as device arrays."""
-    return mr._render(*inputs, geometry=scene._geometry, height=camera.height, width=camera.width)
+    return mr.render_arrays(scene._geometry.arrays, *inputs, height=camera.height, width=camera.width)
 
 
 COLUMNS = (
