@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import zipfile
@@ -92,3 +93,14 @@ def test_built_wheel_ships_kernels_and_scenes(tmp_path):
                      "mjxgrasp/scenes/packaged_food_depth.json", "mjxgrasp/bench/__init__.py"):
         assert required in names, required
     assert not any(n.startswith(("kernels/", "scenes/", "tests/")) for n in names)
+    for xml in ("parallel_jaw.xml", "suction_gripper.xml"):
+        assert f"mjxgrasp/scenes/{xml}" in names
+    # installed from the wheel alone (not the editable checkout), the package imports and finds its scenes
+    site = tmp_path / "site"
+    subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "-q", "--target", str(site), str(wheel)],
+                   check=True, capture_output=True)
+    probe = ("import mjxgrasp, mjxgrasp.kernels.suction, mjxgrasp.scenes as s; "
+             "print(mjxgrasp.__file__); print(s.path('tray.xml').is_file())")
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, cwd=tmp_path,
+                         env={**os.environ, "PYTHONPATH": str(site)}, check=True).stdout.split()
+    assert out[0].startswith(str(site)) and out[1] == "True"
