@@ -69,7 +69,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from .depth import backproject, box_mean, inpaint, normals_from_depth, observed_mask, project
+from .depth import box_mean, inpaint, normals_from_depth, observed_mask, project
 
 __all__ = [
     "SuctionParams",

@@ -6,7 +6,6 @@ kernels with default settings reuses one compiled function.
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 
 import mjxgrasp as mg

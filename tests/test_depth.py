@@ -10,7 +10,7 @@ import mjxgrasp as mg
 from mjxgrasp import synthetic as sy
 from mjxgrasp.kernels import depth as kd
 
-from conftest import scene, test_camera
+from conftest import test_camera
 
 
 def _holes(shape, seed, n=12, size=(3, 12)):
