@@ -1,0 +1,66 @@
+"""Results of grasp trials: a label per trial, with the physics that decided it."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ._checks import fail
+
+__all__ = ["LABELS", "REASONS", "Outcomes"]
+
+#: Labels, by code.
+LABELS = ("held", "dropped", "invalid")
+HELD, DROPPED, INVALID = range(3)
+
+#: Why a trial is invalid, by code (0 for valid trials).
+REASONS = ("", "collision at pre-grasp", "no contact", "unsealed", "unstable simulation")
+NONE, COLLISION, NO_CONTACT, UNSEALED, UNSTABLE = range(5)
+
+
+@dataclass(frozen=True)
+class Outcomes:
+    """N trial results.
+
+    Attributes:
+      label: (N,) int8 code into ``LABELS``: held / dropped / invalid.
+      reason: (N,) int8 code into ``REASONS``, 0 unless invalid.
+      time_held: (N,) seconds from the start of the lift until the object left the gripper
+        (the whole lift, shake and hold if it never did).
+      slip: (N,) metres the object moved in the gripper (TCP) frame from the end of the
+        close phase to the end of the trial (or to the drop).
+      peak_force: (N,) newtons, largest total normal force between gripper and object.
+      final_pose: (N, 7) object position (m) and quaternion (w, x, y, z) at the end.
+    """
+
+    label: np.ndarray
+    reason: np.ndarray
+    time_held: np.ndarray
+    slip: np.ndarray
+    peak_force: np.ndarray
+    final_pose: np.ndarray
+
+    def __post_init__(self):
+        n = len(np.asarray(self.label))
+        for name, shape in (("label", (n,)), ("reason", (n,)), ("time_held", (n,)), ("slip", (n,)),
+                            ("peak_force", (n,)), ("final_pose", (n, 7))):
+            value = np.asarray(getattr(self, name))
+            if value.shape != shape:
+                fail(name, f"shape {shape}", f"shape {value.shape}")
+            object.__setattr__(self, name, value)
+        bad = (self.label == INVALID) != (self.reason != NONE)
+        if np.any(bad):
+            fail("reason", "a reason exactly for the invalid trials", f"{int(bad.sum())} mismatches")
+
+    def __len__(self) -> int:
+        return int(self.label.shape[0])
+
+    @property
+    def names(self) -> list[str]:
+        """Label names, one per trial ("invalid: no contact" etc. for invalid ones)."""
+        return [LABELS[lab] + (f": {REASONS[r]}" if r else "") for lab, r in zip(self.label, self.reason)]
+
+    def counts(self) -> dict[str, int]:
+        """Number of held, dropped and invalid trials."""
+        return {name: int(np.sum(self.label == code)) for code, name in enumerate(LABELS)}

@@ -1,0 +1,210 @@
+"""One definition of a grasp trial: phases, set-points and the wrist trajectory.
+
+A trial moves the gripper's wrist target (the mocap body of :mod:`mjxgrasp.grippers`)
+through fixed phases, identical for every engine:
+
+1. **pre-grasp** (``settle_time``): the wrist waits ``clearance`` metres back along the
+   approach direction, gripper open;
+2. **approach** at ``approach_speed`` to the grasp pose;
+3. **close** (``close_time``): jaws close (or the cup seals) with the wrist still;
+4. **lift** by ``lift_height`` straight up (world +z; in free-floating mode against the
+   approach direction), with a constant-acceleration start (``lift_acceleration``) up to
+   ``lift_speed``;
+5. **shake**: the :data:`DEFAULT_SHAKE` sequence of sinusoidal translations and rotations
+   of the wrist about the lifted pose, in the spirit of the shake test of large simulated
+   grasp datasets (a grasp that only holds while nothing moves is not a grasp);
+6. **hold** (``hold_time``) still, after which the label is read.
+
+Everything is a pure function of time (``jax.numpy``, vectorisable with ``jax.vmap`` and
+usable inside ``jax.lax.scan``), so MJX evaluates it inside its rollout and MuJoCo C gets
+the same arrays precomputed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._checks import fail, positive_number
+
+__all__ = ["ShakeStep", "DEFAULT_SHAKE", "TrialConfig", "Phase", "wrist_target", "gripper_command",
+           "phase_at"]
+
+
+class ShakeStep(NamedTuple):
+    """One sinusoid of the shake phase, in the gripper (TCP) frame at the lifted pose.
+
+    Attributes:
+      axis: "x", "y" or "z" (gripper axes: x closing, z approach).
+      kind: "translate" (amplitude in metres) or "rotate" (amplitude in radians).
+      amplitude: peak displacement.
+      frequency: Hz.
+      cycles: whole periods (the motion starts and ends at rest at the lifted pose).
+    """
+
+    axis: str
+    kind: str
+    amplitude: float
+    frequency: float
+    cycles: int
+
+
+#: Along the approach (peak acceleration 0.015 m x (2 pi 2.5 Hz)^2 = 3.7 m/s^2, i.e. the
+#: object feels up to 1.4 g), across the jaws, then a twist about the approach axis.
+DEFAULT_SHAKE = (
+    ShakeStep("z", "translate", 0.015, 2.5, 1),
+    ShakeStep("x", "translate", 0.015, 2.5, 1),
+    ShakeStep("z", "rotate", 0.26, 2.5, 1),
+)
+
+
+class Phase:
+    """Phase indices (``phase_at`` returns them)."""
+
+    PREGRASP, APPROACH, CLOSE, LIFT, SHAKE, HOLD, DONE = range(7)
+    NAMES = ("pregrasp", "approach", "close", "lift", "shake", "hold", "done")
+
+
+@dataclass(frozen=True)
+class TrialConfig:
+    """Timings, distances and speeds of a trial (seconds, metres, m/s, m/s^2).
+
+    Attributes:
+      timestep: simulation step; the grippers are tuned for 2 ms.
+      settle_time: wait at the pre-grasp pose (transients of the spawn die out).
+      clearance: pre-grasp distance back along the approach direction.
+      approach_speed: speed of the approach.
+      close_time: time for the jaws to close or the cup to seal, wrist still.
+      lift_height: how far the object is lifted.
+      lift_acceleration: acceleration of the lift's start (the jaw friction limit is
+        m (g + a) < 2 mu F with this a).
+      lift_speed: top speed of the lift.
+      shake: the shake sequence (:class:`ShakeStep`); empty for none.
+      hold_time: still time at the end.
+      free_floating: no support; the object is held in place until the gripper has closed
+        and lifted along -approach (as large simulated grasp datasets do).
+    """
+
+    timestep: float = 0.002
+    settle_time: float = 0.05
+    clearance: float = 0.05
+    approach_speed: float = 0.25
+    close_time: float = 0.3
+    lift_height: float = 0.10
+    lift_acceleration: float = 2.0
+    lift_speed: float = 0.25
+    shake: tuple = DEFAULT_SHAKE
+    hold_time: float = 0.25
+    free_floating: bool = False
+
+    def __post_init__(self):
+        for f in fields(self):
+            if f.name not in ("shake", "free_floating"):
+                object.__setattr__(self, f.name, positive_number(f.name, getattr(self, f.name)))
+        steps = tuple(ShakeStep(*s) for s in self.shake)
+        for s in steps:
+            if s.axis not in ("x", "y", "z") or s.kind not in ("translate", "rotate"):
+                fail("shake", 'steps with axis "x" | "y" | "z" and kind "translate" | "rotate"', repr(s))
+            positive_number("shake amplitude", s.amplitude)
+            positive_number("shake frequency", s.frequency)
+            if int(s.cycles) != s.cycles or s.cycles < 1:
+                fail("shake", "whole numbers of cycles >= 1", repr(s))
+        object.__setattr__(self, "shake", steps)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "TrialConfig":
+        """From a config mapping; unknown keys are an error naming them."""
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(d) - known)
+        if unknown:
+            fail("trial", f"keys among {sorted(known)}", f"unknown keys {unknown}")
+        return cls(**d)
+
+    # ---- phase boundaries (seconds from the start) ------------------------------------
+    @property
+    def lift_time(self) -> float:
+        """Duration of the lift: accelerate to ``lift_speed`` (or as far as the height allows), cruise."""
+        ramp = self.lift_speed / self.lift_acceleration
+        ramp_distance = 0.5 * self.lift_acceleration * ramp ** 2
+        if ramp_distance >= self.lift_height:
+            return float(np.sqrt(2 * self.lift_height / self.lift_acceleration))
+        return ramp + (self.lift_height - ramp_distance) / self.lift_speed
+
+    def boundaries(self) -> np.ndarray:
+        """(7,) end times of pregrasp, approach, close, lift, shake, hold (and the start, 0)."""
+        durations = [self.settle_time, self.clearance / self.approach_speed, self.close_time, self.lift_time,
+                     sum(s.cycles / s.frequency for s in self.shake), self.hold_time]
+        return np.concatenate([[0.0], np.cumsum(durations)])
+
+    @property
+    def duration(self) -> float:
+        """Total simulated time of a trial, seconds."""
+        return float(self.boundaries()[-1])
+
+    @property
+    def n_steps(self) -> int:
+        """Simulation steps of a trial."""
+        return int(np.ceil(self.duration / self.timestep))
+
+
+def phase_at(config: TrialConfig, t) -> jax.Array:
+    """Phase index (:class:`Phase`) at time ``t`` (s; any shape)."""
+    ends = jnp.asarray(config.boundaries()[1:])
+    return jnp.sum(jnp.asarray(t)[..., None] >= ends, axis=-1)
+
+
+def _lift_distance(config: TrialConfig, tau) -> jax.Array:
+    """Distance lifted ``tau`` seconds into the lift (clamped to the lift height)."""
+    a, v = config.lift_acceleration, config.lift_speed
+    ramp = v / a
+    accel = 0.5 * a * tau ** 2
+    cruise = 0.5 * a * ramp ** 2 + v * (tau - ramp)
+    return jnp.clip(jnp.where(tau < ramp, accel, cruise), 0.0, config.lift_height)
+
+
+def _axis_angle(axis: jax.Array, angle) -> jax.Array:
+    """(..., 3, 3) rotation by ``angle`` about the unit ``axis`` (3,) (Rodrigues)."""
+    k = jnp.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
+    angle = jnp.asarray(angle)[..., None, None]
+    return jnp.eye(3) + jnp.sin(angle) * k + (1 - jnp.cos(angle)) * (k @ k)
+
+
+def wrist_target(config: TrialConfig, position, rotation, t):
+    """Wrist (TCP) target pose at time ``t`` for a grasp at ``position`` (3,) / ``rotation`` (3, 3).
+
+    ``rotation`` columns are the gripper frame (x closing, y, z approach) in the world.
+
+    Returns:
+      ``(position (..., 3), rotation (..., 3, 3))`` for ``t`` of shape (...).
+    """
+    position, rotation = jnp.asarray(position, jnp.float32), jnp.asarray(rotation, jnp.float32)
+    t = jnp.asarray(t, jnp.float32)
+    b = config.boundaries()
+    approach = rotation[:, 2]
+    # back off along the approach, then move in at constant speed
+    back = config.clearance - config.approach_speed * jnp.clip(t - b[1], 0.0, b[2] - b[1])
+    up = jnp.array([0.0, 0.0, 1.0]) if not config.free_floating else -approach
+    lifted = _lift_distance(config, jnp.clip(t - b[3], 0.0, b[4] - b[3]))
+    pos = position - back[..., None] * approach + lifted[..., None] * up
+    rot = jnp.broadcast_to(rotation, t.shape + (3, 3))
+    start = b[4]
+    for step in config.shake:                         # static unrolled sequence
+        length = step.cycles / step.frequency
+        tau = jnp.clip(t - start, 0.0, length)
+        wave = step.amplitude * jnp.sin(2 * jnp.pi * step.frequency * tau)
+        axis = rotation[:, "xyz".index(step.axis)]
+        if step.kind == "translate":
+            pos = pos + wave[..., None] * axis
+        else:
+            rot = _axis_angle(axis, wave) @ rot
+        start += length
+    return pos, rot
+
+
+def gripper_command(config: TrialConfig, t) -> jax.Array:
+    """Closure command at ``t``: 0 = open (or vacuum off) until the close phase, 1 after."""
+    return (jnp.asarray(t) >= config.boundaries()[2]).astype(jnp.float32)

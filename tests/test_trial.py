@@ -1,0 +1,90 @@
+"""The grasp-trial schedule: phases, set-points and the wrist trajectory."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import mjxgrasp as mg
+from mjxgrasp.trial import Phase, TrialConfig, gripper_command, phase_at, wrist_target
+
+TOP_DOWN = np.diag([1.0, -1.0, -1.0])           # x closing along world x, approach straight down
+GRASP = np.array([0.1, -0.05, 0.06])
+
+
+def _at(config, t):
+    pos, rot = wrist_target(config, GRASP, TOP_DOWN, np.asarray(t, np.float32))
+    return np.asarray(pos), np.asarray(rot)
+
+
+def test_phases_in_order_and_durations():
+    c = TrialConfig()
+    b = c.boundaries()
+    assert np.all(np.diff(b) > 0) and c.duration == pytest.approx(b[-1])
+    assert b[2] - b[1] == pytest.approx(c.clearance / c.approach_speed)
+    assert c.n_steps == int(np.ceil(c.duration / c.timestep))
+    mids = (b[:-1] + b[1:]) / 2
+    assert list(np.asarray(phase_at(c, mids))) == [Phase.PREGRASP, Phase.APPROACH, Phase.CLOSE, Phase.LIFT,
+                                                     Phase.SHAKE, Phase.HOLD]
+    assert int(phase_at(c, b[-1] + 1)) == Phase.DONE
+    assert 1.5 < c.duration < 2.5                                   # about 2 s trials by default
+
+
+def test_wrist_path_pregrasp_contact_lift_and_rest():
+    c = TrialConfig()
+    b = c.boundaries()
+    pos, rot = _at(c, [0.0, b[2], (b[2] + b[3]) / 2, b[4], b[-1]])
+    np.testing.assert_allclose(pos[0], GRASP + [0, 0, c.clearance], atol=1e-6)     # backed off, above
+    np.testing.assert_allclose(pos[1], GRASP, atol=1e-6)                           # at the grasp
+    np.testing.assert_allclose(pos[2], GRASP, atol=1e-6)                           # still while closing
+    np.testing.assert_allclose(pos[3], GRASP + [0, 0, c.lift_height], atol=1e-6)   # lifted
+    np.testing.assert_allclose(pos[4], GRASP + [0, 0, c.lift_height], atol=1e-5)   # shake ends at rest
+    np.testing.assert_allclose(rot[4], TOP_DOWN, atol=1e-5)
+    np.testing.assert_allclose(np.linalg.det(rot), 1.0, atol=1e-5)
+
+
+def test_lift_starts_with_the_configured_acceleration():
+    c = TrialConfig(lift_acceleration=3.0, lift_speed=0.3)
+    b = c.boundaries()
+    dt = 1e-3
+    z = _at(c, b[3] + np.array([0.0, dt, 2 * dt]))[0][:, 2]
+    assert (z[2] - 2 * z[1] + z[0]) / dt ** 2 == pytest.approx(3.0, rel=0.05)
+    v_end = np.diff(_at(c, b[4] - np.array([2 * dt, dt]))[0][:, 2])[0] / dt
+    assert v_end == pytest.approx(0.3, rel=0.02)
+
+
+def test_shake_peak_acceleration_matches_its_sinusoid():
+    c = TrialConfig()
+    step = c.shake[0]
+    t = np.linspace(c.boundaries()[4], c.boundaries()[4] + 1 / step.frequency, 2001)
+    z = _at(c, t)[0][:, 2]
+    acc = np.gradient(np.gradient(z, t), t)
+    assert np.abs(acc).max() == pytest.approx(step.amplitude * (2 * np.pi * step.frequency) ** 2, rel=0.05)
+
+
+def test_free_floating_lifts_against_the_approach():
+    c = TrialConfig(free_floating=True)
+    side = np.array([[0, 0, 1.0], [0, 1.0, 0], [-1.0, 0, 0]])          # columns: approach (z) along +x
+    pos, _ = wrist_target(c, GRASP, side, np.float32(c.boundaries()[4]))
+    np.testing.assert_allclose(np.asarray(pos), GRASP - [c.lift_height, 0, 0], atol=1e-6)
+
+
+def test_gripper_closes_at_the_close_phase():
+    c = TrialConfig()
+    b = c.boundaries()
+    assert list(np.asarray(gripper_command(c, [b[2] - 1e-3, b[2] + 1e-3, b[-1]]))) == [0.0, 1.0, 1.0]
+
+
+@pytest.mark.parametrize("kwargs, name", [
+    (dict(clearance=0.0), "clearance"), (dict(lift_speed=-1), "lift_speed"), (dict(timestep=float("nan")), "timestep"),
+    (dict(shake=(("w", "translate", 0.01, 2.0, 1),)), "shake"), (dict(shake=(("z", "translate", 0.01, 2.0, 0),)), "shake"),
+])
+def test_bad_configs_name_the_argument(kwargs, name):
+    with pytest.raises(ValueError, match=rf"^{name}: expected"):
+        TrialConfig(**kwargs)
+
+
+def test_config_from_dict_rejects_unknown_keys():
+    assert TrialConfig.from_dict({"lift_height": 0.2}).lift_height == 0.2
+    with pytest.raises(ValueError, match=r"^trial: expected .*unknown keys \['lift'\]"):
+        TrialConfig.from_dict({"lift": 0.2})
