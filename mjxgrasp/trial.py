@@ -53,12 +53,13 @@ class ShakeStep(NamedTuple):
     cycles: int
 
 
-#: Along the approach (peak acceleration 0.015 m x (2 pi 2.5 Hz)^2 = 3.7 m/s^2, i.e. the
-#: object feels up to 1.4 g), across the jaws, then a twist about the approach axis.
+#: Along the approach (peak acceleration 0.006 m x (2 pi 4 Hz)^2 = 3.8 m/s^2, i.e. the
+#: object feels up to 1.4 g), across the jaws, then a 15-degree twist about the approach
+#: axis; 0.75 s in all.
 DEFAULT_SHAKE = (
-    ShakeStep("z", "translate", 0.015, 2.5, 1),
-    ShakeStep("x", "translate", 0.015, 2.5, 1),
-    ShakeStep("z", "rotate", 0.26, 2.5, 1),
+    ShakeStep("z", "translate", 0.006, 4.0, 1),
+    ShakeStep("x", "translate", 0.006, 4.0, 1),
+    ShakeStep("z", "rotate", 0.26, 4.0, 1),
 )
 
 
@@ -78,7 +79,8 @@ class TrialConfig:
       settle_time: wait at the pre-grasp pose (transients of the spawn die out).
       clearance: pre-grasp distance back along the approach direction.
       approach_speed: speed of the approach.
-      close_time: time for the jaws to close or the cup to seal, wrist still.
+      close_time: time for the jaws to close or the cup to seal, wrist still (0.6 s: a
+        Franka Hand closes 60 mm at its 0.1 m/s, then the grip force settles).
       lift_height: how far the object is lifted.
       lift_acceleration: acceleration of the lift's start (the jaw friction limit is
         m (g + a) < 2 mu F with this a).
@@ -93,7 +95,7 @@ class TrialConfig:
     settle_time: float = 0.05
     clearance: float = 0.05
     approach_speed: float = 0.25
-    close_time: float = 0.3
+    close_time: float = 0.6
     lift_height: float = 0.10
     lift_acceleration: float = 2.0
     lift_speed: float = 0.25

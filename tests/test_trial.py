@@ -56,7 +56,7 @@ def test_lift_starts_with_the_configured_acceleration():
 def test_shake_peak_acceleration_matches_its_sinusoid():
     c = TrialConfig()
     step = c.shake[0]
-    t = np.linspace(c.boundaries()[4], c.boundaries()[4] + 1 / step.frequency, 2001)
+    t = np.linspace(c.boundaries()[4], c.boundaries()[4] + 1 / step.frequency, 201)   # float32 poses: coarse steps
     z = _at(c, t)[0][:, 2]
     acc = np.gradient(np.gradient(z, t), t)
     assert np.abs(acc).max() == pytest.approx(step.amplitude * (2 * np.pi * step.frequency) ** 2, rel=0.05)

@@ -1,0 +1,377 @@
+"""MuJoCo C engine for parallel-jaw grasp trials (the reference the MJX engine is checked against).
+
+The trial itself (phases, wrist trajectory, closure command) is :mod:`mjxgrasp.trial`; this
+module only *runs* it: the wrist trajectory of every trial is precomputed once with
+:func:`mjxgrasp.trial.wrist_target` (vectorised over steps and trials) and written into
+``data.mocap_pos`` / ``data.mocap_quat`` step by step, the jaw's control follows
+:func:`mjxgrasp.trial.gripper_command` (0 -> open, ``ctrl = stroke``; 1 -> closed,
+``ctrl = 0``: the pads squeeze with the actuator's force limit).
+
+Labels (codes of :mod:`mjxgrasp.outcomes`), decided by the physics:
+
+- ``invalid: collision at pre-grasp``: at t = 0 (wrist and target at the pre-grasp pose,
+  jaws open, objects at the scene's settled poses) a gripper geom touches or penetrates
+  any other geom;
+- ``invalid: no contact``: at the end of the close phase no pad touches the object;
+- ``invalid: unstable simulation``: NaN / inf in ``qpos`` / ``qvel``, an object faster than
+  :data:`MAX_OBJECT_SPEED`, or MuJoCo's bad-acceleration reset (``mjWARN_BADQACC``, which
+  would otherwise silently reset the state);
+- ``held``: at the end both pads touch the object and it has risen by at least half the
+  lift height; ``dropped`` otherwise.
+
+The object grasped is ``object_index`` if given, else the object the pads touch at the end
+of the close phase (the one touched by both pads, else by more pad contacts, else the
+lowest index).
+
+Why a plain loop and not ``mujoco.rollout``: ``mujoco.rollout`` steps open-loop control and
+mocap sequences fast, but it cannot run per-step logic (contact bookkeeping for the drop
+time, the slip and the peak force, the NaN / explosion check that must stop a trial) and
+does not return contacts. Each trial therefore gets its own ``MjData`` and a Python loop
+over ``mj_step``. ``threads > 1`` runs trials on a thread pool (``mj_step`` releases the
+GIL), but the per-step Python bookkeeping holds it, and on a 2-core machine two threads
+were ~2.8x *slower* than one (227 against 82 ms per 1,382-step trial): the default is one
+thread; a process pool is the way to use more cores. No randomness
+anywhere: the same inputs give bitwise identical :class:`Outcomes`, whatever the number of
+threads.
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from concurrent.futures import ThreadPoolExecutor
+from functools import lru_cache
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._checks import fail
+from .grasps import GraspSet
+from .grippers import GRIPPER_OPTION, ParallelJaw
+from .outcomes import (
+    COLLISION,
+    DROPPED,
+    HELD,
+    INVALID,
+    NO_CONTACT,
+    NONE,
+    UNSTABLE,
+    Outcomes,
+)
+from .scene import Scene
+from .trial import TrialConfig, gripper_command, wrist_target
+
+__all__ = ["GRIPPER_NAME", "MAX_OBJECT_SPEED", "run_jaw_trials", "trial_model"]
+
+#: An object faster than this (m/s) marks the simulation as unstable.
+MAX_OBJECT_SPEED = 20.0
+#: MJCF name prefix of the gripper in trial models.
+GRIPPER_NAME = "gripper"
+#: The default trial.
+DEFAULT_CONFIG = TrialConfig()
+# Where the gripper sits in the compiled model before a trial places it (out of the way).
+_PARK_POS = (0.0, 0.0, 1.0)
+# Trajectories are computed for this many trials at a time (bounds memory: T x 12 floats each).
+_CHUNK = 256
+
+
+def trial_model(scene: Scene, gripper: ParallelJaw, *, name: str = GRIPPER_NAME):
+    """The scene's MJCF with the gripper merged in.
+
+    Both are parsed with ``xml.etree``; each section of the gripper's
+    :class:`~mjxgrasp.grippers.MjcfFragment` is appended to the scene document's section
+    of that name (created where missing), and the ``<option>`` attributes of
+    :data:`~mjxgrasp.grippers.GRIPPER_OPTION` override the scene's. The gripper is parked
+    open 1 m above the world origin; trials move it.
+
+    Args:
+      scene: a :class:`mjxgrasp.Scene`.
+      gripper: a :class:`mjxgrasp.ParallelJaw`.
+      name: the gripper's MJCF name prefix.
+
+    Returns:
+      ``(model, names)``: the ``mujoco.MjModel`` (its ``qpos0`` holds the scene's settled
+      object poses) and the fragment's role -> MJCF name mapping, plus ``"objects"``: the
+      object body names in scene order.
+    """
+    import mujoco
+
+    if not isinstance(scene, Scene):
+        fail("scene", "an mjxgrasp.Scene", type(scene).__name__)
+    if not isinstance(gripper, ParallelJaw):
+        fail("gripper", "an mjxgrasp.ParallelJaw", type(gripper).__name__)
+    root = ET.fromstring(scene.to_mjcf())
+    fragment = gripper.mjcf(name, pos=_PARK_POS, quat=(0.0, 1.0, 0.0, 0.0))
+    for section, text in fragment.sections().items():
+        if not text.strip():
+            continue
+        children = list(ET.fromstring(f"<{section}>{text}</{section}>"))
+        target = root.find(section)
+        if target is None:
+            target = ET.SubElement(root, section)
+        target.extend(children)
+    option = root.find("option")
+    if option is None:
+        option = ET.Element("option")
+        root.insert(0, option)
+    for key, value in GRIPPER_OPTION.items():
+        option.set(key, value)
+    model = mujoco.MjModel.from_xml_string(ET.tostring(root, encoding="unicode"))
+    names = dict(fragment.names)
+    names["objects"] = tuple(f"object{i}_{o.name}" for i, o in enumerate(scene.objects))
+    return model, names
+
+
+def _quat_from_matrices(r: np.ndarray) -> np.ndarray:
+    """(..., 4) unit quaternions (w, x, y, z, w >= 0) of rotation matrices (..., 3, 3), vectorised."""
+    r = np.asarray(r, np.float64)
+    m00, m11, m22 = r[..., 0, 0], r[..., 1, 1], r[..., 2, 2]
+    # the four candidate (4 |component|^2) and the largest picks a well-conditioned formula
+    cand = np.stack([1 + m00 + m11 + m22, 1 + m00 - m11 - m22, 1 - m00 + m11 - m22, 1 - m00 - m11 + m22], -1)
+    k = np.argmax(cand, axis=-1)
+    s = 2.0 * np.sqrt(np.maximum(np.take_along_axis(cand, k[..., None], -1)[..., 0], 1e-30))
+    d21, d02, d10 = r[..., 2, 1] - r[..., 1, 2], r[..., 0, 2] - r[..., 2, 0], r[..., 1, 0] - r[..., 0, 1]
+    s21, s02, s10 = r[..., 2, 1] + r[..., 1, 2], r[..., 0, 2] + r[..., 2, 0], r[..., 1, 0] + r[..., 0, 1]
+    q = np.stack([
+        np.stack([s / 4, d21 / s, d02 / s, d10 / s], -1),
+        np.stack([d21 / s, s / 4, s10 / s, s02 / s], -1),
+        np.stack([d02 / s, s10 / s, s / 4, s21 / s], -1),
+        np.stack([d10 / s, s02 / s, s21 / s, s / 4], -1),
+    ], -2)
+    q = np.take_along_axis(q, k[..., None, None], -2)[..., 0, :]
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    return np.where(q[..., :1] < 0, -q, q)
+
+
+@lru_cache(maxsize=16)
+def _trajectory_fn(config: TrialConfig):
+    """jit(vmap(wrist_target)) over trials for all step times of ``config`` (compiled once per config)."""
+    t = jnp.arange(config.n_steps, dtype=jnp.float32) * jnp.float32(config.timestep)
+    return jax.jit(jax.vmap(lambda p, r: wrist_target(config, p, r, t)))
+
+
+def _trajectories(config: TrialConfig, position: np.ndarray, rotation: np.ndarray):
+    """Wrist targets of every step: positions (N, T, 3) and quaternions (N, T, 4), float64.
+
+    Step ``k`` integrates from ``t_k = k * timestep``; the target it uses is the one at ``t_k``.
+    """
+    fn = _trajectory_fn(config)
+    pos, quat = [], []
+    for start in range(0, len(position), _CHUNK):
+        p, r = fn(jnp.asarray(position[start:start + _CHUNK], jnp.float32),
+                  jnp.asarray(rotation[start:start + _CHUNK], jnp.float32))
+        pos.append(np.asarray(p, np.float64))
+        quat.append(_quat_from_matrices(np.asarray(r)))
+    return np.concatenate(pos), np.concatenate(quat)
+
+
+class _Layout:
+    """Indices into the trial model that the per-step bookkeeping needs."""
+
+    def __init__(self, model, names, n_objects: int):
+        import mujoco
+
+        self.wrist_qadr = model.jnt_qposadr[model.joint(names["free_joint"]).id]
+        self.wrist_vadr = model.jnt_dofadr[model.joint(names["free_joint"]).id]
+        self.mocap = model.body_mocapid[model.body(names["target"]).id]
+        self.actuator = model.actuator(names["actuator"]).id
+        self.tcp = model.site(names["tcp"]).id
+        wrist = model.body(names["wrist"]).id
+        self.geom_gripper = model.body_rootid[model.geom_bodyid] == wrist
+        self.geom_pad = np.zeros(model.ngeom, np.int8)           # 1 left pad, 2 right pad
+        self.geom_pad[model.geom(names["left_pad"]).id] = 1
+        self.geom_pad[model.geom(names["right_pad"]).id] = 2
+        self.geom_object = np.full(model.ngeom, -1, np.int32)
+        self.object_qadr = np.zeros(n_objects, np.int64)
+        self.object_vadr = np.zeros(n_objects, np.int64)
+        self.object_body = np.zeros(n_objects, np.int64)
+        for i, body_name in enumerate(names["objects"]):
+            body = model.body(body_name).id
+            self.object_body[i] = body
+            self.geom_object[model.geom_bodyid == body] = i
+            jnt = model.body_jntadr[body]
+            self.object_qadr[i], self.object_vadr[i] = model.jnt_qposadr[jnt], model.jnt_dofadr[jnt]
+        self.badqacc = int(mujoco.mjtWarning.mjWARN_BADQACC)
+
+
+def _gripper_object_contacts(layout: _Layout, data):
+    """(contact indices, object index, pad code) of every gripper-object contact."""
+    geom = data.contact.geom
+    if len(geom) == 0:
+        empty = np.zeros(0, np.int64)
+        return empty, empty, empty
+    g1, g2 = geom[:, 0], geom[:, 1]
+    grip1, grip2 = layout.geom_gripper[g1], layout.geom_gripper[g2]
+    obj = np.where(grip1, layout.geom_object[g2], layout.geom_object[g1])
+    pad = np.where(grip1, layout.geom_pad[g1], layout.geom_pad[g2])
+    idx = np.flatnonzero((grip1 != grip2) & (obj >= 0))
+    return idx, obj[idx], pad[idx]
+
+
+def _object_in_tcp(layout: _Layout, data, obj: int) -> np.ndarray:
+    """The object's position in the TCP frame.
+
+    Both from the kinematics of ``data`` (which, after ``mj_step``, belong to the state the
+    step started from, like the contacts), not ``qpos``: mixing the two would be one step apart.
+    """
+    point = data.xpos[layout.object_body[obj]]
+    return data.site_xmat[layout.tcp].reshape(3, 3).T @ (point - data.site_xpos[layout.tcp])
+
+
+def _run_one(model, layout: _Layout, config: TrialConfig, gripper: ParallelJaw, pos: np.ndarray,
+             quat: np.ndarray, command: np.ndarray, object_index: int | None):
+    """One trial; returns (label, reason, time_held, slip, peak_force, final_pose (7,))."""
+    import mujoco
+
+    data = mujoco.MjData(model)
+    n_objects = len(layout.object_qadr)
+    b = config.boundaries()
+    dt = config.timestep
+    end_close = int(np.rint(b[3] / dt))        # first step of the lift
+    lift_start = b[3]
+    qa = layout.wrist_qadr
+    data.qpos[qa:qa + 3], data.qpos[qa + 3:qa + 7] = pos[0], quat[0]
+    data.mocap_pos[layout.mocap], data.mocap_quat[layout.mocap] = pos[0], quat[0]
+    data.ctrl[layout.actuator] = gripper.stroke
+    mujoco.mj_forward(model, data)
+
+    def pose(i):
+        a = layout.object_qadr[i]
+        return data.qpos[a:a + 7].copy()
+
+    def result(label, reason, time_held=0.0, slip=0.0, peak=0.0, obj=None):
+        final = pose(obj if obj is not None else (object_index if object_index is not None else 0))
+        if not np.all(np.isfinite(final)):
+            final = np.full(7, np.nan)
+        return label, reason, float(time_held), float(slip), float(peak), final
+
+    if n_objects == 0:
+        return result(INVALID, NO_CONTACT)
+    geom = data.contact.geom
+    if len(geom) and np.any(layout.geom_gripper[geom[:, 0]] != layout.geom_gripper[geom[:, 1]]):
+        return result(INVALID, COLLISION)
+
+    start_z = np.array([data.qpos[a + 2] for a in layout.object_qadr])
+    peak = np.zeros(n_objects)
+    force = np.zeros(6)
+    obj = object_index
+    rel_close = rel_drop = None
+    drop_step = None
+    warnings0 = data.warning[layout.badqacc].number
+    vadr = layout.object_vadr
+    lin = np.concatenate([np.arange(a, a + 3) for a in vadr])
+    open_ctrl = gripper.stroke
+    for k in range(config.n_steps):
+        data.mocap_pos[layout.mocap] = pos[k]
+        data.mocap_quat[layout.mocap] = quat[k]
+        data.ctrl[layout.actuator] = 0.0 if command[k] >= 0.5 else open_ctrl
+        mujoco.mj_step(model, data)
+        if (not (np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel)))
+                or data.warning[layout.badqacc].number != warnings0
+                or np.max(np.linalg.norm(data.qvel[lin].reshape(-1, 3), axis=1)) > MAX_OBJECT_SPEED):
+            return result(INVALID, UNSTABLE, obj=obj)
+        idx, cobj, cpad = _gripper_object_contacts(layout, data)
+        if len(idx):
+            total = np.zeros(n_objects)
+            for i, o in zip(idx.tolist(), cobj.tolist()):
+                mujoco.mj_contactForce(model, data, i, force)
+                total[o] += force[0]
+            np.maximum(peak, total, out=peak)
+        step_end = k + 1                          # data.time == step_end * dt
+        if step_end == end_close:
+            if obj is None:
+                on_pad = cobj[cpad > 0]
+                if len(on_pad) == 0:
+                    return result(INVALID, NO_CONTACT)
+                both = [o for o in np.unique(on_pad)
+                        if {1, 2} <= set(cpad[(cobj == o) & (cpad > 0)].tolist())]
+                counts = np.bincount(on_pad, minlength=n_objects)
+                obj = int(both[0]) if both else int(np.argmax(counts))
+            elif not np.any((cobj == obj) & (cpad > 0)):
+                return result(INVALID, NO_CONTACT, obj=obj)
+            rel_close = _object_in_tcp(layout, data, obj)
+        elif step_end > end_close:
+            touching = bool(np.any((cobj == obj) & (cpad > 0)))
+            if touching:
+                drop_step = None
+            elif drop_step is None:               # lost the pads: a drop unless they touch again
+                drop_step = step_end
+                rel_drop = _object_in_tcp(layout, data, obj)
+    if rel_close is None:                          # trial shorter than the close phase
+        return result(INVALID, NO_CONTACT, obj=obj)
+    pads = set(cpad[cobj == obj].tolist())
+    risen = data.qpos[layout.object_qadr[obj] + 2] - start_z[obj]
+    held = {1, 2} <= pads and risen >= 0.5 * config.lift_height
+    if drop_step is None:
+        time_held = config.n_steps * dt - lift_start
+        rel_end = _object_in_tcp(layout, data, obj)
+    else:
+        time_held = drop_step * dt - lift_start
+        rel_end = rel_drop
+    return result(HELD if held else DROPPED, NONE, max(time_held, 0.0), np.linalg.norm(rel_end - rel_close),
+                  peak[obj], obj=obj)
+
+
+def run_jaw_trials(scene: Scene, grasps: GraspSet, gripper: ParallelJaw, config: TrialConfig = DEFAULT_CONFIG, *,
+                   object_index: int | None = None, threads: int = 1) -> Outcomes:
+    """Run one parallel-jaw trial per valid grasp on MuJoCo C and label it.
+
+    Each trial starts from the scene's settled state with the wrist (free joint) and its
+    mocap target at the pre-grasp pose (:func:`~mjxgrasp.trial.wrist_target` at t = 0),
+    jaws open, then follows the trial of ``config`` (see the module docstring for the
+    labels).
+
+    Args:
+      scene: objects on a support.
+      grasps: N grasps (TCP position (N, 3) m, rotation (N, 3, 3) with x closing and
+        z approach); invalid (padding) rows get ``invalid: no contact`` without simulation.
+      gripper: the jaw.
+      config: the trial (``free_floating`` is not supported by this engine yet).
+      object_index: the object to grasp; default: the one the pads touch.
+      threads: worker threads (default 1, see the module docstring); results do not
+        depend on it.
+
+    Returns:
+      :class:`~mjxgrasp.outcomes.Outcomes` of N trials: ``time_held`` (s from the lift's
+      start until no pad touches the object any more: a contact lost for a few steps and
+      regained, as at the lift's abrupt stop, is not a drop), ``slip`` (m, the object's displacement in
+      the TCP frame from the end of the close phase to the end or the drop),
+      ``peak_force`` (N, largest sum of normal forces between gripper and object,
+      ``mj_contactForce``), ``final_pose`` (object position and quaternion at the end).
+    """
+    if not isinstance(grasps, GraspSet):
+        fail("grasps", "an mjxgrasp.GraspSet", type(grasps).__name__)
+    if not isinstance(config, TrialConfig):
+        fail("config", "an mjxgrasp.trial.TrialConfig", type(config).__name__)
+    if config.free_floating:
+        fail("config", "free_floating=False (the MuJoCo engine runs trials on a support)", "free_floating=True")
+    if grasps.frame != "world":
+        fail("grasps", 'grasps in the "world" frame', f'frame "{grasps.frame}"')
+    if object_index is not None and (isinstance(object_index, bool) or not isinstance(object_index, (int, np.integer))
+                                     or not 0 <= object_index < len(scene.objects)):
+        fail("object_index", f"None or an index from 0 to {len(scene.objects) - 1}", repr(object_index))
+    model, names = trial_model(scene, gripper)
+    if abs(model.opt.timestep - config.timestep) > 1e-12:
+        model.opt.timestep = config.timestep
+    layout = _Layout(model, names, len(scene.objects))
+    n = len(grasps)
+    label = np.full(n, INVALID, np.int8)
+    reason = np.full(n, NO_CONTACT, np.int8)
+    time_held, slip, peak = np.zeros(n), np.zeros(n), np.zeros(n)
+    final = np.tile(scene.poses[object_index or 0], (n, 1)).astype(np.float64)
+    rows = np.flatnonzero(grasps.valid)
+    if len(rows):
+        pos, quat = _trajectories(config, grasps.position[rows], grasps.rotation[rows])
+        t = np.arange(config.n_steps) * config.timestep
+        command = np.asarray(gripper_command(config, jnp.asarray(t, jnp.float32)))
+        oi = None if object_index is None else int(object_index)
+        work = lambda j: _run_one(model, layout, config, gripper, pos[j], quat[j], command, oi)
+        workers = max(1, min(int(threads or 1), len(rows)))
+        if workers == 1:
+            results = [work(j) for j in range(len(rows))]
+        else:
+            with ThreadPoolExecutor(workers) as pool:
+                results = list(pool.map(work, range(len(rows))))
+        for row, (lab, rea, th, sl, pf, fp) in zip(rows, results):
+            label[row], reason[row], time_held[row], slip[row], peak[row], final[row] = lab, rea, th, sl, pf, fp
+    return Outcomes(label=label, reason=reason, time_held=time_held, slip=slip, peak_force=peak, final_pose=final)
