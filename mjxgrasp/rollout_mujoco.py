@@ -33,6 +33,31 @@ were ~2.8x *slower* than one (227 against 82 ms per 1,382-step trial): the defau
 thread; a process pool is the way to use more cores. No randomness
 anywhere: the same inputs give bitwise identical :class:`Outcomes`, whatever the number of
 threads.
+
+Suction (:func:`run_suction_trials`; the same vacuum model is meant for the MJX engine):
+
+- **seal check**: at the first step of the close phase at which the cup's lip geom touches
+  an object (a MuJoCo contact; the grasp's TCP must reach the surface, e.g. 0.2 mm past it),
+  :func:`mjxgrasp.vacuum.seals` runs on that object's render geoms (primitives / visual
+  meshes, at their poses now) from the lip site's pose now; no seal -> ``invalid: unsealed``;
+  no lip contact by the end of the close phase -> ``invalid: no contact``;
+- **pull**: while sealed and ``gripper_command == 1``, ``data.xfrc_applied`` puts
+  ``vacuum * area`` N on the object at the lip centre along -approach (towards the cup), with
+  its moment about the object's COM, and the opposite on the cup body. Set before each
+  ``mj_step`` from the kinematics of the previous step (one step of lag in the lever arm);
+- **break** (permanent): the lip-object contact lost for more than :data:`SEAL_LOST_STEPS`
+  steps, or the object's COM moved away from the lip plane (lip-site z) by more than
+  ``lip_tolerance`` since the seal;
+- **held**: still sealed at the end, the lip touching the object, risen by at least half the
+  lift height; ``dropped`` otherwise. ``time_held`` runs to the break.
+
+Shear and moment limits are not separate thresholds: shear is carried by the lip contact's
+friction (normal force = pull - load), moments by the contact patch and the pull's lever arm.
+Not modelled: leaks or a re-check of the seal while the object slides along the face (only the
+separation and contact loss break it), peeling about an edge that keeps the COM within the
+tolerance, flow / evacuation time (the pull is on at once), pressure-dependent area, the
+bellows' lateral compliance. Known gap: the vacuum-limit transition measures at 0.875 m*
+(test marked xfail): the seal breaks a little early at the lift's start.
 """
 
 from __future__ import annotations
@@ -47,7 +72,9 @@ import numpy as np
 
 from ._checks import fail
 from .grasps import GraspSet
-from .grippers import GRIPPER_OPTION, ParallelJaw
+from . import vacuum
+from .grippers import GRIPPER_OPTION, ParallelJaw, SuctionCup
+from .kernels import raycast as kr
 from .outcomes import (
     COLLISION,
     DROPPED,
@@ -55,13 +82,15 @@ from .outcomes import (
     INVALID,
     NO_CONTACT,
     NONE,
+    UNSEALED,
     UNSTABLE,
     Outcomes,
 )
 from .scene import Scene
 from .trial import TrialConfig, gripper_command, wrist_target
 
-__all__ = ["GRIPPER_NAME", "MAX_OBJECT_SPEED", "run_jaw_trials", "trial_model"]
+__all__ = ["GRIPPER_NAME", "MAX_OBJECT_SPEED", "SEAL_LOST_STEPS", "run_jaw_trials", "run_suction_trials",
+           "suction_trial_model", "trial_model"]
 
 #: An object faster than this (m/s) marks the simulation as unstable.
 MAX_OBJECT_SPEED = 20.0
@@ -73,6 +102,11 @@ DEFAULT_CONFIG = TrialConfig()
 _PARK_POS = (0.0, 0.0, 1.0)
 # Trajectories are computed for this many trials at a time (bounds memory: T x 12 floats each).
 _CHUNK = 256
+#: Steps (10 ms at 2 ms) the lip-object contact may be lost before the seal counts as broken (a gap
+#: of a fraction of a millimetre under the compliant lip is not a leak; see the module docstring).
+SEAL_LOST_STEPS = 5
+# Pad code of the cup's lip (1 and 2 are the jaw's pads).
+_LIP = 3
 
 
 def trial_model(scene: Scene, gripper: ParallelJaw, *, name: str = GRIPPER_NAME):
@@ -94,12 +128,26 @@ def trial_model(scene: Scene, gripper: ParallelJaw, *, name: str = GRIPPER_NAME)
       object poses) and the fragment's role -> MJCF name mapping, plus ``"objects"``: the
       object body names in scene order.
     """
-    import mujoco
-
     if not isinstance(scene, Scene):
         fail("scene", "an mjxgrasp.Scene", type(scene).__name__)
     if not isinstance(gripper, ParallelJaw):
         fail("gripper", "an mjxgrasp.ParallelJaw", type(gripper).__name__)
+    return _merged_model(scene, gripper, name)
+
+
+def suction_trial_model(scene: Scene, cup: SuctionCup, *, name: str = GRIPPER_NAME):
+    """:func:`trial_model` for a :class:`mjxgrasp.SuctionCup` (same merge, same return value)."""
+    if not isinstance(scene, Scene):
+        fail("scene", "an mjxgrasp.Scene", type(scene).__name__)
+    if not isinstance(cup, SuctionCup):
+        fail("cup", "an mjxgrasp.SuctionCup", type(cup).__name__)
+    return _merged_model(scene, cup, name)
+
+
+def _merged_model(scene: Scene, gripper, name: str):
+    """The merge of :func:`trial_model`, for either gripper (arguments already checked)."""
+    import mujoco
+
     root = ET.fromstring(scene.to_mjcf())
     fragment = gripper.mjcf(name, pos=_PARK_POS, quat=(0.0, 1.0, 0.0, 0.0))
     for section, text in fragment.sections().items():
@@ -166,7 +214,7 @@ def _trajectories(config: TrialConfig, position: np.ndarray, rotation: np.ndarra
 
 
 class _Layout:
-    """Indices into the trial model that the per-step bookkeeping needs."""
+    """Indices into the trial model that the per-step bookkeeping needs (jaw or cup)."""
 
     def __init__(self, model, names, n_objects: int):
         import mujoco
@@ -174,13 +222,20 @@ class _Layout:
         self.wrist_qadr = model.jnt_qposadr[model.joint(names["free_joint"]).id]
         self.wrist_vadr = model.jnt_dofadr[model.joint(names["free_joint"]).id]
         self.mocap = model.body_mocapid[model.body(names["target"]).id]
-        self.actuator = model.actuator(names["actuator"]).id
         self.tcp = model.site(names["tcp"]).id
         wrist = model.body(names["wrist"]).id
         self.geom_gripper = model.body_rootid[model.geom_bodyid] == wrist
-        self.geom_pad = np.zeros(model.ngeom, np.int8)           # 1 left pad, 2 right pad
-        self.geom_pad[model.geom(names["left_pad"]).id] = 1
-        self.geom_pad[model.geom(names["right_pad"]).id] = 2
+        self.geom_pad = np.zeros(model.ngeom, np.int8)           # 1 left pad, 2 right pad, 3 the cup's lip
+        self.suction = "lip" in names
+        if self.suction:
+            self.actuator = -1
+            self.geom_pad[model.geom(names["lip"]).id] = _LIP
+            self.lip_site = model.site(names["lip_site"]).id
+            self.cup_body = model.body(names["cup"]).id
+        else:
+            self.actuator = model.actuator(names["actuator"]).id
+            self.geom_pad[model.geom(names["left_pad"]).id] = 1
+            self.geom_pad[model.geom(names["right_pad"]).id] = 2
         self.geom_object = np.full(model.ngeom, -1, np.int32)
         self.object_qadr = np.zeros(n_objects, np.int64)
         self.object_vadr = np.zeros(n_objects, np.int64)
@@ -208,23 +263,74 @@ def _gripper_object_contacts(layout: _Layout, data):
     return idx, obj[idx], pad[idx]
 
 
+def _in_frame(data, site: int, point: np.ndarray) -> np.ndarray:
+    """``point`` in the frame of ``site``, from the kinematics of ``data``."""
+    return data.site_xmat[site].reshape(3, 3).T @ (point - data.site_xpos[site])
+
+
 def _object_in_tcp(layout: _Layout, data, obj: int) -> np.ndarray:
     """The object's position in the TCP frame.
 
     Both from the kinematics of ``data`` (which, after ``mj_step``, belong to the state the
     step started from, like the contacts), not ``qpos``: mixing the two would be one step apart.
     """
-    point = data.xpos[layout.object_body[obj]]
-    return data.site_xmat[layout.tcp].reshape(3, 3).T @ (point - data.site_xpos[layout.tcp])
+    return _in_frame(data, layout.tcp, data.xpos[layout.object_body[obj]])
 
 
-def _run_one(model, layout: _Layout, config: TrialConfig, gripper: ParallelJaw, pos: np.ndarray,
+@lru_cache(maxsize=1)
+def _seals_fn():
+    return jax.jit(vacuum.seals, static_argnames=("n_rim",))
+
+
+def _lip_seals(model, data, layout: _Layout, obj: int, cup: SuctionCup) -> bool:
+    """:func:`mjxgrasp.vacuum.seals` of the lip (site pose now) on object ``obj``'s render geoms now."""
+    from .render import SceneGeometry
+    from .scene import RENDER_GROUPS
+
+    body = layout.object_body[obj]
+    prims, meshes = {}, None
+    for kind, e in SceneGeometry(model, data, RENDER_GROUPS).arrays.items():
+        keep = np.asarray(model.geom_bodyid)[e["ids"]] == body
+        if not np.any(keep):
+            continue
+        if kind == "mesh":
+            meshes = kr.MeshGroup(*(jnp.asarray(e[k][keep]) for k in ("triangles", "valid", "pos", "mat", "ids")))
+        else:
+            prims[kind] = kr.GeomGroup(*(jnp.asarray(e[k][keep]) for k in ("size", "pos", "mat", "ids")))
+    if not prims and meshes is None:
+        return False
+    tcp = jnp.asarray(data.site_xpos[layout.lip_site], jnp.float32)
+    approach = jnp.asarray(data.site_xmat[layout.lip_site].reshape(3, 3)[:, 2], jnp.float32)
+    return bool(_seals_fn()(tcp, approach, jnp.float32(cup.radius), jnp.float32(cup.lip_tolerance), prims, meshes))
+
+
+def _apply_pull(layout: _Layout, data, obj: int | None, pull: float) -> None:
+    """The vacuum's ``xfrc_applied``: ``pull`` N on object ``obj`` at the lip centre towards the cup,
+    the opposite on the cup (each with its moment about the body's COM); none for ``obj=None``."""
+    bodies = np.append(layout.object_body, layout.cup_body)
+    data.xfrc_applied[bodies] = 0.0
+    if obj is None:
+        return
+    point = data.site_xpos[layout.lip_site]
+    force = -pull * data.site_xmat[layout.lip_site].reshape(3, 3)[:, 2]      # along -approach
+    for body, f in ((layout.object_body[obj], force), (layout.cup_body, -force)):
+        data.xfrc_applied[body, :3] = f
+        data.xfrc_applied[body, 3:] = np.cross(point - data.xipos[body], f)
+
+
+def _pick(cobj: np.ndarray, n_objects: int) -> int:
+    """The object with the most of the given contacts (lowest index on ties)."""
+    return int(np.argmax(np.bincount(cobj, minlength=n_objects)))
+
+
+def _run_one(model, layout: _Layout, config: TrialConfig, gripper, pos: np.ndarray,
              quat: np.ndarray, command: np.ndarray, object_index: int | None):
-    """One trial; returns (label, reason, time_held, slip, peak_force, final_pose (7,))."""
+    """One trial (jaw or cup); returns (label, reason, time_held, slip, peak_force, final_pose (7,))."""
     import mujoco
 
     data = mujoco.MjData(model)
     n_objects = len(layout.object_qadr)
+    suction = layout.suction
     b = config.boundaries()
     dt = config.timestep
     end_close = int(np.rint(b[3] / dt))        # first step of the lift
@@ -232,7 +338,8 @@ def _run_one(model, layout: _Layout, config: TrialConfig, gripper: ParallelJaw, 
     qa = layout.wrist_qadr
     data.qpos[qa:qa + 3], data.qpos[qa + 3:qa + 7] = pos[0], quat[0]
     data.mocap_pos[layout.mocap], data.mocap_quat[layout.mocap] = pos[0], quat[0]
-    data.ctrl[layout.actuator] = gripper.stroke
+    if not suction:
+        data.ctrl[layout.actuator] = gripper.stroke
     mujoco.mj_forward(model, data)
 
     def pose(i):
@@ -257,14 +364,21 @@ def _run_one(model, layout: _Layout, config: TrialConfig, gripper: ParallelJaw, 
     obj = object_index
     rel_close = rel_drop = None
     drop_step = None
+    # vacuum state: checked (the seal check ran), sealed (pull on), lost (steps without lip contact)
+    checked = sealed = False
+    lost, gap0 = 0, 0.0
+    pull = gripper.max_pull if suction else 0.0
     warnings0 = data.warning[layout.badqacc].number
     vadr = layout.object_vadr
     lin = np.concatenate([np.arange(a, a + 3) for a in vadr])
-    open_ctrl = gripper.stroke
+    open_ctrl = 0.0 if suction else gripper.stroke
     for k in range(config.n_steps):
         data.mocap_pos[layout.mocap] = pos[k]
         data.mocap_quat[layout.mocap] = quat[k]
-        data.ctrl[layout.actuator] = 0.0 if command[k] >= 0.5 else open_ctrl
+        if suction:
+            _apply_pull(layout, data, obj if sealed and command[k] >= 0.5 else None, pull)
+        else:
+            data.ctrl[layout.actuator] = 0.0 if command[k] >= 0.5 else open_ctrl
         mujoco.mj_step(model, data)
         if (not (np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel)))
                 or data.warning[layout.badqacc].number != warnings0
@@ -278,6 +392,31 @@ def _run_one(model, layout: _Layout, config: TrialConfig, gripper: ParallelJaw, 
                 total[o] += force[0]
             np.maximum(peak, total, out=peak)
         step_end = k + 1                          # data.time == step_end * dt
+        if suction:
+            on_lip = cobj[cpad == _LIP]
+            if not checked and command[k] >= 0.5 and step_end <= end_close:
+                if obj is not None:
+                    on_lip = on_lip[on_lip == obj]
+                if len(on_lip):                   # first touch in the close phase: the seal check
+                    obj = _pick(on_lip, n_objects)
+                    checked = True
+                    if not _lip_seals(model, data, layout, obj, gripper):
+                        return result(INVALID, UNSEALED, obj=obj)
+                    sealed = True
+                    gap0 = _in_frame(data, layout.lip_site, data.xpos[layout.object_body[obj]])[2]
+            elif sealed:                          # the seal breaks, for good, on either limit
+                lost = 0 if np.any(on_lip == obj) else lost + 1
+                gap = _in_frame(data, layout.lip_site, data.xpos[layout.object_body[obj]])[2] - gap0
+                if lost > SEAL_LOST_STEPS or gap > gripper.lip_tolerance:
+                    sealed = False
+                    if step_end > end_close:
+                        drop_step = step_end
+                        rel_drop = _object_in_tcp(layout, data, obj)
+            if step_end == end_close:
+                if not checked:
+                    return result(INVALID, NO_CONTACT, obj=obj)
+                rel_close = _object_in_tcp(layout, data, obj)
+            continue
         if step_end == end_close:
             if obj is None:
                 on_pad = cobj[cpad > 0]
@@ -285,8 +424,7 @@ def _run_one(model, layout: _Layout, config: TrialConfig, gripper: ParallelJaw, 
                     return result(INVALID, NO_CONTACT)
                 both = [o for o in np.unique(on_pad)
                         if {1, 2} <= set(cpad[(cobj == o) & (cpad > 0)].tolist())]
-                counts = np.bincount(on_pad, minlength=n_objects)
-                obj = int(both[0]) if both else int(np.argmax(counts))
+                obj = int(both[0]) if both else _pick(on_pad, n_objects)
             elif not np.any((cobj == obj) & (cpad > 0)):
                 return result(INVALID, NO_CONTACT, obj=obj)
             rel_close = _object_in_tcp(layout, data, obj)
@@ -301,15 +439,62 @@ def _run_one(model, layout: _Layout, config: TrialConfig, gripper: ParallelJaw, 
         return result(INVALID, NO_CONTACT, obj=obj)
     pads = set(cpad[cobj == obj].tolist())
     risen = data.qpos[layout.object_qadr[obj] + 2] - start_z[obj]
-    held = {1, 2} <= pads and risen >= 0.5 * config.lift_height
-    if drop_step is None:
+    grip = sealed and _LIP in pads if suction else {1, 2} <= pads
+    held = grip and risen >= 0.5 * config.lift_height
+    if drop_step is None and (grip or not suction):
         time_held = config.n_steps * dt - lift_start
+        rel_end = _object_in_tcp(layout, data, obj)
+    elif drop_step is None:                        # a seal lost before the lift (or the lip lost at the end)
+        time_held = 0.0 if not sealed else config.n_steps * dt - lift_start
         rel_end = _object_in_tcp(layout, data, obj)
     else:
         time_held = drop_step * dt - lift_start
         rel_end = rel_drop
     return result(HELD if held else DROPPED, NONE, max(time_held, 0.0), np.linalg.norm(rel_end - rel_close),
                   peak[obj], obj=obj)
+
+
+def _check_run_args(scene, grasps, config, object_index):
+    if not isinstance(grasps, GraspSet):
+        fail("grasps", "an mjxgrasp.GraspSet", type(grasps).__name__)
+    if not isinstance(config, TrialConfig):
+        fail("config", "an mjxgrasp.trial.TrialConfig", type(config).__name__)
+    if config.free_floating:
+        fail("config", "free_floating=False (the MuJoCo engine runs trials on a support)", "free_floating=True")
+    if grasps.frame != "world":
+        fail("grasps", 'grasps in the "world" frame', f'frame "{grasps.frame}"')
+    if object_index is not None and (isinstance(object_index, bool) or not isinstance(object_index, (int, np.integer))
+                                     or not 0 <= object_index < len(scene.objects)):
+        fail("object_index", f"None or an index from 0 to {len(scene.objects) - 1}", repr(object_index))
+
+
+def _run_trials(scene, grasps, gripper, config, model_and_names, object_index, threads) -> Outcomes:
+    """The trials of either gripper on the merged model (arguments already checked)."""
+    model, names = model_and_names
+    if abs(model.opt.timestep - config.timestep) > 1e-12:
+        model.opt.timestep = config.timestep
+    layout = _Layout(model, names, len(scene.objects))
+    n = len(grasps)
+    label = np.full(n, INVALID, np.int8)
+    reason = np.full(n, NO_CONTACT, np.int8)
+    time_held, slip, peak = np.zeros(n), np.zeros(n), np.zeros(n)
+    final = np.tile(scene.poses[object_index or 0], (n, 1)).astype(np.float64)
+    rows = np.flatnonzero(grasps.valid)
+    if len(rows):
+        pos, quat = _trajectories(config, grasps.position[rows], grasps.rotation[rows])
+        t = np.arange(config.n_steps) * config.timestep
+        command = np.asarray(gripper_command(config, jnp.asarray(t, jnp.float32)))
+        oi = None if object_index is None else int(object_index)
+        work = lambda j: _run_one(model, layout, config, gripper, pos[j], quat[j], command, oi)
+        workers = max(1, min(int(threads or 1), len(rows)))
+        if workers == 1:
+            results = [work(j) for j in range(len(rows))]
+        else:
+            with ThreadPoolExecutor(workers) as pool:
+                results = list(pool.map(work, range(len(rows))))
+        for row, (lab, rea, th, sl, pf, fp) in zip(rows, results):
+            label[row], reason[row], time_held[row], slip[row], peak[row], final[row] = lab, rea, th, sl, pf, fp
+    return Outcomes(label=label, reason=reason, time_held=time_held, slip=slip, peak_force=peak, final_pose=final)
 
 
 def run_jaw_trials(scene: Scene, grasps: GraspSet, gripper: ParallelJaw, config: TrialConfig = DEFAULT_CONFIG, *,
@@ -339,39 +524,31 @@ def run_jaw_trials(scene: Scene, grasps: GraspSet, gripper: ParallelJaw, config:
       ``peak_force`` (N, largest sum of normal forces between gripper and object,
       ``mj_contactForce``), ``final_pose`` (object position and quaternion at the end).
     """
-    if not isinstance(grasps, GraspSet):
-        fail("grasps", "an mjxgrasp.GraspSet", type(grasps).__name__)
-    if not isinstance(config, TrialConfig):
-        fail("config", "an mjxgrasp.trial.TrialConfig", type(config).__name__)
-    if config.free_floating:
-        fail("config", "free_floating=False (the MuJoCo engine runs trials on a support)", "free_floating=True")
-    if grasps.frame != "world":
-        fail("grasps", 'grasps in the "world" frame', f'frame "{grasps.frame}"')
-    if object_index is not None and (isinstance(object_index, bool) or not isinstance(object_index, (int, np.integer))
-                                     or not 0 <= object_index < len(scene.objects)):
-        fail("object_index", f"None or an index from 0 to {len(scene.objects) - 1}", repr(object_index))
-    model, names = trial_model(scene, gripper)
-    if abs(model.opt.timestep - config.timestep) > 1e-12:
-        model.opt.timestep = config.timestep
-    layout = _Layout(model, names, len(scene.objects))
-    n = len(grasps)
-    label = np.full(n, INVALID, np.int8)
-    reason = np.full(n, NO_CONTACT, np.int8)
-    time_held, slip, peak = np.zeros(n), np.zeros(n), np.zeros(n)
-    final = np.tile(scene.poses[object_index or 0], (n, 1)).astype(np.float64)
-    rows = np.flatnonzero(grasps.valid)
-    if len(rows):
-        pos, quat = _trajectories(config, grasps.position[rows], grasps.rotation[rows])
-        t = np.arange(config.n_steps) * config.timestep
-        command = np.asarray(gripper_command(config, jnp.asarray(t, jnp.float32)))
-        oi = None if object_index is None else int(object_index)
-        work = lambda j: _run_one(model, layout, config, gripper, pos[j], quat[j], command, oi)
-        workers = max(1, min(int(threads or 1), len(rows)))
-        if workers == 1:
-            results = [work(j) for j in range(len(rows))]
-        else:
-            with ThreadPoolExecutor(workers) as pool:
-                results = list(pool.map(work, range(len(rows))))
-        for row, (lab, rea, th, sl, pf, fp) in zip(rows, results):
-            label[row], reason[row], time_held[row], slip[row], peak[row], final[row] = lab, rea, th, sl, pf, fp
-    return Outcomes(label=label, reason=reason, time_held=time_held, slip=slip, peak_force=peak, final_pose=final)
+    _check_run_args(scene, grasps, config, object_index)
+    return _run_trials(scene, grasps, gripper, config, trial_model(scene, gripper), object_index, threads)
+
+
+def run_suction_trials(scene: Scene, grasps: GraspSet, cup: SuctionCup, config: TrialConfig = DEFAULT_CONFIG, *,
+                       object_index: int | None = None, threads: int = 1) -> Outcomes:
+    """Run one suction trial per valid grasp on MuJoCo C and label it (vacuum model: module docstring).
+
+    As :func:`run_jaw_trials`, with the cup's lip in place of the pads.
+
+    Args:
+      scene: objects on a support.
+      grasps: N grasps (TCP = lip centre (N, 3) m, rotation (N, 3, 3) with z approach);
+        invalid (padding) rows get ``invalid: no contact`` without simulation.
+      cup: the :class:`mjxgrasp.SuctionCup` (``vacuum``, ``area``, ``lip_tolerance``).
+      config: the trial (``free_floating`` is not supported by this engine yet).
+      object_index: the object to grasp; default: the one the lip first touches in the close phase.
+      threads: worker threads (default 1); results do not depend on it.
+
+    Returns:
+      :class:`~mjxgrasp.outcomes.Outcomes` of N trials: ``time_held`` (s from the lift's start
+      until the seal broke), ``slip`` (m, the object's displacement in the TCP frame from the
+      end of the close phase to the end or the break), ``peak_force`` (N, largest sum of
+      normal contact forces between cup and object: the pull presses them together),
+      ``final_pose``.
+    """
+    _check_run_args(scene, grasps, config, object_index)
+    return _run_trials(scene, grasps, cup, config, suction_trial_model(scene, cup), object_index, threads)
