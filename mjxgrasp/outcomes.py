@@ -8,7 +8,7 @@ import numpy as np
 
 from ._checks import fail
 
-__all__ = ["LABELS", "REASONS", "Outcomes"]
+__all__ = ["LABELS", "REASONS", "Outcomes", "is_held", "HELD_RISE_FRACTION"]
 
 #: Labels, by code.
 LABELS = ("held", "dropped", "invalid")
@@ -17,6 +17,16 @@ HELD, DROPPED, INVALID = range(3)
 #: Why a trial is invalid, by code (0 for valid trials).
 REASONS = ("", "collision at pre-grasp", "no contact", "unsealed", "unstable simulation")
 NONE, COLLISION, NO_CONTACT, UNSEALED, UNSTABLE = range(5)
+
+
+#: A held object has risen by at least this fraction of the lift height.
+HELD_RISE_FRACTION = 0.5
+
+
+def is_held(touching, risen, lift_height):
+    """The held rule of every engine: the gripper still touches the object (both pads, or a
+    sealed lip) at the end and the object has risen by ``HELD_RISE_FRACTION`` of the lift."""
+    return touching & (risen >= HELD_RISE_FRACTION * lift_height)
 
 
 @dataclass(frozen=True)

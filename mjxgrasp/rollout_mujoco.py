@@ -80,6 +80,7 @@ from .outcomes import (
     DROPPED,
     HELD,
     INVALID,
+    is_held,
     NO_CONTACT,
     NONE,
     UNSEALED,
@@ -440,7 +441,7 @@ def _run_one(model, layout: _Layout, config: TrialConfig, gripper, pos: np.ndarr
     pads = set(cpad[cobj == obj].tolist())
     risen = data.qpos[layout.object_qadr[obj] + 2] - start_z[obj]
     grip = sealed and _LIP in pads if suction else {1, 2} <= pads
-    held = grip and risen >= 0.5 * config.lift_height
+    held = bool(is_held(grip, risen, config.lift_height))
     if drop_step is None and (grip or not suction):
         time_held = config.n_steps * dt - lift_start
         rel_end = _object_in_tcp(layout, data, obj)

@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-import mjxgrasp as mg
 from mjxgrasp.trial import Phase, TrialConfig, gripper_command, phase_at, wrist_target
 
 TOP_DOWN = np.diag([1.0, -1.0, -1.0])           # x closing along world x, approach straight down

@@ -1,0 +1,119 @@
+"""The MJX engine for jaw trials gives the C engine's labels on the same inputs (small, on CPU).
+
+MJX on CPU compiles a trial in ~25 s (2 cores) and a new scene MJCF (another mass) compiles
+again: the always-on test uses one scene; the heavy-box (dropped) comparison compiles a
+second one and runs only with ``MJXGRASP_SLOW_TESTS=1``.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+
+import numpy as np
+import pytest
+
+import mjxgrasp as mg
+from mjxgrasp.outcomes import DROPPED, HELD, INVALID, NO_CONTACT, NONE
+from mjxgrasp.rollout_mjx import (
+    _quat_from_matrix,
+    label_from_quantities,
+    run_jaw_trials_mjx,
+    trace_count,
+)
+from mjxgrasp.rollout_mujoco import _quat_from_matrices, run_jaw_trials
+from mjxgrasp.trial import TrialConfig
+
+slow = pytest.mark.skipif(not os.environ.get("MJXGRASP_SLOW_TESTS"),
+                          reason="a second MJX compile (~25 s on CPU); set MJXGRASP_SLOW_TESTS=1")
+
+TOP_DOWN = np.diag([1.0, -1.0, -1.0])
+H = 0.02                                             # 40 mm cube
+JAW = mg.ParallelJaw.franka(pad_friction=0.3)      # 2 mu F = 42 N: 0.5 kg holds, 8 kg slips
+# 387 steps: short approach, 0.5 s close (the Franka needs 0.4 s for 80 -> 40 mm), 3 cm lift
+CONFIG = TrialConfig(shake=(), settle_time=0.01, clearance=0.01, close_time=0.5, lift_acceleration=2.0,
+                     lift_speed=0.8, lift_height=0.03, hold_time=0.05)
+
+
+def _scene(mass: float) -> mg.Scene:
+    box = mg.Object.box((H, H, H), mass=mass, friction=0.3)
+    return mg.Scene((box,), "table", np.array([[0.0, 0.0, H, 1.0, 0.0, 0.0, 0.0]]))
+
+
+def _grasps(positions, valid=None) -> mg.GraspSet:
+    p = np.asarray(positions, float).reshape(-1, 3)
+    n = len(p)
+    return mg.GraspSet(position=p, approach=np.tile([0.0, 0.0, -1.0], (n, 1)), rotation=np.tile(TOP_DOWN, (n, 1, 1)),
+                       score=np.zeros(n), uv=np.zeros((n, 2)), valid=np.ones(n, bool) if valid is None else valid)
+
+
+def _agree(c, x):
+    assert list(x.label) == list(c.label) and list(x.reason) == list(c.reason), (c.names, x.names)
+    np.testing.assert_allclose(x.time_held, c.time_held, atol=2 * CONFIG.timestep + 1e-6)
+    np.testing.assert_allclose(x.slip, c.slip, atol=1e-3)
+    np.testing.assert_allclose(x.peak_force, c.peak_force, rtol=0.05, atol=1.0)
+    np.testing.assert_allclose(x.final_pose[:, :3], c.final_pose[:, :3], atol=1e-3)
+
+
+def test_quaternions_and_label_rule_match_the_c_engine():
+    rng = np.random.default_rng(0)
+    q = rng.normal(size=(8, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    import mujoco
+    mats = np.zeros((8, 9))
+    for i in range(8):
+        mujoco.mju_quat2Mat(mats[i], q[i])
+    mats = mats.reshape(8, 3, 3)
+    ref = _quat_from_matrices(mats)
+    got = np.array([np.asarray(_quat_from_matrix(m.astype(np.float32))) for m in mats])
+    np.testing.assert_allclose(got, ref, atol=1e-5)
+    lab = label_from_quantities(np.array([NONE, NONE, NONE, NO_CONTACT]), np.array([True, True, False, True]),
+                                np.array([True, True, True, True]), np.array([0.02, 0.01, 0.03, 0.03]), 0.03)
+    assert list(lab) == [HELD, DROPPED, DROPPED, INVALID]
+
+
+def test_bad_arguments_name_the_argument():
+    scene, g = _scene(0.5), _grasps([0.0, 0.0, H])
+    with pytest.raises(ValueError, match="object_index"):
+        run_jaw_trials_mjx(scene, g, JAW, CONFIG, object_index=2)
+    with pytest.raises(ValueError, match="batch_size"):
+        run_jaw_trials_mjx(scene, g, JAW, CONFIG, batch_size=0)
+    with pytest.raises(ValueError, match="free_floating"):
+        run_jaw_trials_mjx(scene, g, JAW, TrialConfig(free_floating=True))
+    none = run_jaw_trials_mjx(scene, _grasps([0.0, 0.0, H], valid=np.array([False])), JAW, CONFIG)
+    assert none.names == ["invalid: no contact"]                 # padding rows: no simulation, no compile
+
+
+def test_light_box_held_and_beside_no_contact_agree_without_recompiling():
+    scene = _scene(0.5)
+    grasps = _grasps([[0.0, 0.0, H], [0.1, 0.0, H], [0.0, 0.0, 0.0], [0.0, 0.003, H]],
+                     valid=np.array([True, True, False, True]))
+    c = run_jaw_trials(scene, grasps, JAW, CONFIG)
+    assert c.names == ["held", "invalid: no contact", "invalid: no contact", "held"]
+    before = trace_count()
+    t0 = time.perf_counter()
+    x = run_jaw_trials_mjx(scene, grasps, JAW, CONFIG, batch_size=2)       # 3 valid rows: 2 chunks, one padded
+    first = time.perf_counter() - t0
+    assert trace_count() == before + 1
+    _agree(c, x)
+    # same shapes, other grasps: the compiled rollout is reused
+    moved = _grasps([[0.0, 0.002, H], [0.0, 0.1, H], [0.0, 0.0, 0.0], [0.002, 0.0, H]],
+                    valid=np.array([True, True, False, True]))
+    t0 = time.perf_counter()
+    again = run_jaw_trials_mjx(scene, moved, JAW, CONFIG, batch_size=2)
+    second = time.perf_counter() - t0
+    assert trace_count() == before + 1, "recompiled"
+    _agree(run_jaw_trials(scene, moved, JAW, CONFIG), again)
+    print(f"\nMJX CPU: first call (compile + run) {first:.1f} s, second {second:.2f} s "
+          f"for {CONFIG.n_steps}-step trials, batch 2")
+
+
+@slow
+def test_heavy_box_dropped_agrees():
+    scene = _scene(8.0)
+    grasps = _grasps([[0.0, 0.0, H], [0.1, 0.0, H]])
+    c = run_jaw_trials(scene, grasps, JAW, CONFIG)
+    assert c.names == ["dropped", "invalid: no contact"]
+    x = run_jaw_trials_mjx(scene, grasps, JAW, CONFIG)
+    _agree(c, x)
+    assert x.slip[0] > 0.02                                     # slid out of the pads during the lift
