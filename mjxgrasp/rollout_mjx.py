@@ -58,7 +58,7 @@ from .outcomes import (
     UNSTABLE,
     Outcomes,
 )
-from .rollout_mujoco import DEFAULT_CONFIG, MAX_OBJECT_SPEED, trial_model
+from .rollout_mujoco import DEFAULT_CONFIG, MAX_OBJECT_SPEED, check_trial_args, trial_model
 from .scene import Scene
 from .trial import TrialConfig, gripper_command, wrist_target
 
@@ -297,17 +297,7 @@ def run_jaw_trials_mjx(scene: Scene, grasps: GraspSet, gripper: ParallelJaw, con
         fail("scene", "an mjxgrasp.Scene", type(scene).__name__)
     if not isinstance(gripper, ParallelJaw):
         fail("gripper", "an mjxgrasp.ParallelJaw", type(gripper).__name__)
-    if not isinstance(grasps, GraspSet):
-        fail("grasps", "an mjxgrasp.GraspSet", type(grasps).__name__)
-    if not isinstance(config, TrialConfig):
-        fail("config", "an mjxgrasp.trial.TrialConfig", type(config).__name__)
-    if config.free_floating:
-        fail("config", "free_floating=False (the MJX engine runs trials on a support)", "free_floating=True")
-    if grasps.frame != "world":
-        fail("grasps", 'grasps in the "world" frame', f'frame "{grasps.frame}"')
-    if object_index is not None and (isinstance(object_index, bool) or not isinstance(object_index, (int, np.integer))
-                                     or not 0 <= object_index < len(scene.objects)):
-        fail("object_index", f"None or an index from 0 to {len(scene.objects) - 1}", repr(object_index))
+    check_trial_args(scene, grasps, config, object_index, engine="MJX")
     if batch_size is not None and (isinstance(batch_size, bool) or not isinstance(batch_size, (int, np.integer))
                                    or batch_size < 1):
         fail("batch_size", "None or a positive integer", repr(batch_size))

@@ -90,7 +90,7 @@ from .outcomes import (
 from .scene import Scene
 from .trial import TrialConfig, gripper_command, wrist_target
 
-__all__ = ["GRIPPER_NAME", "MAX_OBJECT_SPEED", "SEAL_LOST_STEPS", "run_jaw_trials", "run_suction_trials",
+__all__ = ["GRIPPER_NAME", "MAX_OBJECT_SPEED", "SEAL_LOST_STEPS", "check_trial_args", "run_jaw_trials", "run_suction_trials",
            "suction_trial_model", "trial_model"]
 
 #: An object faster than this (m/s) marks the simulation as unstable.
@@ -455,13 +455,14 @@ def _run_one(model, layout: _Layout, config: TrialConfig, gripper, pos: np.ndarr
                   peak[obj], obj=obj)
 
 
-def _check_run_args(scene, grasps, config, object_index):
+def check_trial_args(scene, grasps, config, object_index, engine: str = "MuJoCo") -> None:
+    """The argument checks every engine's trial runner shares (ValueError naming the argument)."""
     if not isinstance(grasps, GraspSet):
         fail("grasps", "an mjxgrasp.GraspSet", type(grasps).__name__)
     if not isinstance(config, TrialConfig):
         fail("config", "an mjxgrasp.trial.TrialConfig", type(config).__name__)
     if config.free_floating:
-        fail("config", "free_floating=False (the MuJoCo engine runs trials on a support)", "free_floating=True")
+        fail("config", f"free_floating=False (the {engine} engine runs trials on a support)", "free_floating=True")
     if grasps.frame != "world":
         fail("grasps", 'grasps in the "world" frame', f'frame "{grasps.frame}"')
     if object_index is not None and (isinstance(object_index, bool) or not isinstance(object_index, (int, np.integer))
@@ -525,7 +526,7 @@ def run_jaw_trials(scene: Scene, grasps: GraspSet, gripper: ParallelJaw, config:
       ``peak_force`` (N, largest sum of normal forces between gripper and object,
       ``mj_contactForce``), ``final_pose`` (object position and quaternion at the end).
     """
-    _check_run_args(scene, grasps, config, object_index)
+    check_trial_args(scene, grasps, config, object_index)
     return _run_trials(scene, grasps, gripper, config, trial_model(scene, gripper), object_index, threads)
 
 
@@ -551,5 +552,5 @@ def run_suction_trials(scene: Scene, grasps: GraspSet, cup: SuctionCup, config: 
       normal contact forces between cup and object: the pull presses them together),
       ``final_pose``.
     """
-    _check_run_args(scene, grasps, config, object_index)
+    check_trial_args(scene, grasps, config, object_index)
     return _run_trials(scene, grasps, cup, config, suction_trial_model(scene, cup), object_index, threads)
