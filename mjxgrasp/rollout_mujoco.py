@@ -88,7 +88,7 @@ from .outcomes import (
     Outcomes,
 )
 from .scene import Scene
-from .trial import TrialConfig, gripper_command, wrist_target
+from .trial import SUCTION_CONFIG, TrialConfig, gripper_command, wrist_target
 
 __all__ = ["GRIPPER_NAME", "MAX_OBJECT_SPEED", "SEAL_LOST_STEPS", "check_trial_args", "run_jaw_trials", "run_suction_trials",
            "suction_trial_model", "trial_model"]
@@ -530,7 +530,7 @@ def run_jaw_trials(scene: Scene, grasps: GraspSet, gripper: ParallelJaw, config:
     return _run_trials(scene, grasps, gripper, config, trial_model(scene, gripper), object_index, threads)
 
 
-def run_suction_trials(scene: Scene, grasps: GraspSet, cup: SuctionCup, config: TrialConfig = DEFAULT_CONFIG, *,
+def run_suction_trials(scene: Scene, grasps: GraspSet, cup: SuctionCup, config: TrialConfig = SUCTION_CONFIG, *,
                        object_index: int | None = None, threads: int = 1) -> Outcomes:
     """Run one suction trial per valid grasp on MuJoCo C and label it (vacuum model: module docstring).
 
@@ -541,7 +541,9 @@ def run_suction_trials(scene: Scene, grasps: GraspSet, cup: SuctionCup, config: 
       grasps: N grasps (TCP = lip centre (N, 3) m, rotation (N, 3, 3) with z approach);
         invalid (padding) rows get ``invalid: no contact`` without simulation.
       cup: the :class:`mjxgrasp.SuctionCup` (``vacuum``, ``area``, ``lip_tolerance``).
-      config: the trial (``free_floating`` is not supported by this engine yet).
+      config: the trial (``free_floating`` is not supported by this engine yet); the default
+        presses the lip 2 mm onto the surface (``trial.SUCTION_CONFIG``), so that grasps placed
+        exactly on the surface, as the candidate generators place them, touch and seal.
       object_index: the object to grasp; default: the one the lip first touches in the close phase.
       threads: worker threads (default 1); results do not depend on it.
 

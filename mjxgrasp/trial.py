@@ -31,8 +31,8 @@ import numpy as np
 
 from ._checks import fail, positive_number
 
-__all__ = ["ShakeStep", "DEFAULT_SHAKE", "TrialConfig", "Phase", "wrist_target", "gripper_command",
-           "phase_at"]
+__all__ = ["ShakeStep", "DEFAULT_SHAKE", "TrialConfig", "SUCTION_CONFIG", "Phase", "wrist_target",
+           "gripper_command", "phase_at"]
 
 
 class ShakeStep(NamedTuple):
@@ -89,6 +89,10 @@ class TrialConfig:
       hold_time: still time at the end.
       free_floating: no support; the object is held in place until the gripper has closed
         and lifted along -approach (as large simulated grasp datasets do).
+      press: metres the target moves past the grasp point along the approach at the start
+        of the close phase (at ``approach_speed``), >= 0. A suction cup needs its lip pressed
+        onto the surface to touch and seal (``SUCTION_CONFIG`` presses 2 mm); jaws close at
+        the grasp point (0).
     """
 
     timestep: float = 0.002
@@ -102,11 +106,14 @@ class TrialConfig:
     shake: tuple = DEFAULT_SHAKE
     hold_time: float = 0.25
     free_floating: bool = False
+    press: float = 0.0
 
     def __post_init__(self):
         for f in fields(self):
-            if f.name not in ("shake", "free_floating"):
+            if f.name not in ("shake", "free_floating", "press"):
                 object.__setattr__(self, f.name, positive_number(f.name, getattr(self, f.name)))
+        if self.press != 0:
+            object.__setattr__(self, "press", positive_number("press", self.press))
         steps = tuple(ShakeStep(*s) for s in self.shake)
         for s in steps:
             if s.axis not in ("x", "y", "z") or s.kind not in ("translate", "rotate"):
@@ -189,6 +196,7 @@ def wrist_target(config: TrialConfig, position, rotation, t):
     approach = rotation[:, 2]
     # back off along the approach, then move in at constant speed
     back = config.clearance - config.approach_speed * jnp.clip(t - b[1], 0.0, b[2] - b[1])
+    back = back - jnp.clip(config.approach_speed * (t - b[2]), 0.0, config.press)   # lip compression
     up = jnp.array([0.0, 0.0, 1.0]) if not config.free_floating else -approach
     lifted = _lift_distance(config, jnp.clip(t - b[3], 0.0, b[4] - b[3]))
     pos = position - back[..., None] * approach + lifted[..., None] * up
@@ -210,3 +218,7 @@ def wrist_target(config: TrialConfig, position, rotation, t):
 def gripper_command(config: TrialConfig, t) -> jax.Array:
     """Closure command at ``t``: 0 = open (or vacuum off) until the close phase, 1 after."""
     return (jnp.asarray(t) >= config.boundaries()[2]).astype(jnp.float32)
+
+
+#: The default trial of a suction cup: the lip is pressed 2 mm onto the surface to seal.
+SUCTION_CONFIG = TrialConfig(press=0.002)

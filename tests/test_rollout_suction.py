@@ -79,3 +79,14 @@ def test_bitwise_determinism():
     assert first.names == ["held", "invalid: unsealed", "held"]
     for name in ("label", "reason", "time_held", "slip", "peak_force", "final_pose"):
         assert np.array_equal(getattr(first, name), getattr(again, name)), name
+
+
+def test_grasps_on_the_surface_need_the_lip_pressed():
+    """A candidate lies exactly on the surface: without a press the lip never touches it."""
+    from dataclasses import replace
+
+    box = _scene(mg.Object.box(HALF, mass=0.2))
+    on_surface = _grasps([0.0, 0.0, 2 * HALF[2]])
+    pressed = run_suction_trials(box, on_surface, CUP, replace(CONFIG, press=0.002))
+    assert pressed.names == ["held"]
+    assert run_suction_trials(box, on_surface, CUP, replace(CONFIG, press=0.0)).names == ["invalid: no contact"]

@@ -87,3 +87,12 @@ def test_config_from_dict_rejects_unknown_keys():
     assert TrialConfig.from_dict({"lift_height": 0.2}).lift_height == 0.2
     with pytest.raises(ValueError, match=r"^trial: expected .*unknown keys \['lift'\]"):
         TrialConfig.from_dict({"lift": 0.2})
+
+
+def test_press_moves_the_target_past_the_grasp_during_close():
+    c = TrialConfig(press=0.002)
+    b = c.boundaries()
+    pos, _ = _at(c, [b[2], b[2] + 0.5 * c.press / c.approach_speed, b[3] - 1e-3])
+    np.testing.assert_allclose(pos[:, 2], GRASP[2] - np.array([0.0, 0.001, 0.002]), atol=1e-6)
+    with pytest.raises(ValueError, match="^press: expected"):
+        TrialConfig(press=-0.001)
