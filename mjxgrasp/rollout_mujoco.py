@@ -37,7 +37,7 @@ threads.
 Suction (:func:`run_suction_trials`; the same vacuum model is meant for the MJX engine):
 
 - **seal check**: at the first step of the close phase at which the cup's lip geom touches
-  an object (a MuJoCo contact; the grasp's TCP must reach the surface, e.g. 0.2 mm past it),
+  an object (a MuJoCo contact: the TCP must reach the surface; ``trial.SUCTION_CONFIG`` presses 2 mm),
   :func:`mjxgrasp.vacuum.seals` runs on that object's render geoms (primitives / visual
   meshes, at their poses now) from the lip site's pose now; no seal -> ``invalid: unsealed``;
   no lip contact by the end of the close phase -> ``invalid: no contact``;
@@ -45,19 +45,21 @@ Suction (:func:`run_suction_trials`; the same vacuum model is meant for the MJX 
   ``vacuum * area`` N on the object at the lip centre along -approach (towards the cup), with
   its moment about the object's COM, and the opposite on the cup body. Set before each
   ``mj_step`` from the kinematics of the previous step (one step of lag in the lever arm);
-- **break** (permanent): the lip-object contact lost for more than :data:`SEAL_LOST_STEPS`
-  steps, or the object's COM moved away from the lip plane (lip-site z) by more than
-  ``lip_tolerance`` since the seal;
+- **break** (permanent): as soon as any rim point leaks, i.e. the object's surface under it
+  lies more than ``lip_tolerance`` beyond the lip plane (the seal check's criterion, applied
+  every step with ``mj_ray`` from the rim points along the approach: :func:`_rim_gaps`) —
+  which is what happens when the load exceeds the pull and the object separates, or when
+  the object rocks or slides until the lip no longer covers a surface;
 - **held**: still sealed at the end, the lip touching the object, risen by at least half the
   lift height; ``dropped`` otherwise. ``time_held`` runs to the break.
 
 Shear and moment limits are not separate thresholds: shear is carried by the lip contact's
 friction (normal force = pull - load), moments by the contact patch and the pull's lever arm.
-Not modelled: leaks or a re-check of the seal while the object slides along the face (only the
-separation and contact loss break it), peeling about an edge that keeps the COM within the
-tolerance, flow / evacuation time (the pull is on at once), pressure-dependent area, the
-bellows' lateral compliance. Known gap: the vacuum-limit transition measures at 0.875 m*
-(test marked xfail): the seal breaks a little early at the lift's start.
+Not modelled: flow / evacuation time (the pull is on at once), pressure-dependent area, the
+bellows' tilt and lateral compliance (the lip is a rigid 16-gon on an axial spring, so on
+curved surfaces it rocks where a real bellows would conform, and shake twists can open a rim
+gap). The vacuum-limit transition measures within 10% of dP A / (g + a)
+(``tests/test_rollout_suction.py``).
 """
 
 from __future__ import annotations
@@ -87,10 +89,10 @@ from .outcomes import (
     UNSTABLE,
     Outcomes,
 )
-from .scene import Scene
+from .scene import RENDER_GROUPS, Scene
 from .trial import SUCTION_CONFIG, TrialConfig, gripper_command, wrist_target
 
-__all__ = ["GRIPPER_NAME", "MAX_OBJECT_SPEED", "SEAL_LOST_STEPS", "check_trial_args", "run_jaw_trials", "run_suction_trials",
+__all__ = ["GRIPPER_NAME", "MAX_OBJECT_SPEED", "check_trial_args", "run_jaw_trials", "run_suction_trials",
            "suction_trial_model", "trial_model"]
 
 #: An object faster than this (m/s) marks the simulation as unstable.
@@ -103,9 +105,6 @@ DEFAULT_CONFIG = TrialConfig()
 _PARK_POS = (0.0, 0.0, 1.0)
 # Trajectories are computed for this many trials at a time (bounds memory: T x 12 floats each).
 _CHUNK = 256
-#: Steps (10 ms at 2 ms) the lip-object contact may be lost before the seal counts as broken (a gap
-#: of a fraction of a millimetre under the compliant lip is not a leak; see the module docstring).
-SEAL_LOST_STEPS = 5
 # Pad code of the cup's lip (1 and 2 are the jaw's pads).
 _LIP = 3
 
@@ -286,7 +285,6 @@ def _seals_fn():
 def _lip_seals(model, data, layout: _Layout, obj: int, cup: SuctionCup) -> bool:
     """:func:`mjxgrasp.vacuum.seals` of the lip (site pose now) on object ``obj``'s render geoms now."""
     from .render import SceneGeometry
-    from .scene import RENDER_GROUPS
 
     body = layout.object_body[obj]
     prims, meshes = {}, None
@@ -303,6 +301,27 @@ def _lip_seals(model, data, layout: _Layout, obj: int, cup: SuctionCup) -> bool:
     tcp = jnp.asarray(data.site_xpos[layout.lip_site], jnp.float32)
     approach = jnp.asarray(data.site_xmat[layout.lip_site].reshape(3, 3)[:, 2], jnp.float32)
     return bool(_seals_fn()(tcp, approach, jnp.float32(cup.radius), jnp.float32(cup.lip_tolerance), prims, meshes))
+
+
+def _rim_gaps(model, data, layout: _Layout, obj: int, cup: SuctionCup, rim_local: np.ndarray) -> np.ndarray:
+    """Gaps (n_rim,) between the lip plane and object ``obj`` under each rim point, now (MuJoCo rays).
+
+    The rays of :func:`mjxgrasp.vacuum.rim_rays` (``rim_local``: their origins in the lip
+    site's frame), cast with ``mj_ray`` past the cup's own geoms; inf where a ray misses the
+    object or meets another body first.
+    """
+    import mujoco
+
+    rot = data.site_xmat[layout.lip_site].reshape(3, 3)
+    origins = data.site_xpos[layout.lip_site] + rim_local @ rot.T
+    gaps = np.full(len(origins), np.inf)
+    geom = np.zeros(1, np.int32)
+    groups = np.asarray(RENDER_GROUPS, np.uint8)
+    for i, origin in enumerate(origins):
+        dist = mujoco.mj_ray(model, data, origin, rot[:, 2].copy(), groups, 1, layout.cup_body, geom)
+        if dist >= 0 and model.geom_bodyid[geom[0]] == layout.object_body[obj]:
+            gaps[i] = dist - cup.lip_tolerance
+    return gaps
 
 
 def _apply_pull(layout: _Layout, data, obj: int | None, pull: float) -> None:
@@ -365,10 +384,12 @@ def _run_one(model, layout: _Layout, config: TrialConfig, gripper, pos: np.ndarr
     obj = object_index
     rel_close = rel_drop = None
     drop_step = None
-    # vacuum state: checked (the seal check ran), sealed (pull on), lost (steps without lip contact)
+    # vacuum state: checked (the seal check ran), sealed (pull on)
     checked = sealed = False
-    lost, gap0 = 0, 0.0
     pull = gripper.max_pull if suction else 0.0
+    if suction:
+        rim_local = np.asarray(vacuum.rim_rays(jnp.zeros(3), jnp.array([0.0, 0.0, 1.0]), gripper.radius,
+                                               gripper.lip_tolerance)[0], np.float64)
     warnings0 = data.warning[layout.badqacc].number
     vadr = layout.object_vadr
     lin = np.concatenate([np.arange(a, a + 3) for a in vadr])
@@ -404,11 +425,8 @@ def _run_one(model, layout: _Layout, config: TrialConfig, gripper, pos: np.ndarr
                     if not _lip_seals(model, data, layout, obj, gripper):
                         return result(INVALID, UNSEALED, obj=obj)
                     sealed = True
-                    gap0 = _in_frame(data, layout.lip_site, data.xpos[layout.object_body[obj]])[2]
-            elif sealed:                          # the seal breaks, for good, on either limit
-                lost = 0 if np.any(on_lip == obj) else lost + 1
-                gap = _in_frame(data, layout.lip_site, data.xpos[layout.object_body[obj]])[2] - gap0
-                if lost > SEAL_LOST_STEPS or gap > gripper.lip_tolerance:
+            elif sealed:                          # the seal breaks, for good, when a rim point leaks
+                if np.any(_rim_gaps(model, data, layout, obj, gripper, rim_local) > gripper.lip_tolerance):
                     sealed = False
                     if step_end > end_close:
                         drop_step = step_end

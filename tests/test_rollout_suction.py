@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-import pytest
 
 import mjxgrasp as mg
 from mjxgrasp.outcomes import DROPPED, HELD, NONE
@@ -36,9 +35,6 @@ def _grasps(positions) -> mg.GraspSet:
 TOP_CENTRE = [0.0, 0.0, 2 * HALF[2] - PRESS]
 
 
-@pytest.mark.xfail(strict=True, reason="measured transition 0.875 m* (between 0.85 and 0.9): the seal breaks "
-                   "early at the lift start, where the lip contact flickers for more than 5 steps as the box "
-                   "leaves the table (issue 4 stays open for it)")
 def test_suction_limit_transition_within_10_percent():
     """Held while m (g + a) < dP A, dropped above: the label flips within 10% of m*."""
     m_star = CUP.max_pull / (G + CONFIG.lift_acceleration)          # 0.532 kg
