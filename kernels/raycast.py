@@ -21,7 +21,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-__all__ = ["PRIMITIVE_TYPES", "GeomGroup", "MeshGroup", "ray_local", "cast", "camera_rays", "quat_to_mat"]
+__all__ = ["PRIMITIVE_TYPES", "GeomGroup", "MeshGroup", "ray_local", "cast", "camera_rays", "quat_to_mat", "mat_to_quat"]
 
 PRIMITIVE_TYPES = ("plane", "sphere", "capsule", "ellipsoid", "cylinder", "box")
 EPS = 1e-9
@@ -54,6 +54,29 @@ def quat_to_mat(q: jax.Array) -> jax.Array:
         jnp.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
         jnp.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
         jnp.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1)], -2)
+
+
+def mat_to_quat(r: jax.Array) -> jax.Array:
+    """(..., 3, 3) rotation matrices -> (..., 4) unit quaternions (w, x, y, z) with w >= 0.
+
+    Uses the best-conditioned of the four textbook formulas (largest of 1 + trace and the
+    1 + 2 r_ii - trace), so it is exact for rotations by 180 degrees too.
+    """
+    m00, m11, m22 = r[..., 0, 0], r[..., 1, 1], r[..., 2, 2]
+    cand = jnp.stack([1 + m00 + m11 + m22, 1 + m00 - m11 - m22, 1 - m00 + m11 - m22, 1 - m00 - m11 + m22], -1)
+    k = jnp.argmax(cand, axis=-1)
+    s = 2.0 * jnp.sqrt(jnp.maximum(jnp.take_along_axis(cand, k[..., None], -1)[..., 0], 1e-30))
+    d21, d02, d10 = r[..., 2, 1] - r[..., 1, 2], r[..., 0, 2] - r[..., 2, 0], r[..., 1, 0] - r[..., 0, 1]
+    s21, s02, s10 = r[..., 2, 1] + r[..., 1, 2], r[..., 0, 2] + r[..., 2, 0], r[..., 1, 0] + r[..., 0, 1]
+    q = jnp.stack([
+        jnp.stack([s / 4, d21 / s, d02 / s, d10 / s], -1),
+        jnp.stack([d21 / s, s / 4, s10 / s, s02 / s], -1),
+        jnp.stack([d02 / s, s10 / s, s / 4, s21 / s], -1),
+        jnp.stack([d10 / s, s02 / s, s21 / s, s / 4], -1),
+    ], -2)
+    q = jnp.take_along_axis(q, k[..., None, None], -2)[..., 0, :]
+    q = q / jnp.linalg.norm(q, axis=-1, keepdims=True)
+    return jnp.where(q[..., :1] < 0, -q, q)
 
 
 def _safe(d: jax.Array) -> jax.Array:

@@ -58,6 +58,7 @@ from .outcomes import (
     UNSTABLE,
     Outcomes,
 )
+from .kernels import raycast as kr
 from .rollout_mujoco import DEFAULT_CONFIG, MAX_OBJECT_SPEED, check_trial_args, trial_model
 from .scene import Scene
 from .trial import TrialConfig, gripper_command, wrist_target
@@ -70,24 +71,6 @@ _TRACES = [0]
 def trace_count() -> int:
     """How many times the MJX rollout has been traced (compiled) in this process."""
     return _TRACES[0]
-
-
-def _quat_from_matrix(r):
-    """Unit quaternion (w, x, y, z), w >= 0, of a rotation matrix (3, 3); jnp port of the C engine's."""
-    m00, m11, m22 = r[0, 0], r[1, 1], r[2, 2]
-    cand = jnp.stack([1 + m00 + m11 + m22, 1 + m00 - m11 - m22, 1 - m00 + m11 - m22, 1 - m00 - m11 + m22])
-    k = jnp.argmax(cand)
-    s = 2.0 * jnp.sqrt(jnp.maximum(cand[k], 1e-30))
-    d21, d02, d10 = r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]
-    s21, s02, s10 = r[2, 1] + r[1, 2], r[0, 2] + r[2, 0], r[1, 0] + r[0, 1]
-    q = jnp.stack([
-        jnp.stack([s / 4, d21 / s, d02 / s, d10 / s]),
-        jnp.stack([d21 / s, s / 4, s10 / s, s02 / s]),
-        jnp.stack([d02 / s, s10 / s, s / 4, s21 / s]),
-        jnp.stack([d10 / s, s02 / s, s21 / s, s / 4]),
-    ])[k]
-    q = q / jnp.linalg.norm(q)
-    return jnp.where(q[0] < 0, -q, q)
 
 
 class _Layout:
@@ -173,7 +156,7 @@ def _make_rollout(model, layout: _Layout, config: TrialConfig, stroke: float, ob
     def trial(m, d0, position, rotation):
         _TRACES[0] += 1
         p0, r0 = wrist_target(config, position, rotation, jnp.float32(0.0))
-        q0 = _quat_from_matrix(r0)
+        q0 = kr.mat_to_quat(r0)
         d = d0.replace(
             qpos=d0.qpos.at[qa:qa + 3].set(p0).at[qa + 3:qa + 7].set(q0),
             mocap_pos=d0.mocap_pos.at[layout.mocap].set(p0),
@@ -195,7 +178,7 @@ def _make_rollout(model, layout: _Layout, config: TrialConfig, stroke: float, ob
             p, r = wrist_target(config, position, rotation, t)
             ctrl = jnp.where(gripper_command(config, t) >= 0.5, 0.0, stroke)
             d = d.replace(mocap_pos=d.mocap_pos.at[layout.mocap].set(p),
-                          mocap_quat=d.mocap_quat.at[layout.mocap].set(_quat_from_matrix(r)),
+                          mocap_quat=d.mocap_quat.at[layout.mocap].set(kr.mat_to_quat(r)),
                           ctrl=d.ctrl.at[layout.actuator].set(ctrl))
             d = mjx.step(m, d)
             live = ~c["stopped"]

@@ -170,32 +170,14 @@ def _merged_model(scene: Scene, gripper, name: str):
     return model, names
 
 
-def _quat_from_matrices(r: np.ndarray) -> np.ndarray:
-    """(..., 4) unit quaternions (w, x, y, z, w >= 0) of rotation matrices (..., 3, 3), vectorised."""
-    r = np.asarray(r, np.float64)
-    m00, m11, m22 = r[..., 0, 0], r[..., 1, 1], r[..., 2, 2]
-    # the four candidate (4 |component|^2) and the largest picks a well-conditioned formula
-    cand = np.stack([1 + m00 + m11 + m22, 1 + m00 - m11 - m22, 1 - m00 + m11 - m22, 1 - m00 - m11 + m22], -1)
-    k = np.argmax(cand, axis=-1)
-    s = 2.0 * np.sqrt(np.maximum(np.take_along_axis(cand, k[..., None], -1)[..., 0], 1e-30))
-    d21, d02, d10 = r[..., 2, 1] - r[..., 1, 2], r[..., 0, 2] - r[..., 2, 0], r[..., 1, 0] - r[..., 0, 1]
-    s21, s02, s10 = r[..., 2, 1] + r[..., 1, 2], r[..., 0, 2] + r[..., 2, 0], r[..., 1, 0] + r[..., 0, 1]
-    q = np.stack([
-        np.stack([s / 4, d21 / s, d02 / s, d10 / s], -1),
-        np.stack([d21 / s, s / 4, s10 / s, s02 / s], -1),
-        np.stack([d02 / s, s10 / s, s / 4, s21 / s], -1),
-        np.stack([d10 / s, s02 / s, s21 / s, s / 4], -1),
-    ], -2)
-    q = np.take_along_axis(q, k[..., None, None], -2)[..., 0, :]
-    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
-    return np.where(q[..., :1] < 0, -q, q)
-
-
 @lru_cache(maxsize=16)
 def _trajectory_fn(config: TrialConfig):
     """jit(vmap(wrist_target)) over trials for all step times of ``config`` (compiled once per config)."""
     t = jnp.arange(config.n_steps, dtype=jnp.float32) * jnp.float32(config.timestep)
-    return jax.jit(jax.vmap(lambda p, r: wrist_target(config, p, r, t)))
+    def one(p, r):
+        pos, rot = wrist_target(config, p, r, t)
+        return pos, kr.mat_to_quat(rot)
+    return jax.jit(jax.vmap(one))
 
 
 def _trajectories(config: TrialConfig, position: np.ndarray, rotation: np.ndarray):
@@ -206,10 +188,10 @@ def _trajectories(config: TrialConfig, position: np.ndarray, rotation: np.ndarra
     fn = _trajectory_fn(config)
     pos, quat = [], []
     for start in range(0, len(position), _CHUNK):
-        p, r = fn(jnp.asarray(position[start:start + _CHUNK], jnp.float32),
+        p, q = fn(jnp.asarray(position[start:start + _CHUNK], jnp.float32),
                   jnp.asarray(rotation[start:start + _CHUNK], jnp.float32))
         pos.append(np.asarray(p, np.float64))
-        quat.append(_quat_from_matrices(np.asarray(r)))
+        quat.append(np.asarray(q, np.float64))
     return np.concatenate(pos), np.concatenate(quat)
 
 

@@ -16,12 +16,12 @@ import pytest
 import mjxgrasp as mg
 from mjxgrasp.outcomes import DROPPED, HELD, INVALID, NO_CONTACT, NONE
 from mjxgrasp.rollout_mjx import (
-    _quat_from_matrix,
     label_from_quantities,
     run_jaw_trials_mjx,
     trace_count,
 )
-from mjxgrasp.rollout_mujoco import _quat_from_matrices, run_jaw_trials
+from mjxgrasp.kernels.raycast import mat_to_quat
+from mjxgrasp.rollout_mujoco import run_jaw_trials
 from mjxgrasp.trial import TrialConfig
 
 slow = pytest.mark.skipif(not os.environ.get("MJXGRASP_SLOW_TESTS"),
@@ -64,8 +64,8 @@ def test_quaternions_and_label_rule_match_the_c_engine():
     for i in range(8):
         mujoco.mju_quat2Mat(mats[i], q[i])
     mats = mats.reshape(8, 3, 3)
-    ref = _quat_from_matrices(mats)
-    got = np.array([np.asarray(_quat_from_matrix(m.astype(np.float32))) for m in mats])
+    ref = q * np.where(q[:, :1] < 0, -1.0, 1.0)                     # the same rotations, w >= 0
+    got = np.asarray(mat_to_quat(mats.astype(np.float32)))
     np.testing.assert_allclose(got, ref, atol=1e-5)
     lab = label_from_quantities(np.array([NONE, NONE, NONE, NO_CONTACT]), np.array([True, True, False, True]),
                                 np.array([True, True, True, True]), np.array([0.02, 0.01, 0.03, 0.03]), 0.03)
