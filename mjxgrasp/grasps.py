@@ -37,6 +37,24 @@ def frames_from_approach(approach: np.ndarray, reference: np.ndarray | None = No
     return np.stack([x, y, z], axis=-1).astype(np.float32)
 
 
+def _tcp_vector(tcp_offset) -> np.ndarray:
+    """(3,) float64 tool centre point in the pose frame: a distance along +z, or a vector."""
+    off = np.asarray(tcp_offset)
+    if off.ndim == 0:
+        off = np.array([0.0, 0.0, off])
+    elif off.shape != (3,):
+        fail("tcp_offset", "a number (metres along the pose's +z) or a (3,) vector in the pose frame",
+             f"shape {off.shape}")
+    return float_array("tcp_offset", off, (3,), np.float64)
+
+
+def _check_worst(err: np.ndarray, tol: float, expected: str) -> None:
+    """Fail on ``poses`` if any per-pose error exceeds ``tol``, naming the worst pose."""
+    if err.size and err.max() > tol:
+        i = int(err.argmax())
+        fail("poses", f"{expected} (within {tol:g})", f"pose {i} off by {err[i]:.3g}")
+
+
 @dataclass(frozen=True)
 class GraspSet:
     """N grasp candidates (possibly padded), best first among the valid ones.
@@ -86,6 +104,63 @@ class GraspSet:
         if self.frame not in ("world", "camera"):
             fail("frame", '"world" or "camera"', repr(self.frame))
 
+    @classmethod
+    def from_poses(cls, poses, *, tcp_offset=0.0, score=None, frame: str = "world") -> GraspSet:
+        """Grasps from gripper base (flange) poses, e.g. those of simulated grasp datasets.
+
+        Convention: the pose's rotation block has the columns of :attr:`rotation`, i.e.
+        x = closing direction, y = z x x, z = approach (pointing from the gripper into the
+        object), so ``approach`` is the pose's z column. The tool centre point is at
+        ``tcp_offset`` in the pose frame: position = p + R @ tcp_offset.
+
+        Args:
+          poses: (N, 4, 4) homogeneous transforms (metres) of the gripper base in ``frame``;
+            a single pose must be passed as ``pose[None]``. Rotation blocks must be
+            orthonormal with det +1 within 1e-4 and are then snapped to the nearest rotation.
+          tcp_offset: the tool centre point in the pose frame: a number d (metres along the
+            pose's +z, e.g. about 0.1034 for a Franka hand's flange to finger-pad centre) or
+            a (3,) vector (metres).
+          score: (N,) ranking scores; default zeros.
+          frame: "world" or "camera".
+
+        Returns:
+          A GraspSet with all N rows valid and uv NaN.
+        """
+        if np.ndim(poses) == 2:
+            fail("poses", "an (N, 4, 4) stack (pass a single pose as pose[None])", f"shape {np.shape(poses)}")
+        poses = float_array("poses", poses, (None, 4, 4), np.float64)
+        _check_worst(np.abs(poses[:, 3] - [0.0, 0.0, 0.0, 1.0]).max(axis=-1), 1e-6,
+                     "last row [0, 0, 0, 1]")
+        rot = poses[:, :3, :3]
+        orth = np.abs(np.swapaxes(rot, -1, -2) @ rot - np.eye(3)).max(axis=(-2, -1))
+        _check_worst(np.maximum(orth, np.abs(np.linalg.det(rot) - 1.0)), 1e-4,
+                     "rotation blocks orthonormal with det +1")
+        u, _, vt = np.linalg.svd(rot)
+        rot = u @ vt
+        n = len(poses)
+        return cls(position=poses[:, :3, 3] + rot @ _tcp_vector(tcp_offset), approach=rot[:, :, 2],
+                   rotation=rot, score=np.zeros(n) if score is None else score,
+                   uv=np.full((n, 2), np.nan), valid=np.ones(n, bool), frame=frame)
+
+    def to_poses(self, *, tcp_offset=0.0) -> np.ndarray:
+        """Gripper base poses, the inverse of :meth:`from_poses` (same convention and ``tcp_offset``).
+
+        Args:
+          tcp_offset: the tool centre point in the pose frame: a number d (metres along +z)
+            or a (3,) vector (metres).
+
+        Returns:
+          (N, 4, 4) float64 transforms in :attr:`frame`: rotation block = :attr:`rotation`,
+          translation = position - rotation @ tcp_offset. Padding rows are all NaN, so they
+          cannot be executed by mistake.
+        """
+        rot = self.rotation.astype(np.float64)
+        poses = np.zeros((len(self), 4, 4))
+        poses[:, :3, :3] = rot
+        poses[:, :3, 3] = self.position - rot @ _tcp_vector(tcp_offset)
+        poses[:, 3, 3] = 1.0
+        return np.where(self.valid[:, None, None], poses, np.nan)
+
     def __len__(self) -> int:
         return int(self.position.shape[0])
 
@@ -94,14 +169,14 @@ class GraspSet:
         """Number of real (non-padding) grasps."""
         return int(self.valid.sum())
 
-    def compact(self) -> "GraspSet":
+    def compact(self) -> GraspSet:
         """Only the valid rows, in score order (best first)."""
         keep = np.flatnonzero(self.valid)
         keep = keep[np.argsort(-self.score[keep], kind="stable")]
         return GraspSet(self.position[keep], self.approach[keep], self.rotation[keep], self.score[keep],
                         self.uv[keep], self.valid[keep], self.frame)
 
-    def top(self, k: int) -> "GraspSet":
+    def top(self, k: int) -> GraspSet:
         """The ``k`` best valid grasps (fewer if there are fewer)."""
         c = self.compact()
         return GraspSet(c.position[:k], c.approach[:k], c.rotation[:k], c.score[:k], c.uv[:k],

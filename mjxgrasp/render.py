@@ -79,6 +79,8 @@ class SceneGeometry:
         geom_xmat = np.asarray(data.geom_xmat).reshape(-1, 3, 3)
         local_pos = np.einsum("gji,gj->gi", body_xmat[body], data.geom_xpos - data.xpos[body])
         local_mat = np.einsum("gji,gjk->gik", body_xmat[body], geom_xmat)
+        #: (ngeom,) object index of every geom id (-1: static or not an object's).
+        self.geom_object = object_of_body[body]
         self.arrays: dict[str, dict[str, np.ndarray]] = {}
         self.n_triangles = 0
         for kind, ids in sorted(kinds.items()):

@@ -1,4 +1,4 @@
-"""MuJoCo C engine for parallel-jaw grasp trials (the reference the MJX engine is checked against).
+"""MuJoCo C engine for grasp trials, jaw and suction (the reference the MJX engine is checked against).
 
 The trial itself (phases, wrist trajectory, closure command) is :mod:`mjxgrasp.trial`; this
 module only *runs* it: the wrist trajectory of every trial is precomputed once with
@@ -25,24 +25,40 @@ lowest index).
 
 Why a plain loop and not ``mujoco.rollout``: ``mujoco.rollout`` steps open-loop control and
 mocap sequences fast, but it cannot run per-step logic (contact bookkeeping for the drop
-time, the slip and the peak force, the NaN / explosion check that must stop a trial) and
-does not return contacts. Each trial therefore gets its own ``MjData`` and a Python loop
-over ``mj_step``. ``threads > 1`` runs trials on a thread pool (``mj_step`` releases the
-GIL), but the per-step Python bookkeeping holds it, and on a 2-core machine two threads
-were ~2.8x *slower* than one (227 against 82 ms per 1,382-step trial): the default is one
-thread; a process pool is the way to use more cores. No randomness
-anywhere: the same inputs give bitwise identical :class:`Outcomes`, whatever the number of
-threads.
+time, the slip and the peak force, the NaN / explosion check that must stop a trial, the
+vacuum's pull and seal) and does not return contacts. Each trial therefore gets its own
+``MjData`` and a Python loop over ``mj_step``. Cores are used by a process pool
+(``workers``; threads do not help: the per-step Python bookkeeping holds the GIL, and two
+threads measured ~2.8x slower than one). Each worker process gets a contiguous block of
+trials and its own copy of the model. No randomness anywhere: the same inputs give bitwise
+identical :class:`Outcomes`, whatever the number of workers.
+
+Per-trial physics (the robustness perturbations of :func:`mjxgrasp.evaluate`): ``scales``
+(N, 3) multiplies, for one trial, the sliding friction of every geom (so every contact's
+friction, the larger of its two geoms', scales by the same factor), the mass and inertia of
+every object, and the cup's vacuum pull. The derived constants of the model (``mj_setConst``)
+are not recomputed, exactly as in the MJX engine.
+
+Free-floating trials (``TrialConfig.free_floating``): the support's geoms do not collide,
+every object is held at its initial pose (``qpos`` reset, ``qvel`` zeroed before each step)
+until the end of the close phase, then released; the lift goes along -approach and "risen"
+is measured along it.
+
+Collision shapes: every cylinder geom of the scene collides as a 20-sided prism hull (mesh)
+inscribed in it, in both engines (MJX has no box-cylinder or mesh-cylinder collisions); the
+cylinder itself stays, collision-free, as the render geom the seal check and the depth
+cameras see, and it carries the mass.
 
 Suction (:func:`run_suction_trials`; the same vacuum model is meant for the MJX engine):
 
 - **seal check**: at the first step of the close phase at which the cup's lip geom touches
   an object (a MuJoCo contact: the TCP must reach the surface; ``trial.SUCTION_CONFIG`` presses 2 mm),
-  :func:`mjxgrasp.vacuum.seals` runs on that object's render geoms (primitives / visual
-  meshes, at their poses now) from the lip site's pose now; no seal -> ``invalid: unsealed``;
+  :func:`mjxgrasp.vacuum.scene_seal_gaps` casts the rim rays from the lip site's pose now
+  against the scene's render geoms (primitives / visual meshes, objects at their poses now);
+  every rim point must find *that* object within the lip tolerance, else ``invalid: unsealed``;
   no lip contact by the end of the close phase -> ``invalid: no contact``;
 - **pull**: while sealed and ``gripper_command == 1``, ``data.xfrc_applied`` puts
-  ``vacuum * area`` N on the object at the lip centre along -approach (towards the cup), with
+  ``vacuum * area`` N (times the trial's vacuum scale) on the object at the lip centre along -approach (towards the cup), with
   its moment about the object's COM, and the opposite on the cup body. Set before each
   ``mj_step`` from the kinematics of the previous step (one step of lag in the lever arm);
 - **break** (permanent): as soon as any rim point leaks, i.e. the object's surface under it
@@ -64,8 +80,10 @@ gap). The vacuum-limit transition measures within 10% of dP A / (g + a)
 
 from __future__ import annotations
 
+import multiprocessing
+import os
 import xml.etree.ElementTree as ET
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import ProcessPoolExecutor
 from functools import lru_cache
 
 import jax
@@ -92,13 +110,16 @@ from .outcomes import (
 from .scene import RENDER_GROUPS, Scene
 from .trial import SUCTION_CONFIG, TrialConfig, gripper_command, wrist_target
 
-__all__ = ["GRIPPER_NAME", "MAX_OBJECT_SPEED", "check_trial_args", "run_jaw_trials", "run_suction_trials",
-           "suction_trial_model", "trial_model"]
+__all__ = ["GRIPPER_NAME", "MAX_OBJECT_SPEED", "PRISM_SIDES", "check_trial_args", "lift_directions",
+           "prepared_model", "run_jaw_trials", "run_suction_trials", "run_trials", "suction_trial_model",
+           "trial_model"]
 
 #: An object faster than this (m/s) marks the simulation as unstable.
 MAX_OBJECT_SPEED = 20.0
 #: MJCF name prefix of the gripper in trial models.
 GRIPPER_NAME = "gripper"
+#: Sides of the prism hull a cylinder collides as (MJX allows at most 20 vertices per face).
+PRISM_SIDES = 20
 #: The default trial.
 DEFAULT_CONFIG = TrialConfig()
 # Where the gripper sits in the compiled model before a trial places it (out of the way).
@@ -109,18 +130,24 @@ _CHUNK = 256
 _LIP = 3
 
 
-def trial_model(scene: Scene, gripper: ParallelJaw, *, name: str = GRIPPER_NAME):
-    """The scene's MJCF with the gripper merged in.
+def _check_gripper(gripper) -> None:
+    if not isinstance(gripper, (ParallelJaw, SuctionCup)):
+        fail("gripper", "an mjxgrasp.ParallelJaw or mjxgrasp.SuctionCup", type(gripper).__name__)
+
+
+def trial_model(scene: Scene, gripper, *, name: str = GRIPPER_NAME):
+    """The scene's MJCF with the gripper (jaw or cup) merged in.
 
     Both are parsed with ``xml.etree``; each section of the gripper's
     :class:`~mjxgrasp.grippers.MjcfFragment` is appended to the scene document's section
     of that name (created where missing), and the ``<option>`` attributes of
     :data:`~mjxgrasp.grippers.GRIPPER_OPTION` override the scene's. The gripper is parked
-    open 1 m above the world origin; trials move it.
+    1 m above the world origin; trials move it. Cylinder geoms collide as prism hulls
+    (module docstring).
 
     Args:
       scene: a :class:`mjxgrasp.Scene`.
-      gripper: a :class:`mjxgrasp.ParallelJaw`.
+      gripper: a :class:`mjxgrasp.ParallelJaw` or :class:`mjxgrasp.SuctionCup`.
       name: the gripper's MJCF name prefix.
 
     Returns:
@@ -130,22 +157,47 @@ def trial_model(scene: Scene, gripper: ParallelJaw, *, name: str = GRIPPER_NAME)
     """
     if not isinstance(scene, Scene):
         fail("scene", "an mjxgrasp.Scene", type(scene).__name__)
-    if not isinstance(gripper, ParallelJaw):
-        fail("gripper", "an mjxgrasp.ParallelJaw", type(gripper).__name__)
+    _check_gripper(gripper)
     return _merged_model(scene, gripper, name)
 
 
 def suction_trial_model(scene: Scene, cup: SuctionCup, *, name: str = GRIPPER_NAME):
     """:func:`trial_model` for a :class:`mjxgrasp.SuctionCup` (same merge, same return value)."""
-    if not isinstance(scene, Scene):
-        fail("scene", "an mjxgrasp.Scene", type(scene).__name__)
     if not isinstance(cup, SuctionCup):
         fail("cup", "an mjxgrasp.SuctionCup", type(cup).__name__)
-    return _merged_model(scene, cup, name)
+    return trial_model(scene, cup, name=name)
+
+
+def _prism_hulls(root: ET.Element) -> None:
+    """Make every colliding cylinder geom render-only and add its inscribed prism hull (massless)."""
+    assets = root.find("asset")
+    if assets is None:
+        assets = ET.SubElement(root, "asset")
+    parents = {child: parent for parent in root.iter() for child in parent}
+    angle = 2 * np.pi * np.arange(PRISM_SIDES) / PRISM_SIDES
+    for k, geom in enumerate([g for g in root.iter("geom") if g.get("type") == "cylinder"]):
+        if geom.get("contype") == "0" and geom.get("conaffinity") == "0":
+            continue
+        radius, half = (float(v) for v in geom.get("size").split()[:2])
+        ring = np.stack([radius * np.cos(angle), radius * np.sin(angle)], 1)
+        verts = np.concatenate([np.c_[ring, np.full(PRISM_SIDES, z)] for z in (-half, half)])
+        mesh = f"cylinder_prism{k}"
+        ET.SubElement(assets, "mesh", name=mesh, vertex=" ".join(f"{v:.9g}" for v in verts.ravel()))
+        hull = ET.Element("geom", {key: v for key, v in geom.attrib.items()
+                                   if key not in ("name", "type", "size", "mass", "density", "rgba", "group")})
+        hull.set("name", f"{geom.get('name', mesh)}_prism")
+        hull.set("type", "mesh")
+        hull.set("mesh", mesh)
+        hull.set("mass", "0")
+        hull.set("group", "3")
+        parent = parents[geom]
+        parent.insert(list(parent).index(geom) + 1, hull)
+        geom.set("contype", "0")
+        geom.set("conaffinity", "0")
 
 
 def _merged_model(scene: Scene, gripper, name: str):
-    """The merge of :func:`trial_model`, for either gripper (arguments already checked)."""
+    """The merge of :func:`trial_model` (arguments already checked)."""
     import mujoco
 
     root = ET.fromstring(scene.to_mjcf())
@@ -164,10 +216,32 @@ def _merged_model(scene: Scene, gripper, name: str):
         root.insert(0, option)
     for key, value in GRIPPER_OPTION.items():
         option.set(key, value)
+    _prism_hulls(root)
     model = mujoco.MjModel.from_xml_string(ET.tostring(root, encoding="unicode"))
     names = dict(fragment.names)
     names["objects"] = tuple(f"object{i}_{o.name}" for i, o in enumerate(scene.objects))
     return model, names
+
+
+def prepared_model(scene: Scene, gripper, config: TrialConfig):
+    """:func:`trial_model` set up for ``config``: its timestep, and in free-floating mode a
+    support that collides with nothing (the world body's geoms lose contype / conaffinity)."""
+    model, names = trial_model(scene, gripper)
+    model.opt.timestep = config.timestep
+    if config.free_floating:
+        static = np.asarray(model.geom_bodyid) == 0
+        model.geom_contype[static] = 0
+        model.geom_conaffinity[static] = 0
+    return model, names
+
+
+def lift_directions(config: TrialConfig, grasps_rotation: np.ndarray) -> np.ndarray:
+    """(N, 3) unit direction along which each trial lifts and "risen" is measured: world +z on a
+    support, -approach in free-floating mode."""
+    rot = np.asarray(grasps_rotation, np.float64)
+    if config.free_floating:
+        return -rot[:, :, 2]
+    return np.tile([0.0, 0.0, 1.0], (len(rot), 1))
 
 
 @lru_cache(maxsize=16)
@@ -202,7 +276,6 @@ class _Layout:
         import mujoco
 
         self.wrist_qadr = model.jnt_qposadr[model.joint(names["free_joint"]).id]
-        self.wrist_vadr = model.jnt_dofadr[model.joint(names["free_joint"]).id]
         self.mocap = model.body_mocapid[model.body(names["target"]).id]
         self.tcp = model.site(names["tcp"]).id
         wrist = model.body(names["wrist"]).id
@@ -228,6 +301,9 @@ class _Layout:
             self.geom_object[model.geom_bodyid == body] = i
             jnt = model.body_jntadr[body]
             self.object_qadr[i], self.object_vadr[i] = model.jnt_qposadr[jnt], model.jnt_dofadr[jnt]
+        self.object_q = np.concatenate([np.arange(a, a + 7) for a in self.object_qadr]).astype(np.int64)
+        self.object_v = np.concatenate([np.arange(a, a + 6) for a in self.object_vadr]).astype(np.int64)
+        self.object_lin = np.concatenate([np.arange(a, a + 3) for a in self.object_vadr]).astype(np.int64)
         self.badqacc = int(mujoco.mjtWarning.mjWARN_BADQACC)
 
 
@@ -245,44 +321,33 @@ def _gripper_object_contacts(layout: _Layout, data):
     return idx, obj[idx], pad[idx]
 
 
-def _in_frame(data, site: int, point: np.ndarray) -> np.ndarray:
-    """``point`` in the frame of ``site``, from the kinematics of ``data``."""
-    return data.site_xmat[site].reshape(3, 3).T @ (point - data.site_xpos[site])
-
-
 def _object_in_tcp(layout: _Layout, data, obj: int) -> np.ndarray:
     """The object's position in the TCP frame.
 
     Both from the kinematics of ``data`` (which, after ``mj_step``, belong to the state the
     step started from, like the contacts), not ``qpos``: mixing the two would be one step apart.
     """
-    return _in_frame(data, layout.tcp, data.xpos[layout.object_body[obj]])
+    return data.site_xmat[layout.tcp].reshape(3, 3).T @ (data.xpos[layout.object_body[obj]] - data.site_xpos[layout.tcp])
 
 
 @lru_cache(maxsize=1)
-def _seals_fn():
-    return jax.jit(vacuum.seals, static_argnames=("n_rim",))
+def _seal_gaps_fn():
+    return jax.jit(vacuum.scene_seal_gaps, static_argnames=("n_rim",))
 
 
-def _lip_seals(model, data, layout: _Layout, obj: int, cup: SuctionCup) -> bool:
-    """:func:`mjxgrasp.vacuum.seals` of the lip (site pose now) on object ``obj``'s render geoms now."""
-    from .render import SceneGeometry
+class _Seal:
+    """The seal check of one scene (its render geometry, placed at the objects' poses now)."""
 
-    body = layout.object_body[obj]
-    prims, meshes = {}, None
-    for kind, e in SceneGeometry(model, data, RENDER_GROUPS).arrays.items():
-        keep = np.asarray(model.geom_bodyid)[e["ids"]] == body
-        if not np.any(keep):
-            continue
-        if kind == "mesh":
-            meshes = kr.MeshGroup(*(jnp.asarray(e[k][keep]) for k in ("triangles", "valid", "pos", "mat", "ids")))
-        else:
-            prims[kind] = kr.GeomGroup(*(jnp.asarray(e[k][keep]) for k in ("size", "pos", "mat", "ids")))
-    if not prims and meshes is None:
-        return False
-    tcp = jnp.asarray(data.site_xpos[layout.lip_site], jnp.float32)
-    approach = jnp.asarray(data.site_xmat[layout.lip_site].reshape(3, 3)[:, 2], jnp.float32)
-    return bool(_seals_fn()(tcp, approach, jnp.float32(cup.radius), jnp.float32(cup.lip_tolerance), prims, meshes))
+    def __init__(self, geometry_arrays, geom_object, cup: SuctionCup):
+        self.arrays, self.geom_object, self.cup = geometry_arrays, jnp.asarray(geom_object), cup
+
+    def seals(self, data, layout: _Layout, obj: int) -> bool:
+        poses = np.concatenate([data.xpos[layout.object_body], data.xquat[layout.object_body]], axis=1)
+        gaps = _seal_gaps_fn()(self.arrays, self.geom_object, jnp.asarray(poses, jnp.float32),
+                               jnp.asarray(data.site_xpos[layout.lip_site], jnp.float32),
+                               jnp.asarray(data.site_xmat[layout.lip_site].reshape(3, 3)[:, 2], jnp.float32),
+                               jnp.float32(self.cup.radius), jnp.float32(self.cup.lip_tolerance), jnp.int32(obj))
+        return bool(np.all(np.abs(np.asarray(gaps)) <= self.cup.lip_tolerance))
 
 
 def _rim_gaps(model, data, layout: _Layout, obj: int, cup: SuctionCup, rim_local: np.ndarray) -> np.ndarray:
@@ -325,14 +390,26 @@ def _pick(cobj: np.ndarray, n_objects: int) -> int:
     return int(np.argmax(np.bincount(cobj, minlength=n_objects)))
 
 
-def _run_one(model, layout: _Layout, config: TrialConfig, gripper, pos: np.ndarray,
-             quat: np.ndarray, command: np.ndarray, object_index: int | None):
-    """One trial (jaw or cup); returns (label, reason, time_held, slip, peak_force, final_pose (7,))."""
+class _Trial:
+    """What one trial needs besides the model: its wrist targets, command, lift direction and pull."""
+
+    def __init__(self, pos, quat, command, lift_dir, pull):
+        self.pos, self.quat, self.command, self.lift_dir, self.pull = pos, quat, command, lift_dir, pull
+
+
+def _run_one(model, layout: _Layout, config: TrialConfig, gripper, trial: _Trial, object_index: int | None,
+             seal: _Seal | None, recorder=None):
+    """One trial (jaw or cup); returns (label, reason, time_held, slip, peak_force, final_pose (7,)).
+
+    ``recorder(data, obj)``, if given, is called after every step with the grasped object's
+    index (None before it is known).
+    """
     import mujoco
 
     data = mujoco.MjData(model)
     n_objects = len(layout.object_qadr)
     suction = layout.suction
+    pos, quat, command = trial.pos, trial.quat, trial.command
     b = config.boundaries()
     dt = config.timestep
     end_close = int(np.rint(b[3] / dt))        # first step of the lift
@@ -360,7 +437,8 @@ def _run_one(model, layout: _Layout, config: TrialConfig, gripper, pos: np.ndarr
     if len(geom) and np.any(layout.geom_gripper[geom[:, 0]] != layout.geom_gripper[geom[:, 1]]):
         return result(INVALID, COLLISION)
 
-    start_z = np.array([data.qpos[a + 2] for a in layout.object_qadr])
+    start = np.array([data.qpos[a:a + 3] for a in layout.object_qadr])
+    held_q = data.qpos[layout.object_q].copy()
     peak = np.zeros(n_objects)
     force = np.zeros(6)
     obj = object_index
@@ -368,25 +446,27 @@ def _run_one(model, layout: _Layout, config: TrialConfig, gripper, pos: np.ndarr
     drop_step = None
     # vacuum state: checked (the seal check ran), sealed (pull on)
     checked = sealed = False
-    pull = gripper.max_pull if suction else 0.0
     if suction:
         rim_local = np.asarray(vacuum.rim_rays(jnp.zeros(3), jnp.array([0.0, 0.0, 1.0]), gripper.radius,
                                                gripper.lip_tolerance)[0], np.float64)
     warnings0 = data.warning[layout.badqacc].number
-    vadr = layout.object_vadr
-    lin = np.concatenate([np.arange(a, a + 3) for a in vadr])
     open_ctrl = 0.0 if suction else gripper.stroke
     for k in range(config.n_steps):
         data.mocap_pos[layout.mocap] = pos[k]
         data.mocap_quat[layout.mocap] = quat[k]
+        if config.free_floating and k < end_close:          # objects held in place until closed
+            data.qpos[layout.object_q] = held_q
+            data.qvel[layout.object_v] = 0.0
         if suction:
-            _apply_pull(layout, data, obj if sealed and command[k] >= 0.5 else None, pull)
+            _apply_pull(layout, data, obj if sealed and command[k] >= 0.5 else None, trial.pull)
         else:
             data.ctrl[layout.actuator] = 0.0 if command[k] >= 0.5 else open_ctrl
         mujoco.mj_step(model, data)
+        if recorder is not None:
+            recorder(data, obj)
         if (not (np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel)))
                 or data.warning[layout.badqacc].number != warnings0
-                or np.max(np.linalg.norm(data.qvel[lin].reshape(-1, 3), axis=1)) > MAX_OBJECT_SPEED):
+                or np.max(np.linalg.norm(data.qvel[layout.object_lin].reshape(-1, 3), axis=1)) > MAX_OBJECT_SPEED):
             return result(INVALID, UNSTABLE, obj=obj)
         idx, cobj, cpad = _gripper_object_contacts(layout, data)
         if len(idx):
@@ -404,7 +484,7 @@ def _run_one(model, layout: _Layout, config: TrialConfig, gripper, pos: np.ndarr
                 if len(on_lip):                   # first touch in the close phase: the seal check
                     obj = _pick(on_lip, n_objects)
                     checked = True
-                    if not _lip_seals(model, data, layout, obj, gripper):
+                    if not seal.seals(data, layout, obj):
                         return result(INVALID, UNSEALED, obj=obj)
                     sealed = True
             elif sealed:                          # the seal breaks, for good, when a rim point leaks
@@ -439,7 +519,8 @@ def _run_one(model, layout: _Layout, config: TrialConfig, gripper, pos: np.ndarr
     if rel_close is None:                          # trial shorter than the close phase
         return result(INVALID, NO_CONTACT, obj=obj)
     pads = set(cpad[cobj == obj].tolist())
-    risen = data.qpos[layout.object_qadr[obj] + 2] - start_z[obj]
+    a = layout.object_qadr[obj]
+    risen = float((data.qpos[a:a + 3] - start[obj]) @ trial.lift_dir)
     grip = sealed and _LIP in pads if suction else {1, 2} <= pads
     held = bool(is_held(grip, risen, config.lift_height))
     if drop_step is None and (grip or not suction):
@@ -455,14 +536,14 @@ def _run_one(model, layout: _Layout, config: TrialConfig, gripper, pos: np.ndarr
                   peak[obj], obj=obj)
 
 
-def check_trial_args(scene, grasps, config, object_index, engine: str = "MuJoCo") -> None:
+def check_trial_args(scene, grasps, config, object_index) -> None:
     """The argument checks every engine's trial runner shares (ValueError naming the argument)."""
+    if not isinstance(scene, Scene):
+        fail("scene", "an mjxgrasp.Scene", type(scene).__name__)
     if not isinstance(grasps, GraspSet):
         fail("grasps", "an mjxgrasp.GraspSet", type(grasps).__name__)
     if not isinstance(config, TrialConfig):
         fail("config", "an mjxgrasp.trial.TrialConfig", type(config).__name__)
-    if config.free_floating:
-        fail("config", f"free_floating=False (the {engine} engine runs trials on a support)", "free_floating=True")
     if grasps.frame != "world":
         fail("grasps", 'grasps in the "world" frame', f'frame "{grasps.frame}"')
     if object_index is not None and (isinstance(object_index, bool) or not isinstance(object_index, (int, np.integer))
@@ -470,89 +551,134 @@ def check_trial_args(scene, grasps, config, object_index, engine: str = "MuJoCo"
         fail("object_index", f"None or an index from 0 to {len(scene.objects) - 1}", repr(object_index))
 
 
-def _run_trials(scene, grasps, gripper, config, model_and_names, object_index, threads) -> Outcomes:
-    """The trials of either gripper on the merged model (arguments already checked)."""
-    model, names = model_and_names
-    if abs(model.opt.timestep - config.timestep) > 1e-12:
-        model.opt.timestep = config.timestep
-    layout = _Layout(model, names, len(scene.objects))
+def check_scales(scales, n: int) -> np.ndarray:
+    """Per-trial (friction, mass, vacuum) factors as an (n, 3) float64 array (ones for None)."""
+    if scales is None:
+        return np.ones((n, 3))
+    arr = np.asarray(scales, np.float64)
+    if arr.shape != (n, 3) or not np.all(np.isfinite(arr)) or np.any(arr <= 0):
+        fail("scales", f"an ({n}, 3) array of finite factors > 0 (friction, mass, vacuum)",
+             f"shape {arr.shape}" if arr.shape != (n, 3) else "non-finite or non-positive entries")
+    return arr
+
+
+def _scale_model(model, base: dict, layout: _Layout, scale: np.ndarray) -> None:
+    """Set the trial's friction and object mass factors on ``model`` (from the unscaled ``base``)."""
+    model.geom_friction[:, 0] = base["friction"] * scale[0]
+    model.body_mass[layout.object_body] = base["mass"] * scale[1]
+    model.body_inertia[layout.object_body] = base["inertia"] * scale[1]
+
+
+def _run_block(model, names, n_objects, config, gripper, object_index, geometry, pos, quat, command, lift_dirs,
+               scales, recorder_factory=None):
+    """Trials of one block on one model (a worker process's share); returns their result tuples."""
+    layout = _Layout(model, names, n_objects)
+    base = {"friction": model.geom_friction[:, 0].copy(), "mass": model.body_mass[layout.object_body].copy(),
+            "inertia": model.body_inertia[layout.object_body].copy()}
+    seal = _Seal(*geometry, gripper) if layout.suction else None
+    max_pull = gripper.max_pull if layout.suction else 0.0
+    results = []
+    for j in range(len(pos)):
+        _scale_model(model, base, layout, scales[j])
+        recorder = recorder_factory(j) if recorder_factory is not None else None
+        trial = _Trial(pos[j], quat[j], command, lift_dirs[j], max_pull * scales[j, 2])
+        results.append(_run_one(model, layout, config, gripper, trial, object_index, seal, recorder))
+    _scale_model(model, base, layout, np.ones(3))
+    return results
+
+
+def _default_workers() -> int:
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+
+
+def run_trials(scene: Scene, grasps: GraspSet, gripper, config: TrialConfig | None = None, *,
+               object_index: int | None = None, scales=None, workers: int | None = 1,
+               recorder_factory=None) -> Outcomes:
+    """Run one trial per valid grasp on MuJoCo C and label it (jaw or cup: module docstring).
+
+    Each trial starts from the scene's settled state with the wrist (free joint) and its
+    mocap target at the pre-grasp pose (:func:`~mjxgrasp.trial.wrist_target` at t = 0),
+    gripper open, then follows the trial of ``config``.
+
+    Args:
+      scene: the objects and their support.
+      grasps: N grasps in the world frame (TCP position (N, 3) m, rotation (N, 3, 3) with x
+        closing and z approach); invalid (padding) rows get ``invalid: no contact`` without
+        simulation.
+      gripper: a :class:`mjxgrasp.ParallelJaw` or :class:`mjxgrasp.SuctionCup`.
+      config: the trial; default :data:`DEFAULT_CONFIG` for a jaw, ``trial.SUCTION_CONFIG``
+        (2 mm press) for a cup.
+      object_index: the object to grasp; default: the one the pads touch at the end of the
+        close phase (the cup: the one its lip first touches in the close phase).
+      scales: optional (N, 3) per-trial factors on friction, object mass and vacuum (module
+        docstring); default all 1.
+      workers: processes (None: every core this process may use); the results do not depend on it.
+      recorder_factory: for logging: ``recorder_factory(j)`` gives the recorder of the j-th
+        valid trial (``recorder(data, obj)`` after every step); only with ``workers=1``.
+
+    Returns:
+      :class:`~mjxgrasp.outcomes.Outcomes` of N trials: ``time_held`` (s from the lift's
+      start until no pad touches the object any more, or the seal broke: a jaw contact lost
+      for a few steps and regained, as at the lift's abrupt stop, is not a drop), ``slip``
+      (m, the object's displacement in the TCP frame from the end of the close phase to the
+      end or the drop), ``peak_force`` (N, largest sum of normal forces between gripper and
+      object, ``mj_contactForce``), ``final_pose`` (object position and quaternion at the end).
+    """
+    _check_gripper(gripper)
+    if config is None:
+        config = SUCTION_CONFIG if isinstance(gripper, SuctionCup) else DEFAULT_CONFIG
+    check_trial_args(scene, grasps, config, object_index)
     n = len(grasps)
+    scales = check_scales(scales, n)
+    if workers is None:
+        workers = _default_workers()
+    if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
+        fail("workers", "None or an integer >= 1", repr(workers))
+    if recorder_factory is not None and workers != 1:
+        fail("workers", "1 when recording trials", repr(workers))
     label = np.full(n, INVALID, np.int8)
     reason = np.full(n, NO_CONTACT, np.int8)
     time_held, slip, peak = np.zeros(n), np.zeros(n), np.zeros(n)
-    final = np.tile(scene.poses[object_index or 0], (n, 1)).astype(np.float64)
+    final = np.tile(scene.poses[object_index or 0], (n, 1)).astype(np.float64) if len(scene.objects) else np.zeros((n, 7))
     rows = np.flatnonzero(grasps.valid)
     if len(rows):
+        model, names = prepared_model(scene, gripper, config)
         pos, quat = _trajectories(config, grasps.position[rows], grasps.rotation[rows])
         t = np.arange(config.n_steps) * config.timestep
         command = np.asarray(gripper_command(config, jnp.asarray(t, jnp.float32)))
+        lift = lift_directions(config, grasps.rotation[rows])
+        geometry = scene._geometry
+        geometry = ({k: {f: np.asarray(v) for f, v in e.items()} for k, e in geometry.arrays.items()},
+                    geometry.geom_object)
         oi = None if object_index is None else int(object_index)
-        work = lambda j: _run_one(model, layout, config, gripper, pos[j], quat[j], command, oi)
-        workers = max(1, min(int(threads or 1), len(rows)))
+        common = (names, len(scene.objects), config, gripper, oi, geometry)
+        workers = max(1, min(int(workers), len(rows)))
         if workers == 1:
-            results = [work(j) for j in range(len(rows))]
+            results = _run_block(model, *common, pos, quat, command, lift, scales[rows], recorder_factory)
         else:
-            with ThreadPoolExecutor(workers) as pool:
-                results = list(pool.map(work, range(len(rows))))
+            blocks = np.array_split(np.arange(len(rows)), workers)
+            with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+                futures = [pool.submit(_run_block, model, *common, pos[b], quat[b], command, lift[b], scales[rows][b])
+                           for b in blocks]
+                results = [r for f in futures for r in f.result()]
         for row, (lab, rea, th, sl, pf, fp) in zip(rows, results):
             label[row], reason[row], time_held[row], slip[row], peak[row], final[row] = lab, rea, th, sl, pf, fp
     return Outcomes(label=label, reason=reason, time_held=time_held, slip=slip, peak_force=peak, final_pose=final)
 
 
 def run_jaw_trials(scene: Scene, grasps: GraspSet, gripper: ParallelJaw, config: TrialConfig = DEFAULT_CONFIG, *,
-                   object_index: int | None = None, threads: int = 1) -> Outcomes:
-    """Run one parallel-jaw trial per valid grasp on MuJoCo C and label it.
-
-    Each trial starts from the scene's settled state with the wrist (free joint) and its
-    mocap target at the pre-grasp pose (:func:`~mjxgrasp.trial.wrist_target` at t = 0),
-    jaws open, then follows the trial of ``config`` (see the module docstring for the
-    labels).
-
-    Args:
-      scene: objects on a support.
-      grasps: N grasps (TCP position (N, 3) m, rotation (N, 3, 3) with x closing and
-        z approach); invalid (padding) rows get ``invalid: no contact`` without simulation.
-      gripper: the jaw.
-      config: the trial (``free_floating`` is not supported by this engine yet).
-      object_index: the object to grasp; default: the one the pads touch.
-      threads: worker threads (default 1, see the module docstring); results do not
-        depend on it.
-
-    Returns:
-      :class:`~mjxgrasp.outcomes.Outcomes` of N trials: ``time_held`` (s from the lift's
-      start until no pad touches the object any more: a contact lost for a few steps and
-      regained, as at the lift's abrupt stop, is not a drop), ``slip`` (m, the object's displacement in
-      the TCP frame from the end of the close phase to the end or the drop),
-      ``peak_force`` (N, largest sum of normal forces between gripper and object,
-      ``mj_contactForce``), ``final_pose`` (object position and quaternion at the end).
-    """
-    check_trial_args(scene, grasps, config, object_index)
-    return _run_trials(scene, grasps, gripper, config, trial_model(scene, gripper), object_index, threads)
+                   object_index: int | None = None, workers: int | None = 1) -> Outcomes:
+    """:func:`run_trials` for a :class:`mjxgrasp.ParallelJaw` (checked as such)."""
+    if not isinstance(gripper, ParallelJaw):
+        fail("gripper", "an mjxgrasp.ParallelJaw", type(gripper).__name__)
+    return run_trials(scene, grasps, gripper, config, object_index=object_index, workers=workers)
 
 
 def run_suction_trials(scene: Scene, grasps: GraspSet, cup: SuctionCup, config: TrialConfig = SUCTION_CONFIG, *,
-                       object_index: int | None = None, threads: int = 1) -> Outcomes:
-    """Run one suction trial per valid grasp on MuJoCo C and label it (vacuum model: module docstring).
-
-    As :func:`run_jaw_trials`, with the cup's lip in place of the pads.
-
-    Args:
-      scene: objects on a support.
-      grasps: N grasps (TCP = lip centre (N, 3) m, rotation (N, 3, 3) with z approach);
-        invalid (padding) rows get ``invalid: no contact`` without simulation.
-      cup: the :class:`mjxgrasp.SuctionCup` (``vacuum``, ``area``, ``lip_tolerance``).
-      config: the trial (``free_floating`` is not supported by this engine yet); the default
-        presses the lip 2 mm onto the surface (``trial.SUCTION_CONFIG``), so that grasps placed
-        exactly on the surface, as the candidate generators place them, touch and seal.
-      object_index: the object to grasp; default: the one the lip first touches in the close phase.
-      threads: worker threads (default 1); results do not depend on it.
-
-    Returns:
-      :class:`~mjxgrasp.outcomes.Outcomes` of N trials: ``time_held`` (s from the lift's start
-      until the seal broke), ``slip`` (m, the object's displacement in the TCP frame from the
-      end of the close phase to the end or the break), ``peak_force`` (N, largest sum of
-      normal contact forces between cup and object: the pull presses them together),
-      ``final_pose``.
-    """
-    check_trial_args(scene, grasps, config, object_index)
-    return _run_trials(scene, grasps, cup, config, suction_trial_model(scene, cup), object_index, threads)
+                       object_index: int | None = None, workers: int | None = 1) -> Outcomes:
+    """:func:`run_trials` for a :class:`mjxgrasp.SuctionCup` (checked as such); the default config
+    presses the lip 2 mm onto the surface (``trial.SUCTION_CONFIG``), so that grasps placed
+    exactly on the surface, as the candidate generators place them, touch and seal."""
+    if not isinstance(cup, SuctionCup):
+        fail("cup", "an mjxgrasp.SuctionCup", type(cup).__name__)
+    return run_trials(scene, grasps, cup, config, object_index=object_index, workers=workers)

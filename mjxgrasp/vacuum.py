@@ -43,19 +43,41 @@ def rim_rays(tcp, approach, radius, lip_tolerance, n_rim: int = 16):
     return origins, jnp.broadcast_to(approach, origins.shape)
 
 
-def seal_gaps(tcp, approach, radius, lip_tolerance, primitives: dict, meshes=None, n_rim: int = 16):
+def seal_gaps(tcp, approach, radius, lip_tolerance, primitives: dict, meshes=None, *, geom_object=None,
+              target=None, n_rim: int = 16):
     """Signed distance (n_rim,) from the lip plane to the object surface under each rim point.
 
     Positive: the surface lies beyond the lip plane (a gap); negative: the surface pushes
-    into the lip; ``inf``: no surface within reach (the ray misses the object).
-    ``primitives`` / ``meshes`` are the object's geoms as for :func:`kernels.raycast.cast`.
+    into the lip; ``inf``: no surface within reach (the ray misses).
+    ``primitives`` / ``meshes`` are geoms as for :func:`kernels.raycast.cast`. With
+    ``geom_object`` ((G,) int: object index of each geom id, -1 for none) and ``target``
+    (an object index, traced or not), a ray whose first hit is not on ``target`` also gives
+    ``inf``: the lip seals on the object it grasps, not on a neighbour in front of it.
     """
     origins, dirs = rim_rays(tcp, approach, radius, lip_tolerance, n_rim)
-    t = jax.vmap(lambda o, d: kr.cast(o, d[None], primitives, meshes)[0][0])(origins, dirs)
+    t, gid = jax.vmap(lambda o, d: tuple(x[0] for x in kr.cast(o, d[None], primitives, meshes)))(origins, dirs)
+    if geom_object is not None:
+        t = jnp.where(jnp.asarray(geom_object)[jnp.maximum(gid, 0)] == target, t, jnp.inf)
     return t - lip_tolerance
 
 
-def seals(tcp, approach, radius, lip_tolerance, primitives: dict, meshes=None, n_rim: int = 16) -> jax.Array:
-    """() bool: every rim point finds the object within ``lip_tolerance`` of the lip plane."""
-    gaps = seal_gaps(tcp, approach, radius, lip_tolerance, primitives, meshes, n_rim)
+def seals(tcp, approach, radius, lip_tolerance, primitives: dict, meshes=None, *, geom_object=None, target=None,
+          n_rim: int = 16) -> jax.Array:
+    """() bool: every rim point finds the object within ``lip_tolerance`` of the lip plane (see :func:`seal_gaps`)."""
+    gaps = seal_gaps(tcp, approach, radius, lip_tolerance, primitives, meshes, geom_object=geom_object,
+                     target=target, n_rim=n_rim)
     return jnp.all(jnp.abs(gaps) <= lip_tolerance)
+
+
+def scene_seal_gaps(arrays, geom_object, object_poses, tcp, approach, radius, lip_tolerance, target,
+                    n_rim: int = 16):
+    """:func:`seal_gaps` against a scene's render geoms with its objects at ``object_poses`` (n, 7).
+
+    ``arrays`` / ``geom_object`` are a :class:`mjxgrasp.render.SceneGeometry`'s; rays whose
+    first hit is not on object ``target`` give ``inf``. Traceable: both engines call it.
+    """
+    from .render import place
+
+    prims, meshes = place(arrays, object_poses)
+    return seal_gaps(tcp, approach, radius, lip_tolerance, prims, meshes, geom_object=geom_object, target=target,
+                     n_rim=n_rim)

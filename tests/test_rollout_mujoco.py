@@ -99,11 +99,11 @@ def test_batch_rows_padding_and_bitwise_determinism():
     grasps = _grasps([[0.0, 0.0, HALF[2]], [0.1, 0.0, HALF[2]], [0.0, 0.0, 0.0], [0.0, 0.003, HALF[2]]],
                      valid=np.array([True, True, False, True]))
     config = TrialConfig(shake=(), close_time=0.6)                 # a short trial, default lift
-    first = run_jaw_trials(scene, grasps, JAW, config, threads=2)
+    first = run_jaw_trials(scene, grasps, JAW, config, workers=2)
     assert list(first.label) == [HELD, INVALID, INVALID, HELD]
     assert list(first.reason) == [NONE, NO_CONTACT, NO_CONTACT, NONE]
-    again = run_jaw_trials(scene, grasps, JAW, config, threads=2)
-    serial = run_jaw_trials(scene, grasps, JAW, config, threads=1)
+    again = run_jaw_trials(scene, grasps, JAW, config, workers=2)
+    serial = run_jaw_trials(scene, grasps, JAW, config, workers=1)
     for name in ("label", "reason", "time_held", "slip", "peak_force", "final_pose"):
         for other in (again, serial):
             assert np.array_equal(getattr(first, name), getattr(other, name)), name     # bitwise
@@ -116,8 +116,10 @@ def test_object_index_and_bad_arguments():
     assert out.names == ["held"]
     with pytest.raises(ValueError, match="object_index"):
         run_jaw_trials(scene, _grasps([0.0, 0.0, HALF[2]]), JAW, CONFIG, object_index=3)
-    with pytest.raises(ValueError, match="free_floating"):
-        run_jaw_trials(scene, _grasps([0.0, 0.0, HALF[2]]), JAW, TrialConfig(free_floating=True))
+    with pytest.raises(ValueError, match="workers"):
+        run_jaw_trials(scene, _grasps([0.0, 0.0, HALF[2]]), JAW, CONFIG, workers=0)
+    with pytest.raises(ValueError, match="gripper"):
+        run_jaw_trials(scene, _grasps([0.0, 0.0, HALF[2]]), mg.SuctionCup(), CONFIG)
     with pytest.raises(ValueError, match="grasps"):
         run_jaw_trials(scene, np.zeros((1, 3)), JAW, CONFIG)
 

@@ -71,7 +71,7 @@ def test_bitwise_determinism():
     scene = _scene(mg.Object.box(HALF, mass=0.3))
     grasps = _grasps([TOP_CENTRE, [HALF[0], 0.0, 2 * HALF[2] - PRESS], [0.005, 0.0, 2 * HALF[2] - PRESS]])
     first = run_suction_trials(scene, grasps, CUP, CONFIG)
-    again = run_suction_trials(scene, grasps, CUP, CONFIG, threads=2)
+    again = run_suction_trials(scene, grasps, CUP, CONFIG, workers=2)
     assert first.names == ["held", "invalid: unsealed", "held"]
     for name in ("label", "reason", "time_held", "slip", "peak_force", "final_pose"):
         assert np.array_equal(getattr(first, name), getattr(again, name)), name
