@@ -5,10 +5,12 @@ x right, y down, z forward. rerun is imported only by :mod:`mjxgrasp.log`.
 """
 
 from .camera import Camera, DepthFrame
+from .evaluate import Perturbation, evaluate
 from .grasps import GraspSet, frames_from_approach
 from .grippers import ParallelJaw, SuctionCup
 from .noise import DepthNoise
 from .objects import Object
+from .outcomes import Outcomes
 from .scene import Scene
 from .suction import SuctionDetection, detect_suction, detect_suction_batch, suction_grasps
 from .support import SupportPlane, fit_support_plane, remove_support
@@ -16,7 +18,7 @@ from .support import SupportPlane, fit_support_plane, remove_support
 __version__ = "0.1.0"
 
 __all__ = [
-    "Camera", "DepthFrame", "DepthNoise", "GraspSet", "Object", "ParallelJaw", "Scene", "SuctionCup", "SuctionDetection", "SupportPlane",
-    "detect_suction", "detect_suction_batch", "fit_support_plane", "frames_from_approach",
+    "Camera", "DepthFrame", "DepthNoise", "GraspSet", "Object", "Outcomes", "ParallelJaw", "Perturbation", "Scene", "SuctionCup", "SuctionDetection", "SupportPlane",
+    "detect_suction", "detect_suction_batch", "evaluate", "fit_support_plane", "frames_from_approach",
     "remove_support", "suction_grasps",
 ]

@@ -1,10 +1,13 @@
-"""Command line: ``mjxgrasp demo | suction | bench``."""
+"""Command line: ``mjxgrasp demo | scene | suction | evaluate | bench``."""
 
 from __future__ import annotations
 
 import argparse
 import json
 import sys
+import time
+
+import numpy as np
 
 __all__ = ["main"]
 
@@ -24,6 +27,19 @@ def _add_suction_settings(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rrd", help="write a rerun recording (.rrd)")
 
 
+def _add_trial_settings(p: argparse.ArgumentParser, backend: str) -> None:
+    g = p.add_argument_group("simulated trials")
+    g.add_argument("--backend", choices=["auto", "mjx", "mujoco"], default=backend,
+                   help=f"trial engine (default {backend}; auto: MJX when JAX has a GPU, else MuJoCo C)")
+    g.add_argument("--workers", type=int, default=None, help="MuJoCo C processes (default: all cores)")
+    g.add_argument("--batch-size", type=int, default=None, help="MJX trials per vmapped call")
+    g.add_argument("--perturb", type=int, default=0, metavar="K",
+                   help="K perturbed copies per trial (mg.Perturbation defaults); prints robustness")
+    g.add_argument("--log-trials", type=int, default=4, metavar="K",
+                   help="with --rrd: record the first K trials step by step (default 4)")
+    g.add_argument("--max-rows", type=int, default=20, help="rows of the printed table")
+
+
 def _detect(frame, args):
     import mjxgrasp as mg
 
@@ -34,7 +50,8 @@ def _detect(frame, args):
     return frame, det
 
 
-def _finish(frame, det, args, segmentation=None, scene=None) -> None:
+def _finish(frame, det, args, segmentation=None, scene=None, labelled=None) -> None:
+    """Print the grasps, write JSON / rerun; ``labelled`` = (grasps, outcomes, cup) adds trials."""
     from .report import grasp_table
 
     print(grasp_table(det.grasps, segmentation))
@@ -49,8 +66,42 @@ def _finish(frame, det, args, segmentation=None, scene=None) -> None:
         if scene is not None:
             log.log_scene(rec, scene)
             log.log_segmentation(rec, frame, names=[o.name for o in scene.objects])
+        if labelled is not None:
+            _log_labelled(rec, scene, *labelled, args.log_trials)
         rec.disconnect()
         print(f"wrote {args.rrd} (open with: rerun {args.rrd})")
+
+
+def _log_labelled(rec, scene, grasps, outcomes, gripper, n_trials: int) -> None:
+    """The labelled grasps (arrows coloured held / dropped / invalid) and ``n_trials`` recorded trials."""
+    from . import log
+    from .trace import record_trials
+
+    log.log_outcomes(rec, grasps, outcomes)
+    rows = [int(i) for i in np.flatnonzero(grasps.valid)[:n_trials]]
+    if rows:
+        log.log_trials(rec, scene, record_trials(scene, grasps, gripper, rows), gripper=gripper)
+
+
+def _label(scene, grasps, gripper, args):
+    """Run the trials of the ``evaluate`` settings in ``args``; prints the table, returns the outcomes."""
+    import mjxgrasp as mg
+    from .report import outcome_table
+
+    backend = args.backend
+    if backend == "auto":
+        import jax
+
+        backend = "mujoco" if jax.default_backend() == "cpu" else "mjx"
+    perturb = mg.Perturbation(n=args.perturb) if args.perturb else None
+    t0 = time.perf_counter()
+    out = mg.evaluate(scene, grasps, gripper, backend=backend, perturb=perturb, seed=args.seed,
+                      workers=args.workers, batch_size=args.batch_size)
+    seconds = time.perf_counter() - t0
+    print(outcome_table(grasps, out, max_rows=args.max_rows))
+    copies = f" + {len(out.copies)} perturbed copies" if perturb else ""
+    print(f"labelled {len(grasps)} grasps{copies} on {backend} in {seconds:.1f} s")
+    return out
 
 
 def _cmd_demo(args) -> None:
@@ -64,7 +115,35 @@ def _cmd_demo(args) -> None:
     print(f"packaged food on a {scene.support}: {names} (seed {args.seed}); "
           f"{frame.camera.width}x{frame.camera.height} depth from the overhead D435-like camera")
     frame, det = _detect(frame, args)
-    _finish(frame, det, args, frame.segmentation, scene)
+    cup = mg.SuctionCup(diameter=args.cup_diameter)
+    grasps = det.grasps.compact()
+    print(f"\nsimulated suction trials (MuJoCo C, {mg.trial.SUCTION_CONFIG.duration:.2f} s each):")
+    out = _label(scene, grasps, cup, args)
+    _finish(frame, det, args, frame.segmentation, scene, labelled=(grasps, out, cup))
+
+
+def _cmd_evaluate(args) -> None:
+    import mjxgrasp as mg
+    from .suction import scene_suction_grasps
+
+    scene = mg.Scene.packaged_food(n_objects=args.n_objects, seed=args.seed, support=args.support)
+    cup = mg.SuctionCup(diameter=args.cup_diameter)
+    grasps = scene_suction_grasps(scene, cup, args.n, seed=args.seed, prune=args.prune)
+    print(f"packaged food on a {scene.support} (seed {args.seed}): {len(grasps)} suction candidates "
+          f"(asked for {args.n}{', pruned by cup diameter' if args.prune else ''})")
+    out = _label(scene, grasps, cup, args)
+    if args.out:
+        with open(args.out, "w") as f:
+            json.dump(out.to_records(), f, indent=1)
+        print(f"wrote {args.out}")
+    if args.rrd:
+        from . import log
+
+        rec = log.recording(path=args.rrd)
+        log.log_scene(rec, scene)
+        _log_labelled(rec, scene, grasps, out, cup, args.log_trials)
+        rec.disconnect()
+        print(f"wrote {args.rrd} (open with: rerun {args.rrd})")
 
 
 def _cmd_scene(args) -> None:
@@ -109,6 +188,8 @@ def _cmd_suction(args) -> None:
 def _cmd_bench(args) -> None:
     if args.target == "render":
         from .bench import render as bench
+    elif args.target == "rollout":
+        from .bench import rollout as bench
     else:
         from .bench import suction as bench
 
@@ -128,6 +209,7 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--seed", type=int, default=0, help="scene and sensor-noise seed")
     demo.add_argument("--n-objects", type=int, default=6, help="number of packaged-food items")
     _add_suction_settings(demo)
+    _add_trial_settings(demo, backend="mujoco")
     demo.set_defaults(func=_cmd_demo, rrd="mjxgrasp_demo.rrd")
 
     scene = sub.add_parser("scene", help="build a scene, write its MJCF, optionally render it")
@@ -151,8 +233,24 @@ def build_parser() -> argparse.ArgumentParser:
     _add_suction_settings(suction)
     suction.set_defaults(func=_cmd_suction)
 
+    evaluate = sub.add_parser("evaluate", help="label grasp candidates of a scene by simulated trials")
+    evaluate.add_argument("--preset", choices=["packaged_food"], default="packaged_food")
+    evaluate.add_argument("--seed", type=int, default=0, help="scene, sensor-noise and perturbation seed")
+    evaluate.add_argument("--n-objects", type=int, default=6)
+    evaluate.add_argument("--support", choices=["tray", "table", "bin"], default="tray")
+    evaluate.add_argument("--source", choices=["suction"], default="suction",
+                          help="candidate generator: the suction heuristic on the overhead camera")
+    evaluate.add_argument("--n", type=int, default=256, help="number of candidates (default 256)")
+    evaluate.add_argument("--cup-diameter", type=float, default=0.02, help="suction cup diameter in metres")
+    evaluate.add_argument("--prune", action="store_true",
+                          help="one candidate per cup diameter (the seed's pruning; few candidates)")
+    evaluate.add_argument("--out", help="write the outcomes as JSON")
+    evaluate.add_argument("--rrd", help="write a rerun recording: scene, labelled grasps, recorded trials")
+    _add_trial_settings(evaluate, backend="auto")
+    evaluate.set_defaults(func=_cmd_evaluate)
+
     bench = sub.add_parser("bench", help="speed benchmarks")
-    bench.add_argument("target", choices=["suction", "render"], help="what to measure")
+    bench.add_argument("target", choices=["suction", "render", "rollout"], help="what to measure")
     bench.add_argument("--batch-sizes", type=int, nargs="+", default=None,
                        help="JAX batch sizes (default: suction 1 64; render 1 256, the 256 capped at 16 on a "
                             "CPU-only JAX; quick render 1 4)")

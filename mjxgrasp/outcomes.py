@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -42,6 +42,10 @@ class Outcomes:
         close phase to the end of the trial (or to the drop).
       peak_force: (N,) newtons, largest total normal force between gripper and object.
       final_pose: (N, 7) object position (m) and quaternion (w, x, y, z) at the end.
+      robustness: (N,) fraction of the trial's perturbed copies that were held
+        (:class:`mjxgrasp.Perturbation`; NaN on padding rows), or None without perturbation.
+      copies: the perturbed copies' own :class:`Outcomes`, N * K rows (copy k of trial i
+        at row i * K + k), or None.
     """
 
     label: np.ndarray
@@ -50,6 +54,8 @@ class Outcomes:
     slip: np.ndarray
     peak_force: np.ndarray
     final_pose: np.ndarray
+    robustness: np.ndarray | None = None
+    copies: "Outcomes | None" = None
 
     def __post_init__(self):
         n = len(np.asarray(self.label))
@@ -59,6 +65,13 @@ class Outcomes:
             if value.shape != shape:
                 fail(name, f"shape {shape}", f"shape {value.shape}")
             object.__setattr__(self, name, value)
+        if self.robustness is not None:
+            rob = np.asarray(self.robustness, np.float64)
+            if rob.shape != (n,):
+                fail("robustness", f"shape {(n,)}", f"shape {rob.shape}")
+            object.__setattr__(self, "robustness", rob)
+        if self.copies is not None and (not isinstance(self.copies, Outcomes) or len(self.copies) % max(n, 1)):
+            fail("copies", f"Outcomes with a multiple of {n} rows", repr(self.copies)[:80])
         bad = (self.label == INVALID) != (self.reason != NONE)
         if np.any(bad):
             fail("reason", "a reason exactly for the invalid trials", f"{int(bad.sum())} mismatches")
@@ -74,3 +87,23 @@ class Outcomes:
     def counts(self) -> dict[str, int]:
         """Number of held, dropped and invalid trials."""
         return {name: int(np.sum(self.label == code)) for code, name in enumerate(LABELS)}
+
+    def with_robustness(self, copies: "Outcomes", valid: np.ndarray) -> "Outcomes":
+        """These outcomes with ``copies`` (N * K rows) attached and :attr:`robustness` computed from them."""
+        k = len(copies) // len(self)
+        held = (copies.label == HELD).reshape(len(self), k)
+        return replace(self, robustness=np.where(valid, held.mean(axis=1), np.nan), copies=copies)
+
+    def take(self, rows) -> "Outcomes":
+        """The outcomes of ``rows`` (indices or a bool mask), without robustness or copies."""
+        return Outcomes(self.label[rows], self.reason[rows], self.time_held[rows], self.slip[rows],
+                        self.peak_force[rows], self.final_pose[rows])
+
+    def to_records(self) -> list[dict]:
+        """One JSON-ready dict per trial: label name, seconds held, slip (m), peak force (N),
+        final object pose, and robustness where computed."""
+        names = self.names
+        return [{"row": i, "label": names[i], "time_held": float(self.time_held[i]), "slip": float(self.slip[i]),
+                 "peak_force": float(self.peak_force[i]), "final_pose": self.final_pose[i].tolist(),
+                 **({"robustness": float(self.robustness[i])} if self.robustness is not None else {})}
+                for i in range(len(self))]

@@ -6,7 +6,7 @@ import numpy as np
 
 from .grasps import GraspSet
 
-__all__ = ["table", "grasp_table"]
+__all__ = ["count_line", "grasp_table", "outcome_table", "table"]
 
 
 def table(headers: list[str], rows: list[list]) -> str:
@@ -33,3 +33,32 @@ def grasp_table(grasps: GraspSet, segmentation: np.ndarray | None = None, max_ro
             row.append(int(segmentation[v, u]))
         rows.append(row)
     return table(headers, rows) + f"\n{g.n_valid} grasps ({grasps.frame} frame)"
+
+
+def outcome_table(grasps: GraspSet, outcomes, max_rows: int = 20) -> str:
+    """Grasps with their trial outcomes, in the order given: label, time held (s), slip (mm),
+    peak force (N) and, with robustness copies, the fraction of copies held."""
+    headers = ["row", "score", "x mm", "y mm", "z mm", "label", "held s", "slip mm", "peak N"]
+    robust = outcomes.robustness is not None
+    if robust:
+        headers.append("robust")
+    rows = []
+    names = outcomes.names
+    for i in np.flatnonzero(grasps.valid)[:max_rows]:
+        row = [i, f"{grasps.score[i]:.4f}", *(f"{1000 * x:.1f}" for x in grasps.position[i]), names[i],
+               f"{outcomes.time_held[i]:.2f}", f"{1000 * outcomes.slip[i]:.1f}", f"{outcomes.peak_force[i]:.1f}"]
+        if robust:
+            row.append(f"{outcomes.robustness[i]:.2f}")
+        rows.append(row)
+    return table(headers, rows) + "\n" + count_line(outcomes)
+
+
+def count_line(outcomes) -> str:
+    """``"n trials: a held, b dropped, c invalid (reason: k, ...)"``."""
+    counts = outcomes.counts()
+    reasons = {}
+    for name in outcomes.names:
+        if name.startswith("invalid: "):
+            reasons[name[9:]] = reasons.get(name[9:], 0) + 1
+    detail = f" ({', '.join(f'{r}: {k}' for r, k in sorted(reasons.items()))})" if reasons else ""
+    return f"{len(outcomes)} trials: " + ", ".join(f"{v} {k}" for k, v in counts.items()) + detail

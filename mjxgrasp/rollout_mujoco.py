@@ -53,9 +53,11 @@ Suction (:func:`run_suction_trials`; the same vacuum model is meant for the MJX 
 
 - **seal check**: at the first step of the close phase at which the cup's lip geom touches
   an object (a MuJoCo contact: the TCP must reach the surface; ``trial.SUCTION_CONFIG`` presses 2 mm),
-  :func:`mjxgrasp.vacuum.scene_seal_gaps` casts the rim rays from the lip site's pose now
-  against the scene's render geoms (primitives / visual meshes, objects at their poses now);
-  every rim point must find *that* object within the lip tolerance, else ``invalid: unsealed``;
+  the rim rays of :func:`mjxgrasp.vacuum.rim_rays` are cast from the lip site's pose now with
+  ``mj_ray`` against the render geoms (primitives, visual meshes; past the cup's own body):
+  every rim point must find *that* object first, within the lip tolerance of the lip plane,
+  else ``invalid: unsealed`` (the MJX engine casts the same rays with
+  :func:`mjxgrasp.vacuum.scene_seal_gaps`);
   no lip contact by the end of the close phase -> ``invalid: no contact``;
 - **pull**: while sealed and ``gripper_command == 1``, ``data.xfrc_applied`` puts
   ``vacuum * area`` N (times the trial's vacuum scale) on the object at the lip centre along -approach (towards the cup), with
@@ -82,6 +84,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import warnings
 import xml.etree.ElementTree as ET
 from concurrent.futures import ProcessPoolExecutor
 from functools import lru_cache
@@ -330,26 +333,6 @@ def _object_in_tcp(layout: _Layout, data, obj: int) -> np.ndarray:
     return data.site_xmat[layout.tcp].reshape(3, 3).T @ (data.xpos[layout.object_body[obj]] - data.site_xpos[layout.tcp])
 
 
-@lru_cache(maxsize=1)
-def _seal_gaps_fn():
-    return jax.jit(vacuum.scene_seal_gaps, static_argnames=("n_rim",))
-
-
-class _Seal:
-    """The seal check of one scene (its render geometry, placed at the objects' poses now)."""
-
-    def __init__(self, geometry_arrays, geom_object, cup: SuctionCup):
-        self.arrays, self.geom_object, self.cup = geometry_arrays, jnp.asarray(geom_object), cup
-
-    def seals(self, data, layout: _Layout, obj: int) -> bool:
-        poses = np.concatenate([data.xpos[layout.object_body], data.xquat[layout.object_body]], axis=1)
-        gaps = _seal_gaps_fn()(self.arrays, self.geom_object, jnp.asarray(poses, jnp.float32),
-                               jnp.asarray(data.site_xpos[layout.lip_site], jnp.float32),
-                               jnp.asarray(data.site_xmat[layout.lip_site].reshape(3, 3)[:, 2], jnp.float32),
-                               jnp.float32(self.cup.radius), jnp.float32(self.cup.lip_tolerance), jnp.int32(obj))
-        return bool(np.all(np.abs(np.asarray(gaps)) <= self.cup.lip_tolerance))
-
-
 def _rim_gaps(model, data, layout: _Layout, obj: int, cup: SuctionCup, rim_local: np.ndarray) -> np.ndarray:
     """Gaps (n_rim,) between the lip plane and object ``obj`` under each rim point, now (MuJoCo rays).
 
@@ -398,8 +381,10 @@ class _Trial:
 
 
 def _run_one(model, layout: _Layout, config: TrialConfig, gripper, trial: _Trial, object_index: int | None,
-             seal: _Seal | None, recorder=None):
+             rim_local: np.ndarray | None, recorder=None):
     """One trial (jaw or cup); returns (label, reason, time_held, slip, peak_force, final_pose (7,)).
+
+    ``rim_local``: the cup's rim-ray origins in the lip frame (:func:`_rim_local`), None for a jaw.
 
     ``recorder(data, obj)``, if given, is called after every step with the grasped object's
     index (None before it is known).
@@ -446,9 +431,6 @@ def _run_one(model, layout: _Layout, config: TrialConfig, gripper, trial: _Trial
     drop_step = None
     # vacuum state: checked (the seal check ran), sealed (pull on)
     checked = sealed = False
-    if suction:
-        rim_local = np.asarray(vacuum.rim_rays(jnp.zeros(3), jnp.array([0.0, 0.0, 1.0]), gripper.radius,
-                                               gripper.lip_tolerance)[0], np.float64)
     warnings0 = data.warning[layout.badqacc].number
     open_ctrl = 0.0 if suction else gripper.stroke
     for k in range(config.n_steps):
@@ -484,7 +466,8 @@ def _run_one(model, layout: _Layout, config: TrialConfig, gripper, trial: _Trial
                 if len(on_lip):                   # first touch in the close phase: the seal check
                     obj = _pick(on_lip, n_objects)
                     checked = True
-                    if not seal.seals(data, layout, obj):
+                    gaps = _rim_gaps(model, data, layout, obj, gripper, rim_local)
+                    if not np.all(np.abs(gaps) <= gripper.lip_tolerance):
                         return result(INVALID, UNSEALED, obj=obj)
                     sealed = True
             elif sealed:                          # the seal breaks, for good, when a rim point leaks
@@ -569,22 +552,44 @@ def _scale_model(model, base: dict, layout: _Layout, scale: np.ndarray) -> None:
     model.body_inertia[layout.object_body] = base["inertia"] * scale[1]
 
 
-def _run_block(model, names, n_objects, config, gripper, object_index, geometry, pos, quat, command, lift_dirs,
+def _rim_local(gripper) -> np.ndarray | None:
+    """Origins (n_rim, 3) of the cup's rim rays in the lip site's frame (None for a jaw); computed
+    in the calling process, so that worker processes run no JAX."""
+    if not isinstance(gripper, SuctionCup):
+        return None
+    origins, _ = vacuum.rim_rays(jnp.zeros(3), jnp.array([0.0, 0.0, 1.0]), gripper.radius, gripper.lip_tolerance)
+    return np.asarray(origins, np.float64)
+
+
+def _run_block(model, names, n_objects, config, gripper, object_index, rim_local, pos, quat, command, lift_dirs,
                scales, recorder_factory=None):
     """Trials of one block on one model (a worker process's share); returns their result tuples."""
     layout = _Layout(model, names, n_objects)
     base = {"friction": model.geom_friction[:, 0].copy(), "mass": model.body_mass[layout.object_body].copy(),
             "inertia": model.body_inertia[layout.object_body].copy()}
-    seal = _Seal(*geometry, gripper) if layout.suction else None
     max_pull = gripper.max_pull if layout.suction else 0.0
     results = []
     for j in range(len(pos)):
         _scale_model(model, base, layout, scales[j])
         recorder = recorder_factory(j) if recorder_factory is not None else None
         trial = _Trial(pos[j], quat[j], command, lift_dirs[j], max_pull * scales[j, 2])
-        results.append(_run_one(model, layout, config, gripper, trial, object_index, seal, recorder))
+        results.append(_run_one(model, layout, config, gripper, trial, object_index, rim_local, recorder))
     _scale_model(model, base, layout, np.ones(3))
     return results
+
+
+def _pool(workers: int) -> ProcessPoolExecutor:
+    """A process pool of ``workers``, forked where the platform can (workers then need no
+    ``__main__`` guard in the caller's script); workers run only MuJoCo C, never JAX, so
+    JAX's warning about forking a multithreaded process does not apply and is silenced."""
+    methods = multiprocessing.get_all_start_methods()
+    context = multiprocessing.get_context("fork" if "fork" in methods else "spawn")
+    pool = ProcessPoolExecutor(workers, mp_context=context)
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*fork.*", category=RuntimeWarning)
+        for _ in range(workers):                   # start the workers now, inside the filter
+            pool.submit(int)
+    return pool
 
 
 def _default_workers() -> int:
@@ -647,17 +652,14 @@ def run_trials(scene: Scene, grasps: GraspSet, gripper, config: TrialConfig | No
         t = np.arange(config.n_steps) * config.timestep
         command = np.asarray(gripper_command(config, jnp.asarray(t, jnp.float32)))
         lift = lift_directions(config, grasps.rotation[rows])
-        geometry = scene._geometry
-        geometry = ({k: {f: np.asarray(v) for f, v in e.items()} for k, e in geometry.arrays.items()},
-                    geometry.geom_object)
         oi = None if object_index is None else int(object_index)
-        common = (names, len(scene.objects), config, gripper, oi, geometry)
+        common = (names, len(scene.objects), config, gripper, oi, _rim_local(gripper))
         workers = max(1, min(int(workers), len(rows)))
         if workers == 1:
             results = _run_block(model, *common, pos, quat, command, lift, scales[rows], recorder_factory)
         else:
             blocks = np.array_split(np.arange(len(rows)), workers)
-            with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+            with _pool(workers) as pool:
                 futures = [pool.submit(_run_block, model, *common, pos[b], quat[b], command, lift[b], scales[rows][b])
                            for b in blocks]
                 results = [r for f in futures for r in f.result()]

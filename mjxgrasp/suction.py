@@ -15,7 +15,7 @@ from .grasps import GraspSet, frames_from_approach
 from .grippers import SuctionCup
 from .kernels import suction as ks
 
-__all__ = ["SuctionDetection", "detect_suction", "detect_suction_batch", "suction_grasps"]
+__all__ = ["SuctionDetection", "scene_suction_grasps", "detect_suction", "detect_suction_batch", "suction_grasps"]
 
 
 @dataclass(frozen=True)
@@ -125,3 +125,23 @@ def suction_grasps(frame: DepthFrame, cup: SuctionCup = SuctionCup(), *, A: int 
     return detect_suction(frame, cup, A=A, c=c, T=T, ray_check=ray_check, prune=prune, top_k=top_k,
                           floor=floor, normal_window=normal_window, max_candidates=max_candidates,
                           with_maps=False).grasps
+
+
+def scene_suction_grasps(scene, cup: SuctionCup = SuctionCup(), n: int = 32, *, seed: int = 0, prune: bool = True,
+                         noise: bool = True, profile: str = "d435") -> GraspSet:
+    """Suction candidates on a simulated scene: the heuristic on its overhead camera's depth.
+
+    The depth is rendered (with the D435 noise model of :class:`mjxgrasp.DepthNoise`, seeded
+    by ``seed``, unless ``noise=False``), restricted to the objects by the camera's
+    segmentation, and the ``n`` best candidates are returned in the world frame, compacted
+    (no padding), best first. With ``prune`` (the seed's rule: one candidate per cup
+    diameter) a scene gives a few per object; without it, up to ``n`` neighbouring local
+    maxima (a dense set for labelling datasets).
+    """
+    from .noise import DepthNoise
+
+    if nonnegative_int("n", n) < 1:
+        fail("n", "an integer >= 1", repr(n))
+    frame = scene.render_depth(scene.default_camera(profile), noise=DepthNoise() if noise else None, seed=seed)
+    frame = frame.with_mask(frame.segmentation >= 0)
+    return suction_grasps(frame, cup, top_k=n, prune=prune, max_candidates=max(256, 2 * n)).compact()

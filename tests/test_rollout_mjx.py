@@ -17,7 +17,7 @@ import mjxgrasp as mg
 from mjxgrasp.outcomes import DROPPED, HELD, INVALID, NO_CONTACT, NONE
 from mjxgrasp.rollout_mjx import (
     label_from_quantities,
-    run_jaw_trials_mjx,
+    run_trials_mjx,
     trace_count,
 )
 from mjxgrasp.kernels.raycast import mat_to_quat
@@ -68,19 +68,21 @@ def test_quaternions_and_label_rule_match_the_c_engine():
     got = np.asarray(mat_to_quat(mats.astype(np.float32)))
     np.testing.assert_allclose(got, ref, atol=1e-5)
     lab = label_from_quantities(np.array([NONE, NONE, NONE, NO_CONTACT]), np.array([True, True, False, True]),
-                                np.array([True, True, True, True]), np.array([0.02, 0.01, 0.03, 0.03]), 0.03)
+                                np.array([0.02, 0.01, 0.03, 0.03]), 0.03)
     assert list(lab) == [HELD, DROPPED, DROPPED, INVALID]
 
 
 def test_bad_arguments_name_the_argument():
     scene, g = _scene(0.5), _grasps([0.0, 0.0, H])
     with pytest.raises(ValueError, match="object_index"):
-        run_jaw_trials_mjx(scene, g, JAW, CONFIG, object_index=2)
+        run_trials_mjx(scene, g, JAW, CONFIG, object_index=2)
     with pytest.raises(ValueError, match="batch_size"):
-        run_jaw_trials_mjx(scene, g, JAW, CONFIG, batch_size=0)
-    with pytest.raises(ValueError, match="free_floating"):
-        run_jaw_trials_mjx(scene, g, JAW, TrialConfig(free_floating=True))
-    none = run_jaw_trials_mjx(scene, _grasps([0.0, 0.0, H], valid=np.array([False])), JAW, CONFIG)
+        run_trials_mjx(scene, g, JAW, CONFIG, batch_size=0)
+    with pytest.raises(ValueError, match="impl"):
+        run_trials_mjx(scene, g, JAW, CONFIG, impl="torch")
+    with pytest.raises(ValueError, match="scales"):
+        run_trials_mjx(scene, g, JAW, CONFIG, scales=np.ones((1, 2)))
+    none = run_trials_mjx(scene, _grasps([0.0, 0.0, H], valid=np.array([False])), JAW, CONFIG)
     assert none.names == ["invalid: no contact"]                 # padding rows: no simulation, no compile
 
 
@@ -92,7 +94,7 @@ def test_light_box_held_and_beside_no_contact_agree_without_recompiling():
     assert c.names == ["held", "invalid: no contact", "invalid: no contact", "held"]
     before = trace_count()
     t0 = time.perf_counter()
-    x = run_jaw_trials_mjx(scene, grasps, JAW, CONFIG, batch_size=2)       # 3 valid rows: 2 chunks, one padded
+    x = run_trials_mjx(scene, grasps, JAW, CONFIG, batch_size=2)       # 3 valid rows: 2 chunks, one padded
     first = time.perf_counter() - t0
     assert trace_count() == before + 1
     _agree(c, x)
@@ -100,7 +102,7 @@ def test_light_box_held_and_beside_no_contact_agree_without_recompiling():
     moved = _grasps([[0.0, 0.002, H], [0.0, 0.1, H], [0.0, 0.0, 0.0], [0.002, 0.0, H]],
                     valid=np.array([True, True, False, True]))
     t0 = time.perf_counter()
-    again = run_jaw_trials_mjx(scene, moved, JAW, CONFIG, batch_size=2)
+    again = run_trials_mjx(scene, moved, JAW, CONFIG, batch_size=2)
     second = time.perf_counter() - t0
     assert trace_count() == before + 1, "recompiled"
     _agree(run_jaw_trials(scene, moved, JAW, CONFIG), again)
@@ -114,6 +116,6 @@ def test_heavy_box_dropped_agrees():
     grasps = _grasps([[0.0, 0.0, H], [0.1, 0.0, H]])
     c = run_jaw_trials(scene, grasps, JAW, CONFIG)
     assert c.names == ["dropped", "invalid: no contact"]
-    x = run_jaw_trials_mjx(scene, grasps, JAW, CONFIG)
+    x = run_trials_mjx(scene, grasps, JAW, CONFIG)
     _agree(c, x)
     assert x.slip[0] > 0.02                                     # slid out of the pads during the lift

@@ -1,0 +1,148 @@
+"""``mg.evaluate``: label grasps by simulated trials on either engine, with optional robustness copies.
+
+The trial is :mod:`mjxgrasp.trial`; the engines are :mod:`mjxgrasp.rollout_mjx` (MJX,
+``jax.vmap`` over trials, any JAX device) and :mod:`mjxgrasp.rollout_mujoco` (MuJoCo C on
+CPU cores, the reference). Both take the same inputs and apply the same rules, so they give
+the same labels (up to float32 against float64 at the physical limits).
+
+Robustness (:class:`Perturbation`): every trial gets K perturbed copies in the same batch
+(the grasp pose jittered, and the friction, the object masses and the vacuum scaled by
+random factors); ``Outcomes.robustness`` is the fraction of copies held. The draws come from
+``numpy.random.default_rng(seed)``, on the host, so both engines see the same copies and the
+same seed gives the same labels (bitwise on the C engine).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ._checks import fail, nonnegative_int
+from .grasps import GraspSet
+from .outcomes import Outcomes
+from .trial import TrialConfig
+
+__all__ = ["BACKENDS", "Perturbation", "evaluate"]
+
+BACKENDS = ("mjx", "mujoco")
+
+
+def _fraction(name: str, value) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value < 1:
+        fail(name, "a number in [0, 1)", repr(value))
+    return float(value)
+
+
+@dataclass(frozen=True)
+class Perturbation:
+    """K perturbed copies of every trial.
+
+    Attributes:
+      n: copies per trial (K >= 1).
+      pose: (translation, rotation): standard deviations of an isotropic Gaussian offset of
+        the TCP position (metres) and of an isotropic Gaussian rotation vector applied to the
+        gripper frame (radians). Default 5 mm and 0.05 rad (3 degrees): the pose error of a
+        calibrated depth camera and arm.
+      friction: factor range: every geom's sliding friction is multiplied by a factor drawn
+        uniformly from [1 - friction, 1 + friction].
+      mass: the same for the mass and inertia of every object.
+      vacuum: the same for the cup's vacuum pull (ignored for jaws).
+    """
+
+    n: int = 8
+    pose: tuple = (0.005, 0.05)
+    friction: float = 0.2
+    mass: float = 0.2
+    vacuum: float = 0.1
+
+    def __post_init__(self):
+        if nonnegative_int("n", self.n) < 1:
+            fail("n", "an integer >= 1", repr(self.n))
+        pose = tuple(self.pose) if np.ndim(self.pose) == 1 and len(self.pose) == 2 else None
+        if pose is None or not all(isinstance(p, (int, float)) and not isinstance(p, bool) and 0 <= p < np.inf
+                                   for p in pose):
+            fail("pose", "(translation std in m, rotation std in rad), both finite and >= 0", repr(self.pose))
+        object.__setattr__(self, "pose", tuple(float(p) for p in pose))
+        for name in ("friction", "mass", "vacuum"):
+            object.__setattr__(self, name, _fraction(name, getattr(self, name)))
+
+    def draw(self, grasps: GraspSet, seed: int = 0) -> tuple[GraspSet, np.ndarray]:
+        """The copies: a GraspSet of N * K rows (copy k of grasp i at row i * K + k) and their
+        (N * K, 3) scales (friction, mass, vacuum); padding rows stay padding."""
+        rng = np.random.default_rng(seed)
+        n, k = len(grasps), self.n
+        shift = rng.normal(0.0, self.pose[0], (n, k, 3))
+        rotvec = rng.normal(0.0, self.pose[1], (n, k, 3))
+        spans = np.array([self.friction, self.mass, self.vacuum])
+        scales = 1.0 + spans * rng.uniform(-1.0, 1.0, (n, k, 3))
+        rotation = _rotation_from_vector(rotvec) @ np.repeat(grasps.rotation[:, None].astype(np.float64), k, 1)
+        valid = np.repeat(grasps.valid, k)
+        copies = GraspSet(position=(grasps.position[:, None] + shift).reshape(-1, 3),
+                          approach=rotation[..., 2].reshape(-1, 3), rotation=rotation.reshape(-1, 3, 3),
+                          score=np.repeat(np.where(grasps.valid, grasps.score, 0.0), k),
+                          uv=np.repeat(grasps.uv, k, 0), valid=valid, frame=grasps.frame)
+        return copies, scales.reshape(-1, 3)
+
+
+def _rotation_from_vector(v: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) rotations of rotation vectors (..., 3) (Rodrigues)."""
+    angle = np.linalg.norm(v, axis=-1)[..., None, None]
+    axis = v / np.maximum(angle[..., 0], 1e-12)
+    k = np.zeros(v.shape + (3,))
+    k[..., 0, 1], k[..., 0, 2], k[..., 1, 2] = -axis[..., 2], axis[..., 1], -axis[..., 0]
+    k = k - np.swapaxes(k, -1, -2)
+    return np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * (k @ k)
+
+
+def evaluate(scene, grasps: GraspSet, gripper, *, backend: str = "mjx", perturb: Perturbation | None = None,
+             seed: int = 0, config: TrialConfig | None = None, object_index: int | None = None,
+             batch_size: int | None = None, impl: str = "jax", workers: int | None = None) -> Outcomes:
+    """Label every grasp by a simulated trial (approach, close or seal, lift, shake, hold).
+
+    Args:
+      scene: a :class:`mjxgrasp.Scene`.
+      grasps: N grasps in the world frame (padding rows come back ``invalid: no contact``).
+      gripper: a :class:`mjxgrasp.ParallelJaw` or :class:`mjxgrasp.SuctionCup`.
+      backend: "mjx" (MJX on the default JAX device; ``batch_size`` and ``impl`` apply) or
+        "mujoco" (MuJoCo C on ``workers`` processes, default every core).
+      perturb: optional :class:`Perturbation`; its copies run in the same batch.
+      seed: seed of the perturbation draws (nothing else is random).
+      config: the trial (:class:`mjxgrasp.trial.TrialConfig`); default: the jaw's or the cup's
+        default trial (the cup's presses the lip 2 mm onto the surface).
+      object_index: the object to grasp; default: the one the gripper touches.
+
+    Returns:
+      :class:`mjxgrasp.Outcomes` of the N nominal trials; with ``perturb``, ``robustness``
+      (N,) and ``copies`` (N * K rows) as well.
+    """
+    from .rollout_mjx import run_trials_mjx
+    from .rollout_mujoco import run_trials
+
+    if backend not in BACKENDS:
+        fail("backend", f"one of {BACKENDS}", repr(backend))
+    if perturb is not None and not isinstance(perturb, Perturbation):
+        fail("perturb", "None or an mjxgrasp.Perturbation", type(perturb).__name__)
+    if not isinstance(grasps, GraspSet):
+        fail("grasps", "an mjxgrasp.GraspSet", type(grasps).__name__)
+    nonnegative_int("seed", seed)
+    batch, scales = grasps, None
+    if perturb is not None:
+        copies, copy_scales = perturb.draw(grasps, seed)
+        batch = _concat(grasps, copies)
+        scales = np.concatenate([np.ones((len(grasps), 3)), copy_scales])
+    if backend == "mjx":
+        out = run_trials_mjx(scene, batch, gripper, config, object_index=object_index, scales=scales,
+                             batch_size=batch_size, impl=impl)
+    else:
+        out = run_trials(scene, batch, gripper, config, object_index=object_index, scales=scales, workers=workers)
+    if perturb is None:
+        return out
+    n = len(grasps)
+    return out.take(np.arange(n)).with_robustness(out.take(np.arange(n, len(out))), grasps.valid)
+
+
+def _concat(a: GraspSet, b: GraspSet) -> GraspSet:
+    """The rows of ``a`` then ``b`` (same frame)."""
+    return GraspSet(*(np.concatenate([getattr(a, f), getattr(b, f)])
+                      for f in ("position", "approach", "rotation", "score", "uv", "valid")), frame=a.frame)
