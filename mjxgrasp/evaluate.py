@@ -129,7 +129,7 @@ def evaluate(scene, grasps: GraspSet, gripper, *, backend: str = "mjx", perturb:
     batch, scales = grasps, None
     if perturb is not None:
         copies, copy_scales = perturb.draw(grasps, seed)
-        batch = _concat(grasps, copies)
+        batch = GraspSet.concatenate([grasps, copies])
         scales = np.concatenate([np.ones((len(grasps), 3)), copy_scales])
     if backend == "mjx":
         out = run_trials_mjx(scene, batch, gripper, config, object_index=object_index, scales=scales,
@@ -141,8 +141,3 @@ def evaluate(scene, grasps: GraspSet, gripper, *, backend: str = "mjx", perturb:
     n = len(grasps)
     return out.take(np.arange(n)).with_robustness(out.take(np.arange(n, len(out))), grasps.valid)
 
-
-def _concat(a: GraspSet, b: GraspSet) -> GraspSet:
-    """The rows of ``a`` then ``b`` (same frame)."""
-    return GraspSet(*(np.concatenate([getattr(a, f), getattr(b, f)])
-                      for f in ("position", "approach", "rotation", "score", "uv", "valid")), frame=a.frame)

@@ -169,6 +169,20 @@ class GraspSet:
         """Number of real (non-padding) grasps."""
         return int(self.valid.sum())
 
+    _FIELDS = ("position", "approach", "rotation", "score", "uv", "valid")
+
+    def take(self, rows) -> GraspSet:
+        """The grasps of ``rows`` (indices or a bool mask), in that order, padding rows included."""
+        return GraspSet(*(getattr(self, f)[rows] for f in self._FIELDS), frame=self.frame)
+
+    @classmethod
+    def concatenate(cls, sets) -> GraspSet:
+        """The rows of several GraspSets of one frame, one after the other."""
+        sets = list(sets)
+        if not sets or len({s.frame for s in sets}) != 1:
+            fail("sets", "a non-empty sequence of GraspSets of one frame", [s.frame for s in sets])
+        return cls(*(np.concatenate([getattr(s, f) for s in sets]) for f in cls._FIELDS), frame=sets[0].frame)
+
     def compact(self) -> GraspSet:
         """Only the valid rows, in score order (best first)."""
         keep = np.flatnonzero(self.valid)

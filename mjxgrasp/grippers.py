@@ -243,6 +243,9 @@ class SuctionCup:
       lip_stiffness: axial stiffness of the bellows in N/m (a 20 mm bellows cup
         compresses a few millimetres under a few newtons: ~1000 N/m).
       mass: tool mass in kg (shaft and cup; weight-compensated in the model).
+      evacuation_time: seconds for the vacuum pull to rise (linearly) from 0 to
+        ``vacuum * area`` once the lip has sealed: the ejector evacuating the cup, tens of
+        milliseconds for a small cup (> 0; not part of the MJCF, used by the trial engines).
 
     MJCF (:meth:`mjcf`): the wrist body carries the tool shaft (a capsule on the approach
     axis, half the cup's radius, up to ``column_height`` behind the lip) and the cup body
@@ -265,10 +268,11 @@ class SuctionCup:
     lip_travel: float = 0.005
     lip_stiffness: float = 1000.0
     mass: float = 0.3
+    evacuation_time: float = 0.05
 
     def __post_init__(self):
         for name in ("diameter", "vacuum", "lip_tolerance", "column_height", "cup_length", "lip_travel",
-                     "lip_stiffness", "mass"):
+                     "lip_stiffness", "mass", "evacuation_time"):
             object.__setattr__(self, name, positive_number(name, getattr(self, name)))
         if self.cup_length >= self.column_height:
             fail("cup_length", f"less than column_height = {self.column_height:g} m", repr(self.cup_length))

@@ -16,7 +16,7 @@ the C engine's loop keeps:
   touched by both pads, else by most pad contacts, lowest index on ties) or ``no contact``;
   after it, the step at which the pads lost the object (reset when they touch it again);
 - cup (the vacuum model of :mod:`mjxgrasp.rollout_mujoco`): the pull as ``xfrc_applied``
-  on the object and the cup while sealed, from the previous step's kinematics; the seal
+  on the object and the cup while sealed (ramped over the cup's evacuation time), from the previous step's kinematics; the seal
   check at the first lip contact of the close phase and, afterwards, the break as soon as a
   rim point leaks, both by :func:`mjxgrasp.vacuum.scene_seal_gaps` (JAX rays against the
   scene's render geoms, where the C engine's per-step check uses ``mj_ray``: the same
@@ -33,6 +33,9 @@ the C engine's loop keeps:
 Per-trial ``scales`` (friction, mass, vacuum) replace the model's fields inside the trial
 (``Model.replace``), so perturbed copies share one compiled program.
 
+MJX evaluates the :data:`~mjxgrasp.rollout_mujoco.MJX_MAX_CONTACTS` closest contact
+candidates each step (a warning tells when a trial's active contacts fill that list).
+
 A contact is "there" when ``dist < includemargin`` (MuJoCo C keeps exactly the contacts
 with ``dist < margin``; the trial models have no ``gap``). Like the C engine, contacts and
 kinematics (``xpos``, ``site_xpos``) after a step belong to the state the step started from.
@@ -43,10 +46,10 @@ counterpart, so only the NaN and speed checks mark a trial unstable. MJX runs in
 the physical limits, metrics (slip, peak force, time held) agree only approximately.
 
 ``impl``: ``"jax"`` (MJX's JAX implementation, the default and the one tested here) or
-``"warp"`` (MuJoCo Warp; needs ``mujoco_warp`` installed, else a ValueError). This engine
-reads the contact list of MJX's JAX data layout; the Warp layout was not available to test
-against here (no ``mujoco_warp`` on either machine), so ``"warp"`` is passed to
-``mjx.put_model`` as is and is untested.
+``"warp"`` (MuJoCo Warp, which mujoco-mjx bundles; needs NVIDIA Warp, ``warp-lang``,
+installed, else a ValueError). This engine reads the contact list of MJX's JAX data layout;
+the Warp layout was not available to test against here (no ``warp-lang`` on either
+machine), so ``"warp"`` is passed to ``mjx.put_model`` as is and is untested.
 
 Compilation: the jitted rollout is cached per (scene MJCF, gripper, config, object_index,
 impl) and compiled once per batch size; a second call with the same ones does not retrace
@@ -56,6 +59,7 @@ impl) and compiled once per batch size; a second call with the same ones does no
 from __future__ import annotations
 
 import importlib.util
+import warnings
 from functools import lru_cache
 
 import jax
@@ -82,6 +86,7 @@ from . import vacuum
 from .rollout_mujoco import (
     DEFAULT_CONFIG,
     MAX_OBJECT_SPEED,
+    MJX_MAX_CONTACTS,
     check_scales,
     check_trial_args,
     lift_directions,
@@ -215,7 +220,8 @@ def _make_rollout(layout: _Layout, config: TrialConfig, gripper, object_index, n
             "d": d, "stopped": collision, "reason": jnp.where(collision, COLLISION, NONE).astype(jnp.int32),
             "obj": jnp.int32(max(fixed_obj, 0)), "peak": jnp.zeros(n_objects, d.qpos.dtype),
             "rel_close": zero3, "rel_drop": zero3, "drop_step": jnp.int32(-1), "final": pose(d, max(fixed_obj, 0)),
-            "grip_end": false, "rel_end": zero3, "checked": false, "sealed": false}
+            "grip_end": false, "rel_end": zero3, "checked": false, "sealed": false, "most_contacts": jnp.int32(0),
+            "sealed_at": jnp.float32(0.0)}
 
         def body(c, k):
             d = c["d"]
@@ -229,7 +235,8 @@ def _make_rollout(layout: _Layout, config: TrialConfig, gripper, object_index, n
                 d = d.replace(qpos=d.qpos.at[layout.object_q].set(jnp.where(hold, held_q, d.qpos[layout.object_q])),
                               qvel=d.qvel.at[layout.object_v].set(jnp.where(hold, 0.0, d.qvel[layout.object_v])))
             if suction:
-                d = d.replace(xfrc_applied=pull_forces(d, c["obj"], jnp.where(c["sealed"] & closed, pull, 0.0)))
+                ramp = jnp.minimum(1.0, (t - c["sealed_at"]) / gripper.evacuation_time)
+                d = d.replace(xfrc_applied=pull_forces(d, c["obj"], jnp.where(c["sealed"] & closed, pull * ramp, 0.0)))
             else:
                 d = d.replace(ctrl=d.ctrl.at[layout.actuator].set(jnp.where(closed, 0.0, stroke)))
             d = mjx.step(m, d)
@@ -279,14 +286,17 @@ def _make_rollout(layout: _Layout, config: TrialConfig, gripper, object_index, n
                     "rel_drop": jnp.where(new_drop, rel, c["rel_drop"]), "drop_step": drop_step.astype(jnp.int32),
                     "final": jnp.where(live, pose(d, obj), c["final"]),     # the C engine's pose at its return
                     "grip_end": jnp.where(last, grip, c["grip_end"]), "rel_end": jnp.where(last, rel, c["rel_end"]),
-                    "checked": checked, "sealed": sealed}, None
+                    "checked": checked, "sealed": sealed,
+                    "most_contacts": jnp.maximum(c["most_contacts"], jnp.sum(_active(d)).astype(jnp.int32)),
+                    "sealed_at": jnp.where(touch, step_end.astype(jnp.float32) * jnp.float32(dt), c["sealed_at"])
+                    if suction else c["sealed_at"]}, None
 
         c, _ = jax.lax.scan(body, carry0, jnp.arange(n_steps, dtype=jnp.int32))
         obj = c["obj"]
         risen = (c["d"].qpos[obj_qadr[obj] + jnp.arange(3)] - start[obj]) @ lift_dir
         return {"reason": c["reason"], "grip": c["grip_end"], "sealed": c["sealed"], "risen": risen,
                 "drop_step": c["drop_step"], "rel_close": c["rel_close"], "rel_drop": c["rel_drop"],
-                "rel_end": c["rel_end"], "peak": c["peak"][obj], "final": c["final"]}
+                "rel_end": c["rel_end"], "peak": c["peak"][obj], "final": c["final"], "most_contacts": c["most_contacts"]}
 
     return jax.jit(jax.vmap(trial, in_axes=(None, None, 0, 0, 0, 0)))
 
@@ -326,8 +336,8 @@ def label_from_quantities(reason, grip, risen, lift_height):
 def _check_impl(impl) -> str:
     if impl not in IMPLS:
         fail("impl", f"one of {IMPLS}", repr(impl))
-    if impl == "warp" and importlib.util.find_spec("mujoco_warp") is None:
-        fail("impl", '"jax", or "warp" with MuJoCo Warp (mujoco_warp) installed', '"warp" without mujoco_warp')
+    if impl == "warp" and importlib.util.find_spec("warp") is None:
+        fail("impl", '"jax", or "warp" with NVIDIA Warp (warp-lang) installed', '"warp" without warp-lang')
     return impl
 
 
@@ -385,6 +395,10 @@ def run_trials_mjx(scene: Scene, grasps: GraspSet, gripper, config: TrialConfig 
         out = jax.device_get(fn(m, d0, *(jnp.asarray(a) for a in chunk)))
         parts.append({key: np.asarray(v)[:k] for key, v in out.items()})
     res = {key: np.concatenate([p[key] for p in parts]) for key in parts[0]}
+    full_lists = int(np.sum(res["most_contacts"] >= MJX_MAX_CONTACTS))
+    if full_lists:
+        warnings.warn(f"{full_lists} MJX trials filled the contact list ({MJX_MAX_CONTACTS} contacts, "
+                      "rollout_mujoco.MJX_MAX_CONTACTS): contacts beyond it were dropped", stacklevel=2)
     dt = config.timestep
     lift_start = config.boundaries()[3]
     full = config.n_steps * dt - lift_start

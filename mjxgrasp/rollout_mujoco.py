@@ -60,7 +60,8 @@ Suction (:func:`run_suction_trials`; the same vacuum model is meant for the MJX 
   :func:`mjxgrasp.vacuum.scene_seal_gaps`);
   no lip contact by the end of the close phase -> ``invalid: no contact``;
 - **pull**: while sealed and ``gripper_command == 1``, ``data.xfrc_applied`` puts
-  ``vacuum * area`` N (times the trial's vacuum scale) on the object at the lip centre along -approach (towards the cup), with
+  ``vacuum * area`` N (times the trial's vacuum scale; rising linearly over the cup's
+  ``evacuation_time`` from the seal on, as the ejector evacuates the cup) on the object at the lip centre along -approach (towards the cup), with
   its moment about the object's COM, and the opposite on the cup body. Set before each
   ``mj_step`` from the kinematics of the previous step (one step of lag in the lever arm);
 - **break** (permanent): as soon as any rim point leaks, i.e. the object's surface under it
@@ -73,7 +74,7 @@ Suction (:func:`run_suction_trials`; the same vacuum model is meant for the MJX 
 
 Shear and moment limits are not separate thresholds: shear is carried by the lip contact's
 friction (normal force = pull - load), moments by the contact patch and the pull's lever arm.
-Not modelled: flow / evacuation time (the pull is on at once), pressure-dependent area, the
+Not modelled: pressure-dependent area, leakage flow, the
 bellows' tilt and lateral compliance (the lip is a rigid 16-gon on an axial spring, so on
 curved surfaces it rocks where a real bellows would conform, and shake twists can open a rim
 gap). The vacuum-limit transition measures within 10% of dP A / (g + a)
@@ -113,7 +114,7 @@ from .outcomes import (
 from .scene import RENDER_GROUPS, Scene
 from .trial import SUCTION_CONFIG, TrialConfig, gripper_command, wrist_target
 
-__all__ = ["GRIPPER_NAME", "MAX_OBJECT_SPEED", "PRISM_SIDES", "check_trial_args", "lift_directions",
+__all__ = ["GRIPPER_NAME", "MAX_OBJECT_SPEED", "MJX_MAX_CONTACTS", "PRISM_SIDES", "check_trial_args", "lift_directions",
            "prepared_model", "run_jaw_trials", "run_suction_trials", "run_trials", "suction_trial_model",
            "trial_model"]
 
@@ -123,6 +124,12 @@ MAX_OBJECT_SPEED = 20.0
 GRIPPER_NAME = "gripper"
 #: Sides of the prism hull a cylinder collides as (MJX allows at most 20 vertices per face).
 PRISM_SIDES = 20
+#: MJX keeps this many contact candidates per step, the closest ones (MJX's ``max_contact_points``
+#: custom numeric, which MuJoCo C ignores); without a cap MJX evaluates every candidate of every
+#: geom pair (276 contacts, 1,099 constraint rows on the default scene: 20x slower per step).
+#: Trials on the default scene had at most 28 contacts at once in MuJoCo C; the MJX engine
+#: warns when a trial's active contacts reach the cap.
+MJX_MAX_CONTACTS = 64
 #: The default trial.
 DEFAULT_CONFIG = TrialConfig()
 # Where the gripper sits in the compiled model before a trial places it (out of the way).
@@ -220,6 +227,10 @@ def _merged_model(scene: Scene, gripper, name: str):
     for key, value in GRIPPER_OPTION.items():
         option.set(key, value)
     _prism_hulls(root)
+    custom = root.find("custom")
+    if custom is None:
+        custom = ET.SubElement(root, "custom")
+    ET.SubElement(custom, "numeric", name="max_contact_points", data=str(MJX_MAX_CONTACTS))
     model = mujoco.MjModel.from_xml_string(ET.tostring(root, encoding="unicode"))
     names = dict(fragment.names)
     names["objects"] = tuple(f"object{i}_{o.name}" for i, o in enumerate(scene.objects))
@@ -431,6 +442,7 @@ def _run_one(model, layout: _Layout, config: TrialConfig, gripper, trial: _Trial
     drop_step = None
     # vacuum state: checked (the seal check ran), sealed (pull on)
     checked = sealed = False
+    sealed_at = 0.0                               # time the seal formed (the pull ramps up from it)
     warnings0 = data.warning[layout.badqacc].number
     open_ctrl = 0.0 if suction else gripper.stroke
     for k in range(config.n_steps):
@@ -440,7 +452,8 @@ def _run_one(model, layout: _Layout, config: TrialConfig, gripper, trial: _Trial
             data.qpos[layout.object_q] = held_q
             data.qvel[layout.object_v] = 0.0
         if suction:
-            _apply_pull(layout, data, obj if sealed and command[k] >= 0.5 else None, trial.pull)
+            ramp = min(1.0, (k * dt - sealed_at) / gripper.evacuation_time)
+            _apply_pull(layout, data, obj if sealed and command[k] >= 0.5 else None, trial.pull * ramp)
         else:
             data.ctrl[layout.actuator] = 0.0 if command[k] >= 0.5 else open_ctrl
         mujoco.mj_step(model, data)
@@ -470,6 +483,7 @@ def _run_one(model, layout: _Layout, config: TrialConfig, gripper, trial: _Trial
                     if not np.all(np.abs(gaps) <= gripper.lip_tolerance):
                         return result(INVALID, UNSEALED, obj=obj)
                     sealed = True
+                    sealed_at = step_end * dt
             elif sealed:                          # the seal breaks, for good, when a rim point leaks
                 if np.any(_rim_gaps(model, data, layout, obj, gripper, rim_local) > gripper.lip_tolerance):
                     sealed = False

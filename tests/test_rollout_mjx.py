@@ -1,33 +1,29 @@
 """The MJX engine for jaw trials gives the C engine's labels on the same inputs (small, on CPU).
 
-MJX on CPU compiles a trial in ~25 s (2 cores) and a new scene MJCF (another mass) compiles
-again: the always-on test uses one scene; the heavy-box (dropped) comparison compiles a
-second one and runs only with ``MJXGRASP_SLOW_TESTS=1``.
+MJX on CPU compiles a trial in ~25 s (2 cores) and a new scene MJCF compiles again: the jaw
+tests share one scene (a heavier box is a mass scale, not a new scene), the cup tests another.
 """
 
 from __future__ import annotations
 
-import os
 import time
 
 import numpy as np
 import pytest
+from mjxgrasp.kernels.raycast import mat_to_quat
+from trial_helpers import grasps as _grasps
 
 import mjxgrasp as mg
+from mjxgrasp.bench.rollout import small_trials
 from mjxgrasp.outcomes import DROPPED, HELD, INVALID, NO_CONTACT, NONE
 from mjxgrasp.rollout_mjx import (
     label_from_quantities,
     run_trials_mjx,
     trace_count,
 )
-from mjxgrasp.kernels.raycast import mat_to_quat
-from mjxgrasp.rollout_mujoco import run_jaw_trials
+from mjxgrasp.rollout_mujoco import run_jaw_trials, run_trials
 from mjxgrasp.trial import TrialConfig
 
-slow = pytest.mark.skipif(not os.environ.get("MJXGRASP_SLOW_TESTS"),
-                          reason="a second MJX compile (~25 s on CPU); set MJXGRASP_SLOW_TESTS=1")
-
-TOP_DOWN = np.diag([1.0, -1.0, -1.0])
 H = 0.02                                             # 40 mm cube
 JAW = mg.ParallelJaw.franka(pad_friction=0.3)      # 2 mu F = 42 N: 0.5 kg holds, 8 kg slips
 # 387 steps: short approach, 0.5 s close (the Franka needs 0.4 s for 80 -> 40 mm), 3 cm lift
@@ -38,13 +34,6 @@ CONFIG = TrialConfig(shake=(), settle_time=0.01, clearance=0.01, close_time=0.5,
 def _scene(mass: float) -> mg.Scene:
     box = mg.Object.box((H, H, H), mass=mass, friction=0.3)
     return mg.Scene((box,), "table", np.array([[0.0, 0.0, H, 1.0, 0.0, 0.0, 0.0]]))
-
-
-def _grasps(positions, valid=None) -> mg.GraspSet:
-    p = np.asarray(positions, float).reshape(-1, 3)
-    n = len(p)
-    return mg.GraspSet(position=p, approach=np.tile([0.0, 0.0, -1.0], (n, 1)), rotation=np.tile(TOP_DOWN, (n, 1, 1)),
-                       score=np.zeros(n), uv=np.zeros((n, 2)), valid=np.ones(n, bool) if valid is None else valid)
 
 
 def _agree(c, x):
@@ -110,12 +99,50 @@ def test_light_box_held_and_beside_no_contact_agree_without_recompiling():
           f"for {CONFIG.n_steps}-step trials, batch 2")
 
 
-@slow
-def test_heavy_box_dropped_agrees():
-    scene = _scene(8.0)
-    grasps = _grasps([[0.0, 0.0, H], [0.1, 0.0, H]])
-    c = run_jaw_trials(scene, grasps, JAW, CONFIG)
-    assert c.names == ["dropped", "invalid: no contact"]
-    x = run_trials_mjx(scene, grasps, JAW, CONFIG)
+def test_heavy_box_dropped_agrees_through_a_mass_scale_without_recompiling():
+    """The 0.5 kg box scaled to 8 kg (2 mu F = 42 N < 8 kg x g) slips out; same compiled rollout."""
+    scene = _scene(0.5)
+    grasps = _grasps([[0.0, 0.0, H], [0.1, 0.0, H], [0.0, 0.0, 0.0], [0.0, 0.0, H]],
+                     valid=np.array([True, True, False, True]))
+    scales = np.ones((4, 3))
+    scales[[0, 1], 1] = 16.0
+    c = run_trials(scene, grasps, JAW, CONFIG, scales=scales)
+    assert c.names == ["dropped", "invalid: no contact", "invalid: no contact", "held"]
+    before = trace_count()
+    x = run_trials_mjx(scene, grasps, JAW, CONFIG, scales=scales, batch_size=2)
+    assert trace_count() == before
     _agree(c, x)
     assert x.slip[0] > 0.02                                     # slid out of the pads during the lift
+
+
+def _suction_set():
+    """The small suction set's scene and base grasps plus physics-pinned extra rows: the box with
+    a tenth of the vacuum (1.9 N < 0.2 kg x (g + a) = 2.4 N: dropped), the can with a twentieth
+    (0.9 N < 1.8 N: dropped), a cup across the box's edge (unsealed), one beside both (no contact)."""
+    scene, cup, base, _, config = small_trials(4)
+    extra = _grasps([[-0.06, 0.0, 0.04], [0.06, 0.0, 0.05], [-0.03, 0.0, 0.04], [0.0, 0.1, 0.04]])
+    g = mg.GraspSet.concatenate([base.take(np.arange(4)), extra])
+    scales = np.ones((8, 3))
+    scales[4, 2], scales[5, 2], scales[1, :2] = 0.1, 0.05, (1.2, 0.8)
+    expected = ["held"] * 4 + ["dropped", "dropped", "invalid: unsealed", "invalid: no contact"]
+    return scene, cup, g, scales, config, expected
+
+
+def test_suction_labels_agree_with_the_c_engine_and_a_blow_up_stays_in_its_lane():
+    """Cup trials on a box and a (prism-hull) cylinder: MJX gives the C engine's labels, which are
+    the physics' ones. Then one trial's object gets a 1e-9 mass factor (a 0.2 ug box under an
+    18.8 N pull): that trial is invalid: unstable, and the other trials' results do not change."""
+    scene, cup, g, scales, config, expected = _suction_set()
+    c = run_trials(scene, g, cup, config, scales=scales)
+    assert c.names == expected
+    x = run_trials_mjx(scene, g, cup, config, scales=scales, batch_size=8)
+    assert x.names == expected
+    np.testing.assert_allclose(x.time_held, c.time_held, atol=2 * config.timestep + 1e-6)
+    np.testing.assert_allclose(x.final_pose[:, :3], c.final_pose[:, :3], atol=2e-3)
+    blown = scales.copy()
+    blown[2, 1] = 1e-9
+    y = run_trials_mjx(scene, g, cup, config, scales=blown, batch_size=8)
+    assert y.names[2] == "invalid: unstable simulation", y.names
+    others = np.arange(8) != 2
+    for field in ("label", "reason", "time_held", "slip", "peak_force", "final_pose"):
+        np.testing.assert_array_equal(getattr(y, field)[others], getattr(x, field)[others])

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from trial_helpers import grasps as _grasps
 
 import mjxgrasp as mg
 from mjxgrasp.grippers import GRIPPER_OPTION
@@ -11,7 +12,6 @@ from mjxgrasp.outcomes import DROPPED, HELD, INVALID, NO_CONTACT, NONE
 from mjxgrasp.rollout_mujoco import run_jaw_trials, trial_model
 from mjxgrasp.trial import TrialConfig
 
-TOP_DOWN = np.diag([1.0, -1.0, -1.0])           # x closing along world x, approach straight down
 G = 9.81
 MU, HALF = 0.3, (0.02, 0.02, 0.02)              # a 40 mm cube of low friction
 # Pads no more slippery than the box: MuJoCo takes the larger friction of the pair, so mu = 0.3.
@@ -27,13 +27,6 @@ CONFIG = TrialConfig(shake=(), close_time=0.6, lift_acceleration=2.0, lift_speed
 def _box_scene(mass: float, half=HALF, friction: float = MU) -> mg.Scene:
     box = mg.Object.box(half, mass=mass, friction=friction)
     return mg.Scene((box,), "table", np.array([[0.0, 0.0, half[2], 1.0, 0.0, 0.0, 0.0]]))
-
-
-def _grasps(positions, valid=None) -> mg.GraspSet:
-    p = np.asarray(positions, float).reshape(-1, 3)
-    n = len(p)
-    return mg.GraspSet(position=p, approach=np.tile([0.0, 0.0, -1.0], (n, 1)), rotation=np.tile(TOP_DOWN, (n, 1, 1)),
-                       score=np.zeros(n), uv=np.zeros((n, 2)), valid=np.ones(n, bool) if valid is None else valid)
 
 
 def test_trial_model_merges_gripper_and_options():

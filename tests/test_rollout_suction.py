@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import numpy as np
+from trial_helpers import grasps as _grasps
 
 import mjxgrasp as mg
 from mjxgrasp.outcomes import DROPPED, HELD, NONE
 from mjxgrasp.rollout_mujoco import run_suction_trials
 from mjxgrasp.trial import TrialConfig
 
-TOP_DOWN = np.diag([1.0, -1.0, -1.0])           # approach straight down
 G = 9.81
 CUP = mg.SuctionCup(diameter=0.02, vacuum=20_000.0)   # pull dP A = 6.28 N
 HALF = (0.03, 0.03, 0.02)                        # a flat-topped 60 x 60 x 40 mm box
@@ -23,13 +23,6 @@ PRESS = 0.0002
 
 def _scene(obj) -> mg.Scene:
     return mg.Scene((obj,), "table", np.array([[0.0, 0.0, obj.half_extents()[2], 1.0, 0.0, 0.0, 0.0]]))
-
-
-def _grasps(positions) -> mg.GraspSet:
-    p = np.asarray(positions, float).reshape(-1, 3)
-    n = len(p)
-    return mg.GraspSet(position=p, approach=np.tile([0.0, 0.0, -1.0], (n, 1)), rotation=np.tile(TOP_DOWN, (n, 1, 1)),
-                       score=np.zeros(n), uv=np.zeros((n, 2)), valid=np.ones(n, bool))
 
 
 TOP_CENTRE = [0.0, 0.0, 2 * HALF[2] - PRESS]

@@ -1,0 +1,180 @@
+"""Speed of grasp trials: MJX (vmapped, any JAX device) against MuJoCo C on every core (``mjxgrasp bench rollout``).
+
+The trials are the **standard set** (:func:`standard_trials`): the suction candidates of the
+default scene (:meth:`mjxgrasp.Scene.packaged_food`, 6 objects, seed 0, on its tray) from the
+heuristic on the overhead camera (dense: no pruning), each with its robustness copies
+(:class:`mjxgrasp.Perturbation` defaults, seed 0) so that any number of distinct trials can be
+drawn, in the default suction trial (``trial.SUCTION_CONFIG``, 2.31 s of simulated time,
+1,155 steps of 2 ms). Measured:
+
+* MuJoCo C (:func:`mjxgrasp.rollout_mujoco.run_trials`) on ``os.cpu_count()`` worker
+  processes, on the first ``c_trials`` trials (default 32 per core): the baseline, ratio 1.0;
+* MJX (:func:`mjxgrasp.rollout_mjx.run_trials_mjx`) for each trial count B, on the first B
+  trials, in vmapped chunks of :func:`~mjxgrasp.rollout_mjx.default_batch_size` (B itself up
+  to 4,096 on a GPU; 16,384 trials run as 4 chunks of 4,096 with the same compiled program):
+  the first call (compilation, when the chunk size is new, and one run) is reported apart,
+  the timed one is the second call; trials/s = B / its wall time;
+* label agreement: MJX against MuJoCo C on the first ``agreement`` trials (>= 98% expected).
+
+``quick`` mode (a smoke run on any machine) uses :func:`small_trials` instead: one box and
+one cylinder on a table and a short trial, a few trials each.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from typing import Callable, Sequence
+
+import jax
+import numpy as np
+
+from . import common
+from .common import Column, cpu_label, cpu_name, device_name, ratio_cell
+
+__all__ = ["DEFAULT_BATCH_SIZES", "standard_trials", "small_trials", "agreement", "run", "format_table"]
+
+DEFAULT_BATCH_SIZES = (1024, 4096, 16384)
+QUICK_BATCH_SIZES = (4,)
+#: Distinct candidates of the standard set before robustness copies.
+BASE_CANDIDATES = 128
+
+
+def _tiled(scene, cup, base, n: int, config, seed: int):
+    """``n`` trials: ``base`` first, then its perturbed copies, copy-major (all grasps' copy 0, then copy 1, ...)."""
+    import mjxgrasp as mg
+
+    k = max(1, int(np.ceil(n / len(base))) - 1)
+    copies, scales = mg.Perturbation(n=k).draw(base, seed)
+    order = np.arange(len(copies)).reshape(len(base), k).T.ravel()       # copy-major
+    grasps = mg.GraspSet.concatenate([base, copies.take(order)]).take(np.arange(n))
+    return scene, cup, grasps, np.concatenate([np.ones((len(base), 3)), scales[order]])[:n], config
+
+
+def standard_trials(n: int, seed: int = 0):
+    """``(scene, cup, grasps, scales, config)`` of the first ``n`` trials of the standard set (module docstring)."""
+    import mjxgrasp as mg
+    from ..suction import scene_suction_grasps
+
+    scene = mg.Scene.packaged_food(6, seed=0)
+    cup = mg.SuctionCup()
+    base = scene_suction_grasps(scene, cup, BASE_CANDIDATES, seed=seed, prune=False)
+    return _tiled(scene, cup, base, n, mg.trial.SUCTION_CONFIG, seed)
+
+
+#: The short trial of :func:`small_trials` (0.5 s lift and shake-free: a smoke test, not a label set).
+def _small_config():
+    from ..trial import TrialConfig
+
+    return TrialConfig(shake=(), settle_time=0.01, clearance=0.01, close_time=0.1, lift_height=0.03,
+                       lift_speed=0.3, hold_time=0.05, press=0.002)
+
+
+def small_trials(n: int, seed: int = 0):
+    """``(scene, cup, grasps, scales, config)``: ``n`` suction trials on a box and a cylinder on a
+    table (top faces: the box centred and off-centre, the cylinder centred; then copies), for
+    quick runs and CPU tests."""
+    import mjxgrasp as mg
+
+    objects = (mg.Object.box((0.03, 0.025, 0.02), mass=0.2, name="box"),
+               mg.Object.cylinder(0.03, 0.025, mass=0.15, name="can"))
+    poses = np.array([[-0.06, 0.0, 0.02, 1, 0, 0, 0], [0.06, 0.0, 0.025, 1, 0, 0, 0]], float)
+    scene = mg.Scene(objects, "table", poses)
+    top = np.array([[-0.06, 0.0, 0.04], [-0.05, 0.01, 0.04], [0.06, 0.0, 0.05], [-0.07, -0.008, 0.04]])
+    rot = np.tile(np.diag([1.0, -1.0, -1.0]), (len(top), 1, 1))
+    base = mg.GraspSet(top, rot[:, :, 2], rot, np.zeros(len(top)), np.full((len(top), 2), np.nan),
+                       np.ones(len(top), bool))
+    return _tiled(scene, mg.SuctionCup(), base, n, _small_config(), seed)
+
+
+def agreement(c_outcomes, mjx_outcomes) -> float:
+    """Fraction of trials whose label (held / dropped / invalid and the reason) is the same."""
+    same = (c_outcomes.label == mjx_outcomes.label) & (c_outcomes.reason == mjx_outcomes.reason)
+    return float(np.mean(same))
+
+
+COLUMNS = (
+    Column("backend", 7, "<", lambda r: r["backend"]),
+    Column("device", 22, "<", lambda r: r["device"][:22]),
+    Column("trials", 6, ">", lambda r: str(r["trials"])),
+    Column("s", 8, ">", lambda r: f"{r['seconds']:.2f}"),
+    Column("trials/s", 9, ">", lambda r: f"{r['trials_per_s']:.1f}"),
+    Column("vs mujoco", 9, ">", lambda r: ratio_cell(r["speedup_vs_mujoco"])),
+    Column("first call s", 12, ">", lambda r: f"{r['first_call_s']:.1f}" if r["backend"] == "mjx" else "-"),
+    Column("note", 0, "<", lambda r: r["note"]),
+)
+
+
+def format_table(rows: Sequence[dict]) -> str:
+    """The rows of :func:`run` as a fixed-width text table."""
+    return common.format_table(rows, COLUMNS)
+
+
+def run(batch_sizes: Sequence[int] | None = None, c_trials: int | None = None, agreement_trials: int = 512,
+        quick: bool = False, out: Callable[[str], object] | None = print) -> list[dict]:
+    """Benchmark trials of the standard set; prints a table through ``out`` and returns its rows.
+
+    Args:
+      batch_sizes: MJX batch sizes (default 1,024, 4,096 and 16,384; quick: 4).
+      c_trials: trials for MuJoCo C (default 32 per core; quick: 4).
+      agreement_trials: trials compared between the engines (default 512; quick: 4), at most
+        the smallest MJX batch and ``c_trials`` (C runs ``max(c_trials, agreement_trials)``).
+      quick: the small set of :func:`small_trials` (a smoke run).
+      out: a ``print``-like function, or None for silence.
+
+    Returns:
+      One dict per configuration: ``backend`` ("mujoco" / "mjx"), ``device``, ``trials``,
+      ``seconds``, ``trials_per_s``, ``speedup_vs_mujoco``, ``first_call_s`` (MJX: compile and
+      one run), ``sim_seconds`` (simulated time of one trial), ``note``; the MuJoCo row's note
+      holds the label agreement, also under ``agreement`` (fraction) and ``agreement_trials``.
+    """
+    from ..rollout_mjx import default_batch_size, run_trials_mjx
+    from ..rollout_mujoco import run_trials
+
+    say = out if out is not None else (lambda *_: None)
+    sizes = [int(b) for b in (batch_sizes or (QUICK_BATCH_SIZES if quick else DEFAULT_BATCH_SIZES))]
+    if not sizes or min(sizes) < 1:
+        raise ValueError(f"batch_sizes: expected positive integers, got {batch_sizes!r}")
+    cores = os.cpu_count() or 1
+    n_c = int(c_trials or (4 if quick else 32 * cores))
+    n_agree = min(4 if quick else int(agreement_trials), min(sizes))
+    make = small_trials if quick else standard_trials
+    scene, cup, grasps, scales, config = make(max(sizes + [n_c, n_agree]))
+    device = device_name()
+    import mujoco
+
+    say(f"rollout benchmark: {'small set' if quick else 'standard set'} of suction trials "
+        f"({config.duration:.2f} s simulated, {config.n_steps} steps); jax {jax.__version__} on {device}, "
+        f"mujoco {mujoco.__version__}; CPU {cpu_name() or 'unknown'}, {cores} cores")
+
+    def first(n):
+        return grasps.take(np.arange(n)), scales[:n]
+
+    n_cr = max(n_c, n_agree)
+    g, s = first(n_cr)
+    t0 = time.perf_counter()
+    c_out = run_trials(scene, g, cup, config, scales=s, workers=cores)
+    c_s = time.perf_counter() - t0
+    c_rate = n_cr / c_s
+    say(f"  mujoco {n_cr} trials on {cores} processes: {c_s:.1f} s")
+    rows = [dict(backend="mujoco", device=cpu_label(), trials=n_cr, seconds=c_s, trials_per_s=c_rate,
+                 speedup_vs_mujoco=1.0, first_call_s=0.0, sim_seconds=config.duration, note="")]
+    agree = None
+    for b in sizes:
+        g, s = first(b)
+        t0 = time.perf_counter()
+        x_out = run_trials_mjx(scene, g, cup, config, scales=s)
+        first_s = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        run_trials_mjx(scene, g, cup, config, scales=s)
+        sec = time.perf_counter() - t0
+        if agree is None:
+            agree = agreement(c_out.take(np.arange(n_agree)), x_out.take(np.arange(n_agree)))
+        rows.append(dict(backend="mjx", device=device, trials=b, seconds=sec, trials_per_s=b / sec,
+                         speedup_vs_mujoco=(b / sec) / c_rate, first_call_s=first_s, sim_seconds=config.duration,
+                         note=f"chunks of {default_batch_size(b)}"))
+        say(f"  mjx batch {b}: {sec:.1f} s (first call {first_s:.1f} s)")
+    rows[0]["note"] = f"labels agree with MJX on {100 * agree:.1f}% of {n_agree} trials"
+    rows[0]["agreement"], rows[0]["agreement_trials"] = agree, n_agree
+    say(format_table(rows))
+    return rows

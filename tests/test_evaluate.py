@@ -1,0 +1,116 @@
+"""mg.evaluate on the MuJoCo C engine: perturbation copies, robustness, seeds, free-floating trials."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from trial_helpers import box_scene, grasps
+
+import mjxgrasp as mg
+from mjxgrasp.outcomes import HELD
+from mjxgrasp.trial import TrialConfig
+
+HALF = (0.02, 0.02, 0.02)
+JAW = mg.ParallelJaw.franka(pad_friction=0.3)          # 2 mu F = 42 N
+CONFIG = TrialConfig(shake=(), settle_time=0.01, clearance=0.02, close_time=0.5, lift_speed=0.5, lift_height=0.05,
+                     hold_time=0.05)
+TOP = [0.0, 0.0, HALF[2]]
+
+
+def test_perturbation_checks_its_arguments():
+    for bad in (dict(n=0), dict(n=1.5), dict(pose=(0.01,)), dict(pose=(-0.01, 0.0)), dict(friction=1.0),
+                dict(mass=-0.1), dict(vacuum="a")):
+        name = next(iter(bad))
+        with pytest.raises(ValueError, match=name):
+            mg.Perturbation(**bad)
+
+
+def test_copies_are_seeded_padded_and_within_their_ranges():
+    p = mg.Perturbation(n=50, pose=(0.004, 0.05), friction=0.2, mass=0.3, vacuum=0.1)
+    base = grasps([TOP, [0.1, 0.0, 0.02]], valid=np.array([True, False]))
+    copies, scales = p.draw(base, seed=3)
+    assert len(copies) == 100 and scales.shape == (100, 3)
+    assert not copies.valid[50:].any() and copies.valid[:50].all()        # copies of padding stay padding
+    shift = copies.position[:50] - base.position[0]
+    assert 0.003 < np.std(shift) < 0.005                                   # the 4 mm standard deviation
+    r = copies.rotation[:50].astype(np.float64)
+    np.testing.assert_allclose(r @ np.swapaxes(r, 1, 2), np.broadcast_to(np.eye(3), r.shape), atol=1e-5)
+    np.testing.assert_allclose(copies.approach, copies.rotation[:, :, 2], atol=1e-6)
+    tilt = np.degrees(np.arccos(np.clip(-copies.approach[:50, 2], -1, 1)))
+    assert 0.5 < np.median(tilt) < 6.0                                     # rotations of ~3 degrees
+    for column, span in enumerate((0.2, 0.3, 0.1)):
+        assert np.all(np.abs(scales[:, column] - 1) <= span)
+    again, again_scales = p.draw(base, seed=3)
+    np.testing.assert_array_equal(again.position, copies.position)
+    np.testing.assert_array_equal(again_scales, scales)
+    other, _ = p.draw(base, seed=4)
+    assert not np.allclose(other.position[:50], copies.position[:50])
+
+
+def test_robustness_and_bitwise_seeds():
+    """A centred grasp on a light box stays held under small perturbations; a box beyond the
+    friction limit (2 mu F = 42 N < 5 kg x g) is dropped by every copy; same seed, same bits."""
+    perturb = mg.Perturbation(n=3, pose=(0.002, 0.02))
+    light = mg.evaluate(box_scene(HALF, 0.3, friction=0.3), grasps([TOP]), JAW, backend="mujoco", perturb=perturb, seed=1,
+                        config=CONFIG, workers=1)
+    assert light.names == ["held"] and len(light.copies) == 3
+    assert light.robustness[0] == pytest.approx(np.mean(light.copies.label == HELD)) and light.robustness[0] == 1.0
+    heavy = mg.evaluate(box_scene(HALF, 5.0, friction=0.3), grasps([TOP]), JAW, backend="mujoco", perturb=perturb, seed=1,
+                        config=CONFIG, workers=1)
+    assert heavy.names == ["dropped"] and heavy.robustness[0] == 0.0
+    again = mg.evaluate(box_scene(HALF, 0.3, friction=0.3), grasps([TOP]), JAW, backend="mujoco", perturb=perturb, seed=1,
+                        config=CONFIG, workers=2)
+    for field in ("label", "reason", "time_held", "slip", "peak_force", "final_pose"):
+        np.testing.assert_array_equal(getattr(again.copies, field), getattr(light.copies, field))
+    other = mg.evaluate(box_scene(HALF, 0.3, friction=0.3), grasps([TOP]), JAW, backend="mujoco", perturb=perturb, seed=2,
+                        config=CONFIG, workers=1)
+    assert not np.array_equal(other.copies.final_pose, light.copies.final_pose)
+
+
+def test_friction_scale_moves_the_friction_limit():
+    """2 kg needs 2 x 0.3 x 70 N > 2 kg (g + a): held at mu = 0.3; at half the friction it slips."""
+    from mjxgrasp.rollout_mujoco import run_trials
+
+    out = run_trials(box_scene(HALF, 2.0, friction=0.3), grasps([TOP, TOP]), JAW, CONFIG, scales=[[1.0, 1.0, 1.0], [0.5, 1.0, 1.0]])
+    assert out.names == ["held", "dropped"]
+    with pytest.raises(ValueError, match="scales"):
+        run_trials(box_scene(HALF, 2.0, friction=0.3), grasps([TOP]), JAW, CONFIG, scales=[[0.0, 1.0, 1.0]])
+
+
+def test_free_floating_grasp_from_below_is_held_and_lifts_against_the_approach():
+    """No support: a grasp from below (inside the table on a support) holds the box, which moves
+    along -approach (down) by the lift height."""
+    below = np.diag([1.0, 1.0, 1.0])                       # approach +z, from under the box
+    scene = box_scene(HALF, 0.3, friction=0.3)
+    floating = replace(CONFIG, free_floating=True)
+    out = mg.evaluate(scene, grasps([TOP[:2] + [HALF[2]]], rotation=below), JAW, backend="mujoco", config=floating,
+                      workers=1)
+    assert out.names == ["held"]
+    assert out.final_pose[0, 2] == pytest.approx(HALF[2] - CONFIG.lift_height, abs=0.01)
+    on_table = mg.evaluate(scene, grasps([TOP[:2] + [HALF[2]]], rotation=below), JAW, backend="mujoco", config=CONFIG,
+                           workers=1)
+    assert on_table.names == ["invalid: collision at pre-grasp"]
+
+
+def test_evaluate_names_bad_arguments():
+    scene, g = box_scene(HALF, 0.3, friction=0.3), grasps([TOP])
+    for kwargs, name in ((dict(backend="bullet"), "backend"), (dict(perturb=3), "perturb"), (dict(seed=-1), "seed")):
+        with pytest.raises(ValueError, match=name):
+            mg.evaluate(scene, g, JAW, **kwargs)
+    with pytest.raises(ValueError, match="grasps"):
+        mg.evaluate(scene, np.zeros((1, 3)), JAW)
+    with pytest.raises(ValueError, match="gripper"):
+        mg.evaluate(scene, g, "franka", backend="mujoco")
+
+
+def test_grasps_from_4x4_poses_run_like_their_grasp_set():
+    """A flange pose 0.1034 m above the TCP (the Franka hand's offset) gives the same trial."""
+    pose = np.eye(4)
+    pose[:3, :3] = np.diag([1.0, -1.0, -1.0])
+    pose[:3, 3] = np.array(TOP) + [0.0, 0.0, 0.1034]
+    from_pose = mg.GraspSet.from_poses(pose[None], tcp_offset=0.1034)
+    np.testing.assert_allclose(from_pose.position[0], TOP, atol=1e-6)
+    out = mg.evaluate(box_scene(HALF, 0.3, friction=0.3), from_pose, JAW, backend="mujoco", config=CONFIG, workers=1)
+    assert out.names == ["held"]
