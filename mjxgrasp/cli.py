@@ -51,10 +51,12 @@ def _detect(frame, args):
 
 
 def _finish(frame, det, args, segmentation=None, scene=None, labelled=None) -> None:
-    """Print the grasps, write JSON / rerun; ``labelled`` = (grasps, outcomes, cup) adds trials."""
+    """Print the grasps (unless labelled: the caller printed them), write JSON / rerun;
+    ``labelled`` = (grasps, outcomes, cup) adds the trials."""
     from .report import grasp_table
 
-    print(grasp_table(det.grasps, segmentation))
+    if labelled is None:
+        print(grasp_table(det.grasps, segmentation))
     if args.out:
         det.grasps.to_json(args.out)
         print(f"wrote {args.out}")
@@ -115,6 +117,9 @@ def _cmd_demo(args) -> None:
     print(f"packaged food on a {scene.support}: {names} (seed {args.seed}); "
           f"{frame.camera.width}x{frame.camera.height} depth from the overhead D435-like camera")
     frame, det = _detect(frame, args)
+    from .report import grasp_table
+
+    print(grasp_table(det.grasps, frame.segmentation))
     cup = mg.SuctionCup(diameter=args.cup_diameter)
     grasps = det.grasps.compact()
     print(f"\nsimulated suction trials (MuJoCo C, {mg.trial.SUCTION_CONFIG.duration:.2f} s each):")

@@ -84,18 +84,16 @@ from .outcomes import (
 from .kernels import raycast as kr
 from . import vacuum
 from .rollout_mujoco import (
-    DEFAULT_CONFIG,
     MAX_OBJECT_SPEED,
     MJX_MAX_CONTACTS,
-    check_scales,
-    check_trial_args,
+    checked_inputs,
     lift_directions,
     prepared_model,
+    unsimulated,
     _Layout as _CLayout,
-    _check_gripper,
 )
 from .scene import Scene
-from .trial import SUCTION_CONFIG, TrialConfig, gripper_command, wrist_target
+from .trial import TrialConfig, gripper_command, wrist_target
 
 __all__ = ["IMPLS", "default_batch_size", "label_from_quantities", "run_trials_mjx", "trace_count"]
 
@@ -365,23 +363,16 @@ def run_trials_mjx(scene: Scene, grasps: GraspSet, gripper, config: TrialConfig 
     Returns:
       :class:`~mjxgrasp.outcomes.Outcomes` of N trials.
     """
-    _check_gripper(gripper)
-    if config is None:
-        config = SUCTION_CONFIG if isinstance(gripper, SuctionCup) else DEFAULT_CONFIG
-    check_trial_args(scene, grasps, config, object_index)
+    config, scales = checked_inputs(scene, grasps, gripper, config, object_index, scales)
     n = len(grasps)
-    scales = check_scales(scales, n)
     impl = _check_impl(impl)
     if batch_size is not None and (isinstance(batch_size, bool) or not isinstance(batch_size, (int, np.integer))
                                    or batch_size < 1):
         fail("batch_size", "None or a positive integer", repr(batch_size))
-    label = np.full(n, INVALID, np.int8)
-    reason = np.full(n, NO_CONTACT, np.int8)
-    time_held, slip, peak = np.zeros(n), np.zeros(n), np.zeros(n)
-    final = np.tile(scene.poses[object_index or 0], (n, 1)).astype(np.float64) if len(scene.objects) else np.zeros((n, 7))
+    out = unsimulated(scene, n, object_index)
     rows = np.flatnonzero(grasps.valid)
     if len(rows) == 0 or len(scene.objects) == 0:
-        return Outcomes(label=label, reason=reason, time_held=time_held, slip=slip, peak_force=peak, final_pose=final)
+        return Outcomes(**out)
     oi = None if object_index is None else int(object_index)
     m, d0, fn = _engine(scene.to_mjcf(), gripper, config, oi, impl, _Ref((scene,)))
     bs = int(batch_size or default_batch_size(len(rows)))
@@ -411,10 +402,9 @@ def run_trials_mjx(scene: Scene, grasps: GraspSet, gripper, config: TrialConfig 
     rel_end = np.where((dropped_at < 0)[:, None], res["rel_end"], res["rel_drop"])
     fin = res["final"].astype(np.float64)
     fin = np.where(np.all(np.isfinite(fin), axis=1, keepdims=True), fin, np.nan)
-    label[rows], reason[rows] = lab, rea
-    time_held[rows] = np.where(valid, np.maximum(th, 0.0), 0.0)
-    slip[rows] = np.where(valid, np.linalg.norm(rel_end - res["rel_close"], axis=1), 0.0)
-    peak[rows] = np.where(valid, res["peak"], 0.0)
-    final[rows] = fin
-    return Outcomes(label=label, reason=reason, time_held=time_held, slip=slip, peak_force=peak, final_pose=final)
+    out["label"][rows], out["reason"][rows], out["final_pose"][rows] = lab, rea, fin
+    out["time_held"][rows] = np.where(valid, np.maximum(th, 0.0), 0.0)
+    out["slip"][rows] = np.where(valid, np.linalg.norm(rel_end - res["rel_close"], axis=1), 0.0)
+    out["peak_force"][rows] = np.where(valid, res["peak"], 0.0)
+    return Outcomes(**out)
 

@@ -114,7 +114,8 @@ from .outcomes import (
 from .scene import RENDER_GROUPS, Scene
 from .trial import SUCTION_CONFIG, TrialConfig, gripper_command, wrist_target
 
-__all__ = ["GRIPPER_NAME", "MAX_OBJECT_SPEED", "MJX_MAX_CONTACTS", "PRISM_SIDES", "check_trial_args", "lift_directions",
+__all__ = ["GRIPPER_NAME", "MAX_OBJECT_SPEED", "MJX_MAX_CONTACTS", "PRISM_SIDES", "check_trial_args", "checked_inputs",
+           "unsimulated", "lift_directions",
            "prepared_model", "run_jaw_trials", "run_suction_trials", "run_trials", "suction_trial_model",
            "trial_model"]
 
@@ -559,6 +560,24 @@ def check_scales(scales, n: int) -> np.ndarray:
     return arr
 
 
+def checked_inputs(scene, grasps, gripper, config, object_index, scales):
+    """The argument checks and defaults every engine's ``run_trials`` shares: returns
+    ``(config, scales)`` with the gripper's default trial and (N, 3) scales filled in."""
+    _check_gripper(gripper)
+    if config is None:
+        config = SUCTION_CONFIG if isinstance(gripper, SuctionCup) else DEFAULT_CONFIG
+    check_trial_args(scene, grasps, config, object_index)
+    return config, check_scales(scales, len(grasps))
+
+
+def unsimulated(scene, n: int, object_index) -> dict:
+    """Outcome fields of ``n`` trials before simulation: ``invalid: no contact``, zeros, and the
+    object's initial pose (what padding rows keep)."""
+    pose = scene.poses[object_index or 0] if len(scene.objects) else np.zeros(7)
+    return dict(label=np.full(n, INVALID, np.int8), reason=np.full(n, NO_CONTACT, np.int8), time_held=np.zeros(n),
+                slip=np.zeros(n), peak_force=np.zeros(n), final_pose=np.tile(pose, (n, 1)).astype(np.float64))
+
+
 def _scale_model(model, base: dict, layout: _Layout, scale: np.ndarray) -> None:
     """Set the trial's friction and object mass factors on ``model`` (from the unscaled ``base``)."""
     model.geom_friction[:, 0] = base["friction"] * scale[0]
@@ -643,22 +662,15 @@ def run_trials(scene: Scene, grasps: GraspSet, gripper, config: TrialConfig | No
       end or the drop), ``peak_force`` (N, largest sum of normal forces between gripper and
       object, ``mj_contactForce``), ``final_pose`` (object position and quaternion at the end).
     """
-    _check_gripper(gripper)
-    if config is None:
-        config = SUCTION_CONFIG if isinstance(gripper, SuctionCup) else DEFAULT_CONFIG
-    check_trial_args(scene, grasps, config, object_index)
+    config, scales = checked_inputs(scene, grasps, gripper, config, object_index, scales)
     n = len(grasps)
-    scales = check_scales(scales, n)
     if workers is None:
         workers = _default_workers()
     if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
         fail("workers", "None or an integer >= 1", repr(workers))
     if recorder_factory is not None and workers != 1:
         fail("workers", "1 when recording trials", repr(workers))
-    label = np.full(n, INVALID, np.int8)
-    reason = np.full(n, NO_CONTACT, np.int8)
-    time_held, slip, peak = np.zeros(n), np.zeros(n), np.zeros(n)
-    final = np.tile(scene.poses[object_index or 0], (n, 1)).astype(np.float64) if len(scene.objects) else np.zeros((n, 7))
+    out = unsimulated(scene, n, object_index)
     rows = np.flatnonzero(grasps.valid)
     if len(rows):
         model, names = prepared_model(scene, gripper, config)
@@ -677,9 +689,10 @@ def run_trials(scene: Scene, grasps: GraspSet, gripper, config: TrialConfig | No
                 futures = [pool.submit(_run_block, model, *common, pos[b], quat[b], command, lift[b], scales[rows][b])
                            for b in blocks]
                 results = [r for f in futures for r in f.result()]
-        for row, (lab, rea, th, sl, pf, fp) in zip(rows, results):
-            label[row], reason[row], time_held[row], slip[row], peak[row], final[row] = lab, rea, th, sl, pf, fp
-    return Outcomes(label=label, reason=reason, time_held=time_held, slip=slip, peak_force=peak, final_pose=final)
+        for row, result in zip(rows, results):
+            for field, value in zip(("label", "reason", "time_held", "slip", "peak_force", "final_pose"), result):
+                out[field][row] = value
+    return Outcomes(**out)
 
 
 def run_jaw_trials(scene: Scene, grasps: GraspSet, gripper: ParallelJaw, config: TrialConfig = DEFAULT_CONFIG, *,

@@ -55,6 +55,24 @@ def test_demo_prints_ranked_grasps_and_writes_a_recording(tmp_path, capsys):
     hit = {int(seg[int(round(g["uv"][1])), int(round(g["uv"][0]))]) for g in grasps}
     assert min(hit) >= 0 and len(hit) >= 5                # grasps on most objects, none on the tray
     assert rrd.stat().st_size > 0
+    labelled = [line.split() for line in text.splitlines() if line.strip().split(" ")[0].isdigit()
+                and "trials:" not in line and ("held" in line or "dropped" in line or "invalid" in line)]
+    assert len(labelled) == len(grasps)                   # every candidate was simulated and labelled
+    assert f"{len(grasps)} trials:" in text
+
+
+def test_evaluate_command_labels_candidates_and_writes_outcomes(tmp_path, capsys):
+    out, rrd = tmp_path / "outcomes.json", tmp_path / "run.rrd"
+    assert cli.main(["evaluate", "--preset", "packaged_food", "--source", "suction", "--n", "6", "--backend", "mujoco",
+                     "--workers", "1", "--out", str(out), "--rrd", str(rrd), "--log-trials", "1"]) == 0
+    text = capsys.readouterr().out
+    records = json.loads(out.read_text())
+    assert len(records) == 6 and all(r["label"].split(":")[0] in ("held", "dropped", "invalid") for r in records)
+    counts = {k: sum(r["label"].startswith(k) for r in records) for k in ("held", "dropped", "invalid")}
+    assert f"6 trials: {counts['held']} held, {counts['dropped']} dropped, {counts['invalid']} invalid" in text
+    assert rrd.stat().st_size > 0
+    assert cli.main(["evaluate", "--n", "0", "--backend", "mujoco"]) == 2
+    assert "n: expected an integer >= 1" in capsys.readouterr().err
 
 
 def test_scene_command_writes_mjcf_depth_and_recording(tmp_path, capsys):

@@ -36,6 +36,9 @@ __all__ = ["DEFAULT_BATCH_SIZES", "standard_trials", "small_trials", "agreement"
 
 DEFAULT_BATCH_SIZES = (1024, 4096, 16384)
 QUICK_BATCH_SIZES = (4,)
+#: Default MJX trial counts on a CPU-only JAX (MJX steps the default scene at ~60 steps/s per
+#: trial on a CPU core: 1,024 trials would take hours there).
+CPU_BATCH_SIZES = (8,)
 #: Distinct candidates of the standard set before robustness copies.
 BASE_CANDIDATES = 128
 
@@ -115,7 +118,8 @@ def run(batch_sizes: Sequence[int] | None = None, c_trials: int | None = None, a
     """Benchmark trials of the standard set; prints a table through ``out`` and returns its rows.
 
     Args:
-      batch_sizes: MJX batch sizes (default 1,024, 4,096 and 16,384; quick: 4).
+      batch_sizes: MJX batch sizes (default 1,024, 4,096 and 16,384; on a CPU-only JAX
+        :data:`CPU_BATCH_SIZES`; quick: 4).
       c_trials: trials for MuJoCo C (default 32 per core; quick: 4).
       agreement_trials: trials compared between the engines (default 512; quick: 4), at most
         the smallest MJX batch and ``c_trials`` (C runs ``max(c_trials, agreement_trials)``).
@@ -132,7 +136,9 @@ def run(batch_sizes: Sequence[int] | None = None, c_trials: int | None = None, a
     from ..rollout_mujoco import run_trials
 
     say = out if out is not None else (lambda *_: None)
-    sizes = [int(b) for b in (batch_sizes or (QUICK_BATCH_SIZES if quick else DEFAULT_BATCH_SIZES))]
+    on_cpu = jax.default_backend() == "cpu"
+    sizes = [int(b) for b in (batch_sizes or (QUICK_BATCH_SIZES if quick else CPU_BATCH_SIZES if on_cpu
+                                              else DEFAULT_BATCH_SIZES))]
     if not sizes or min(sizes) < 1:
         raise ValueError(f"batch_sizes: expected positive integers, got {batch_sizes!r}")
     cores = os.cpu_count() or 1
