@@ -383,8 +383,8 @@ def run_trials_mjx(scene: Scene, grasps: GraspSet, gripper, config: TrialConfig 
         chunk = [a[start:start + bs] for a in inputs]
         k = len(chunk[0])
         chunk = [np.concatenate([a, np.repeat(a[:1], bs - k, 0)]) for a in chunk]   # pad to the static batch size
-        out = jax.device_get(fn(m, d0, *(jnp.asarray(a) for a in chunk)))
-        parts.append({key: np.asarray(v)[:k] for key, v in out.items()})
+        chunk_out = jax.device_get(fn(m, d0, *(jnp.asarray(a) for a in chunk)))
+        parts.append({key: np.asarray(v)[:k] for key, v in chunk_out.items()})
     res = {key: np.concatenate([p[key] for p in parts]) for key in parts[0]}
     full_lists = int(np.sum(res["most_contacts"] >= MJX_MAX_CONTACTS))
     if full_lists:

@@ -130,7 +130,8 @@ def run(batch_sizes: Sequence[int] | None = None, c_trials: int | None = None, a
       One dict per configuration: ``backend`` ("mujoco" / "mjx"), ``device``, ``trials``,
       ``seconds``, ``trials_per_s``, ``speedup_vs_mujoco``, ``first_call_s`` (MJX: compile and
       one run), ``sim_seconds`` (simulated time of one trial), ``note``; the MuJoCo row's note
-      holds the label agreement, also under ``agreement`` (fraction) and ``agreement_trials``.
+      holds the label agreement, also under ``agreement`` (fraction) and ``agreement_trials``,
+      and ``disagreements`` lists the trials whose labels differ (row, both names).
     """
     from ..rollout_mjx import default_batch_size, run_trials_mjx
     from ..rollout_mujoco import run_trials
@@ -176,11 +177,15 @@ def run(batch_sizes: Sequence[int] | None = None, c_trials: int | None = None, a
         sec = time.perf_counter() - t0
         if agree is None:
             agree = agreement(c_out.take(np.arange(n_agree)), x_out.take(np.arange(n_agree)))
+            differ = [(i, c_out.names[i], x_out.names[i]) for i in range(n_agree) if c_out.names[i] != x_out.names[i]]
         rows.append(dict(backend="mjx", device=device, trials=b, seconds=sec, trials_per_s=b / sec,
                          speedup_vs_mujoco=(b / sec) / c_rate, first_call_s=first_s, sim_seconds=config.duration,
                          note=f"chunks of {default_batch_size(b)}"))
         say(f"  mjx batch {b}: {sec:.1f} s (first call {first_s:.1f} s)")
     rows[0]["note"] = f"labels agree with MJX on {100 * agree:.1f}% of {n_agree} trials"
     rows[0]["agreement"], rows[0]["agreement_trials"] = agree, n_agree
+    rows[0]["disagreements"] = [dict(row=i, mujoco=c, mjx=x) for i, c, x in differ]
+    for i, c, x in differ[:10]:
+        say(f"  trial {i}: mujoco {c}, mjx {x}")
     say(format_table(rows))
     return rows
