@@ -26,8 +26,8 @@ when they differ from the generated text).
 
 MJX compatibility: every gripper geom is a box, a capsule or a (convex) mesh, and the
 models load with ``mujoco.mjx.put_model``. MJX's JAX backend has no box-cylinder,
-box-ellipsoid, mesh-cylinder or mesh-ellipsoid collisions, so objects that the grippers
-touch in MJX should be boxes, spheres, capsules or meshes (convex hulls).
+box-ellipsoid, mesh-cylinder or mesh-ellipsoid collisions; the trial models
+(:func:`mjxgrasp.rollout_mujoco.trial_model`) collide cylinders as prism hulls for that reason.
 """
 
 from __future__ import annotations
@@ -250,8 +250,8 @@ class SuctionCup:
     MJCF (:meth:`mjcf`): the wrist body carries the tool shaft (a capsule on the approach
     axis, half the cup's radius, up to ``column_height`` behind the lip) and the cup body
     ``<name>_cup``, which slides along the approach axis on ``<name>_lip_slide`` (range
-    ``[-lip_travel, 0]``, 0 = relaxed) held by a spring of ``lip_stiffness`` and damped
-    near critically: the lip's compliance is a joint, not a soft contact, so the contact
+    ``[-lip_travel, 0]``, 0 = relaxed, with stiff end stops) held by a spring of
+    ``lip_stiffness`` and damped near critically: the lip's compliance is a joint, not a soft contact, so the contact
     itself stays stiff (no sinking) and the compression is a state that the vacuum model
     and the labels can read (sensor ``<name>_lip_compression``). The cup is a convex
     16-sided prism mesh (so that MJX collides it with boxes and meshes) of the configured
@@ -297,6 +297,10 @@ class SuctionCup:
     # Mass of the moving cup (kg), its axial damping ratio.
     _CUP_MASS = 0.01
     _LIP_DAMPING_RATIO = 1.0
+    # The bellows' end stops (the slide's limits): stiff like the lip contact (4 ms, critically
+    # damped). MuJoCo's default limit (20 ms on the 10 g cup) let a lifted load pull the cup
+    # several mm past its stop, and objects rocked off the lip.
+    _STOP_SOLREF = (0.004, 1.0)
 
     def mjcf(self, name: str = "gripper", *, pos=(0.0, 0.0, 0.3), quat=(0.0, 1.0, 0.0, 0.0)) -> MjcfFragment:
         """The cup's MJCF fragment.
@@ -333,7 +337,7 @@ class SuctionCup:
             f'mass="{_f(shaft_mass)}" rgba="0.55 0.57 0.6 1"/>',
             f'  <body name="{name}_cup" gravcomp="1">',
             f'    <joint name="{name}_lip_slide" type="slide" axis="0 0 1" range="{_v(-self.lip_travel, 0)}" '
-            f'stiffness="{_f(k)}" springref="0" damping="{_f(damping)}"/>',
+            f'stiffness="{_f(k)}" springref="0" damping="{_f(damping)}" solreflimit="{_v(*self._STOP_SOLREF)}"/>',
             f'    <geom name="{name}_lip" class="{name}_cup" mesh="{name}_cup" mass="{_f(self._CUP_MASS)}"/>',
             f'    <site name="{name}_lip" type="cylinder" size="{_v(r, 0.0005)}" rgba="0.2 0.4 0.9 0.5" group="4"/>',
             "  </body>",

@@ -26,7 +26,7 @@
       <site name="gripper_tcp" type="sphere" size="0.004" rgba="0.1 0.8 0.1 0.6" group="4"/>
       <geom name="gripper_shaft" type="capsule" size="0.005" fromto="0 0 -0.025 0 0 -0.095" mass="0.29" rgba="0.55 0.57 0.6 1"/>
       <body name="gripper_cup" gravcomp="1">
-        <joint name="gripper_lip_slide" type="slide" axis="0 0 1" range="-0.005 0" stiffness="1000" springref="0" damping="6.32456"/>
+        <joint name="gripper_lip_slide" type="slide" axis="0 0 1" range="-0.005 0" stiffness="1000" springref="0" damping="6.32456" solreflimit="0.004 1"/>
         <geom name="gripper_lip" class="gripper_cup" mesh="gripper_cup" mass="0.01"/>
         <site name="gripper_lip" type="cylinder" size="0.01 0.0005" rgba="0.2 0.4 0.9 0.5" group="4"/>
       </body>
