@@ -146,3 +146,17 @@ def test_suction_labels_agree_with_the_c_engine_and_a_blow_up_stays_in_its_lane(
     others = np.arange(8) != 2
     for field in ("label", "reason", "time_held", "slip", "peak_force", "final_pose"):
         np.testing.assert_array_equal(getattr(y, field)[others], getattr(x, field)[others])
+
+
+def test_free_floating_grasp_from_below_agrees():
+    """No support, the box held in place until the jaws closed: a grasp from below holds it and
+    lifts it along -approach (down), as in the C engine."""
+    from dataclasses import replace
+
+    scene = _scene(0.5)
+    floating = replace(CONFIG, free_floating=True)
+    below = _grasps([[0.0, 0.0, H], [0.1, 0.0, H]], rotation=np.eye(3))       # approach +z
+    c = run_trials(scene, below, JAW, floating)
+    assert c.names == ["held", "invalid: no contact"]
+    assert c.final_pose[0, 2] == pytest.approx(H - CONFIG.lift_height, abs=0.005)
+    _agree(c, run_trials_mjx(scene, below, JAW, floating))
