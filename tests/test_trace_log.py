@@ -161,3 +161,27 @@ def test_log_trials_rrd(scene, traces, tmp_path):
         mlog.log_trials(memory, scene, traces[:1] * 2)
     with pytest.raises(ValueError, match="gripper"):
         mlog.log_trials(memory, scene, traces, gripper=mg.SuctionCup())
+
+
+def test_log_outcomes_colours_arrows_by_label(scene, grasps, tmp_path):
+    pytest.importorskip("rerun.chunk", reason="needs rerun-sdk >= 0.41 (rerun.chunk.RrdReader)")
+    from rrd_reading import as_array
+
+    from mjxgrasp import log
+
+    out = run_trials(scene, grasps, JAW, CONFIG)
+    path = tmp_path / "outcomes.rrd"
+    rec = log.recording(path=path)
+    log.log_outcomes(rec, grasps, out)
+    rec.disconnect()
+    data, _ = read_recording(str(path), with_types=False)
+    arrows = data["/world/outcomes"]
+    labels = arrows["Arrows3D:labels"].as_py()
+    assert labels == [f"row {i}: {out.names[i]}" for i in np.flatnonzero(grasps.valid)]
+    colors = np.asarray(arrows["Arrows3D:colors"].as_py(), np.uint32)
+    held = colors[[n == "held" for n in (out.names[i] for i in np.flatnonzero(grasps.valid))]]
+    assert len(held) == 1 and held[0] == (40 << 24 | 170 << 16 | 70 << 8 | 255)   # green, RGBA packed
+    tips = as_array(arrows["Arrows3D:origins"], 3) + as_array(arrows["Arrows3D:vectors"], 3)
+    np.testing.assert_allclose(tips, grasps.position[grasps.valid], atol=1e-6)    # arrow tips at the contact points
+    with pytest.raises(ValueError, match="outcomes"):
+        log.log_outcomes(rec, grasps, out.take([0]))
