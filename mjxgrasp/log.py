@@ -50,6 +50,7 @@ import numpy as np
 from ._checks import fail, positive_number
 from .camera import DepthFrame
 from .grasps import GraspSet
+from .outcomes import LABELS
 
 __all__ = ["viridis", "blueprint", "recording", "log_depth_frame", "log_quality", "log_grasps",
            "log_suction", "log_scene", "log_segmentation", "log_trials", "log_outcomes", "object_entity", "SEGMENTATION_OFFSET",
@@ -778,7 +779,7 @@ def log_outcomes(rec, grasps: GraspSet, outcomes, entity: str = "world/outcomes"
     length = positive_number("length", length)
     rows = np.flatnonzero(grasps.valid)
     names = outcomes.names
-    colors = np.array([_LABEL_COLORS[names[i].split(":")[0]] for i in rows], np.uint8).reshape(-1, 3)
+    colors = np.array([_LABEL_COLORS[LABELS[outcomes.label[i]]] for i in rows], np.uint8).reshape(-1, 3)
     robust = outcomes.robustness
     labels = [f"row {i}: {names[i]}" + (f" (robust {robust[i]:.2f})" if robust is not None else "") for i in rows]
     vectors = (length * grasps.approach[rows]).astype(np.float32).reshape(-1, 3)

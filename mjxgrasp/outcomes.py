@@ -8,7 +8,7 @@ import numpy as np
 
 from ._checks import fail
 
-__all__ = ["LABELS", "REASONS", "Outcomes", "is_held", "HELD_RISE_FRACTION"]
+__all__ = ["LABELS", "REASONS", "Outcomes", "is_held", "label_from_quantities", "held_time", "HELD_RISE_FRACTION"]
 
 #: Labels, by code.
 LABELS = ("held", "dropped", "invalid")
@@ -27,6 +27,28 @@ def is_held(touching, risen, lift_height):
     """The held rule of every engine: the gripper still touches the object (both pads, or a
     sealed lip) at the end and the object has risen by ``HELD_RISE_FRACTION`` of the lift."""
     return touching & (risen >= HELD_RISE_FRACTION * lift_height)
+
+
+def label_from_quantities(reason, grip, risen, lift_height):
+    """The label rule of every engine: invalid where there is a reason, else held iff the
+    gripper holds the object at the end (both pads touch it, or the lip is sealed on it) and
+    it rose by ``HELD_RISE_FRACTION`` of the lift (:func:`is_held`), else dropped."""
+    held = is_held(grip, risen, lift_height)
+    return np.where(reason != NONE, INVALID, np.where(held, HELD, DROPPED)).astype(np.int8)
+
+
+def held_time(drop_step, kept, config):
+    """Seconds from the start of the lift until the drop, the time-held rule of every engine.
+
+    ``drop_step``: the step at which the object left the gripper after the close phase, < 0
+    for none; ``kept``: where there was no drop, whether the gripper still had the object (a
+    jaw always; a cup while sealed or touching). No drop and kept: the whole lift, shake and
+    hold; no drop and not kept (a seal lost before the lift): 0. Never negative.
+    """
+    lift_start = config.boundaries()[3]
+    full = config.n_steps * config.timestep - lift_start
+    dropped = np.asarray(drop_step) * config.timestep - lift_start
+    return np.maximum(np.where(np.asarray(drop_step) < 0, np.where(kept, full, 0.0), dropped), 0.0)
 
 
 @dataclass(frozen=True)

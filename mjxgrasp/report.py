@@ -55,10 +55,10 @@ def outcome_table(grasps: GraspSet, outcomes, max_rows: int = 20) -> str:
 
 def count_line(outcomes) -> str:
     """``"n trials: a held, b dropped, c invalid (reason: k, ...)"``."""
+    from .outcomes import REASONS
+
     counts = outcomes.counts()
-    reasons = {}
-    for name in outcomes.names:
-        if name.startswith("invalid: "):
-            reasons[name[9:]] = reasons.get(name[9:], 0) + 1
-    detail = f" ({', '.join(f'{r}: {k}' for r, k in sorted(reasons.items()))})" if reasons else ""
+    codes, n = np.unique(outcomes.reason[outcomes.reason > 0], return_counts=True)
+    reasons = sorted((REASONS[c], int(k)) for c, k in zip(codes, n))
+    detail = f" ({', '.join(f'{r}: {k}' for r, k in reasons)})" if reasons else ""
     return f"{len(outcomes)} trials: " + ", ".join(f"{v} {k}" for k, v in counts.items()) + detail

@@ -71,15 +71,13 @@ from .grasps import GraspSet
 from .grippers import SuctionCup
 from .outcomes import (
     COLLISION,
-    DROPPED,
-    HELD,
-    INVALID,
-    is_held,
     NO_CONTACT,
     NONE,
     UNSEALED,
     UNSTABLE,
     Outcomes,
+    held_time,
+    label_from_quantities,
 )
 from .kernels import raycast as kr
 from . import vacuum
@@ -189,8 +187,7 @@ def _make_rollout(layout: _Layout, config: TrialConfig, gripper, object_index, n
         """xfrc_applied rows of the objects and the cup: the vacuum pull (zero where ``pull`` is 0)."""
         point = d.site_xpos[layout.lip_site]
         force = -pull * d.site_xmat[layout.lip_site].reshape(3, 3)[:, 2]
-        on = jnp.append(obj_ids == obj, False)[:, None] * force[None, :] - jnp.append(
-            jnp.zeros(n_objects, bool), True)[:, None] * force[None, :]
+        on = jnp.zeros((n_objects + 1, 3), force.dtype).at[obj].set(force).at[n_objects].set(-force)
         torque = jnp.cross(point[None, :] - d.xipos[pulled], on)
         return d.xfrc_applied.at[pulled].set(jnp.concatenate([on, torque], axis=1))
 
@@ -324,12 +321,6 @@ class _Ref(tuple):
         return 0
 
 
-def label_from_quantities(reason, grip, risen, lift_height):
-    """The C engine's label rule: held iff the gripper holds the object at the end (both pads touch
-    it, or the lip is sealed on it) and it rose >= half the lift."""
-    held = is_held(grip, risen, lift_height)
-    return np.where(reason != NONE, INVALID, np.where(held, HELD, DROPPED)).astype(np.int8)
-
 
 def _check_impl(impl) -> str:
     if impl not in IMPLS:
@@ -390,20 +381,16 @@ def run_trials_mjx(scene: Scene, grasps: GraspSet, gripper, config: TrialConfig 
     if full_lists:
         warnings.warn(f"{full_lists} MJX trials filled the contact list ({MJX_MAX_CONTACTS} contacts, "
                       "rollout_mujoco.MJX_MAX_CONTACTS): contacts beyond it were dropped", stacklevel=2)
-    dt = config.timestep
-    lift_start = config.boundaries()[3]
-    full = config.n_steps * dt - lift_start
     rea = res["reason"].astype(np.int8)
     lab = label_from_quantities(rea, res["grip"], res["risen"], config.lift_height)
     valid = rea == NONE
-    dropped_at = res["drop_step"]
-    kept = res["grip"] | res["sealed"] | (not isinstance(gripper, SuctionCup))   # the C engine's time-held cases
-    th = np.where(dropped_at < 0, np.where(kept, full, 0.0), dropped_at * dt - lift_start)
-    rel_end = np.where((dropped_at < 0)[:, None], res["rel_end"], res["rel_drop"])
+    kept = res["grip"] | res["sealed"] | (not isinstance(gripper, SuctionCup))
+    th = held_time(res["drop_step"], kept, config)
+    rel_end = np.where((res["drop_step"] < 0)[:, None], res["rel_end"], res["rel_drop"])
     fin = res["final"].astype(np.float64)
     fin = np.where(np.all(np.isfinite(fin), axis=1, keepdims=True), fin, np.nan)
     out["label"][rows], out["reason"][rows], out["final_pose"][rows] = lab, rea, fin
-    out["time_held"][rows] = np.where(valid, np.maximum(th, 0.0), 0.0)
+    out["time_held"][rows] = np.where(valid, th, 0.0)
     out["slip"][rows] = np.where(valid, np.linalg.norm(rel_end - res["rel_close"], axis=1), 0.0)
     out["peak_force"][rows] = np.where(valid, res["peak"], 0.0)
     return Outcomes(**out)

@@ -89,6 +89,7 @@ import warnings
 import xml.etree.ElementTree as ET
 from concurrent.futures import ProcessPoolExecutor
 from functools import lru_cache
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -101,23 +102,21 @@ from .grippers import GRIPPER_OPTION, ParallelJaw, SuctionCup
 from .kernels import raycast as kr
 from .outcomes import (
     COLLISION,
-    DROPPED,
-    HELD,
     INVALID,
-    is_held,
     NO_CONTACT,
     NONE,
     UNSEALED,
     UNSTABLE,
     Outcomes,
+    held_time,
+    label_from_quantities,
 )
 from .scene import RENDER_GROUPS, Scene
 from .trial import SUCTION_CONFIG, TrialConfig, gripper_command, wrist_target
 
 __all__ = ["GRIPPER_NAME", "MAX_OBJECT_SPEED", "MJX_MAX_CONTACTS", "PRISM_SIDES", "check_trial_args", "checked_inputs",
-           "unsimulated", "lift_directions",
-           "prepared_model", "run_jaw_trials", "run_suction_trials", "run_trials", "suction_trial_model",
-           "trial_model"]
+           "lift_directions", "prepared_model", "run_jaw_trials", "run_suction_trials", "run_trials", "trial_model",
+           "unsimulated"]
 
 #: An object faster than this (m/s) marks the simulation as unstable.
 MAX_OBJECT_SPEED = 20.0
@@ -170,13 +169,6 @@ def trial_model(scene: Scene, gripper, *, name: str = GRIPPER_NAME):
         fail("scene", "an mjxgrasp.Scene", type(scene).__name__)
     _check_gripper(gripper)
     return _merged_model(scene, gripper, name)
-
-
-def suction_trial_model(scene: Scene, cup: SuctionCup, *, name: str = GRIPPER_NAME):
-    """:func:`trial_model` for a :class:`mjxgrasp.SuctionCup` (same merge, same return value)."""
-    if not isinstance(cup, SuctionCup):
-        fail("cup", "an mjxgrasp.SuctionCup", type(cup).__name__)
-    return trial_model(scene, cup, name=name)
 
 
 def _prism_hulls(root: ET.Element) -> None:
@@ -385,11 +377,15 @@ def _pick(cobj: np.ndarray, n_objects: int) -> int:
     return int(np.argmax(np.bincount(cobj, minlength=n_objects)))
 
 
-class _Trial:
-    """What one trial needs besides the model: its wrist targets, command, lift direction and pull."""
+class _Trial(NamedTuple):
+    """What one trial needs besides the model: wrist targets (T, 3) / (T, 4), command (T,),
+    lift direction (3,) and vacuum pull (N)."""
 
-    def __init__(self, pos, quat, command, lift_dir, pull):
-        self.pos, self.quat, self.command, self.lift_dir, self.pull = pos, quat, command, lift_dir, pull
+    pos: np.ndarray
+    quat: np.ndarray
+    command: np.ndarray
+    lift_dir: np.ndarray
+    pull: float
 
 
 def _run_one(model, layout: _Layout, config: TrialConfig, gripper, trial: _Trial, object_index: int | None,
@@ -407,10 +403,8 @@ def _run_one(model, layout: _Layout, config: TrialConfig, gripper, trial: _Trial
     n_objects = len(layout.object_qadr)
     suction = layout.suction
     pos, quat, command = trial.pos, trial.quat, trial.command
-    b = config.boundaries()
     dt = config.timestep
-    end_close = int(np.rint(b[3] / dt))        # first step of the lift
-    lift_start = b[3]
+    end_close = int(np.rint(config.boundaries()[3] / dt))        # first step of the lift
     qa = layout.wrist_qadr
     data.qpos[qa:qa + 3], data.qpos[qa + 3:qa + 7] = pos[0], quat[0]
     data.mocap_pos[layout.mocap], data.mocap_quat[layout.mocap] = pos[0], quat[0]
@@ -520,18 +514,10 @@ def _run_one(model, layout: _Layout, config: TrialConfig, gripper, trial: _Trial
     a = layout.object_qadr[obj]
     risen = float((data.qpos[a:a + 3] - start[obj]) @ trial.lift_dir)
     grip = sealed and _LIP in pads if suction else {1, 2} <= pads
-    held = bool(is_held(grip, risen, config.lift_height))
-    if drop_step is None and (grip or not suction):
-        time_held = config.n_steps * dt - lift_start
-        rel_end = _object_in_tcp(layout, data, obj)
-    elif drop_step is None:                        # a seal lost before the lift (or the lip lost at the end)
-        time_held = 0.0 if not sealed else config.n_steps * dt - lift_start
-        rel_end = _object_in_tcp(layout, data, obj)
-    else:
-        time_held = drop_step * dt - lift_start
-        rel_end = rel_drop
-    return result(HELD if held else DROPPED, NONE, max(time_held, 0.0), np.linalg.norm(rel_end - rel_close),
-                  peak[obj], obj=obj)
+    label = int(label_from_quantities(NONE, grip, risen, config.lift_height))
+    time_held = float(held_time(-1 if drop_step is None else drop_step, grip or sealed or not suction, config))
+    rel_end = _object_in_tcp(layout, data, obj) if drop_step is None else rel_drop
+    return result(label, NONE, time_held, np.linalg.norm(rel_end - rel_close), peak[obj], obj=obj)
 
 
 def check_trial_args(scene, grasps, config, object_index) -> None:
@@ -604,10 +590,9 @@ def _run_block(model, names, n_objects, config, gripper, object_index, rim_local
     results = []
     for j in range(len(pos)):
         _scale_model(model, base, layout, scales[j])
-        recorder = recorder_factory(j) if recorder_factory is not None else None
+        recorder = recorder_factory(j, model, layout) if recorder_factory is not None else None
         trial = _Trial(pos[j], quat[j], command, lift_dirs[j], max_pull * scales[j, 2])
         results.append(_run_one(model, layout, config, gripper, trial, object_index, rim_local, recorder))
-    _scale_model(model, base, layout, np.ones(3))
     return results
 
 
@@ -651,8 +636,9 @@ def run_trials(scene: Scene, grasps: GraspSet, gripper, config: TrialConfig | No
       scales: optional (N, 3) per-trial factors on friction, object mass and vacuum (module
         docstring); default all 1.
       workers: processes (None: every core this process may use); the results do not depend on it.
-      recorder_factory: for logging: ``recorder_factory(j)`` gives the recorder of the j-th
-        valid trial (``recorder(data, obj)`` after every step); only with ``workers=1``.
+      recorder_factory: for logging: ``recorder_factory(j, model, layout)`` gives the recorder
+        of the j-th valid trial, given the trial model and its :class:`_Layout` (``recorder(data,
+        obj)`` after every step); only with ``workers=1``.
 
     Returns:
       :class:`~mjxgrasp.outcomes.Outcomes` of N trials: ``time_held`` (s from the lift's

@@ -23,17 +23,8 @@ import numpy as np
 
 from ._checks import fail
 from .grasps import GraspSet
-from .grippers import SuctionCup
-from .rollout_mujoco import (
-    DEFAULT_CONFIG,
-    _gripper_object_contacts,
-    _Layout,
-    check_scales,
-    check_trial_args,
-    prepared_model,
-    run_trials,
-)
-from .trial import SUCTION_CONFIG, TrialConfig, phase_at
+from .rollout_mujoco import _gripper_object_contacts, _Layout, checked_inputs, run_trials
+from .trial import TrialConfig, phase_at
 
 __all__ = ["TrialTrace", "record_trials"]
 
@@ -92,8 +83,9 @@ def _pose(pos: np.ndarray, quat: np.ndarray) -> np.ndarray:
 class _Recorder:
     """The per-step buffers of one trial; ``recorder(data, obj)`` after every ``mj_step``."""
 
-    def __init__(self, model, layout: _Layout, bodies: np.ndarray):
-        self.model, self.layout, self.bodies = model, layout, bodies
+    def __init__(self, model, layout: _Layout):
+        self.model, self.layout = model, layout
+        self.bodies = np.unique(model.geom_bodyid[layout.geom_gripper])      # the gripper's bodies with geoms
         self.tcp, self.gripper, self.objects, self.obj, self.points, self.forces = [], [], [], [], [], []
 
     def __call__(self, data, obj) -> None:
@@ -175,17 +167,14 @@ def record_trials(scene, grasps: GraspSet, gripper, indices, config: TrialConfig
     Returns:
       One :class:`TrialTrace` per entry of ``indices``, in that order.
     """
-    if config is None:
-        config = SUCTION_CONFIG if isinstance(gripper, SuctionCup) else DEFAULT_CONFIG
-    check_trial_args(scene, grasps, config, object_index)
+    config, scales = checked_inputs(scene, grasps, gripper, config, object_index, scales)
     rows = _check_rows(indices, grasps)
-    scales = check_scales(scales, len(grasps))[rows]
-    model, names = prepared_model(scene, gripper, config)
-    layout = _Layout(model, names, len(scene.objects))
-    bodies = np.unique(model.geom_bodyid[layout.geom_gripper])
-    recorders = [_Recorder(model, layout, bodies) for _ in rows]
-    chosen = GraspSet(grasps.position[rows], grasps.approach[rows], grasps.rotation[rows], grasps.score[rows],
-                      grasps.uv[rows], grasps.valid[rows], grasps.frame)
-    outcomes = run_trials(scene, chosen, gripper, config, object_index=object_index, scales=scales, workers=1,
-                          recorder_factory=recorders.__getitem__)
-    return [r.trace(int(row), name, config) for r, row, name in zip(recorders, rows, outcomes.names)]
+    recorders = {}
+
+    def recorder(j, model, layout):
+        recorders[j] = _Recorder(model, layout)
+        return recorders[j]
+
+    outcomes = run_trials(scene, grasps.take(rows), gripper, config, object_index=object_index,
+                          scales=scales[rows], workers=1, recorder_factory=recorder)
+    return [recorders[j].trace(int(row), name, config) for j, (row, name) in enumerate(zip(rows, outcomes.names))]
