@@ -4,6 +4,8 @@
 x right, y down, z forward. rerun is imported only by :mod:`mjxgrasp.log`.
 """
 
+from .box_grasps import BoxHypotheses, box_grasps, box_hypotheses
+from .boxes import BoxSet, decompose_boxes
 from .camera import Camera, DepthFrame
 from .evaluate import Perturbation, evaluate
 from .grasps import GraspSet, frames_from_approach
@@ -18,7 +20,7 @@ from .support import SupportPlane, fit_support_plane, remove_support
 __version__ = "0.1.0"
 
 __all__ = [
-    "Camera", "DepthFrame", "DepthNoise", "GraspSet", "Object", "Outcomes", "ParallelJaw", "Perturbation", "Scene", "SuctionCup", "SuctionDetection", "SupportPlane",
-    "detect_suction", "detect_suction_batch", "evaluate", "fit_support_plane", "frames_from_approach",
+    "BoxHypotheses", "BoxSet", "Camera", "DepthFrame", "DepthNoise", "GraspSet", "Object", "Outcomes", "ParallelJaw", "Perturbation", "Scene", "SuctionCup", "SuctionDetection", "SupportPlane",
+    "box_grasps", "box_hypotheses", "decompose_boxes", "detect_suction", "detect_suction_batch", "evaluate", "fit_support_plane", "frames_from_approach",
     "remove_support", "suction_grasps",
 ]
