@@ -14,8 +14,9 @@ search over rotations that is exact for the extents of the frame it picks:
 1. *Support subset*: the points extreme along each of ``N_SUPPORT_DIRS`` fixed directions
    (a Fibonacci sphere, ~6 degrees apart) and along their opposites. A box frame's
    extents over the subset are lower bounds of those over all points, within ~0.5% for
-   curved surfaces (exact for polytope vertices whose normal cone holds a direction). Sets
-   of at most ``2 * N_SUPPORT_DIRS`` points are used whole.
+   curved surfaces (exact for polytope vertices whose normal cone holds a direction). Point
+   arrays (padding included: the choice is static) of at most ``2 * N_SUPPORT_DIRS`` rows
+   are used whole.
 2. *Candidate frames*: the identity, the principal axes of the points (PCA) and a grid of
    ``N_GRID_UP`` "up" directions on a Fibonacci hemisphere times ``N_GRID_SPIN`` spins in
    [0, pi/2) about each.
@@ -77,7 +78,7 @@ DEFAULT_GAIN, DEFAULT_MIN_POINTS, DEFAULT_MAX_BOXES, DEFAULT_RESOLUTION = 0.1, 3
 
 class Box(NamedTuple):
     """One oriented box: ``centre`` (3,), ``rotation`` (3, 3) (columns = axes), ``half_extents``
-    (3,) (>= 0, decreasing) and ``objective`` (the regularised volume the search minimised)."""
+    (3,) (>= 0, decreasing) and ``objective``, its regularised volume ``prod(2 h + eps)``."""
 
     centre: jax.Array
     rotation: jax.Array

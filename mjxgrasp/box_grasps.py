@@ -146,7 +146,7 @@ def _faces(boxes: BoxSet):
 
 def _occluded(boxes: BoxSet, probe: np.ndarray) -> np.ndarray:
     """(O, B, 6) bool: the probe point of each face is inside another box of the same object."""
-    o, b = boxes.valid.shape
+    b = boxes.valid.shape[1]
     local = np.einsum("oqji,obfqj->obfqi", boxes.rotations,
                       probe[:, :, :, None, :] - boxes.centres[:, None, None, :, :])    # (O, B, 6, Bq, 3)
     inside = np.all(np.abs(local) <= boxes.half_extents[:, None, None] + OCCLUSION_TOLERANCE, axis=-1)

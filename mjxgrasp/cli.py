@@ -127,16 +127,79 @@ def _cmd_demo(args) -> None:
     _finish(frame, det, args, frame.segmentation, scene, labelled=(grasps, out, cup))
 
 
+def _gripper(args):
+    import mjxgrasp as mg
+
+    return mg.SuctionCup(diameter=args.cup_diameter) if args.gripper == "suction" else mg.ParallelJaw()
+
+
+def _box_table(scene, boxes, hypotheses) -> str:
+    """One row per object: its boxes (sizes in mm) and its hypotheses kept / generated."""
+    from .report import table
+
+    rows = []
+    for o in range(boxes.n_objects):
+        label = int(boxes.labels[o])
+        sizes = ", ".join("x".join(f"{2000 * h:.0f}" for h in boxes.half_extents[o, b])
+                          for b in np.flatnonzero(boxes.valid[o]))
+        mine = (hypotheses.object == o) & (hypotheses.rejected != 1)
+        kept = int(np.sum(mine & (hypotheses.rejected == 0)))
+        rows.append([label, scene.objects[label].name, int(boxes.counts[o]), sizes, f"{kept}/{int(mine.sum())}"])
+    return table(["id", "object", "boxes", "box sizes mm", "kept/hypotheses"], rows)
+
+
+def _scene_boxes(scene, gripper, args):
+    """Boxes and box-face hypotheses of the scene's overhead view; prints the per-object table."""
+    from .box_grasps import scene_box_grasps
+
+    boxes, hyp = scene_box_grasps(scene, gripper, seed=args.seed)
+    print(_box_table(scene, boxes, hyp))
+    print("hypotheses: " + ", ".join(f"{k} {v}" for k, v in hyp.counts().items()))
+    return boxes, hyp
+
+
+def _cmd_boxes(args) -> None:
+    import mjxgrasp as mg
+
+    scene = mg.Scene.packaged_food(n_objects=args.n_objects, seed=args.seed, support=args.support)
+    gripper = _gripper(args)
+    print(f"packaged food on a {scene.support} (seed {args.seed}): box decomposition of the overhead view, "
+          f"{args.gripper} hypotheses")
+    boxes, hyp = _scene_boxes(scene, gripper, args)
+    grasps = hyp.grasps.take(hyp.kept).compact()
+    if args.out:
+        with open(args.out, "w") as f:
+            json.dump({"boxes": boxes.to_records(), "grasps": grasps.to_records()}, f, indent=1)
+        print(f"wrote {args.out}")
+    if args.rrd:
+        from . import log
+
+        rec = log.recording(path=args.rrd)
+        log.log_scene(rec, scene)
+        log.log_boxes(rec, boxes)
+        log.log_box_grasps(rec, grasps)
+        rec.disconnect()
+        print(f"wrote {args.rrd} (open with: rerun {args.rrd})")
+
+
 def _cmd_evaluate(args) -> None:
     import mjxgrasp as mg
     from .suction import scene_suction_grasps
 
     scene = mg.Scene.packaged_food(n_objects=args.n_objects, seed=args.seed, support=args.support)
-    cup = mg.SuctionCup(diameter=args.cup_diameter)
-    grasps = scene_suction_grasps(scene, cup, args.n, seed=args.seed, prune=args.prune)
-    print(f"packaged food on a {scene.support} (seed {args.seed}): {len(grasps)} suction candidates "
-          f"(asked for {args.n}{', pruned by cup diameter' if args.prune else ''})")
-    out = _label(scene, grasps, cup, args)
+    gripper = _gripper(args)
+    if args.source == "boxes":
+        hyp = _scene_boxes(scene, gripper, args)[1]
+        grasps = hyp.grasps.take(hyp.kept).top(args.n)
+        print(f"packaged food on a {scene.support} (seed {args.seed}): {len(grasps)} box-face {args.gripper} "
+              f"candidates (at most {args.n})")
+    elif args.gripper != "suction":
+        raise ValueError(f"--gripper: expected suction with --source suction, got {args.gripper}")
+    else:
+        grasps = scene_suction_grasps(scene, gripper, args.n, seed=args.seed, prune=args.prune)
+        print(f"packaged food on a {scene.support} (seed {args.seed}): {len(grasps)} suction candidates "
+              f"(asked for {args.n}{', pruned by cup diameter' if args.prune else ''})")
+    out = _label(scene, grasps, gripper, args)
     if args.out:
         with open(args.out, "w") as f:
             json.dump(out.to_records(), f, indent=1)
@@ -146,7 +209,7 @@ def _cmd_evaluate(args) -> None:
 
         rec = log.recording(path=args.rrd)
         log.log_scene(rec, scene)
-        _log_labelled(rec, scene, grasps, out, cup, args.log_trials)
+        _log_labelled(rec, scene, grasps, out, gripper, args.log_trials)
         rec.disconnect()
         print(f"wrote {args.rrd} (open with: rerun {args.rrd})")
 
@@ -195,6 +258,8 @@ def _cmd_bench(args) -> None:
         from .bench import render as bench
     elif args.target == "rollout":
         from .bench import rollout as bench
+    elif args.target == "boxes":
+        from .bench import boxes as bench
     else:
         from .bench import suction as bench
 
@@ -243,8 +308,11 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--seed", type=int, default=0, help="scene, sensor-noise and perturbation seed")
     evaluate.add_argument("--n-objects", type=int, default=6)
     evaluate.add_argument("--support", choices=["tray", "table", "bin"], default="tray")
-    evaluate.add_argument("--source", choices=["suction"], default="suction",
-                          help="candidate generator: the suction heuristic on the overhead camera")
+    evaluate.add_argument("--source", choices=["suction", "boxes"], default="suction",
+                          help="candidate generator on the overhead camera: the suction heuristic, or box "
+                               "decomposition and box faces")
+    evaluate.add_argument("--gripper", choices=["suction", "jaw"], default="suction",
+                          help="gripper (jaw only with --source boxes)")
     evaluate.add_argument("--n", type=int, default=256, help="number of candidates (default 256)")
     evaluate.add_argument("--cup-diameter", type=float, default=0.02, help="suction cup diameter in metres")
     evaluate.add_argument("--prune", action="store_true",
@@ -254,8 +322,19 @@ def build_parser() -> argparse.ArgumentParser:
     _add_trial_settings(evaluate, backend="auto")
     evaluate.set_defaults(func=_cmd_evaluate)
 
+    boxes = sub.add_parser("boxes", help="box decomposition and box-face grasp hypotheses of a scene")
+    boxes.add_argument("--preset", choices=["packaged_food"], default="packaged_food")
+    boxes.add_argument("--seed", type=int, default=0, help="scene and sensor-noise seed")
+    boxes.add_argument("--n-objects", type=int, default=6)
+    boxes.add_argument("--support", choices=["tray", "table", "bin"], default="tray")
+    boxes.add_argument("--gripper", choices=["suction", "jaw"], default="jaw")
+    boxes.add_argument("--cup-diameter", type=float, default=0.02, help="suction cup diameter in metres")
+    boxes.add_argument("--out", help="write boxes and ranked grasps as JSON")
+    boxes.add_argument("--rrd", help="write a rerun recording: scene, boxes, points by box, ranked hypotheses")
+    boxes.set_defaults(func=_cmd_boxes)
+
     bench = sub.add_parser("bench", help="speed benchmarks")
-    bench.add_argument("target", choices=["suction", "render", "rollout"], help="what to measure")
+    bench.add_argument("target", choices=["suction", "render", "rollout", "boxes"], help="what to measure")
     bench.add_argument("--batch-sizes", type=int, nargs="+", default=None,
                        help="JAX batch sizes (default: suction 1 64; render 1 256, the 256 capped at 16 on a "
                             "CPU-only JAX; quick render 1 4)")

@@ -53,7 +53,7 @@ from .grasps import GraspSet
 from .outcomes import LABELS
 
 __all__ = ["viridis", "blueprint", "recording", "log_depth_frame", "log_quality", "log_grasps",
-           "log_suction", "log_scene", "log_segmentation", "log_trials", "log_outcomes", "object_entity", "SEGMENTATION_OFFSET",
+           "log_suction", "log_scene", "log_segmentation", "log_trials", "log_outcomes", "log_boxes", "log_box_grasps", "object_entity", "SEGMENTATION_OFFSET",
            "VISIBLE_GEOM_GROUPS", "FORCE_SCALE"]
 
 CAMERA = "world/camera"
@@ -785,3 +785,62 @@ def log_outcomes(rec, grasps: GraspSet, outcomes, entity: str = "world/outcomes"
     vectors = (length * grasps.approach[rows]).astype(np.float32).reshape(-1, 3)
     rec.log(_check_entity("entity", entity), rr.Arrows3D(vectors=vectors, origins=grasps.position[rows] - vectors,
                                                          colors=colors, labels=labels))
+
+
+def _box_colors(n: int) -> np.ndarray:
+    """(n, 3) uint8 distinct colours for box indices (golden-ratio hues)."""
+    import colorsys
+
+    return np.array([[round(255 * c) for c in colorsys.hsv_to_rgb((0.61803 * i) % 1.0, 0.65, 0.95)]
+                     for i in range(n)], np.uint8).reshape(-1, 3)
+
+
+def log_boxes(rec, boxes, entity: str = "world/boxes") -> None:
+    """Log a :class:`mjxgrasp.BoxSet`: each object's boxes and its points coloured by box.
+
+    Logs, for every object (``<entity>/object_<label>``):
+
+    - ``.../boxes``: ``Boxes3D`` of its valid boxes (centres, half-sizes, orientations as
+      quaternions; metres in the BoxSet's frame), labelled ``"box j"``, colour of box j;
+    - ``.../points``: ``Points3D`` of its points, each in the colour of its box.
+    """
+    from .boxes import BoxSet
+
+    rr = _check_rec(rec)
+    if not isinstance(boxes, BoxSet):
+        fail("boxes", "an mjxgrasp.BoxSet", type(boxes).__name__)
+    base = _check_entity("entity", entity)
+    colors = _box_colors(boxes.valid.shape[1])
+    for o in range(boxes.n_objects):
+        path = f"{base}/object_{boxes.labels[o]}"
+        rows = np.flatnonzero(boxes.valid[o])
+        quats = np.concatenate([_xyzw(_quat_wxyz(boxes.rotations[o, b])) for b in rows]) if len(rows) else np.zeros((0, 4))
+        rec.log(f"{path}/boxes", rr.Boxes3D(centers=boxes.centres[o, rows], half_sizes=boxes.half_extents[o, rows],
+                                            quaternions=quats, colors=colors[rows], labels=[f"box {b}" for b in rows]))
+        member = boxes.membership[o]
+        kept = member >= 0
+        rec.log(f"{path}/points", rr.Points3D(boxes.points[o, kept], colors=colors[member[kept]], radii=0.001))
+
+
+def log_box_grasps(rec, grasps: GraspSet, entity: str = "world/box_grasps", *, length: float = 0.04) -> None:
+    """Log ranked grasp hypotheses as gripper frames coloured by rank (viridis: best yellow, last purple).
+
+    ``<entity>/approach``: ``Arrows3D`` along each valid grasp's approach ending at its TCP
+    (``length`` metres), labelled ``"rank i"``; ``<entity>/closing``: ``LineStrips3D`` of
+    ``length`` metres through the TCP along the closing direction (the frame's x), same colour.
+    Ranks follow the score (best first).
+    """
+    rr = _check_rec(rec)
+    if not isinstance(grasps, GraspSet):
+        fail("grasps", "an mjxgrasp.GraspSet", type(grasps).__name__)
+    length = positive_number("length", length)
+    base = _check_entity("entity", entity)
+    g = grasps.compact()
+    n = len(g)
+    colors = viridis(1.0 - np.arange(n) / max(n - 1, 1)).reshape(-1, 3)
+    vectors = (length * g.approach).astype(np.float32).reshape(-1, 3)
+    rec.log(f"{base}/approach", rr.Arrows3D(vectors=vectors, origins=(g.position - vectors).reshape(-1, 3),
+                                            colors=colors, labels=[f"rank {i}" for i in range(n)]))
+    half = 0.5 * length * g.rotation[:, :, 0]
+    strips = np.stack([g.position - half, g.position + half], axis=1).astype(np.float32)
+    rec.log(f"{base}/closing", rr.LineStrips3D(list(strips), colors=colors))

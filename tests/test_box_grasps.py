@@ -197,3 +197,36 @@ def test_scene_box_grasps_label_on_the_c_engine(scene_result):
     grasps = hyp.grasps.take(hyp.kept).top(6)
     out = mg.evaluate(scene, grasps, JAW, backend="mujoco", workers=1)
     assert out.counts()["held"] >= 3                                               # top-down grasps of boxes
+
+
+def test_boxes_and_ranked_hypotheses_in_rerun(tmp_path):
+    pytest.importorskip("rerun.chunk", reason="needs rerun-sdk >= 0.41 (rerun.chunk.RrdReader)")
+    from rrd_reading import as_array, read_recording
+
+    from mjxgrasp import log
+
+    t = trimesh.util.concatenate([trimesh.creation.box((0.2, 0.04, 0.04)),
+                                  trimesh.creation.box((0.04, 0.04, 0.15)).apply_translation((0, 0, -0.095))])
+    boxes = mg.decompose_boxes(np.asarray(t.sample(N, seed=0)), labels=[4])
+    grasps = mg.box_grasps(boxes, CUP)
+    path = tmp_path / "boxes.rrd"
+    rec = log.recording(path=path)
+    log.log_boxes(rec, boxes)
+    log.log_box_grasps(rec, grasps)
+    rec.disconnect()
+    data, _ = read_recording(str(path), with_types=False)
+    logged = data["/world/boxes/object_4/boxes"]
+    np.testing.assert_allclose(as_array(logged["Boxes3D:half_sizes"], 3), boxes.half_extents[0, :2], atol=1e-6)
+    np.testing.assert_allclose(as_array(logged["Boxes3D:centers"], 3), boxes.centres[0, :2], atol=1e-6)
+    points = data["/world/boxes/object_4/points"]
+    colors = np.asarray(points["Points3D:colors"].as_py(), np.uint32)
+    box_colors = np.asarray(logged["Boxes3D:colors"].as_py(), np.uint32)
+    np.testing.assert_array_equal(colors, box_colors[boxes.membership[0]])   # each point in its box's colour
+    arrows = data["/world/box_grasps/approach"]
+    assert arrows["Arrows3D:labels"].as_py() == [f"rank {i}" for i in range(len(grasps))]
+    tips = as_array(arrows["Arrows3D:origins"], 3) + as_array(arrows["Arrows3D:vectors"], 3)
+    np.testing.assert_allclose(tips, grasps.position, atol=1e-6)
+    ranks = np.asarray(arrows["Arrows3D:colors"].as_py(), np.uint32)
+    assert ranks[0] == int.from_bytes(bytes([*log.viridis(1.0), 255]), "big")            # best = brightest
+    with pytest.raises(ValueError, match="^boxes: expected an mjxgrasp.BoxSet"):
+        log.log_boxes(rec, grasps)

@@ -75,6 +75,26 @@ def test_evaluate_command_labels_candidates_and_writes_outcomes(tmp_path, capsys
     assert "n: expected an integer >= 1" in capsys.readouterr().err
 
 
+def test_boxes_command_prints_boxes_per_object_and_writes_a_recording(tmp_path, capsys):
+    out, rrd = tmp_path / "boxes.json", tmp_path / "boxes.rrd"
+    assert cli.main(["boxes", "--preset", "packaged_food", "--seed", "0", "--out", str(out), "--rrd", str(rrd)]) == 0
+    text = capsys.readouterr().out
+    records = json.loads(out.read_text())
+    objects = {r["object"] for r in records["boxes"]}
+    assert len(objects) == 6 and all(f" {i}  " in text for i in objects)          # one table row per object
+    assert "kept/hypotheses" in text and "hypotheses: kept" in text and rrd.stat().st_size > 0
+    assert len(records["grasps"]) == int(text.split("hypotheses: kept ")[1].split(",")[0])
+
+
+def test_evaluate_command_labels_box_candidates(capsys):
+    assert cli.main(["evaluate", "--source", "boxes", "--gripper", "jaw", "--n", "4", "--backend", "mujoco",
+                     "--workers", "1"]) == 0
+    text = capsys.readouterr().out
+    assert "4 box-face jaw candidates" in text and "4 trials:" in text
+    assert cli.main(["evaluate", "--source", "suction", "--gripper", "jaw", "--backend", "mujoco"]) == 2
+    assert "--gripper: expected suction with --source suction" in capsys.readouterr().err
+
+
 def test_scene_command_writes_mjcf_depth_and_recording(tmp_path, capsys):
     mujoco = pytest.importorskip("mujoco")
     xml, depth, rrd = tmp_path / "scene.xml", tmp_path / "depth.npy", tmp_path / "scene.rrd"
