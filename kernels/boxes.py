@@ -145,9 +145,10 @@ def _bounds(points: jax.Array, mask: jax.Array, rotation: jax.Array):
     return lo, hi
 
 
-def _objective(points, mask, rotation, eps):
-    lo, hi = _bounds(points, mask, rotation)
-    return jnp.prod(hi - lo + eps)
+def _objective(points, rotation, eps):
+    """Regularised volume of the frame ``rotation`` over ``points`` (all of them count)."""
+    local = points @ rotation
+    return jnp.prod(jnp.max(local, axis=0) - jnp.min(local, axis=0) + eps)
 
 
 def _principal_axes(points, mask):
@@ -159,29 +160,29 @@ def _principal_axes(points, mask):
 
 
 def _support_subset(points, mask):
-    """Points extreme along the fixed directions (or all points for small sets) and their mask."""
+    """Points extreme along the fixed directions, or all points for small arrays with the
+    padding replaced by a counted point (so that no later step needs the mask)."""
     if points.shape[0] <= 2 * N_SUPPORT_DIRS:
-        return points, mask
-    proj = points @ jnp.asarray(_SUPPORT_DIRS).T                                 # (N, D)
-    hi = jnp.argmax(jnp.where(mask[:, None], proj, -jnp.inf), axis=0)
-    lo = jnp.argmin(jnp.where(mask[:, None], proj, jnp.inf), axis=0)
-    idx = jnp.concatenate([hi, lo])
-    return points[idx], mask[idx]
+        return jnp.where(mask[:, None], points, points[jnp.argmax(mask)])
+    proj = jnp.asarray(_SUPPORT_DIRS) @ points.T                                 # (D, N)
+    bias = jnp.where(mask, 0.0, jnp.inf)[None]
+    idx = jnp.concatenate([jnp.argmax(proj - bias, axis=1), jnp.argmin(proj + bias, axis=1)])
+    return points[idx]
 
 
-def _refine(points, mask, rotation, eps):
+def _refine(points, rotation, eps):
     """Pattern search on SO(3) from ``rotation``: (rotation, objective)."""
     moves = jnp.asarray(_MOVES)
 
     def step(_, state):
         rot, f, h = state
         cand = rot[None] @ _rotvec_to_mat(h * moves)                            # (18, 3, 3)
-        fc = jax.vmap(lambda r: _objective(points, mask, r, eps))(cand)
+        fc = jax.vmap(lambda r: _objective(points, r, eps))(cand)
         k = jnp.argmin(fc)
         better = fc[k] < f
         return jnp.where(better, cand[k], rot), jnp.minimum(fc[k], f), jnp.where(better, h, 0.5 * h)
 
-    rot, f, _ = jax.lax.fori_loop(0, N_REFINE, step, (rotation, _objective(points, mask, rotation, eps),
+    rot, f, _ = jax.lax.fori_loop(0, N_REFINE, step, (rotation, _objective(points, rotation, eps),
                                                       jnp.float32(STEP0)))
     return rot, f
 
@@ -217,12 +218,12 @@ def _scale(points, mask):
 
 def _mvbb(points, mask, eps) -> Box:
     """:func:`min_volume_box` with a given regularisation ``eps`` (points already centred)."""
-    sub, sub_mask = _support_subset(points, mask)
+    sub = _support_subset(points, mask)
     cands = jnp.concatenate([jnp.eye(3, dtype=points.dtype)[None], _principal_axes(points, mask)[None],
                              jnp.asarray(_GRID)])
-    f = jax.vmap(lambda r: _objective(sub, sub_mask, r, eps))(cands)
+    f = jax.vmap(lambda r: _objective(sub, r, eps))(cands)
     _, start = jax.lax.top_k(-f, N_STARTS)
-    rots, fs = jax.vmap(lambda r: _refine(sub, sub_mask, r, eps))(cands[start])
+    rots, fs = jax.vmap(lambda r: _refine(sub, r, eps))(cands[start])
     rot = _orthonormal(rots[jnp.argmin(fs)])
     lo, hi = _bounds(points, mask, rot)
     some = jnp.any(mask)
