@@ -28,6 +28,8 @@ __all__ = ["BoxSet", "decompose_boxes", "object_points", "extrude_to_support"]
 
 #: Point sets are padded to a power of two of at least this many points (few compiles).
 _MIN_PAD = 256
+#: Most objects per vmapped call (more run as several calls of this size: bounded memory).
+OBJECT_CHUNK = 16
 
 
 @dataclass(frozen=True)
@@ -164,7 +166,8 @@ def _checked_sets(points, mask) -> list[np.ndarray]:
 def decompose_boxes(points, *, mask=None, gain: float = kb.DEFAULT_GAIN, min_points: int = kb.DEFAULT_MIN_POINTS,
                     max_boxes: int = kb.DEFAULT_MAX_BOXES, resolution: float = kb.DEFAULT_RESOLUTION,
                     frame: str = "world", labels=None) -> BoxSet:
-    """Decompose each object's points into oriented boxes (one vmapped call over objects).
+    """Decompose each object's points into oriented boxes (vmapped over objects, in calls of at
+    most :data:`OBJECT_CHUNK` objects, padded to a power of two).
 
     Args:
       points: one object's (N, 3) points, O objects' (O, N, 3) points (with ``mask``), or a
@@ -200,11 +203,19 @@ def decompose_boxes(points, *, mask=None, gain: float = kb.DEFAULT_GAIN, min_poi
     valid = np.zeros((len(sets), n), bool)
     for i, p in enumerate(sets):
         padded[i, :len(p)], valid[i, :len(p)] = p, True
-    res = kb.decompose_batch(jnp.asarray(padded), jnp.asarray(valid), jnp.float32(gain), jnp.int32(min_points),
-                             jnp.float32(resolution), max_boxes=int(max_boxes))
-    box = res.boxes
-    return BoxSet(np.asarray(box.centre), np.asarray(box.rotation), np.asarray(box.half_extents),
-                  np.asarray(res.valid), padded, np.asarray(res.membership), frame, labels)
+    o = len(sets)
+    chunk = min(OBJECT_CHUNK, 1 << int(np.ceil(np.log2(o))))
+    parts = []
+    for start in range(0, o, chunk):              # chunks of one static size: one compile, bounded memory
+        pts, ok = padded[start:start + chunk], valid[start:start + chunk]
+        extra = chunk - len(pts)
+        pts = np.concatenate([pts, np.zeros((extra, n, 3), np.float32)])
+        ok = np.concatenate([ok, np.zeros((extra, n), bool)])
+        res = kb.decompose_batch(jnp.asarray(pts), jnp.asarray(ok), jnp.float32(gain), jnp.int32(min_points),
+                                 jnp.float32(resolution), max_boxes=int(max_boxes))
+        parts.append([np.asarray(x)[:chunk - extra] for x in (*res.boxes[:3], res.valid, res.membership)])
+    centre, rotation, half, box_valid, membership = (np.concatenate(x) for x in zip(*parts))
+    return BoxSet(centre, rotation, half, box_valid, padded, membership, frame, labels)
 
 
 def object_points(frame: DepthFrame, labels=None, *, max_points: int = 4096, seed: int = 0) -> dict[int, np.ndarray]:

@@ -251,3 +251,15 @@ def test_extrusion_fills_the_volume_under_a_seen_top():
     assert boxes.counts.tolist() == [1] and abs(2 * boxes.half_extents[0, 0].min() - 0.05) < 1e-3
     with pytest.raises(ValueError, match="^levels: expected"):
         extrude_to_support(top, [0.0, 0.0, 1.0, 0.0], levels=0)
+
+
+def test_many_objects_run_in_chunks_like_one_by_one():
+    from mjxgrasp import boxes as mb
+
+    rng = np.random.default_rng(4)
+    sets = [rng.uniform(-1, 1, (200, 3)) * rng.uniform(0.01, 0.1, 3) + [0.3 * k, 0, 0] for k in range(mb.OBJECT_CHUNK + 2)]
+    many = mg.decompose_boxes(sets)
+    assert many.n_objects == len(sets) and many.counts.min() >= 1
+    last = mg.decompose_boxes(sets[-2:])
+    np.testing.assert_allclose(many.centres[-2:], last.centres, atol=1e-6)
+    np.testing.assert_allclose(many.half_extents[-2:], last.half_extents, atol=1e-6)
