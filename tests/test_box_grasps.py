@@ -230,3 +230,23 @@ def test_boxes_and_ranked_hypotheses_in_rerun(tmp_path):
     assert ranks[0] == int.from_bytes(bytes([*log.viridis(1.0), 255]), "big")            # best = brightest
     with pytest.raises(ValueError, match="^boxes: expected an mjxgrasp.BoxSet"):
         log.log_boxes(rec, grasps)
+
+
+def test_boxes_from_a_depth_frame_segment(box_scene):
+    """The conftest box (100 x 80 x 60 mm, top at z = 0.06 m) seen from above: its pixels, filled
+    down to the table, give one box of its size; the top-down grasps land on its top."""
+    from mjxgrasp.boxes import extrude_to_support, object_points
+
+    frame, seg = box_scene
+    points = object_points(frame, seg, max_points=2048)
+    assert list(points) == [0] and len(points[0]) == 2048
+    np.testing.assert_allclose(points[0][:, 2], 0.06, atol=1e-4)       # only the top is seen
+    boxes = mg.decompose_boxes([extrude_to_support(points[0], [0.0, 0.0, 1.0, 0.0])])
+    assert boxes.counts.tolist() == [1]
+    np.testing.assert_allclose(np.sort(2 * boxes.half_extents[0, 0]), [0.06, 0.08, 0.1], atol=0.003)
+    camera = frame.camera.pose[:3, 3]
+    hyp = mg.box_hypotheses(boxes, CUP, viewpoint=camera, support=0.0)
+    top = hyp.grasps.take(hyp.kept)
+    assert len(top) == 1 and abs(top.position[0, 2] - 0.06) < 1e-3 and top.approach[0, 2] < -0.999
+    with pytest.raises(ValueError, match="^labels: expected an integer array"):
+        object_points(frame, seg[:10])
