@@ -337,7 +337,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("target", choices=["suction", "render", "rollout", "boxes"], help="what to measure")
     bench.add_argument("--batch-sizes", type=int, nargs="+", default=None,
                        help="JAX batch sizes (default: suction 1 64; render 1 256, the 256 capped at 16 on a "
-                            "CPU-only JAX; quick render 1 4)")
+                            "CPU-only JAX; quick render 1 4; rollout: MJX trial counts; boxes: objects per batch, default 64)")
     bench.add_argument("--quick", action="store_true", help="few repeats (a smoke run)")
     bench.add_argument("--json", help="also write the rows as JSON")
     bench.set_defaults(func=_cmd_bench)
