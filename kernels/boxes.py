@@ -1,6 +1,7 @@
 """Minimum-volume oriented boxes of point sets and their recursive decomposition (seed 000).
 
-Pure JAX, fixed shapes: a point set is ``points`` (N, 3) with a ``mask`` (N,) bool
+Pure JAX, fixed shapes, float32 with full-precision matrix products (also on GPUs, where
+JAX's default would be TF32): a point set is ``points`` (N, 3) with a ``mask`` (N,) bool
 (False on padding); :func:`decompose` returns ``max_boxes`` padded boxes. Batch over
 objects with ``jax.vmap`` (:func:`decompose_batch`). Lengths are in the points' unit
 (metres); box frames are rotation matrices whose columns are the box axes, sorted by
@@ -53,7 +54,7 @@ relative gain; with it, parts thinner than the resolution count as that thick.
 
 from __future__ import annotations
 
-from functools import partial
+from functools import partial, wraps
 from typing import NamedTuple
 
 import jax
@@ -232,7 +233,19 @@ def _mvbb(points, mask, eps) -> Box:
     return Box(centre, rot, half, jnp.prod(2.0 * half + eps))
 
 
+def _full_precision(fn):
+    """Trace ``fn`` with float32 matrix products at full precision: GPUs otherwise multiply
+    float32 in TF32 (10-bit mantissa), whose ~1e-3 relative error moves box extents by
+    a fraction of a millimetre (points could fall outside their box) and changes cuts."""
+    @wraps(fn)
+    def traced(*args, **kwargs):
+        with jax.default_matmul_precision("highest"):
+            return fn(*args, **kwargs)
+    return traced
+
+
 @jax.jit
+@_full_precision
 def min_volume_box(points: jax.Array, mask: jax.Array) -> Box:
     """Minimum-volume oriented box of the masked points (module docstring).
 
@@ -304,6 +317,7 @@ def _stack(boxes: Box, i, box: Box) -> Box:
 
 
 @partial(jax.jit, static_argnames=("max_boxes",))
+@_full_precision
 def decompose(points: jax.Array, mask: jax.Array, gain=DEFAULT_GAIN, min_points=DEFAULT_MIN_POINTS,
               resolution=DEFAULT_RESOLUTION, max_boxes: int = DEFAULT_MAX_BOXES) -> Decomposition:
     """Minimum-volume bounding-box decomposition of one point set (module docstring).
@@ -365,6 +379,7 @@ def decompose(points: jax.Array, mask: jax.Array, gain=DEFAULT_GAIN, min_points=
 
 
 @partial(jax.jit, static_argnames=("max_boxes",))
+@_full_precision
 def decompose_batch(points: jax.Array, mask: jax.Array, gain=DEFAULT_GAIN, min_points=DEFAULT_MIN_POINTS,
                     resolution=DEFAULT_RESOLUTION, max_boxes: int = DEFAULT_MAX_BOXES) -> Decomposition:
     """:func:`decompose` of (B, N, 3) point sets with (B, N) masks (one vmapped call)."""
