@@ -78,13 +78,12 @@ DEFAULT_GAIN, DEFAULT_MIN_POINTS, DEFAULT_MAX_BOXES, DEFAULT_RESOLUTION = 0.1, 3
 
 
 class Box(NamedTuple):
-    """One oriented box: ``centre`` (3,), ``rotation`` (3, 3) (columns = axes), ``half_extents``
-    (3,) (>= 0, decreasing) and ``objective``, its regularised volume ``prod(2 h + eps)``."""
+    """One oriented box: ``centre`` (3,), ``rotation`` (3, 3) (columns = axes) and
+    ``half_extents`` (3,) (>= 0, decreasing)."""
 
     centre: jax.Array
     rotation: jax.Array
     half_extents: jax.Array
-    objective: jax.Array
 
 
 class Decomposition(NamedTuple):
@@ -153,10 +152,8 @@ def _objective(points, rotation, eps):
 
 
 def _principal_axes(points, mask):
-    n = jnp.maximum(jnp.sum(mask), 1)
-    mean = jnp.sum(jnp.where(mask[:, None], points, 0.0), axis=0) / n
-    d = jnp.where(mask[:, None], points - mean, 0.0)
-    _, vecs = jnp.linalg.eigh(d.T @ d / n)
+    d = jnp.where(mask[:, None], points - _masked_mean(points, mask), 0.0)
+    _, vecs = jnp.linalg.eigh(d.T @ d / jnp.maximum(jnp.sum(mask), 1))
     return vecs.at[:, 0].multiply(jnp.sign(jnp.linalg.det(vecs)) + (jnp.linalg.det(vecs) == 0))
 
 
@@ -206,15 +203,27 @@ def _canonical(rotation, lo, hi):
     return centre, rot, half[order]
 
 
+def _grown_volume(box: Box, grow):
+    """Volume (...,) of (stacked) boxes grown by ``grow`` along every axis."""
+    return jnp.prod(2.0 * box.half_extents + grow, axis=-1)
+
+
 def box_volume(box: Box) -> jax.Array:
     """Volume of a box (or of stacked boxes): ``prod(2 * half_extents)``."""
-    return jnp.prod(2.0 * box.half_extents, axis=-1)
+    return _grown_volume(box, 0.0)
 
 
-def _scale(points, mask):
-    lo = jnp.min(jnp.where(mask[:, None], points, jnp.inf), axis=0)
-    hi = jnp.max(jnp.where(mask[:, None], points, -jnp.inf), axis=0)
-    return jnp.where(jnp.any(mask), jnp.linalg.norm(hi - lo), 1.0)
+def _masked_mean(points, mask):
+    return jnp.sum(jnp.where(mask[:, None], points, 0.0), axis=0) / jnp.maximum(jnp.sum(mask), 1)
+
+
+def _centred(points, mask):
+    """``(shift, points - shift, eps)``: the masked mean, the points about it (less float32
+    cancellation) and the volume regularisation ``EPS_REL`` x the bounding diagonal."""
+    points = jnp.asarray(points, jnp.float32)
+    shift = _masked_mean(points, mask)
+    lo, hi = _bounds(points, mask, jnp.eye(3, dtype=points.dtype))
+    return shift, points - shift, EPS_REL * jnp.where(jnp.any(mask), jnp.linalg.norm(hi - lo), 1.0)
 
 
 def _mvbb(points, mask, eps) -> Box:
@@ -229,8 +238,7 @@ def _mvbb(points, mask, eps) -> Box:
     lo, hi = _bounds(points, mask, rot)
     some = jnp.any(mask)
     lo, hi = jnp.where(some, lo, 0.0), jnp.where(some, hi, 0.0)
-    centre, rot, half = _canonical(rot, lo, hi)
-    return Box(centre, rot, half, jnp.prod(2.0 * half + eps))
+    return Box(*_canonical(rot, lo, hi))
 
 
 def _full_precision(fn):
@@ -256,14 +264,9 @@ def min_volume_box(points: jax.Array, mask: jax.Array) -> Box:
     Returns:
       :class:`Box` containing every masked point.
     """
-    points = jnp.asarray(points, jnp.float32)
-    shift = _masked_mean(points, mask)
-    box = _mvbb(points - shift, mask, EPS_REL * _scale(points, mask))
+    shift, p, eps = _centred(points, mask)
+    box = _mvbb(p, mask, eps)
     return box._replace(centre=box.centre + shift)
-
-
-def _masked_mean(points, mask):
-    return jnp.sum(jnp.where(mask[:, None], points, 0.0), axis=0) / jnp.maximum(jnp.sum(mask), 1)
 
 
 class _Split(NamedTuple):
@@ -300,10 +303,6 @@ def _best_cut(points, mask, box: Box, min_points, grow):
     return axis, positions[axis], totals[axis], local
 
 
-def _grown_volume(box: Box, grow):
-    return jnp.prod(2.0 * box.half_extents + grow, axis=-1)
-
-
 def _split(points, mask, box: Box, min_points, eps, grow) -> _Split:
     axis, position, total, local = _best_cut(points, mask, box, min_points, grow)
     side = mask & (local[:, axis] > position)
@@ -333,13 +332,10 @@ def decompose(points: jax.Array, mask: jax.Array, gain=DEFAULT_GAIN, min_points=
     Returns:
       :class:`Decomposition`; boxes beyond ``count`` are zero boxes with ``valid`` False.
     """
-    points = jnp.asarray(points, jnp.float32)
-    shift = _masked_mean(points, mask)
-    p = points - shift
-    eps = EPS_REL * _scale(p, mask)
+    shift, p, eps = _centred(points, mask)
     root = _mvbb(p, mask, eps)
     first = _split(p, mask, root, min_points, eps, resolution)
-    n = points.shape[0]
+    n = p.shape[0]
 
     def pad(x):
         return jnp.zeros((max_boxes,) + x.shape, x.dtype).at[0].set(x)
@@ -373,8 +369,7 @@ def decompose(points: jax.Array, mask: jax.Array, gain=DEFAULT_GAIN, min_points=
     s = jax.lax.while_loop(more, split_best, state)
     valid = jnp.arange(max_boxes) < s["count"]
     boxes = s["boxes"]
-    boxes = Box(jnp.where(valid[:, None], boxes.centre + shift, 0.0), boxes.rotation,
-                boxes.half_extents, boxes.objective)
+    boxes = boxes._replace(centre=jnp.where(valid[:, None], boxes.centre + shift, 0.0))
     return Decomposition(boxes, s["label"], valid, s["count"])
 
 

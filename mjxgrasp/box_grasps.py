@@ -57,16 +57,17 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._checks import fail, float_array
-from .boxes import BoxSet
+from .boxes import BoxSet, decompose_boxes, extrude_to_support, object_points
 from .grasps import GraspSet, frames_from_approach
-from .grippers import ParallelJaw, SuctionCup
-from .support import SupportPlane
+from .grippers import ParallelJaw, SuctionCup, check_gripper
+from .noise import DepthNoise
+from .support import fit_support_plane, support_plane_array, world_support
 
-__all__ = ["BoxHypotheses", "REJECT_REASONS", "box_hypotheses", "box_grasps", "scene_box_grasps", "support_plane_array", "world_support",
-           "OCCLUSION_TOLERANCE", "SNAP_DEPTH", "SUPPORT_TOLERANCE", "FINGER_CLEARANCE"]
+__all__ = ["BoxHypotheses", "REJECT_REASONS", "box_hypotheses", "box_grasps", "scene_box_grasps", "OCCLUSION_TOLERANCE", "SNAP_DEPTH", "SUPPORT_TOLERANCE", "FINGER_CLEARANCE"]
 
 #: Names of the ``rejected`` codes (0 = kept).
 REJECT_REASONS = ("kept", "padding", "not visible", "occluded", "on support", "too wide", "too small", "blocked")
+_CODE = {name: np.int8(k) for k, name in enumerate(REJECT_REASONS)}
 #: Metres: how far outside a face an adjacent box still occludes it.
 OCCLUSION_TOLERANCE = 0.005
 #: Metres: how deep under a face points count as its surface when a cup centre is placed.
@@ -104,30 +105,7 @@ class BoxHypotheses:
 
     def counts(self) -> dict[str, int]:
         """Hypotheses per outcome (padding slots left out)."""
-        return {name: int(np.sum(self.rejected == k)) for k, name in enumerate(REJECT_REASONS) if k != 1}
-
-
-def support_plane_array(support, frame: str) -> np.ndarray | None:
-    """``support`` as (4,) float64 ``(n, d)`` with ``n . x + d = 0`` and unit ``n`` pointing up (away from it).
-
-    Accepts None, a number (the plane ``z = value``, normal +z), a (4,) array, or a
-    :class:`mjxgrasp.SupportPlane` (camera frame: only for boxes in the camera frame).
-    """
-    if support is None:
-        return None
-    if isinstance(support, SupportPlane):
-        if frame != "camera":
-            fail("support", "a SupportPlane only with boxes in the camera frame (it is fitted in it); "
-                 "pass (n, d) in the world frame", f"a SupportPlane with boxes in the {frame} frame")
-        plane = np.r_[support.normal, support.offset]
-    elif np.ndim(support) == 0:
-        plane = np.array([0.0, 0.0, 1.0, -float_array("support", np.asarray(support), (), np.float64)])
-    else:
-        plane = float_array("support", support, (4,), np.float64)
-    norm = np.linalg.norm(plane[:3])
-    if not norm > 0:
-        fail("support", "a plane (n, d) with a non-zero normal n", plane.tolist())
-    return plane / norm
+        return {name: int(np.sum(self.rejected == k)) for name, k in _CODE.items() if name != "padding"}
 
 
 def _faces(boxes: BoxSet):
@@ -174,8 +152,7 @@ def _ranking_terms(boxes: BoxSet, centre, area, approach, down):
 def _check_args(boxes, gripper, viewpoint):
     if not isinstance(boxes, BoxSet):
         fail("boxes", "an mjxgrasp.BoxSet (from mg.decompose_boxes)", type(boxes).__name__)
-    if not isinstance(gripper, (ParallelJaw, SuctionCup)):
-        fail("gripper", "an mjxgrasp.ParallelJaw or mjxgrasp.SuctionCup", type(gripper).__name__)
+    check_gripper(gripper)
     return None if viewpoint is None else float_array("viewpoint", viewpoint, (3,), np.float64)
 
 
@@ -188,7 +165,7 @@ def box_hypotheses(boxes: BoxSet, gripper, *, viewpoint=None, support=None,
       gripper: :class:`mjxgrasp.ParallelJaw` or :class:`mjxgrasp.SuctionCup`.
       viewpoint: optional (3,) metres, the camera position in the boxes' frame (removes faces
         turned away from it).
-      support: optional support plane (see :func:`support_plane_array`): removes faces resting
+      support: optional support plane (see :func:`mjxgrasp.support.support_plane_array`): removes faces resting
         on it and sets "down" for the ranking.
       finger_clearance: optional metres (>= 0, needs ``support``): jaw TCPs are raised
         where needed and hypotheses whose open fingertips still reach lower than this above
@@ -208,18 +185,18 @@ def box_hypotheses(boxes: BoxSet, gripper, *, viewpoint=None, support=None,
             fail("finger_clearance", "metres >= 0", finger_clearance)
     o, b = boxes.valid.shape
     normal, centre, h, edges, edge_half = _faces(boxes)
-    reason = np.where(boxes.valid[..., None], 0, 1).repeat(6, axis=-1).astype(np.int8)      # (O, B, 6)
+    reason = np.where(boxes.valid[..., None], _CODE["kept"], _CODE["padding"]).repeat(6, axis=-1)   # (O, B, 6)
 
-    def reject(mask, code):
-        reason[(reason == 0) & mask] = code
+    def reject(mask, name):
+        reason[(reason == 0) & mask] = _CODE[name]
 
     if view is not None:
-        reject(np.einsum("obfi,obfi->obf", view - centre, normal) <= 0, 2)
-    reject(_occluded(boxes, centre + normal * OCCLUSION_TOLERANCE), 3)
+        reject(np.einsum("obfi,obfi->obf", view - centre, normal) <= 0, "not visible")
+    reject(_occluded(boxes, centre + normal * OCCLUSION_TOLERANCE), "occluded")
     up = None if plane is None else plane[:3]
     if plane is not None:
         height = centre @ up + plane[3]
-        reject((normal @ up < -_COS_DOWN) & (height < SUPPORT_TOLERANCE), 4)
+        reject((normal @ up < -_COS_DOWN) & (height < SUPPORT_TOLERANCE), "on support")
     down = -up if up is not None else (np.array([0.0, 0.0, -1.0]) if boxes.frame == "world" else None)
     approach = -normal
     area = 4.0 * edge_half[..., 0] * edge_half[..., 1]
@@ -227,10 +204,11 @@ def box_hypotheses(boxes: BoxSet, gripper, *, viewpoint=None, support=None,
     source = np.stack(np.meshgrid(np.arange(o), np.arange(b), np.arange(6), indexing="ij"), -1)   # (O, B, 6, 3)
     if isinstance(gripper, SuctionCup):
         width = 2.0 * edge_half.min(axis=-1)
-        reject(width < 2.0 * gripper.radius, 6)
+        reject(width < 2.0 * gripper.radius, "too small")
         position = _snapped(boxes, centre, normal, reason, gripper.radius).reshape(-1, 3)
         approach_rows = approach.reshape(-1, 3)
-        rotation = frames_from_approach(np.where((reason == 1).reshape(-1, 1), [0.0, 0.0, 1.0], approach_rows))
+        rotation = frames_from_approach(np.where((reason == _CODE["padding"]).reshape(-1, 1), [0.0, 0.0, 1.0],
+                                                 approach_rows))
         score = np.mean(terms, axis=0).reshape(-1)
         rows_reason, rows_width, rows_source = reason.reshape(-1), width.reshape(-1), source.reshape(-1, 3)
     else:
@@ -239,7 +217,7 @@ def box_hypotheses(boxes: BoxSet, gripper, *, viewpoint=None, support=None,
             edge_half, reason, terms, source)
         approach_rows = rotation[:, :, 2]
     grasps = GraspSet(position, approach_rows, rotation, score, np.full((len(position), 2), np.nan),
-                      rows_reason != 1, boxes.frame)
+                      rows_reason != _CODE["padding"], boxes.frame)
     return BoxHypotheses(grasps, rows_source[:, 0].astype(np.int32), rows_source[:, 1].astype(np.int32),
                          rows_source[:, 2].astype(np.int32), rows_width.astype(np.float32), rows_reason)
 
@@ -266,7 +244,7 @@ def _jaw_rows(gripper: ParallelJaw, plane, clearance, centre, approach, h, edges
     rot = np.stack([x, np.cross(z, x), z], axis=-1)                       # columns x, y, z
     depth = np.broadcast_to(np.minimum(0.5 * gripper.pad[0], h)[..., None], width.shape).copy()
     reason = np.broadcast_to(reason[..., None], width.shape).copy()
-    reason[(reason == 0) & (width > gripper.stroke)] = 5
+    reason[(reason == 0) & (width > gripper.stroke)] = _CODE["too wide"]
     if plane is not None:
         up = plane[:3]
         half = np.array([0.5 * gripper.stroke + gripper.pad[2] + gripper.finger_thickness,
@@ -280,7 +258,7 @@ def _jaw_rows(gripper: ParallelJaw, plane, clearance, centre, approach, h, edges
         fix = np.where(rate > 1e-6, deficit / np.maximum(rate, 1e-6), np.inf)
         need = deficit > 0
         depth = np.where(need, depth - fix, depth)
-        reason[(reason == 0) & need & (depth < 0)] = 7
+        reason[(reason == 0) & need & (depth < 0)] = _CODE["blocked"]
         depth = np.maximum(depth, 0.0)
     position = centre[..., None, :] + approach[..., None, :] * depth[..., None]
     score = np.concatenate([np.broadcast_to(t[..., None], width.shape)[None] for t in terms]
@@ -304,13 +282,6 @@ def box_grasps(boxes: BoxSet, gripper, *, viewpoint=None, support=None,
     return hyp.grasps.take(hyp.kept).compact()
 
 
-def world_support(plane: SupportPlane, camera_pose) -> np.ndarray:
-    """A camera-frame :class:`~mjxgrasp.SupportPlane` as a world-frame ``(n, d)`` (see :func:`support_plane_array`)."""
-    pose = np.asarray(camera_pose, np.float64)
-    normal = pose[:3, :3] @ plane.normal
-    return np.r_[normal, plane.offset - normal @ pose[:3, 3]]
-
-
 def scene_box_grasps(scene, gripper, *, seed: int = 0, noise: bool = True, profile: str = "d435",
                      max_points: int = 2048, **decompose) -> tuple[BoxSet, BoxHypotheses]:
     """Box-derived candidates of a simulated scene, as a robot would get them from its camera.
@@ -328,10 +299,6 @@ def scene_box_grasps(scene, gripper, *, seed: int = 0, noise: bool = True, profi
       indices) and every :class:`BoxHypotheses` row; ``hypotheses.grasps.take(hypotheses.kept)``
       are the kept grasps (world frame; ``.compact()`` orders them best first).
     """
-    from .boxes import decompose_boxes, extrude_to_support, object_points
-    from .noise import DepthNoise
-    from .support import fit_support_plane
-
     frame = scene.render_depth(scene.default_camera(profile), noise=DepthNoise() if noise else None, seed=seed)
     points = object_points(frame, max_points=max_points, seed=seed)
     if not points:

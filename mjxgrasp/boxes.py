@@ -23,6 +23,7 @@ import numpy as np
 from ._checks import fail, nonnegative_int
 from .camera import DepthFrame, transform_points
 from .kernels import boxes as kb
+from .support import support_plane_array
 
 __all__ = ["BoxSet", "decompose_boxes", "object_points", "extrude_to_support"]
 
@@ -239,10 +240,9 @@ def object_points(frame: DepthFrame, labels=None, *, max_points: int = 4096, see
         fail("labels", f"an integer array of shape {frame.depth.shape}", f"shape {labels.shape}, dtype {labels.dtype}")
     if nonnegative_int("max_points", max_points) < 4:
         fail("max_points", "an integer >= 4", repr(max_points))
-    keep = frame.observed & frame.allowed
     pts = transform_points(frame.camera.pose, frame.points())      # observed pixels, row-major
     lab = labels[frame.observed]
-    counted = keep[frame.observed]
+    counted = frame.allowed[frame.observed]
     rng = np.random.default_rng(seed)
     out = {}
     for value in np.unique(lab[counted & (lab >= 0)]):
@@ -270,8 +270,8 @@ def extrude_to_support(points: np.ndarray, support, levels: int = 4) -> np.ndarr
 
     Args:
       points: (N, 3) metres.
-      support: ``(n, d)`` with ``n . x + d = 0``, ``n`` pointing up (see
-        :func:`mjxgrasp.box_grasps.support_plane_array`).
+      support: the plane in the points' frame: ``(n, d)`` with ``n . x + d = 0``, ``n``
+        pointing up, or a height (see :func:`mjxgrasp.support.support_plane_array`).
       levels: copies per point (>= 2).
 
     Returns:
@@ -281,10 +281,9 @@ def extrude_to_support(points: np.ndarray, support, levels: int = 4) -> np.ndarr
     if nonnegative_int("levels", levels) < 2:
         fail("levels", "an integer >= 2", repr(levels))
     p = np.asarray(points, np.float64)
-    plane = np.asarray(support, np.float64)
-    norm = np.linalg.norm(plane[:3])
-    n = plane[:3] / norm
-    height = p @ n + plane[3] / norm
+    plane = support_plane_array(support, "world")
+    n = plane[:3]
+    height = p @ n + plane[3]
     offset = np.modf(np.arange(len(p)) * 0.6180339887498949)[0]
     steps = np.concatenate([(np.arange(levels - 1)[:, None] + offset[None]) / (levels - 1), np.ones((1, len(p)))])
     copies = p[None] - steps[:, :, None] * height[None, :, None] * n

@@ -42,7 +42,8 @@ import numpy as np
 
 from ._checks import fail, float_array, positive_number
 
-__all__ = ["SuctionCup", "ParallelJaw", "MjcfFragment", "mjcf_document", "GRIPPER_OPTION", "write_standalone_scenes"]
+__all__ = ["SuctionCup", "ParallelJaw", "MjcfFragment", "check_gripper", "mjcf_document", "GRIPPER_OPTION",
+           "write_standalone_scenes"]
 
 #: ``<option>`` attributes the gripper models are tuned for (2 ms steps; implicit
 #: integration of the jaw's drive damping; elliptic friction cones with a high
@@ -656,3 +657,9 @@ def write_standalone_scenes(directory=None) -> list:
         path.write_text(text)
         out.append(path)
     return out
+
+
+def check_gripper(gripper) -> None:
+    """Raise a ValueError naming ``gripper`` unless it is a :class:`ParallelJaw` or :class:`SuctionCup`."""
+    if not isinstance(gripper, (ParallelJaw, SuctionCup)):
+        fail("gripper", "an mjxgrasp.ParallelJaw or mjxgrasp.SuctionCup", type(gripper).__name__)

@@ -98,7 +98,7 @@ import numpy as np
 from ._checks import fail
 from .grasps import GraspSet
 from . import vacuum
-from .grippers import GRIPPER_OPTION, ParallelJaw, SuctionCup
+from .grippers import GRIPPER_OPTION, ParallelJaw, SuctionCup, check_gripper
 from .kernels import raycast as kr
 from .outcomes import (
     COLLISION,
@@ -140,11 +140,6 @@ _CHUNK = 256
 _LIP = 3
 
 
-def _check_gripper(gripper) -> None:
-    if not isinstance(gripper, (ParallelJaw, SuctionCup)):
-        fail("gripper", "an mjxgrasp.ParallelJaw or mjxgrasp.SuctionCup", type(gripper).__name__)
-
-
 def trial_model(scene: Scene, gripper, *, name: str = GRIPPER_NAME):
     """The scene's MJCF with the gripper (jaw or cup) merged in.
 
@@ -167,7 +162,7 @@ def trial_model(scene: Scene, gripper, *, name: str = GRIPPER_NAME):
     """
     if not isinstance(scene, Scene):
         fail("scene", "an mjxgrasp.Scene", type(scene).__name__)
-    _check_gripper(gripper)
+    check_gripper(gripper)
     return _merged_model(scene, gripper, name)
 
 
@@ -549,7 +544,7 @@ def check_scales(scales, n: int) -> np.ndarray:
 def checked_inputs(scene, grasps, gripper, config, object_index, scales):
     """The argument checks and defaults every engine's ``run_trials`` shares: returns
     ``(config, scales)`` with the gripper's default trial and (N, 3) scales filled in."""
-    _check_gripper(gripper)
+    check_gripper(gripper)
     if config is None:
         config = SUCTION_CONFIG if isinstance(gripper, SuctionCup) else DEFAULT_CONFIG
     check_trial_args(scene, grasps, config, object_index)

@@ -8,12 +8,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._checks import positive_number
+from ._checks import fail, float_array, positive_number
 from .camera import DepthFrame
 from .kernels import depth as kd
 from .kernels import plane as kp
 
-__all__ = ["SupportPlane", "fit_support_plane", "remove_support"]
+__all__ = ["SupportPlane", "fit_support_plane", "remove_support", "support_plane_array", "world_support"]
 
 
 @dataclass(frozen=True)
@@ -72,3 +72,34 @@ def remove_support(frame: DepthFrame, *, threshold: float = 0.005, min_height: f
     min_height = threshold if min_height is None else positive_number("min_height", min_height)
     above = np.nan_to_num(plane.height(frame), nan=-np.inf) > min_height
     return frame.with_mask(frame.allowed & above)
+
+
+def support_plane_array(support, frame: str) -> np.ndarray | None:
+    """``support`` as (4,) float64 ``(n, d)`` with ``n . x + d = 0`` and unit ``n`` pointing up (away from it).
+
+    Accepts None, a number (the plane ``z = value``, normal +z), a (4,) array, or a
+    :class:`SupportPlane` (camera frame: only where ``frame``, the frame of what the plane
+    is used with, is "camera").
+    """
+    if support is None:
+        return None
+    if isinstance(support, SupportPlane):
+        if frame != "camera":
+            fail("support", "a SupportPlane only with boxes in the camera frame (it is fitted in it); "
+                 "pass (n, d) in the world frame", f"a SupportPlane with boxes in the {frame} frame")
+        plane = np.r_[support.normal, support.offset]
+    elif np.ndim(support) == 0:
+        plane = np.array([0.0, 0.0, 1.0, -float_array("support", np.asarray(support), (), np.float64)])
+    else:
+        plane = float_array("support", support, (4,), np.float64)
+    norm = np.linalg.norm(plane[:3])
+    if not norm > 0:
+        fail("support", "a plane (n, d) with a non-zero normal n", plane.tolist())
+    return plane / norm
+
+
+def world_support(plane: SupportPlane, camera_pose) -> np.ndarray:
+    """A camera-frame :class:`~mjxgrasp.SupportPlane` as a world-frame ``(n, d)`` (see :func:`support_plane_array`)."""
+    pose = np.asarray(camera_pose, np.float64)
+    normal = pose[:3, :3] @ plane.normal
+    return np.r_[normal, plane.offset - normal @ pose[:3, 3]]

@@ -7,7 +7,8 @@ import pytest
 import trimesh
 
 import mjxgrasp as mg
-from mjxgrasp.box_grasps import FINGER_CLEARANCE, REJECT_REASONS, scene_box_grasps, support_plane_array
+from mjxgrasp.box_grasps import FINGER_CLEARANCE, REJECT_REASONS, scene_box_grasps
+from mjxgrasp.support import support_plane_array
 
 N = 2048
 JAW = mg.ParallelJaw()                       # 85 mm stroke, 30 mm pads
