@@ -54,12 +54,14 @@ relative gain; with it, parts thinner than the resolution count as that thick.
 
 from __future__ import annotations
 
-from functools import partial, wraps
+from functools import partial
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+
+from .precision import full_precision
 
 __all__ = ["Box", "Decomposition", "min_volume_box", "decompose", "decompose_batch", "box_volume",
            "DEFAULT_GAIN", "DEFAULT_MIN_POINTS", "DEFAULT_MAX_BOXES", "DEFAULT_RESOLUTION"]
@@ -241,19 +243,8 @@ def _mvbb(points, mask, eps) -> Box:
     return Box(*_canonical(rot, lo, hi))
 
 
-def _full_precision(fn):
-    """Trace ``fn`` with float32 matrix products at full precision: GPUs otherwise multiply
-    float32 in TF32 (10-bit mantissa), whose ~1e-3 relative error moves box extents by
-    a fraction of a millimetre (points could fall outside their box) and changes cuts."""
-    @wraps(fn)
-    def traced(*args, **kwargs):
-        with jax.default_matmul_precision("highest"):
-            return fn(*args, **kwargs)
-    return traced
-
-
 @jax.jit
-@_full_precision
+@full_precision
 def min_volume_box(points: jax.Array, mask: jax.Array) -> Box:
     """Minimum-volume oriented box of the masked points (module docstring).
 
@@ -316,7 +307,7 @@ def _stack(boxes: Box, i, box: Box) -> Box:
 
 
 @partial(jax.jit, static_argnames=("max_boxes",))
-@_full_precision
+@full_precision
 def decompose(points: jax.Array, mask: jax.Array, gain=DEFAULT_GAIN, min_points=DEFAULT_MIN_POINTS,
               resolution=DEFAULT_RESOLUTION, max_boxes: int = DEFAULT_MAX_BOXES) -> Decomposition:
     """Minimum-volume bounding-box decomposition of one point set (module docstring).
@@ -374,7 +365,7 @@ def decompose(points: jax.Array, mask: jax.Array, gain=DEFAULT_GAIN, min_points=
 
 
 @partial(jax.jit, static_argnames=("max_boxes",))
-@_full_precision
+@full_precision
 def decompose_batch(points: jax.Array, mask: jax.Array, gain=DEFAULT_GAIN, min_points=DEFAULT_MIN_POINTS,
                     resolution=DEFAULT_RESOLUTION, max_boxes: int = DEFAULT_MAX_BOXES) -> Decomposition:
     """:func:`decompose` of (B, N, 3) point sets with (B, N) masks (one vmapped call)."""
