@@ -31,7 +31,8 @@ def is_held(touching, risen, lift_height):
 
 def label_from_quantities(reason, grip, risen, lift_height):
     """The label rule of every engine: invalid where there is a reason, else held iff the
-    gripper holds the object at the end (both pads touch it, or the lip is sealed on it) and
+    gripper holds the object at the end (both pads touch it, or the lip is sealed on it and
+    touches it, within :attr:`~mjxgrasp.trial.TrialConfig.grip_window`) and
     it rose by ``HELD_RISE_FRACTION`` of the lift (:func:`is_held`), else dropped."""
     held = is_held(grip, risen, lift_height)
     return np.where(reason != NONE, INVALID, np.where(held, HELD, DROPPED)).astype(np.int8)

@@ -40,6 +40,13 @@ A contact is "there" when ``dist < includemargin`` (MuJoCo C keeps exactly the c
 with ``dist < margin``; the trial models have no ``gap``). Like the C engine, contacts and
 kinematics (``xpos``, ``site_xpos``) after a step belong to the state the step started from.
 
+Solver: the trial model's physics (elliptic cones, ``impratio`` 10, tolerances), solved by
+MJX's conjugate-gradient solver where the C engine runs Newton: the same constraint problem,
+and on a CPU MJX's CG step took 34 ms against Newton's 124 ms (batch 4, the default scene's
+cup model; Newton's per-iteration cost with elliptic cones dominates, and capping its
+iterations went non-finite). Matrix products are traced at full float32 precision
+(:func:`mjxgrasp.kernels.precision.full_precision`), not the TF32 GPUs default to.
+
 Not in this engine: MuJoCo's bad-acceleration warning (``mjWARN_BADQACC``) has no MJX
 counterpart, so only the NaN and speed checks mark a trial unstable. MJX runs in float32
 (unless ``jax_enable_x64`` is on) while the C engine runs in float64: labels agree away from
@@ -80,6 +87,7 @@ from .outcomes import (
     label_from_quantities,
 )
 from .kernels import raycast as kr
+from .kernels.precision import full_precision
 from . import vacuum
 from .rollout_mujoco import (
     MAX_OBJECT_SPEED,
@@ -158,6 +166,8 @@ def _make_rollout(layout: _Layout, config: TrialConfig, gripper, object_index, n
     obj_body = jnp.asarray(layout.object_body)
     fixed_obj = -1 if object_index is None else int(object_index)
     stroke = 0.0 if suction else float(gripper.stroke)
+    pad_codes = (_LIP,) if suction else (1, 2)
+    window = config.grip_window_steps
     if suction:
         arrays, geom_object = geometry
         arrays = jax.tree_util.tree_map(jnp.asarray, arrays)
@@ -173,7 +183,7 @@ def _make_rollout(layout: _Layout, config: TrialConfig, gripper, object_index, n
         _, c_obj, c_pad = _classify(layout, d)
         on_obj = act[None, :] & (c_obj[None, :] == obj_ids[:, None])             # (n_obj, ncon)
         on_pad = on_obj & (c_pad[None, :] > 0)
-        counts = {code: jnp.sum(on_pad & (c_pad[None, :] == code), axis=1) for code in ((_LIP,) if suction else (1, 2))}
+        counts = {code: jnp.sum(on_pad & (c_pad[None, :] == code), axis=1) for code in pad_codes}
         normal = jnp.where(c_has_efc, d._impl.efc_force[c_efc], 0.0)
         force = jnp.sum(jnp.where(on_obj, normal[None, :], 0.0), axis=1)
         return on_pad, counts, force
@@ -215,7 +225,8 @@ def _make_rollout(layout: _Layout, config: TrialConfig, gripper, object_index, n
             "d": d, "stopped": collision, "reason": jnp.where(collision, COLLISION, NONE).astype(jnp.int32),
             "obj": jnp.int32(max(fixed_obj, 0)), "peak": jnp.zeros(n_objects, d.qpos.dtype),
             "rel_close": zero3, "rel_drop": zero3, "drop_step": jnp.int32(-1), "final": pose(d, max(fixed_obj, 0)),
-            "grip_end": false, "rel_end": zero3, "checked": false, "sealed": false, "most_contacts": jnp.int32(0),
+            "touched": jnp.full(len(pad_codes), -1, jnp.int32), "rel_end": zero3, "checked": false, "sealed": false,
+            "most_contacts": jnp.int32(0),
             "sealed_at": jnp.float32(0.0)}
 
         def body(c, k):
@@ -246,6 +257,9 @@ def _make_rollout(layout: _Layout, config: TrialConfig, gripper, object_index, n
             at_close = ok & (step_end == end_close)
             after = ok & (step_end > end_close)
             checked, sealed = c["checked"], c["sealed"]
+            known = (fixed_obj >= 0) | (c["checked"] if suction else step_end > end_close)   # the C engine's obj
+            touch_now = jnp.stack([counts[code][c["obj"]] > 0 for code in pad_codes])
+            touched = jnp.where(ok & known & touch_now, step_end, c["touched"]).astype(jnp.int32)
             if suction:
                 lip = counts[_LIP] if fixed_obj < 0 else jnp.where(obj_ids == fixed_obj, counts[_LIP], 0)
                 touch = ok & ~checked & closed & (step_end <= end_close) & jnp.any(lip > 0)
@@ -258,8 +272,6 @@ def _make_rollout(layout: _Layout, config: TrialConfig, gripper, object_index, n
                 no_contact = at_close & ~checked
                 new_drop = broke & (step_end > end_close)
                 drop_step = jnp.where(new_drop, step_end, c["drop_step"])
-                touching = jnp.any(on_pad[obj])
-                grip = sealed & touching
             else:
                 unsealed = false
                 left, right = counts[1] > 0, counts[2] > 0
@@ -270,7 +282,6 @@ def _make_rollout(layout: _Layout, config: TrialConfig, gripper, object_index, n
                 no_contact = at_close & ~touching
                 new_drop = after & ~touching & (c["drop_step"] < 0)
                 drop_step = jnp.where(after & touching, -1, jnp.where(new_drop, step_end, c["drop_step"]))
-                grip = left[obj] & right[obj]
             rel = _in_frame(d, layout.tcp, d.xpos[obj_body[obj]])
             reason = jnp.where(unstable, UNSTABLE, jnp.where(unsealed, UNSEALED,
                                                              jnp.where(no_contact, NO_CONTACT, c["reason"])))
@@ -280,7 +291,7 @@ def _make_rollout(layout: _Layout, config: TrialConfig, gripper, object_index, n
                     "rel_close": jnp.where(at_close, rel, c["rel_close"]),
                     "rel_drop": jnp.where(new_drop, rel, c["rel_drop"]), "drop_step": drop_step.astype(jnp.int32),
                     "final": jnp.where(live, pose(d, obj), c["final"]),     # the C engine's pose at its return
-                    "grip_end": jnp.where(last, grip, c["grip_end"]), "rel_end": jnp.where(last, rel, c["rel_end"]),
+                    "touched": touched, "rel_end": jnp.where(last, rel, c["rel_end"]),
                     "checked": checked, "sealed": sealed,
                     "most_contacts": jnp.maximum(c["most_contacts"], jnp.sum(_active(d)).astype(jnp.int32)),
                     "sealed_at": jnp.where(touch, step_end.astype(jnp.float32) * jnp.float32(dt), c["sealed_at"])
@@ -289,11 +300,13 @@ def _make_rollout(layout: _Layout, config: TrialConfig, gripper, object_index, n
         c, _ = jax.lax.scan(body, carry0, jnp.arange(n_steps, dtype=jnp.int32))
         obj = c["obj"]
         risen = (c["d"].qpos[obj_qadr[obj] + jnp.arange(3)] - start[obj]) @ lift_dir
-        return {"reason": c["reason"], "grip": c["grip_end"], "sealed": c["sealed"], "risen": risen,
-                "drop_step": c["drop_step"], "rel_close": c["rel_close"], "rel_drop": c["rel_drop"],
+        grip = jnp.all(c["touched"] > n_steps - window) & (c["sealed"] if suction else True)
+        drop_step = c["drop_step"] if suction else jnp.where(grip, -1, c["drop_step"])   # the grip window's rule
+        return {"reason": c["reason"], "grip": grip, "sealed": c["sealed"], "risen": risen,
+                "drop_step": drop_step, "rel_close": c["rel_close"], "rel_drop": c["rel_drop"],
                 "rel_end": c["rel_end"], "peak": c["peak"][obj], "final": c["final"], "most_contacts": c["most_contacts"]}
 
-    return jax.jit(jax.vmap(trial, in_axes=(None, None, 0, 0, 0, 0)))
+    return jax.jit(full_precision(jax.vmap(trial, in_axes=(None, None, 0, 0, 0, 0))))
 
 
 @lru_cache(maxsize=8)
@@ -301,7 +314,10 @@ def _engine(mjcf: str, gripper, config: TrialConfig, object_index, impl: str, _s
     from mujoco import mjx
 
     scene = _scene_ref[0]
+    import mujoco
+
     model, names = prepared_model(scene, gripper, config)
+    model.opt.solver = mujoco.mjtSolver.mjSOL_CG          # module docstring: "Solver"
     m = mjx.put_model(model, impl=impl)
     d0 = mjx.make_data(m)
     layout = _Layout(model, names, len(scene.objects), d0)

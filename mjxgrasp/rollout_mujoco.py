@@ -16,8 +16,9 @@ Labels (codes of :mod:`mjxgrasp.outcomes`), decided by the physics:
 - ``invalid: unstable simulation``: NaN / inf in ``qpos`` / ``qvel``, an object faster than
   :data:`MAX_OBJECT_SPEED`, or MuJoCo's bad-acceleration reset (``mjWARN_BADQACC``, which
   would otherwise silently reset the state);
-- ``held``: at the end both pads touch the object and it has risen by at least half the
-  lift height; ``dropped`` otherwise.
+- ``held``: at the end both pads touch the object (each at some step of the last
+  ``TrialConfig.grip_window``) and it has risen by at least half the lift height;
+  ``dropped`` otherwise.
 
 The object grasped is ``object_index`` if given, else the object the pads touch at the end
 of the close phase (the one touched by both pads, else by more pad contacts, else the
@@ -69,8 +70,9 @@ Suction (:func:`run_suction_trials`; the same vacuum model is meant for the MJX 
   every step with ``mj_ray`` from the rim points along the approach: :func:`_rim_gaps`) —
   which is what happens when the load exceeds the pull and the object separates, or when
   the object rocks or slides until the lip no longer covers a surface;
-- **held**: still sealed at the end, the lip touching the object, risen by at least half the
-  lift height; ``dropped`` otherwise. ``time_held`` runs to the break.
+- **held**: still sealed at the end, the lip touching the object (within the grip window),
+  risen by at least half the lift height; ``dropped`` otherwise. ``time_held`` runs to the
+  break.
 
 Shear and moment limits are not separate thresholds: shear is carried by the lip contact's
 friction (normal force = pull - load), moments by the contact patch and the pull's lever arm.
@@ -433,6 +435,7 @@ def _run_one(model, layout: _Layout, config: TrialConfig, gripper, trial: _Trial
     # vacuum state: checked (the seal check ran), sealed (pull on)
     checked = sealed = False
     sealed_at = 0.0                               # time the seal formed (the pull ramps up from it)
+    touched = np.full(_LIP + 1, -1)               # per pad code: last step_end it touched the object
     warnings0 = data.warning[layout.badqacc].number
     open_ctrl = 0.0 if suction else gripper.stroke
     for k in range(config.n_steps):
@@ -461,6 +464,8 @@ def _run_one(model, layout: _Layout, config: TrialConfig, gripper, trial: _Trial
                 total[o] += force[0]
             np.maximum(peak, total, out=peak)
         step_end = k + 1                          # data.time == step_end * dt
+        if obj is not None:
+            touched[cpad[(cobj == obj) & (cpad > 0)]] = step_end
         if suction:
             on_lip = cobj[cpad == _LIP]
             if not checked and command[k] >= 0.5 and step_end <= end_close:
@@ -497,18 +502,19 @@ def _run_one(model, layout: _Layout, config: TrialConfig, gripper, trial: _Trial
                 return result(INVALID, NO_CONTACT, obj=obj)
             rel_close = _object_in_tcp(layout, data, obj)
         elif step_end > end_close:
-            touching = bool(np.any((cobj == obj) & (cpad > 0)))
-            if touching:
+            if touched[1] == step_end or touched[2] == step_end:
                 drop_step = None
             elif drop_step is None:               # lost the pads: a drop unless they touch again
                 drop_step = step_end
                 rel_drop = _object_in_tcp(layout, data, obj)
     if rel_close is None:                          # trial shorter than the close phase
         return result(INVALID, NO_CONTACT, obj=obj)
-    pads = set(cpad[cobj == obj].tolist())
+    recent = touched > config.n_steps - config.grip_window_steps      # touched within the grip window
     a = layout.object_qadr[obj]
     risen = float((data.qpos[a:a + 3] - start[obj]) @ trial.lift_dir)
-    grip = sealed and _LIP in pads if suction else {1, 2} <= pads
+    grip = bool(sealed and recent[_LIP] if suction else recent[1] and recent[2])
+    if grip and not suction:
+        drop_step = None                          # contact lost within the window only: no drop
     label = int(label_from_quantities(NONE, grip, risen, config.lift_height))
     time_held = float(held_time(-1 if drop_step is None else drop_step, grip or sealed or not suction, config))
     rel_end = _object_in_tcp(layout, data, obj) if drop_step is None else rel_drop

@@ -93,6 +93,11 @@ class TrialConfig:
         of the close phase (at ``approach_speed``), >= 0. A suction cup needs its lip pressed
         onto the surface to touch and seal (``SUCTION_CONFIG`` presses 2 mm); jaws close at
         the grasp point (0).
+      grip_window: the label reads the grip over the trial's last ``grip_window`` seconds:
+        a pad (or the cup's lip) holds the object at the end if it touched it at some step of
+        that window, and a jaw's loss of contact within the window is no drop. The contact set
+        of two resting faces can drop out for a single step (measured: every 14th step of a
+        box held near its friction limit), and a drop is no one-step event.
     """
 
     timestep: float = 0.002
@@ -107,6 +112,7 @@ class TrialConfig:
     hold_time: float = 0.25
     free_floating: bool = False
     press: float = 0.0
+    grip_window: float = 0.02
 
     def __post_init__(self):
         for f in fields(self):
@@ -158,6 +164,11 @@ class TrialConfig:
     def n_steps(self) -> int:
         """Simulation steps of a trial."""
         return int(np.ceil(self.duration / self.timestep))
+
+    @property
+    def grip_window_steps(self) -> int:
+        """Steps of the grip window (at least one)."""
+        return max(1, int(np.ceil(self.grip_window / self.timestep - 1e-9)))
 
 
 def phase_at(config: TrialConfig, t) -> jax.Array:

@@ -38,9 +38,10 @@ def _scene(mass: float) -> mg.Scene:
 
 def _agree(c, x):
     assert list(x.label) == list(c.label) and list(x.reason) == list(c.reason), (c.names, x.names)
-    np.testing.assert_allclose(x.time_held, c.time_held, atol=2 * CONFIG.timestep + 1e-6)
+    # a sliding drop's moment moves with the solvers' convergence (CG float32 against Newton float64)
+    np.testing.assert_allclose(x.time_held, c.time_held, atol=5 * CONFIG.timestep + 1e-6)
     np.testing.assert_allclose(x.slip, c.slip, atol=1e-3)
-    np.testing.assert_allclose(x.peak_force, c.peak_force, rtol=0.05, atol=1.0)
+    np.testing.assert_allclose(x.peak_force, c.peak_force, rtol=0.1, atol=1.0)     # a transient while sliding
     np.testing.assert_allclose(x.final_pose[:, :3], c.final_pose[:, :3], atol=1e-3)
 
 
