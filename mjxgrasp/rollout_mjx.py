@@ -17,8 +17,8 @@ the C engine's loop keeps:
   after it, the step at which the pads lost the object (reset when they touch it again);
 - cup (the vacuum model of :mod:`mjxgrasp.rollout_mujoco`): the pull as ``xfrc_applied``
   on the object and the cup while sealed (ramped over the cup's evacuation time), from the previous step's kinematics; the seal
-  check at the first lip contact of the close phase and, afterwards, the break as soon as a
-  rim point leaks, both by :func:`mjxgrasp.vacuum.scene_seal_gaps` (JAX rays against the
+  check at the first lip contact of the close phase and, afterwards, the break once a rim
+  point has leaked for ``TrialConfig.leak_window``, both by :func:`mjxgrasp.vacuum.scene_seal_gaps` (JAX rays against the
   scene's render geoms, where the C engine's per-step check uses ``mj_ray``: the same
   geometry and criterion);
 - the object's position in the TCP frame at the end of the close phase, at the drop and at
@@ -167,7 +167,7 @@ def _make_rollout(layout: _Layout, config: TrialConfig, gripper, object_index, n
     fixed_obj = -1 if object_index is None else int(object_index)
     stroke = 0.0 if suction else float(gripper.stroke)
     pad_codes = (_LIP,) if suction else (1, 2)
-    window = config.grip_window_steps
+    window, leak_steps = config.grip_window_steps, config.leak_window_steps
     if suction:
         arrays, geom_object = geometry
         arrays = jax.tree_util.tree_map(jnp.asarray, arrays)
@@ -226,7 +226,7 @@ def _make_rollout(layout: _Layout, config: TrialConfig, gripper, object_index, n
             "obj": jnp.int32(max(fixed_obj, 0)), "peak": jnp.zeros(n_objects, d.qpos.dtype),
             "rel_close": zero3, "rel_drop": zero3, "drop_step": jnp.int32(-1), "final": pose(d, max(fixed_obj, 0)),
             "touched": jnp.full(len(pad_codes), -1, jnp.int32), "rel_end": zero3, "checked": false, "sealed": false,
-            "most_contacts": jnp.int32(0),
+            "most_contacts": jnp.int32(0), "leak_since": jnp.int32(-1),
             "sealed_at": jnp.float32(0.0)}
 
         def body(c, k):
@@ -266,7 +266,9 @@ def _make_rollout(layout: _Layout, config: TrialConfig, gripper, object_index, n
                 obj = jnp.where(touch, jnp.argmax(lip), c["obj"]).astype(jnp.int32)
                 g = gaps(d, obj)
                 unsealed = touch & ~jnp.all(jnp.abs(g) <= tol)
-                broke = ok & ~touch & sealed & jnp.any(g > tol)
+                leaking = ok & ~touch & sealed & jnp.any(g > tol)
+                leak_since = jnp.where(leaking, jnp.where(c["leak_since"] < 0, step_end, c["leak_since"]), -1)
+                broke = leaking & (step_end - leak_since + 1 >= leak_steps)
                 checked = checked | touch
                 sealed = jnp.where(touch, ~unsealed, sealed & ~broke)
                 no_contact = at_close & ~checked
@@ -294,6 +296,7 @@ def _make_rollout(layout: _Layout, config: TrialConfig, gripper, object_index, n
                     "touched": touched, "rel_end": jnp.where(last, rel, c["rel_end"]),
                     "checked": checked, "sealed": sealed,
                     "most_contacts": jnp.maximum(c["most_contacts"], jnp.sum(_active(d)).astype(jnp.int32)),
+                    "leak_since": leak_since.astype(jnp.int32) if suction else c["leak_since"],
                     "sealed_at": jnp.where(touch, step_end.astype(jnp.float32) * jnp.float32(dt), c["sealed_at"])
                     if suction else c["sealed_at"]}, None
 

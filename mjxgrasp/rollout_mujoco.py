@@ -65,9 +65,10 @@ Suction (:func:`run_suction_trials`; the same vacuum model is meant for the MJX 
   ``evacuation_time`` from the seal on, as the ejector evacuates the cup) on the object at the lip centre along -approach (towards the cup), with
   its moment about the object's COM, and the opposite on the cup body. Set before each
   ``mj_step`` from the kinematics of the previous step (one step of lag in the lever arm);
-- **break** (permanent): as soon as any rim point leaks, i.e. the object's surface under it
-  lies more than ``lip_tolerance`` beyond the lip plane (the seal check's criterion, applied
-  every step with ``mj_ray`` from the rim points along the approach: :func:`_rim_gaps`) —
+- **break** (permanent): when some rim point has leaked for ``TrialConfig.leak_window``
+  (20 ms) on end, a leak being the object's surface under a rim point more than
+  ``lip_tolerance`` beyond the lip plane (the seal check's criterion, applied every step
+  with ``mj_ray`` from the rim points along the approach: :func:`_rim_gaps`) —
   which is what happens when the load exceeds the pull and the object separates, or when
   the object rocks or slides until the lip no longer covers a surface;
 - **held**: still sealed at the end, the lip touching the object (within the grip window),
@@ -435,6 +436,7 @@ def _run_one(model, layout: _Layout, config: TrialConfig, gripper, trial: _Trial
     # vacuum state: checked (the seal check ran), sealed (pull on)
     checked = sealed = False
     sealed_at = 0.0                               # time the seal formed (the pull ramps up from it)
+    leak_since = None                             # step_end at which the current leak began
     touched = np.full(_LIP + 1, -1)               # per pad code: last step_end it touched the object
     warnings0 = data.warning[layout.badqacc].number
     open_ctrl = 0.0 if suction else gripper.stroke
@@ -479,12 +481,16 @@ def _run_one(model, layout: _Layout, config: TrialConfig, gripper, trial: _Trial
                         return result(INVALID, UNSEALED, obj=obj)
                     sealed = True
                     sealed_at = step_end * dt
-            elif sealed:                          # the seal breaks, for good, when a rim point leaks
+            elif sealed:                          # the seal breaks, for good, when a leak lasts
                 if np.any(_rim_gaps(model, data, layout, obj, gripper, rim_local) > gripper.lip_tolerance):
-                    sealed = False
-                    if step_end > end_close:
-                        drop_step = step_end
-                        rel_drop = _object_in_tcp(layout, data, obj)
+                    leak_since = step_end if leak_since is None else leak_since
+                    if step_end - leak_since + 1 >= config.leak_window_steps:
+                        sealed = False
+                        if step_end > end_close:
+                            drop_step = step_end
+                            rel_drop = _object_in_tcp(layout, data, obj)
+                else:
+                    leak_since = None
             if step_end == end_close:
                 if not checked:
                     return result(INVALID, NO_CONTACT, obj=obj)

@@ -98,6 +98,11 @@ class TrialConfig:
         that window, and a jaw's loss of contact within the window is no drop. The contact set
         of two resting faces can drop out for a single step (measured: every 14th step of a
         box held near its friction limit), and a drop is no one-step event.
+      leak_window: a sealed cup's seal breaks when a rim point has leaked (the seal check's
+        criterion) for this long without a break in the leak. A lip lifting at one point for
+        a few milliseconds vents little air (the cup's pressure changes on the scale of its
+        ``evacuation_time``, 50 ms by default), and without the window the label of a cup on a
+        light object rocking under the shake hung on single steps.
     """
 
     timestep: float = 0.002
@@ -113,6 +118,7 @@ class TrialConfig:
     free_floating: bool = False
     press: float = 0.0
     grip_window: float = 0.02
+    leak_window: float = 0.02
 
     def __post_init__(self):
         for f in fields(self):
@@ -165,10 +171,19 @@ class TrialConfig:
         """Simulation steps of a trial."""
         return int(np.ceil(self.duration / self.timestep))
 
+    def window_steps(self, seconds: float) -> int:
+        """Whole steps covering ``seconds`` (rounded up, at least one)."""
+        return max(1, int(np.ceil(seconds / self.timestep - 1e-9)))
+
     @property
     def grip_window_steps(self) -> int:
-        """Steps of the grip window (at least one)."""
-        return max(1, int(np.ceil(self.grip_window / self.timestep - 1e-9)))
+        """Steps of the grip window."""
+        return self.window_steps(self.grip_window)
+
+    @property
+    def leak_window_steps(self) -> int:
+        """Steps a leak must last to break the seal."""
+        return self.window_steps(self.leak_window)
 
 
 def phase_at(config: TrialConfig, t) -> jax.Array:

@@ -78,17 +78,19 @@ def test_gripper_closes_at_the_close_phase():
     (dict(clearance=0.0), "clearance"), (dict(lift_speed=-1), "lift_speed"), (dict(timestep=float("nan")), "timestep"),
     (dict(shake=(("w", "translate", 0.01, 2.0, 1),)), "shake"), (dict(shake=(("z", "translate", 0.01, 2.0, 0),)), "shake"),
     (dict(grip_window=0.0), "grip_window"), (dict(grip_window=-0.01), "grip_window"),
+    (dict(leak_window=0.0), "leak_window"),
 ])
 def test_bad_configs_name_the_argument(kwargs, name):
     with pytest.raises(ValueError, match=rf"^{name}: expected"):
         TrialConfig(**kwargs)
 
 
-def test_grip_window_is_a_whole_number_of_steps_at_least_one():
+def test_grip_and_leak_windows_are_whole_numbers_of_steps_at_least_one():
     assert TrialConfig().grip_window_steps == 10                        # 20 ms of 2 ms steps
     assert TrialConfig(grip_window=0.005).grip_window_steps == 3         # rounded up
     assert TrialConfig(grip_window=1e-4).grip_window_steps == 1
     assert TrialConfig(timestep=0.001, grip_window=0.02).grip_window_steps == 20
+    assert TrialConfig(leak_window=0.011).leak_window_steps == 6
 
 
 def test_config_from_dict_rejects_unknown_keys():
