@@ -29,6 +29,26 @@ def is_held(touching, risen, lift_height):
     return touching & (risen >= HELD_RISE_FRACTION * lift_height)
 
 
+def grip_at_end(last_touch, sealed, suction: bool, drop_step, config):
+    """The grip rule of every engine at a trial's end (:attr:`~mjxgrasp.trial.TrialConfig.grip_window`).
+
+    Args:
+      last_touch: (..., P) int, the step (``step_end``) at which each of the gripper's P pads
+        (jaw: both pads; cup: the lip) last touched the grasped object, -1 for never.
+      sealed: (...) bool, the cup still sealed at the end (ignored for a jaw).
+      suction: whether the gripper is a cup.
+      drop_step: (...) int, the step a jaw lost the object (< 0 for none; a cup: the break).
+      config: the trial.
+
+    Returns:
+      ``(grip, drop_step)``: every pad touched within the window (and a cup still sealed);
+      a jaw's drop within the window is none (-1).
+    """
+    recent = np.all(np.asarray(last_touch) > config.n_steps - config.grip_window_steps, axis=-1)
+    grip = recent & (np.asarray(sealed) if suction else True)
+    return grip, (np.asarray(drop_step) if suction else np.where(grip, -1, drop_step))
+
+
 def label_from_quantities(reason, grip, risen, lift_height):
     """The label rule of every engine: invalid where there is a reason, else held iff the
     gripper holds the object at the end (both pads touch it, or the lip is sealed on it and

@@ -16,11 +16,12 @@ the C engine's loop keeps:
   touched by both pads, else by most pad contacts, lowest index on ties) or ``no contact``;
   after it, the step at which the pads lost the object (reset when they touch it again);
 - cup (the vacuum model of :mod:`mjxgrasp.rollout_mujoco`): the pull as ``xfrc_applied``
-  on the object and the cup while sealed (ramped over the cup's evacuation time), from the previous step's kinematics; the seal
-  check at the first lip contact of the close phase and, afterwards, the break once a rim
-  point has leaked for ``TrialConfig.leak_window``, both by :func:`mjxgrasp.vacuum.scene_seal_gaps` (JAX rays against the
-  scene's render geoms, where the C engine's per-step check uses ``mj_ray``: the same
-  geometry and criterion);
+  on the object and the cup while sealed (ramped over the cup's evacuation time), from the
+  previous step's kinematics; the seal check at the first lip contact of the close phase
+  and, afterwards, the break once a rim point has leaked for ``TrialConfig.leak_window``,
+  both by :func:`mjxgrasp.vacuum.scene_seal_gaps` (JAX rays against the scene's render
+  geoms, where the C engine's per-step check uses ``mj_ray``: the same geometry and
+  criterion);
 - the object's position in the TCP frame at the end of the close phase, at the drop and at
   the end (the slip);
 - instability (non-finite ``qpos`` / ``qvel`` or an object faster than
@@ -83,6 +84,7 @@ from .outcomes import (
     UNSEALED,
     UNSTABLE,
     Outcomes,
+    grip_at_end,
     held_time,
     label_from_quantities,
 )
@@ -96,7 +98,9 @@ from .rollout_mujoco import (
     lift_directions,
     prepared_model,
     unsimulated,
+    _LIP,
     _Layout as _CLayout,
+    _pad_codes,
 )
 from .scene import Scene
 from .trial import TrialConfig, gripper_command, wrist_target
@@ -104,7 +108,6 @@ from .trial import TrialConfig, gripper_command, wrist_target
 __all__ = ["IMPLS", "default_batch_size", "label_from_quantities", "run_trials_mjx", "trace_count"]
 
 IMPLS = ("jax", "warp")
-_LIP = 3
 _TRACES = [0]
 
 
@@ -166,8 +169,8 @@ def _make_rollout(layout: _Layout, config: TrialConfig, gripper, object_index, n
     obj_body = jnp.asarray(layout.object_body)
     fixed_obj = -1 if object_index is None else int(object_index)
     stroke = 0.0 if suction else float(gripper.stroke)
-    pad_codes = (_LIP,) if suction else (1, 2)
-    window, leak_steps = config.grip_window_steps, config.leak_window_steps
+    pad_codes = _pad_codes(suction)
+    leak_steps = config.leak_window_steps
     if suction:
         arrays, geom_object = geometry
         arrays = jax.tree_util.tree_map(jnp.asarray, arrays)
@@ -303,10 +306,8 @@ def _make_rollout(layout: _Layout, config: TrialConfig, gripper, object_index, n
         c, _ = jax.lax.scan(body, carry0, jnp.arange(n_steps, dtype=jnp.int32))
         obj = c["obj"]
         risen = (c["d"].qpos[obj_qadr[obj] + jnp.arange(3)] - start[obj]) @ lift_dir
-        grip = jnp.all(c["touched"] > n_steps - window) & (c["sealed"] if suction else True)
-        drop_step = c["drop_step"] if suction else jnp.where(grip, -1, c["drop_step"])   # the grip window's rule
-        return {"reason": c["reason"], "grip": grip, "sealed": c["sealed"], "risen": risen,
-                "drop_step": drop_step, "rel_close": c["rel_close"], "rel_drop": c["rel_drop"],
+        return {"reason": c["reason"], "touched": c["touched"], "sealed": c["sealed"], "risen": risen,
+                "drop_step": c["drop_step"], "rel_close": c["rel_close"], "rel_drop": c["rel_drop"],
                 "rel_end": c["rel_end"], "peak": c["peak"][obj], "final": c["final"], "most_contacts": c["most_contacts"]}
 
     return jax.jit(full_precision(jax.vmap(trial, in_axes=(None, None, 0, 0, 0, 0))))
@@ -314,11 +315,10 @@ def _make_rollout(layout: _Layout, config: TrialConfig, gripper, object_index, n
 
 @lru_cache(maxsize=8)
 def _engine(mjcf: str, gripper, config: TrialConfig, object_index, impl: str, _scene_ref):
+    import mujoco
     from mujoco import mjx
 
     scene = _scene_ref[0]
-    import mujoco
-
     model, names = prepared_model(scene, gripper, config)
     model.opt.solver = mujoco.mjtSolver.mjSOL_CG          # module docstring: "Solver"
     m = mjx.put_model(model, impl=impl)
@@ -401,11 +401,13 @@ def run_trials_mjx(scene: Scene, grasps: GraspSet, gripper, config: TrialConfig 
         warnings.warn(f"{full_lists} MJX trials filled the contact list ({MJX_MAX_CONTACTS} contacts, "
                       "rollout_mujoco.MJX_MAX_CONTACTS): contacts beyond it were dropped", stacklevel=2)
     rea = res["reason"].astype(np.int8)
-    lab = label_from_quantities(rea, res["grip"], res["risen"], config.lift_height)
+    suction = isinstance(gripper, SuctionCup)
+    grip, drop_step = grip_at_end(res["touched"], res["sealed"], suction, res["drop_step"], config)
+    lab = label_from_quantities(rea, grip, res["risen"], config.lift_height)
     valid = rea == NONE
-    kept = res["grip"] | res["sealed"] | (not isinstance(gripper, SuctionCup))
-    th = held_time(res["drop_step"], kept, config)
-    rel_end = np.where((res["drop_step"] < 0)[:, None], res["rel_end"], res["rel_drop"])
+    kept = grip | res["sealed"] | (not suction)
+    th = held_time(drop_step, kept, config)
+    rel_end = np.where((drop_step < 0)[:, None], res["rel_end"], res["rel_drop"])
     fin = res["final"].astype(np.float64)
     fin = np.where(np.all(np.isfinite(fin), axis=1, keepdims=True), fin, np.nan)
     out["label"][rows], out["reason"][rows], out["final_pose"][rows] = lab, rea, fin

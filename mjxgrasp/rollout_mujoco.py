@@ -66,7 +66,7 @@ Suction (:func:`run_suction_trials`; the same vacuum model is meant for the MJX 
   its moment about the object's COM, and the opposite on the cup body. Set before each
   ``mj_step`` from the kinematics of the previous step (one step of lag in the lever arm);
 - **break** (permanent): when some rim point has leaked for ``TrialConfig.leak_window``
-  (20 ms) on end, a leak being the object's surface under a rim point more than
+  (20 ms) without interruption, a leak being the object's surface under a rim point more than
   ``lip_tolerance`` beyond the lip plane (the seal check's criterion, applied every step
   with ``mj_ray`` from the rim points along the approach: :func:`_rim_gaps`) —
   which is what happens when the load exceeds the pull and the object separates, or when
@@ -111,6 +111,7 @@ from .outcomes import (
     UNSEALED,
     UNSTABLE,
     Outcomes,
+    grip_at_end,
     held_time,
     label_from_quantities,
 )
@@ -141,6 +142,11 @@ _PARK_POS = (0.0, 0.0, 1.0)
 _CHUNK = 256
 # Pad code of the cup's lip (1 and 2 are the jaw's pads).
 _LIP = 3
+
+
+def _pad_codes(suction: bool) -> tuple[int, ...]:
+    """Pad codes of a gripper's contact pads: the cup's lip, or the jaw's two pads."""
+    return (_LIP,) if suction else (1, 2)
 
 
 def trial_model(scene: Scene, gripper, *, name: str = GRIPPER_NAME):
@@ -515,12 +521,11 @@ def _run_one(model, layout: _Layout, config: TrialConfig, gripper, trial: _Trial
                 rel_drop = _object_in_tcp(layout, data, obj)
     if rel_close is None:                          # trial shorter than the close phase
         return result(INVALID, NO_CONTACT, obj=obj)
-    recent = touched > config.n_steps - config.grip_window_steps      # touched within the grip window
     a = layout.object_qadr[obj]
     risen = float((data.qpos[a:a + 3] - start[obj]) @ trial.lift_dir)
-    grip = bool(sealed and recent[_LIP] if suction else recent[1] and recent[2])
-    if grip and not suction:
-        drop_step = None                          # contact lost within the window only: no drop
+    grip, drop = grip_at_end(touched[list(_pad_codes(suction))], sealed, suction,
+                             -1 if drop_step is None else drop_step, config)
+    grip, drop_step = bool(grip), (None if drop < 0 else int(drop))
     label = int(label_from_quantities(NONE, grip, risen, config.lift_height))
     time_held = float(held_time(-1 if drop_step is None else drop_step, grip or sealed or not suction, config))
     rel_end = _object_in_tcp(layout, data, obj) if drop_step is None else rel_drop
