@@ -6,6 +6,7 @@ import argparse
 import json
 import sys
 import time
+from contextlib import contextmanager
 
 import numpy as np
 
@@ -50,6 +51,25 @@ def _detect(frame, args):
     return frame, det
 
 
+def _write_json(path: str, payload) -> None:
+    with open(path, "w") as f:
+        json.dump(payload, f, indent=1)
+    print(f"wrote {path}")
+
+
+@contextmanager
+def _recording(path: str):
+    """A rerun recording to the file ``path``, saved (and announced) when the block ends."""
+    from . import log
+
+    rec = log.recording(path=path)
+    try:
+        yield rec
+    finally:
+        rec.disconnect()
+    print(f"wrote {path} (open with: rerun {path})")
+
+
 def _finish(frame, det, args, segmentation=None, scene=None, labelled=None) -> None:
     """Print the grasps (unless labelled: the caller printed them), write JSON / rerun;
     ``labelled`` = (grasps, outcomes, cup) adds the trials."""
@@ -63,15 +83,13 @@ def _finish(frame, det, args, segmentation=None, scene=None, labelled=None) -> N
     if args.rrd:
         from . import log
 
-        rec = log.recording(path=args.rrd)
-        log.log_suction(rec, frame, det)
-        if scene is not None:
-            log.log_scene(rec, scene)
-            log.log_segmentation(rec, frame, names=[o.name for o in scene.objects])
-        if labelled is not None:
-            _log_labelled(rec, scene, *labelled, args.log_trials)
-        rec.disconnect()
-        print(f"wrote {args.rrd} (open with: rerun {args.rrd})")
+        with _recording(args.rrd) as rec:
+            log.log_suction(rec, frame, det)
+            if scene is not None:
+                log.log_scene(rec, scene)
+                log.log_segmentation(rec, frame, names=[o.name for o in scene.objects])
+            if labelled is not None:
+                _log_labelled(rec, scene, *labelled, args.log_trials)
 
 
 def _log_labelled(rec, scene, grasps, outcomes, gripper, n_trials: int) -> None:
@@ -168,18 +186,14 @@ def _cmd_boxes(args) -> None:
     boxes, hyp = _scene_boxes(scene, gripper, args)
     grasps = hyp.grasps.take(hyp.kept).compact()
     if args.out:
-        with open(args.out, "w") as f:
-            json.dump({"boxes": boxes.to_records(), "grasps": grasps.to_records()}, f, indent=1)
-        print(f"wrote {args.out}")
+        _write_json(args.out, {"boxes": boxes.to_records(), "grasps": grasps.to_records()})
     if args.rrd:
         from . import log
 
-        rec = log.recording(path=args.rrd)
-        log.log_scene(rec, scene)
-        log.log_boxes(rec, boxes)
-        log.log_box_grasps(rec, grasps)
-        rec.disconnect()
-        print(f"wrote {args.rrd} (open with: rerun {args.rrd})")
+        with _recording(args.rrd) as rec:
+            log.log_scene(rec, scene)
+            log.log_boxes(rec, boxes)
+            log.log_box_grasps(rec, grasps)
 
 
 def _cmd_evaluate(args) -> None:
@@ -201,17 +215,13 @@ def _cmd_evaluate(args) -> None:
               f"(asked for {args.n}{', pruned by cup diameter' if args.prune else ''})")
     out = _label(scene, grasps, gripper, args)
     if args.out:
-        with open(args.out, "w") as f:
-            json.dump(out.to_records(), f, indent=1)
-        print(f"wrote {args.out}")
+        _write_json(args.out, out.to_records())
     if args.rrd:
         from . import log
 
-        rec = log.recording(path=args.rrd)
-        log.log_scene(rec, scene)
-        _log_labelled(rec, scene, grasps, out, gripper, args.log_trials)
-        rec.disconnect()
-        print(f"wrote {args.rrd} (open with: rerun {args.rrd})")
+        with _recording(args.rrd) as rec:
+            log.log_scene(rec, scene)
+            _log_labelled(rec, scene, grasps, out, gripper, args.log_trials)
 
 
 def _cmd_scene(args) -> None:
@@ -237,12 +247,10 @@ def _cmd_scene(args) -> None:
     if args.rrd:
         from . import log
 
-        rec = log.recording(path=args.rrd)
-        log.log_scene(rec, scene)
-        log.log_depth_frame(rec, frame)
-        log.log_segmentation(rec, frame, names=[o.name for o in scene.objects])
-        rec.disconnect()
-        print(f"wrote {args.rrd} (open with: rerun {args.rrd})")
+        with _recording(args.rrd) as rec:
+            log.log_scene(rec, scene)
+            log.log_depth_frame(rec, frame)
+            log.log_segmentation(rec, frame, names=[o.name for o in scene.objects])
 
 
 def _cmd_suction(args) -> None:
@@ -266,9 +274,7 @@ def _cmd_bench(args) -> None:
     sizes = {} if args.batch_sizes is None else {"batch_sizes": tuple(args.batch_sizes)}
     rows = bench.run(quick=args.quick, **sizes)
     if args.json:
-        with open(args.json, "w") as f:
-            json.dump(rows, f, indent=1)
-        print(f"wrote {args.json}")
+        _write_json(args.json, rows)
 
 
 def build_parser() -> argparse.ArgumentParser:
