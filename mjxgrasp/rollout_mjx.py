@@ -41,11 +41,16 @@ A contact is "there" when ``dist < includemargin`` (MuJoCo C keeps exactly the c
 with ``dist < margin``; the trial models have no ``gap``). Like the C engine, contacts and
 kinematics (``xpos``, ``site_xpos``) after a step belong to the state the step started from.
 
-Solver: the trial model's physics (elliptic cones, ``impratio`` 10, tolerances), solved by
-MJX's conjugate-gradient solver where the C engine runs Newton: the same constraint problem,
-and on a CPU MJX's CG step took 34 ms against Newton's 124 ms (batch 4, the default scene's
-cup model; Newton's per-iteration cost with elliptic cones dominates, and capping its
-iterations went non-finite). Matrix products are traced at full float32 precision
+Solver: the trial model's physics (elliptic cones, ``impratio`` 10, tolerance, at most 100
+iterations), solved by MJX's conjugate-gradient solver where the C engine runs Newton: the
+same constraint problem. MJX's line search runs as a ``scan`` of ``lax.cond`` that ``vmap``
+turns into selects, so every step pays for all ``ls_iterations``; the engine sets
+:data:`LS_ITERATIONS` (8, MuJoCo's default 50). Measured: CG with 8 line-search iterations
+runs the 512 standard trials in 100 s on an H200 against 229 s with 50 (H100), and agrees with
+C on 95.5% of them (84.2% with 50 and before the leak window). Newton needs ~3 iterations a step to CG's ~26 (float32,
+CPU), yet on the GPU it did not finish those 512 trials in 420 s, and on a CPU it is 2x slower
+than CG; capping CG at 30 iterations flipped 6 of 8 labels (its 99th percentile is 52). Matrix
+products are traced at full float32 precision
 (:func:`mjxgrasp.kernels.precision.full_precision`), not the TF32 GPUs default to.
 
 Not in this engine: MuJoCo's bad-acceleration warning (``mjWARN_BADQACC``) has no MJX
@@ -105,9 +110,11 @@ from .rollout_mujoco import (
 from .scene import Scene
 from .trial import TrialConfig, gripper_command, wrist_target
 
-__all__ = ["IMPLS", "default_batch_size", "label_from_quantities", "run_trials_mjx", "trace_count"]
+__all__ = ["IMPLS", "LS_ITERATIONS", "default_batch_size", "label_from_quantities", "run_trials_mjx", "trace_count"]
 
 IMPLS = ("jax", "warp")
+#: Line-search iterations of MJX's solver per solver iteration (module docstring: "Solver").
+LS_ITERATIONS = 8
 _TRACES = [0]
 
 
@@ -321,6 +328,7 @@ def _engine(mjcf: str, gripper, config: TrialConfig, object_index, impl: str, _s
     scene = _scene_ref[0]
     model, names = prepared_model(scene, gripper, config)
     model.opt.solver = mujoco.mjtSolver.mjSOL_CG          # module docstring: "Solver"
+    model.opt.ls_iterations = LS_ITERATIONS
     m = mjx.put_model(model, impl=impl)
     d0 = mjx.make_data(m)
     layout = _Layout(model, names, len(scene.objects), d0)

@@ -41,7 +41,13 @@ def _agree(c, x):
     # a sliding drop's moment moves with the solvers' convergence (CG float32 against Newton float64)
     np.testing.assert_allclose(x.time_held, c.time_held, atol=5 * CONFIG.timestep + 1e-6)
     np.testing.assert_allclose(x.slip, c.slip, atol=1e-3)
-    np.testing.assert_allclose(x.peak_force, c.peak_force, rtol=0.1, atol=1.0)     # a transient while sliding
+    # the squeeze of a held grasp is the actuators' force limit; a sliding drop's peak is an impact
+    # transient that moves with the solver's convergence, so there both need only the squeeze
+    held = c.label == HELD
+    np.testing.assert_allclose(x.peak_force[held], c.peak_force[held], rtol=0.02, atol=1.0)
+    dropped = c.label == DROPPED
+    squeeze = 2 * JAW.force
+    assert np.all(c.peak_force[dropped] >= squeeze) and np.all(x.peak_force[dropped] >= squeeze)
     np.testing.assert_allclose(x.final_pose[:, :3], c.final_pose[:, :3], atol=1e-3)
 
 
