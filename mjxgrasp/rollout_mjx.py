@@ -17,9 +17,10 @@ the C engine's loop keeps:
   after it, the step at which the pads lost the object (reset when they touch it again);
 - cup (the vacuum model of :mod:`mjxgrasp.rollout_mujoco`): the pull as ``xfrc_applied``
   on the object and the cup while sealed (ramped over the cup's evacuation time), from the
-  previous step's kinematics; the seal check at the first lip contact of the close phase
-  and, afterwards, the break once a rim point has leaked for ``TrialConfig.leak_window``,
-  both by :func:`mjxgrasp.vacuum.scene_seal_gaps` (JAX rays against the scene's render
+  previous step's kinematics; the seal at the first step of the close phase at which the lip
+  touches an object and every rim point lies within tolerance (``unsealed`` if the lip touched
+  but never sealed by the end of the close phase) and, afterwards, the break once a rim point
+  has leaked for ``TrialConfig.leak_window``, both by :func:`mjxgrasp.vacuum.scene_seal_gaps` (JAX rays against the scene's render
   geoms, where the C engine's per-step check uses ``mj_ray``: the same geometry and
   criterion);
 - the object's position in the TCP frame at the end of the close phase, at the drop and at
@@ -125,8 +126,15 @@ def trace_count() -> int:
 
 def default_batch_size(n: int) -> int:
     """Trials per vmapped call for ``n`` trials: the next power of two >= n (few distinct compiles),
-    capped at 4,096 on an accelerator (fits a 80 GB GPU with room) and 64 on a CPU."""
-    cap = 64 if jax.default_backend() == "cpu" else 4096
+    capped at 4,096 on an accelerator (fits a 80 GB GPU with room) and 8 on a CPU.
+
+    The CPU cap is a workaround: on a 2-core CPU (jax 0.10.2), batches of 16 and 32 trials of
+    the default scene hung in XLA's CPU runtime after compiling (4 of 4 runs: 0% CPU, the main
+    thread waiting for the result, every XLA worker idle; neither
+    ``--xla_cpu_multi_thread_eigen=false`` nor ``jax_cpu_enable_async_dispatch=False`` helped),
+    while batches of 8 finished (3 of 3). MJX on a CPU is slow anyway; the C engine is the CPU path.
+    """
+    cap = 8 if jax.default_backend() == "cpu" else 4096
     return int(min(cap, 1 << max(0, int(np.ceil(np.log2(max(n, 1)))))))
 
 
@@ -235,7 +243,8 @@ def _make_rollout(layout: _Layout, config: TrialConfig, gripper, object_index, n
             "d": d, "stopped": collision, "reason": jnp.where(collision, COLLISION, NONE).astype(jnp.int32),
             "obj": jnp.int32(max(fixed_obj, 0)), "peak": jnp.zeros(n_objects, d.qpos.dtype),
             "rel_close": zero3, "rel_drop": zero3, "drop_step": jnp.int32(-1), "final": pose(d, max(fixed_obj, 0)),
-            "touched": jnp.full(len(pad_codes), -1, jnp.int32), "rel_end": zero3, "checked": false, "sealed": false,
+            "touched": jnp.full(len(pad_codes), -1, jnp.int32), "rel_end": zero3, "lip_touched": false,
+            "sealed": false, "ever_sealed": false,
             "most_contacts": jnp.int32(0), "leak_since": jnp.int32(-1),
             "sealed_at": jnp.float32(0.0)}
 
@@ -266,22 +275,24 @@ def _make_rollout(layout: _Layout, config: TrialConfig, gripper, object_index, n
             step_end = k + 1
             at_close = ok & (step_end == end_close)
             after = ok & (step_end > end_close)
-            checked, sealed = c["checked"], c["sealed"]
-            known = (fixed_obj >= 0) | (c["checked"] if suction else step_end > end_close)   # the C engine's obj
+            lip_touched, sealed = c["lip_touched"], c["sealed"]
+            known = (fixed_obj >= 0) | (lip_touched if suction else step_end > end_close)   # the C engine's obj
             touch_now = jnp.stack([counts[code][c["obj"]] > 0 for code in pad_codes])
             touched = jnp.where(ok & known & touch_now, step_end, c["touched"]).astype(jnp.int32)
             if suction:
                 lip = counts[_LIP] if fixed_obj < 0 else jnp.where(obj_ids == fixed_obj, counts[_LIP], 0)
-                touch = ok & ~checked & closed & (step_end <= end_close) & jnp.any(lip > 0)
-                obj = jnp.where(touch, jnp.argmax(lip), c["obj"]).astype(jnp.int32)
+                trying = ok & ~c["ever_sealed"] & closed & (step_end <= end_close) & jnp.any(lip > 0)
+                obj = jnp.where(trying, jnp.argmax(lip), c["obj"]).astype(jnp.int32)
                 g = gaps(d, obj)
-                unsealed = touch & ~jnp.all(jnp.abs(g) <= tol)
-                leaking = ok & ~touch & sealed & jnp.any(g > tol)
+                seals = trying & jnp.all(jnp.abs(g) <= tol)
+                leaking = ok & sealed & jnp.any(g > tol)
                 leak_since = jnp.where(leaking, jnp.where(c["leak_since"] < 0, step_end, c["leak_since"]), -1)
                 broke = leaking & (step_end - leak_since + 1 >= leak_steps)
-                checked = checked | touch
-                sealed = jnp.where(touch, ~unsealed, sealed & ~broke)
-                no_contact = at_close & ~checked
+                lip_touched = lip_touched | trying
+                ever_sealed = c["ever_sealed"] | seals
+                sealed = seals | (sealed & ~broke)
+                no_contact = at_close & ~lip_touched
+                unsealed = at_close & lip_touched & ~ever_sealed
                 new_drop = broke & (step_end > end_close)
                 drop_step = jnp.where(new_drop, step_end, c["drop_step"])
             else:
@@ -304,10 +315,11 @@ def _make_rollout(layout: _Layout, config: TrialConfig, gripper, object_index, n
                     "rel_drop": jnp.where(new_drop, rel, c["rel_drop"]), "drop_step": drop_step.astype(jnp.int32),
                     "final": jnp.where(live, pose(d, obj), c["final"]),     # the C engine's pose at its return
                     "touched": touched, "rel_end": jnp.where(last, rel, c["rel_end"]),
-                    "checked": checked, "sealed": sealed,
+                    "lip_touched": lip_touched, "sealed": sealed,
+                    "ever_sealed": ever_sealed if suction else c["ever_sealed"],
                     "most_contacts": jnp.maximum(c["most_contacts"], jnp.sum(_active(d)).astype(jnp.int32)),
                     "leak_since": leak_since.astype(jnp.int32) if suction else c["leak_since"],
-                    "sealed_at": jnp.where(touch, step_end.astype(jnp.float32) * jnp.float32(dt), c["sealed_at"])
+                    "sealed_at": jnp.where(seals, step_end.astype(jnp.float32) * jnp.float32(dt), c["sealed_at"])
                     if suction else c["sealed_at"]}, None
 
         c, _ = jax.lax.scan(body, carry0, jnp.arange(n_steps, dtype=jnp.int32))

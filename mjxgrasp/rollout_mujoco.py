@@ -52,14 +52,18 @@ cameras see, and it carries the mass.
 
 Suction (:func:`run_suction_trials`; the same vacuum model is meant for the MJX engine):
 
-- **seal check**: at the first step of the close phase at which the cup's lip geom touches
-  an object (a MuJoCo contact: the TCP must reach the surface; ``trial.SUCTION_CONFIG`` presses 2 mm),
-  the rim rays of :func:`mjxgrasp.vacuum.rim_rays` are cast from the lip site's pose now with
-  ``mj_ray`` against the render geoms (primitives, visual meshes; past the cup's own body):
-  every rim point must find *that* object first, within the lip tolerance of the lip plane,
-  else ``invalid: unsealed`` (the MJX engine casts the same rays with
-  :func:`mjxgrasp.vacuum.scene_seal_gaps`);
-  no lip contact by the end of the close phase -> ``invalid: no contact``;
+- **seal**: at every step of the close phase until the cup seals, if the cup's lip geom
+  touches an object (a MuJoCo contact: the TCP must reach the surface;
+  ``trial.SUCTION_CONFIG`` presses 2 mm), the rim rays of :func:`mjxgrasp.vacuum.rim_rays`
+  are cast from the lip site's pose now with ``mj_ray`` against the render geoms
+  (primitives, visual meshes; past the cup's own body); the cup seals on *that* object at the
+  first such step at which every rim point finds it first, within the lip tolerance of the
+  lip plane (the MJX engine casts the same rays with :func:`mjxgrasp.vacuum.scene_seal_gaps`).
+  A cup whose lip touched but never sealed by the end of the close phase is ``invalid:
+  unsealed``; no lip contact by then -> ``invalid: no contact``. The seal forms at any step
+  of the press, not only at the first touch, as a pressed bellows conforms: a lip that meets
+  a flat face a little tilted first touches on one side, and the label must not hang on
+  which step that was (the engines' contact routines differ there by a step);
 - **pull**: while sealed and ``gripper_command == 1``, ``data.xfrc_applied`` puts
   ``vacuum * area`` N (times the trial's vacuum scale; rising linearly over the cup's
   ``evacuation_time`` from the seal on, as the ejector evacuates the cup) on the object at the lip centre along -approach (towards the cup), with
@@ -439,8 +443,8 @@ def _run_one(model, layout: _Layout, config: TrialConfig, gripper, trial: _Trial
     obj = object_index
     rel_close = rel_drop = None
     drop_step = None
-    # vacuum state: checked (the seal check ran), sealed (pull on)
-    checked = sealed = False
+    # vacuum state: lip_touched (in the close phase), sealed (pull on), ever_sealed
+    lip_touched = sealed = ever_sealed = False
     sealed_at = 0.0                               # time the seal formed (the pull ramps up from it)
     leak_since = None                             # step_end at which the current leak began
     touched = np.full(_LIP + 1, -1)               # per pad code: last step_end it touched the object
@@ -476,17 +480,16 @@ def _run_one(model, layout: _Layout, config: TrialConfig, gripper, trial: _Trial
             touched[cpad[(cobj == obj) & (cpad > 0)]] = step_end
         if suction:
             on_lip = cobj[cpad == _LIP]
-            if not checked and command[k] >= 0.5 and step_end <= end_close:
-                if obj is not None:
-                    on_lip = on_lip[on_lip == obj]
-                if len(on_lip):                   # first touch in the close phase: the seal check
+            if not ever_sealed and command[k] >= 0.5 and step_end <= end_close:
+                if object_index is not None:
+                    on_lip = on_lip[on_lip == object_index]
+                if len(on_lip):                   # a touch before the seal: try to seal
                     obj = _pick(on_lip, n_objects)
-                    checked = True
+                    lip_touched = True
                     gaps = _rim_gaps(model, data, layout, obj, gripper, rim_local)
-                    if not np.all(np.abs(gaps) <= gripper.lip_tolerance):
-                        return result(INVALID, UNSEALED, obj=obj)
-                    sealed = True
-                    sealed_at = step_end * dt
+                    if np.all(np.abs(gaps) <= gripper.lip_tolerance):
+                        sealed = ever_sealed = True
+                        sealed_at = step_end * dt
             elif sealed:                          # the seal breaks, for good, when a leak lasts
                 if np.any(_rim_gaps(model, data, layout, obj, gripper, rim_local) > gripper.lip_tolerance):
                     leak_since = step_end if leak_since is None else leak_since
@@ -498,8 +501,10 @@ def _run_one(model, layout: _Layout, config: TrialConfig, gripper, trial: _Trial
                 else:
                     leak_since = None
             if step_end == end_close:
-                if not checked:
+                if not lip_touched:
                     return result(INVALID, NO_CONTACT, obj=obj)
+                if not ever_sealed:
+                    return result(INVALID, UNSEALED, obj=obj)
                 rel_close = _object_in_tcp(layout, data, obj)
             continue
         if step_end == end_close:
@@ -644,7 +649,7 @@ def run_trials(scene: Scene, grasps: GraspSet, gripper, config: TrialConfig | No
       config: the trial; default :data:`DEFAULT_CONFIG` for a jaw, ``trial.SUCTION_CONFIG``
         (2 mm press) for a cup.
       object_index: the object to grasp; default: the one the pads touch at the end of the
-        close phase (the cup: the one its lip first touches in the close phase).
+        close phase (the cup: the one it seals on, else the one its lip last touched).
       scales: optional (N, 3) per-trial factors on friction, object mass and vacuum (module
         docstring); default all 1.
       workers: processes (None: every core this process may use); the results do not depend on it.

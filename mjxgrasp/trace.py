@@ -40,7 +40,7 @@ class TrialTrace:
       time: (T,) float64 seconds from the trial's start, ``k * timestep``.
       phase: (T,) int8 :class:`mjxgrasp.trial.Phase` code at each time.
       obj: (T,) int32 index of the grasped object as the engine knew it then (-1 unknown:
-        a jaw decides at the end of the close phase, a cup at its first lip contact).
+        a jaw decides at the end of the close phase, a cup at each lip contact until it seals).
       tcp_pose: (T, 7) position (m) and quaternion of the gripper's TCP site, world frame.
       gripper_body: (B,) int32 ids, in the trial model (:func:`mjxgrasp.rollout_mujoco.trial_model`
         of the same scene and gripper), of the gripper's bodies that have geoms.

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
-from trial_helpers import grasps as _grasps
+from trial_helpers import TOP_DOWN, grasps as _grasps
 
 import mjxgrasp as mg
 from mjxgrasp.outcomes import DROPPED, HELD, NONE
@@ -58,6 +58,20 @@ def test_seal_check_edge_small_sphere_and_face():
     assert small.names == ["invalid: unsealed"]
     beside = run_suction_trials(box, _grasps([0.1, 0.0, 2 * HALF[2] - PRESS]), CUP, CONFIG)
     assert beside.names == ["invalid: no contact"]
+
+
+def test_tilted_cup_seals_while_the_rim_gap_of_the_tilt_is_within_the_lip_tolerance():
+    """A rigid lip tilted by theta over a flat face leaves 2 r sin(theta) between its low and high
+    rim points: 2.1 mm at 6 degrees seals (tolerance 3 mm), 4.2 mm at 12 degrees does not, however
+    long the lip is pressed on (the seal is tried at every step of the close phase)."""
+    box = _scene(mg.Object.box(HALF, mass=0.2))
+    labels = []
+    for degrees in (6.0, 12.0):
+        a = np.radians(degrees)
+        tilt = np.array([[1.0, 0.0, 0.0], [0.0, np.cos(a), -np.sin(a)], [0.0, np.sin(a), np.cos(a)]])
+        labels += run_suction_trials(box, _grasps(TOP_CENTRE, tilt @ TOP_DOWN), CUP, CONFIG).names
+    assert 2 * CUP.radius * np.sin(np.radians(6.0)) < CUP.lip_tolerance < 2 * CUP.radius * np.sin(np.radians(12.0))
+    assert labels == ["held", "invalid: unsealed"]
 
 
 def test_bitwise_determinism():
