@@ -53,8 +53,8 @@ from .grasps import GraspSet
 from .outcomes import LABELS
 
 __all__ = ["viridis", "blueprint", "recording", "log_depth_frame", "log_quality", "log_grasps",
-           "log_suction", "log_scene", "log_segmentation", "log_trials", "log_outcomes", "log_boxes", "log_box_grasps", "object_entity", "SEGMENTATION_OFFSET",
-           "VISIBLE_GEOM_GROUPS", "FORCE_SCALE"]
+           "log_suction", "log_scene", "log_segmentation", "log_trials", "log_outcomes", "log_boxes",
+           "log_box_grasps", "object_entity", "SEGMENTATION_OFFSET", "VISIBLE_GEOM_GROUPS", "FORCE_SCALE"]
 
 CAMERA = "world/camera"
 SCENE = "world/scene"

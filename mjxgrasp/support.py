@@ -75,8 +75,10 @@ def remove_support(frame: DepthFrame, *, threshold: float = 0.005, min_height: f
 
 
 def support_plane_array(support, frame: str) -> np.ndarray | None:
-    """``support`` as (4,) float64 ``(n, d)`` with ``n . x + d = 0`` and unit ``n`` pointing up (away from it).
+    """``support`` as (4,) float64 ``(n, d)`` with ``n . x + d = 0`` and ``n`` scaled to unit length.
 
+    The sign is kept as given: ``n`` must point away from the support, towards the objects
+    (heights ``n . x + d`` above it are positive); a fitted :class:`SupportPlane` already does.
     Accepts None, a number (the plane ``z = value``, normal +z), a (4,) array, or a
     :class:`SupportPlane` (camera frame: only where ``frame``, the frame of what the plane
     is used with, is "camera").
