@@ -20,9 +20,9 @@ the C engine's loop keeps:
   previous step's kinematics; the seal at the first step of the close phase at which the lip
   touches an object and every rim point lies within tolerance (``unsealed`` if the lip touched
   but never sealed by the end of the close phase) and, afterwards, the break once a rim point
-  has leaked for ``TrialConfig.leak_window``, both by :func:`mjxgrasp.vacuum.scene_seal_gaps` (JAX rays against the scene's render
-  geoms, where the C engine's per-step check uses ``mj_ray``: the same geometry and
-  criterion);
+  has leaked for ``TrialConfig.leak_window``, both by :func:`mjxgrasp.vacuum.scene_seal_gaps`
+  (JAX rays against the scene's render geoms, where the C engine's per-step check uses
+  ``mj_ray``: the same geometry and criterion);
 - the object's position in the TCP frame at the end of the close phase, at the drop and at
   the end (the slip);
 - instability (non-finite ``qpos`` / ``qvel`` or an object faster than
@@ -48,10 +48,10 @@ same constraint problem. MJX's line search runs as a ``scan`` of ``lax.cond`` th
 turns into selects, so every step pays for all ``ls_iterations``; the engine sets
 :data:`LS_ITERATIONS` (8, MuJoCo's default 50). Measured: CG with 8 line-search iterations
 runs the 512 standard trials in 100 s on an H200 against 229 s with 50 (H100), and agrees with
-C on 95.5% of them (84.2% with 50 and before the leak window). Newton needs ~3 iterations a step to CG's ~26 (float32,
-CPU), yet on the GPU it did not finish those 512 trials in 420 s, and on a CPU it is 2x slower
-than CG; capping CG at 30 iterations flipped 6 of 8 labels (its 99th percentile is 52). Matrix
-products are traced at full float32 precision
+C on 95.5% of them (84.2% with 50 and before the leak window). Newton needs ~3 iterations a
+step to CG's ~26 (float32, CPU), yet on the GPU it did not finish those 512 trials in 420 s,
+and on a CPU it is 2x slower than CG; capping CG at 30 iterations flipped 6 of 8 labels (its
+99th percentile is 52). Matrix products are traced at full float32 precision
 (:func:`mjxgrasp.kernels.precision.full_precision`), not the TF32 GPUs default to.
 
 Not in this engine: MuJoCo's bad-acceleration warning (``mjWARN_BADQACC``) has no MJX
@@ -244,9 +244,9 @@ def _make_rollout(layout: _Layout, config: TrialConfig, gripper, object_index, n
             "obj": jnp.int32(max(fixed_obj, 0)), "peak": jnp.zeros(n_objects, d.qpos.dtype),
             "rel_close": zero3, "rel_drop": zero3, "drop_step": jnp.int32(-1), "final": pose(d, max(fixed_obj, 0)),
             "touched": jnp.full(len(pad_codes), -1, jnp.int32), "rel_end": zero3, "lip_touched": false,
-            "sealed": false, "ever_sealed": false,
+            "sealed": false,
             "most_contacts": jnp.int32(0), "leak_since": jnp.int32(-1),
-            "sealed_at": jnp.float32(0.0)}
+            "sealed_at": jnp.float32(-1.0)}                     # < 0: never sealed
 
         def body(c, k):
             d = c["d"]
@@ -281,7 +281,7 @@ def _make_rollout(layout: _Layout, config: TrialConfig, gripper, object_index, n
             touched = jnp.where(ok & known & touch_now, step_end, c["touched"]).astype(jnp.int32)
             if suction:
                 lip = counts[_LIP] if fixed_obj < 0 else jnp.where(obj_ids == fixed_obj, counts[_LIP], 0)
-                trying = ok & ~c["ever_sealed"] & closed & (step_end <= end_close) & jnp.any(lip > 0)
+                trying = ok & (c["sealed_at"] < 0) & closed & (step_end <= end_close) & jnp.any(lip > 0)
                 obj = jnp.where(trying, jnp.argmax(lip), c["obj"]).astype(jnp.int32)
                 g = gaps(d, obj)
                 seals = trying & jnp.all(jnp.abs(g) <= tol)
@@ -289,10 +289,10 @@ def _make_rollout(layout: _Layout, config: TrialConfig, gripper, object_index, n
                 leak_since = jnp.where(leaking, jnp.where(c["leak_since"] < 0, step_end, c["leak_since"]), -1)
                 broke = leaking & (step_end - leak_since + 1 >= leak_steps)
                 lip_touched = lip_touched | trying
-                ever_sealed = c["ever_sealed"] | seals
                 sealed = seals | (sealed & ~broke)
                 no_contact = at_close & ~lip_touched
-                unsealed = at_close & lip_touched & ~ever_sealed
+                sealed_at = jnp.where(seals, step_end.astype(jnp.float32) * jnp.float32(dt), c["sealed_at"])
+                unsealed = at_close & lip_touched & (sealed_at < 0)
                 new_drop = broke & (step_end > end_close)
                 drop_step = jnp.where(new_drop, step_end, c["drop_step"])
             else:
@@ -316,11 +316,9 @@ def _make_rollout(layout: _Layout, config: TrialConfig, gripper, object_index, n
                     "final": jnp.where(live, pose(d, obj), c["final"]),     # the C engine's pose at its return
                     "touched": touched, "rel_end": jnp.where(last, rel, c["rel_end"]),
                     "lip_touched": lip_touched, "sealed": sealed,
-                    "ever_sealed": ever_sealed if suction else c["ever_sealed"],
                     "most_contacts": jnp.maximum(c["most_contacts"], jnp.sum(_active(d)).astype(jnp.int32)),
                     "leak_since": leak_since.astype(jnp.int32) if suction else c["leak_since"],
-                    "sealed_at": jnp.where(seals, step_end.astype(jnp.float32) * jnp.float32(dt), c["sealed_at"])
-                    if suction else c["sealed_at"]}, None
+                    "sealed_at": sealed_at if suction else c["sealed_at"]}, None
 
         c, _ = jax.lax.scan(body, carry0, jnp.arange(n_steps, dtype=jnp.int32))
         obj = c["obj"]

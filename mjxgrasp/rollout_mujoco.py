@@ -443,9 +443,9 @@ def _run_one(model, layout: _Layout, config: TrialConfig, gripper, trial: _Trial
     obj = object_index
     rel_close = rel_drop = None
     drop_step = None
-    # vacuum state: lip_touched (in the close phase), sealed (pull on), ever_sealed
-    lip_touched = sealed = ever_sealed = False
-    sealed_at = 0.0                               # time the seal formed (the pull ramps up from it)
+    # vacuum state: lip_touched (in the close phase), sealed (pull on)
+    lip_touched = sealed = False
+    sealed_at = None                              # time the seal formed (the pull ramps up from it)
     leak_since = None                             # step_end at which the current leak began
     touched = np.full(_LIP + 1, -1)               # per pad code: last step_end it touched the object
     warnings0 = data.warning[layout.badqacc].number
@@ -457,8 +457,9 @@ def _run_one(model, layout: _Layout, config: TrialConfig, gripper, trial: _Trial
             data.qpos[layout.object_q] = held_q
             data.qvel[layout.object_v] = 0.0
         if suction:
-            ramp = min(1.0, (k * dt - sealed_at) / gripper.evacuation_time)
-            _apply_pull(layout, data, obj if sealed and command[k] >= 0.5 else None, trial.pull * ramp)
+            pulling = sealed and command[k] >= 0.5
+            ramp = min(1.0, (k * dt - sealed_at) / gripper.evacuation_time) if pulling else 0.0
+            _apply_pull(layout, data, obj if pulling else None, trial.pull * ramp)
         else:
             data.ctrl[layout.actuator] = 0.0 if command[k] >= 0.5 else open_ctrl
         mujoco.mj_step(model, data)
@@ -480,7 +481,7 @@ def _run_one(model, layout: _Layout, config: TrialConfig, gripper, trial: _Trial
             touched[cpad[(cobj == obj) & (cpad > 0)]] = step_end
         if suction:
             on_lip = cobj[cpad == _LIP]
-            if not ever_sealed and command[k] >= 0.5 and step_end <= end_close:
+            if sealed_at is None and command[k] >= 0.5 and step_end <= end_close:
                 if object_index is not None:
                     on_lip = on_lip[on_lip == object_index]
                 if len(on_lip):                   # a touch before the seal: try to seal
@@ -488,7 +489,7 @@ def _run_one(model, layout: _Layout, config: TrialConfig, gripper, trial: _Trial
                     lip_touched = True
                     gaps = _rim_gaps(model, data, layout, obj, gripper, rim_local)
                     if np.all(np.abs(gaps) <= gripper.lip_tolerance):
-                        sealed = ever_sealed = True
+                        sealed = True
                         sealed_at = step_end * dt
             elif sealed:                          # the seal breaks, for good, when a leak lasts
                 if np.any(_rim_gaps(model, data, layout, obj, gripper, rim_local) > gripper.lip_tolerance):
@@ -503,7 +504,7 @@ def _run_one(model, layout: _Layout, config: TrialConfig, gripper, trial: _Trial
             if step_end == end_close:
                 if not lip_touched:
                     return result(INVALID, NO_CONTACT, obj=obj)
-                if not ever_sealed:
+                if sealed_at is None:
                     return result(INVALID, UNSEALED, obj=obj)
                 rel_close = _object_in_tcp(layout, data, obj)
             continue
