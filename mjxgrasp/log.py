@@ -722,7 +722,7 @@ def log_trials(rec, scene, traces, entity: str = TRIALS, *, gripper=None, every:
     if len(set(rows)) != len(rows):
         fail("traces", "traces of distinct rows (one timeline each)", f"rows {rows}")
     if gripper is not None:
-        from .rollout_mujoco import trial_model
+        from .trial_model import trial_model
 
         model, names = trial_model(scene, gripper)
         wrist = model.body(names["wrist"]).id

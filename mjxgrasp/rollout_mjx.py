@@ -1,6 +1,6 @@
 """MJX engine for grasp trials, jaw and suction: the same trial and labels as :mod:`mjxgrasp.rollout_mujoco`.
 
-The model is the C engine's (:func:`mjxgrasp.rollout_mujoco.prepared_model`, put on the
+The model is the C engine's (:func:`mjxgrasp.trial_model.prepared_model`, put on the
 device with ``mjx.put_model``). Every trial is one ``jax.lax.scan`` over the steps of the
 trial, and trials run as one ``jax.vmap`` over a batch. Inside the scan, step ``k`` sets
 the mocap target from :func:`mjxgrasp.trial.wrist_target` and the gripper's command from
@@ -35,7 +35,7 @@ the C engine's loop keeps:
 Per-trial ``scales`` (friction, mass, vacuum) replace the model's fields inside the trial
 (``Model.replace``), so perturbed copies share one compiled program.
 
-MJX evaluates the :data:`~mjxgrasp.rollout_mujoco.MJX_MAX_CONTACTS` closest contact
+MJX evaluates the :data:`~mjxgrasp.trial_model.MJX_MAX_CONTACTS` closest contact
 candidates each step (a warning tells when a trial's active contacts fill that list).
 
 A contact is "there" when ``dist < includemargin`` (MuJoCo C keeps exactly the contacts
@@ -97,19 +97,11 @@ from .outcomes import (
 from .kernels import raycast as kr
 from .kernels.precision import full_precision
 from . import vacuum
-from .rollout_mujoco import (
-    MAX_OBJECT_SPEED,
-    MJX_MAX_CONTACTS,
-    checked_inputs,
-    lift_directions,
-    prepared_model,
-    unsimulated,
-    _LIP,
-    _Layout as _CLayout,
-    _pad_codes,
-)
+from .rollout_mujoco import MAX_OBJECT_SPEED
 from .scene import Scene
 from .trial import TrialConfig, gripper_command, wrist_target
+from .trial_inputs import checked_inputs, unsimulated
+from .trial_model import MJX_MAX_CONTACTS, PAD_LIP, TrialLayout, lift_directions, pad_codes, prepared_model
 
 __all__ = ["IMPLS", "LS_ITERATIONS", "default_batch_size", "label_from_quantities", "run_trials_mjx", "trace_count"]
 
@@ -138,7 +130,7 @@ def default_batch_size(n: int) -> int:
     return int(min(cap, 1 << max(0, int(np.ceil(np.log2(max(n, 1)))))))
 
 
-class _Layout(_CLayout):
+class _MjxLayout(TrialLayout):
     """The C engine's indices plus MJX's (fixed) contact list layout."""
 
     def __init__(self, model, names, n_objects: int, data0):
@@ -167,7 +159,7 @@ def _in_frame(d, site: int, point):
     return d.site_xmat[site].reshape(3, 3).T @ (point - d.site_xpos[site])
 
 
-def _make_rollout(layout: _Layout, config: TrialConfig, gripper, object_index, n_objects: int, geometry):
+def _make_rollout(layout: _MjxLayout, config: TrialConfig, gripper, object_index, n_objects: int, geometry):
     """jit(vmap(trial)) for one model / config / object choice; the mjx model and data are arguments."""
     from mujoco import mjx
 
@@ -184,7 +176,7 @@ def _make_rollout(layout: _Layout, config: TrialConfig, gripper, object_index, n
     obj_body = jnp.asarray(layout.object_body)
     fixed_obj = -1 if object_index is None else int(object_index)
     stroke = 0.0 if suction else float(gripper.stroke)
-    pad_codes = _pad_codes(suction)
+    pads = pad_codes(suction)
     leak_steps = config.leak_window_steps
     if suction:
         arrays, geom_object = geometry
@@ -201,7 +193,7 @@ def _make_rollout(layout: _Layout, config: TrialConfig, gripper, object_index, n
         _, c_obj, c_pad = _classify(layout, d)
         on_obj = act[None, :] & (c_obj[None, :] == obj_ids[:, None])             # (n_obj, ncon)
         on_pad = on_obj & (c_pad[None, :] > 0)
-        counts = {code: jnp.sum(on_pad & (c_pad[None, :] == code), axis=1) for code in pad_codes}
+        counts = {code: jnp.sum(on_pad & (c_pad[None, :] == code), axis=1) for code in pads}
         normal = jnp.where(c_has_efc, d._impl.efc_force[c_efc], 0.0)
         force = jnp.sum(jnp.where(on_obj, normal[None, :], 0.0), axis=1)
         return on_pad, counts, force
@@ -243,7 +235,7 @@ def _make_rollout(layout: _Layout, config: TrialConfig, gripper, object_index, n
             "d": d, "stopped": collision, "reason": jnp.where(collision, COLLISION, NONE).astype(jnp.int32),
             "obj": jnp.int32(max(fixed_obj, 0)), "peak": jnp.zeros(n_objects, d.qpos.dtype),
             "rel_close": zero3, "rel_drop": zero3, "drop_step": jnp.int32(-1), "final": pose(d, max(fixed_obj, 0)),
-            "touched": jnp.full(len(pad_codes), -1, jnp.int32), "rel_end": zero3, "lip_touched": false,
+            "touched": jnp.full(len(pads), -1, jnp.int32), "rel_end": zero3, "lip_touched": false,
             "sealed": false,
             "most_contacts": jnp.int32(0), "leak_since": jnp.int32(-1),
             "sealed_at": jnp.float32(-1.0)}                     # < 0: never sealed
@@ -277,10 +269,10 @@ def _make_rollout(layout: _Layout, config: TrialConfig, gripper, object_index, n
             after = ok & (step_end > end_close)
             lip_touched, sealed = c["lip_touched"], c["sealed"]
             known = (fixed_obj >= 0) | (lip_touched if suction else step_end > end_close)   # the C engine's obj
-            touch_now = jnp.stack([counts[code][c["obj"]] > 0 for code in pad_codes])
+            touch_now = jnp.stack([counts[code][c["obj"]] > 0 for code in pads])
             touched = jnp.where(ok & known & touch_now, step_end, c["touched"]).astype(jnp.int32)
             if suction:
-                lip = counts[_LIP] if fixed_obj < 0 else jnp.where(obj_ids == fixed_obj, counts[_LIP], 0)
+                lip = counts[PAD_LIP] if fixed_obj < 0 else jnp.where(obj_ids == fixed_obj, counts[PAD_LIP], 0)
                 trying = ok & (c["sealed_at"] < 0) & closed & (step_end <= end_close) & jnp.any(lip > 0)
                 obj = jnp.where(trying, jnp.argmax(lip), c["obj"]).astype(jnp.int32)
                 g = gaps(d, obj)
@@ -341,7 +333,7 @@ def _engine(mjcf: str, gripper, config: TrialConfig, object_index, impl: str, _s
     model.opt.ls_iterations = LS_ITERATIONS
     m = mjx.put_model(model, impl=impl)
     d0 = mjx.make_data(m)
-    layout = _Layout(model, names, len(scene.objects), d0)
+    layout = _MjxLayout(model, names, len(scene.objects), d0)
     geometry = scene._geometry
     fn = _make_rollout(layout, config, gripper, object_index, len(scene.objects),
                        (geometry.arrays, geometry.geom_object))
@@ -417,7 +409,7 @@ def run_trials_mjx(scene: Scene, grasps: GraspSet, gripper, config: TrialConfig 
     full_lists = int(np.sum(res["most_contacts"] >= MJX_MAX_CONTACTS))
     if full_lists:
         warnings.warn(f"{full_lists} MJX trials filled the contact list ({MJX_MAX_CONTACTS} contacts, "
-                      "rollout_mujoco.MJX_MAX_CONTACTS): contacts beyond it were dropped", stacklevel=2)
+                      "trial_model.MJX_MAX_CONTACTS): contacts beyond it were dropped", stacklevel=2)
     rea = res["reason"].astype(np.int8)
     suction = isinstance(gripper, SuctionCup)
     grip, drop_step = grip_at_end(res["touched"], res["sealed"], suction, res["drop_step"], config)

@@ -45,10 +45,8 @@ every object is held at its initial pose (``qpos`` reset, ``qvel`` zeroed before
 until the end of the close phase, then released; the lift goes along -approach and "risen"
 is measured along it.
 
-Collision shapes: every cylinder geom of the scene collides as a 20-sided prism hull (mesh)
-inscribed in it, in both engines (MJX has no box-cylinder or mesh-cylinder collisions); the
-cylinder itself stays, collision-free, as the render geom the seal check and the depth
-cameras see, and it carries the mass.
+The model (:func:`mjxgrasp.trial_model.prepared_model`) is the one the MJX engine runs too:
+cylinders collide as prism hulls there (:mod:`mjxgrasp.trial_model`).
 
 Suction (:func:`run_suction_trials`; the same vacuum model is meant for the MJX engine):
 
@@ -93,7 +91,6 @@ from __future__ import annotations
 import multiprocessing
 import os
 import warnings
-import xml.etree.ElementTree as ET
 from concurrent.futures import ProcessPoolExecutor
 from functools import lru_cache
 from typing import NamedTuple
@@ -105,7 +102,7 @@ import numpy as np
 from ._checks import fail
 from .grasps import GraspSet
 from . import vacuum
-from .grippers import GRIPPER_OPTION, ParallelJaw, SuctionCup, check_gripper
+from .grippers import ParallelJaw, SuctionCup
 from .kernels import raycast as kr
 from .outcomes import (
     COLLISION,
@@ -120,143 +117,16 @@ from .outcomes import (
     label_from_quantities,
 )
 from .scene import RENDER_GROUPS, Scene
-from .trial import SUCTION_CONFIG, TrialConfig, gripper_command, wrist_target
+from .trial import DEFAULT_CONFIG, SUCTION_CONFIG, TrialConfig, gripper_command, wrist_target
+from .trial_inputs import checked_inputs, unsimulated
+from .trial_model import PAD_LIP, TrialLayout, gripper_object_contacts, lift_directions, pad_codes, prepared_model
 
-__all__ = ["GRIPPER_NAME", "MAX_OBJECT_SPEED", "MJX_MAX_CONTACTS", "PRISM_SIDES", "check_trial_args", "checked_inputs",
-           "lift_directions", "prepared_model", "run_jaw_trials", "run_suction_trials", "run_trials", "trial_model",
-           "unsimulated"]
+__all__ = ["MAX_OBJECT_SPEED", "run_jaw_trials", "run_suction_trials", "run_trials"]
 
 #: An object faster than this (m/s) marks the simulation as unstable.
 MAX_OBJECT_SPEED = 20.0
-#: MJCF name prefix of the gripper in trial models.
-GRIPPER_NAME = "gripper"
-#: Sides of the prism hull a cylinder collides as (MJX allows at most 20 vertices per face).
-PRISM_SIDES = 20
-#: MJX keeps this many contact candidates per step, the closest ones (MJX's ``max_contact_points``
-#: custom numeric, which MuJoCo C ignores); without a cap MJX evaluates every candidate of every
-#: geom pair (276 contacts, 1,099 constraint rows on the default scene: 20x slower per step).
-#: Trials on the default scene had at most 28 contacts at once in MuJoCo C; the MJX engine
-#: warns when a trial's active contacts reach the cap.
-MJX_MAX_CONTACTS = 64
-#: The default trial.
-DEFAULT_CONFIG = TrialConfig()
-# Where the gripper sits in the compiled model before a trial places it (out of the way).
-_PARK_POS = (0.0, 0.0, 1.0)
 # Trajectories are computed for this many trials at a time (bounds memory: T x 12 floats each).
 _CHUNK = 256
-# Pad code of the cup's lip (1 and 2 are the jaw's pads).
-_LIP = 3
-
-
-def _pad_codes(suction: bool) -> tuple[int, ...]:
-    """Pad codes of a gripper's contact pads: the cup's lip, or the jaw's two pads."""
-    return (_LIP,) if suction else (1, 2)
-
-
-def trial_model(scene: Scene, gripper, *, name: str = GRIPPER_NAME):
-    """The scene's MJCF with the gripper (jaw or cup) merged in.
-
-    Both are parsed with ``xml.etree``; each section of the gripper's
-    :class:`~mjxgrasp.grippers.MjcfFragment` is appended to the scene document's section
-    of that name (created where missing), and the ``<option>`` attributes of
-    :data:`~mjxgrasp.grippers.GRIPPER_OPTION` override the scene's. The gripper is parked
-    1 m above the world origin; trials move it. Cylinder geoms collide as prism hulls
-    (module docstring).
-
-    Args:
-      scene: a :class:`mjxgrasp.Scene`.
-      gripper: a :class:`mjxgrasp.ParallelJaw` or :class:`mjxgrasp.SuctionCup`.
-      name: the gripper's MJCF name prefix.
-
-    Returns:
-      ``(model, names)``: the ``mujoco.MjModel`` (its ``qpos0`` holds the scene's settled
-      object poses) and the fragment's role -> MJCF name mapping, plus ``"objects"``: the
-      object body names in scene order.
-    """
-    if not isinstance(scene, Scene):
-        fail("scene", "an mjxgrasp.Scene", type(scene).__name__)
-    check_gripper(gripper)
-    return _merged_model(scene, gripper, name)
-
-
-def _prism_hulls(root: ET.Element) -> None:
-    """Make every colliding cylinder geom render-only and add its inscribed prism hull (massless)."""
-    assets = root.find("asset")
-    if assets is None:
-        assets = ET.SubElement(root, "asset")
-    parents = {child: parent for parent in root.iter() for child in parent}
-    angle = 2 * np.pi * np.arange(PRISM_SIDES) / PRISM_SIDES
-    for k, geom in enumerate([g for g in root.iter("geom") if g.get("type") == "cylinder"]):
-        if geom.get("contype") == "0" and geom.get("conaffinity") == "0":
-            continue
-        radius, half = (float(v) for v in geom.get("size").split()[:2])
-        ring = np.stack([radius * np.cos(angle), radius * np.sin(angle)], 1)
-        verts = np.concatenate([np.c_[ring, np.full(PRISM_SIDES, z)] for z in (-half, half)])
-        mesh = f"cylinder_prism{k}"
-        ET.SubElement(assets, "mesh", name=mesh, vertex=" ".join(f"{v:.9g}" for v in verts.ravel()))
-        hull = ET.Element("geom", {key: v for key, v in geom.attrib.items()
-                                   if key not in ("name", "type", "size", "mass", "density", "rgba", "group")})
-        hull.set("name", f"{geom.get('name', mesh)}_prism")
-        hull.set("type", "mesh")
-        hull.set("mesh", mesh)
-        hull.set("mass", "0")
-        hull.set("group", "3")
-        parent = parents[geom]
-        parent.insert(list(parent).index(geom) + 1, hull)
-        geom.set("contype", "0")
-        geom.set("conaffinity", "0")
-
-
-def _merged_model(scene: Scene, gripper, name: str):
-    """The merge of :func:`trial_model` (arguments already checked)."""
-    import mujoco
-
-    root = ET.fromstring(scene.to_mjcf())
-    fragment = gripper.mjcf(name, pos=_PARK_POS, quat=(0.0, 1.0, 0.0, 0.0))
-    for section, text in fragment.sections().items():
-        if not text.strip():
-            continue
-        children = list(ET.fromstring(f"<{section}>{text}</{section}>"))
-        target = root.find(section)
-        if target is None:
-            target = ET.SubElement(root, section)
-        target.extend(children)
-    option = root.find("option")
-    if option is None:
-        option = ET.Element("option")
-        root.insert(0, option)
-    for key, value in GRIPPER_OPTION.items():
-        option.set(key, value)
-    _prism_hulls(root)
-    custom = root.find("custom")
-    if custom is None:
-        custom = ET.SubElement(root, "custom")
-    ET.SubElement(custom, "numeric", name="max_contact_points", data=str(MJX_MAX_CONTACTS))
-    model = mujoco.MjModel.from_xml_string(ET.tostring(root, encoding="unicode"))
-    names = dict(fragment.names)
-    names["objects"] = tuple(f"object{i}_{o.name}" for i, o in enumerate(scene.objects))
-    return model, names
-
-
-def prepared_model(scene: Scene, gripper, config: TrialConfig):
-    """:func:`trial_model` set up for ``config``: its timestep, and in free-floating mode a
-    support that collides with nothing (the world body's geoms lose contype / conaffinity)."""
-    model, names = trial_model(scene, gripper)
-    model.opt.timestep = config.timestep
-    if config.free_floating:
-        static = np.asarray(model.geom_bodyid) == 0
-        model.geom_contype[static] = 0
-        model.geom_conaffinity[static] = 0
-    return model, names
-
-
-def lift_directions(config: TrialConfig, grasps_rotation: np.ndarray) -> np.ndarray:
-    """(N, 3) unit direction along which each trial lifts and "risen" is measured: world +z on a
-    support, -approach in free-floating mode."""
-    rot = np.asarray(grasps_rotation, np.float64)
-    if config.free_floating:
-        return -rot[:, :, 2]
-    return np.tile([0.0, 0.0, 1.0], (len(rot), 1))
 
 
 @lru_cache(maxsize=16)
@@ -284,59 +154,9 @@ def _trajectories(config: TrialConfig, position: np.ndarray, rotation: np.ndarra
     return np.concatenate(pos), np.concatenate(quat)
 
 
-class _Layout:
-    """Indices into the trial model that the per-step bookkeeping needs (jaw or cup)."""
-
-    def __init__(self, model, names, n_objects: int):
-        import mujoco
-
-        self.wrist_qadr = model.jnt_qposadr[model.joint(names["free_joint"]).id]
-        self.mocap = model.body_mocapid[model.body(names["target"]).id]
-        self.tcp = model.site(names["tcp"]).id
-        wrist = model.body(names["wrist"]).id
-        self.geom_gripper = model.body_rootid[model.geom_bodyid] == wrist
-        self.geom_pad = np.zeros(model.ngeom, np.int8)           # 1 left pad, 2 right pad, 3 the cup's lip
-        self.suction = "lip" in names
-        if self.suction:
-            self.actuator = -1
-            self.geom_pad[model.geom(names["lip"]).id] = _LIP
-            self.lip_site = model.site(names["lip_site"]).id
-            self.cup_body = model.body(names["cup"]).id
-        else:
-            self.actuator = model.actuator(names["actuator"]).id
-            self.geom_pad[model.geom(names["left_pad"]).id] = 1
-            self.geom_pad[model.geom(names["right_pad"]).id] = 2
-        self.geom_object = np.full(model.ngeom, -1, np.int32)
-        self.object_qadr = np.zeros(n_objects, np.int64)
-        self.object_vadr = np.zeros(n_objects, np.int64)
-        self.object_body = np.zeros(n_objects, np.int64)
-        for i, body_name in enumerate(names["objects"]):
-            body = model.body(body_name).id
-            self.object_body[i] = body
-            self.geom_object[model.geom_bodyid == body] = i
-            jnt = model.body_jntadr[body]
-            self.object_qadr[i], self.object_vadr[i] = model.jnt_qposadr[jnt], model.jnt_dofadr[jnt]
-        self.object_q = np.concatenate([np.arange(a, a + 7) for a in self.object_qadr]).astype(np.int64)
-        self.object_v = np.concatenate([np.arange(a, a + 6) for a in self.object_vadr]).astype(np.int64)
-        self.object_lin = np.concatenate([np.arange(a, a + 3) for a in self.object_vadr]).astype(np.int64)
-        self.badqacc = int(mujoco.mjtWarning.mjWARN_BADQACC)
 
 
-def _gripper_object_contacts(layout: _Layout, data):
-    """(contact indices, object index, pad code) of every gripper-object contact."""
-    geom = data.contact.geom
-    if len(geom) == 0:
-        empty = np.zeros(0, np.int64)
-        return empty, empty, empty
-    g1, g2 = geom[:, 0], geom[:, 1]
-    grip1, grip2 = layout.geom_gripper[g1], layout.geom_gripper[g2]
-    obj = np.where(grip1, layout.geom_object[g2], layout.geom_object[g1])
-    pad = np.where(grip1, layout.geom_pad[g1], layout.geom_pad[g2])
-    idx = np.flatnonzero((grip1 != grip2) & (obj >= 0))
-    return idx, obj[idx], pad[idx]
-
-
-def _object_in_tcp(layout: _Layout, data, obj: int) -> np.ndarray:
+def _object_in_tcp(layout: TrialLayout, data, obj: int) -> np.ndarray:
     """The object's position in the TCP frame.
 
     Both from the kinematics of ``data`` (which, after ``mj_step``, belong to the state the
@@ -345,7 +165,7 @@ def _object_in_tcp(layout: _Layout, data, obj: int) -> np.ndarray:
     return data.site_xmat[layout.tcp].reshape(3, 3).T @ (data.xpos[layout.object_body[obj]] - data.site_xpos[layout.tcp])
 
 
-def _rim_gaps(model, data, layout: _Layout, obj: int, cup: SuctionCup, rim_local: np.ndarray) -> np.ndarray:
+def _rim_gaps(model, data, layout: TrialLayout, obj: int, cup: SuctionCup, rim_local: np.ndarray) -> np.ndarray:
     """Gaps (n_rim,) between the lip plane and object ``obj`` under each rim point, now (MuJoCo rays).
 
     The rays of :func:`mjxgrasp.vacuum.rim_rays` (``rim_local``: their origins in the lip
@@ -366,7 +186,7 @@ def _rim_gaps(model, data, layout: _Layout, obj: int, cup: SuctionCup, rim_local
     return gaps
 
 
-def _apply_pull(layout: _Layout, data, obj: int | None, pull: float) -> None:
+def _apply_pull(layout: TrialLayout, data, obj: int | None, pull: float) -> None:
     """The vacuum's ``xfrc_applied``: ``pull`` N on object ``obj`` at the lip centre towards the cup,
     the opposite on the cup (each with its moment about the body's COM); none for ``obj=None``."""
     bodies = np.append(layout.object_body, layout.cup_body)
@@ -396,7 +216,7 @@ class _Trial(NamedTuple):
     pull: float
 
 
-def _run_one(model, layout: _Layout, config: TrialConfig, gripper, trial: _Trial, object_index: int | None,
+def _run_one(model, layout: TrialLayout, config: TrialConfig, gripper, trial: _Trial, object_index: int | None,
              rim_local: np.ndarray | None, recorder=None):
     """One trial (jaw or cup); returns (label, reason, time_held, slip, peak_force, final_pose (7,)).
 
@@ -447,7 +267,7 @@ def _run_one(model, layout: _Layout, config: TrialConfig, gripper, trial: _Trial
     lip_touched = sealed = False
     sealed_at = None                              # time the seal formed (the pull ramps up from it)
     leak_since = None                             # step_end at which the current leak began
-    touched = np.full(_LIP + 1, -1)               # per pad code: last step_end it touched the object
+    touched = np.full(PAD_LIP + 1, -1)               # per pad code: last step_end it touched the object
     warnings0 = data.warning[layout.badqacc].number
     open_ctrl = 0.0 if suction else gripper.stroke
     for k in range(config.n_steps):
@@ -469,7 +289,7 @@ def _run_one(model, layout: _Layout, config: TrialConfig, gripper, trial: _Trial
                 or data.warning[layout.badqacc].number != warnings0
                 or np.max(np.linalg.norm(data.qvel[layout.object_lin].reshape(-1, 3), axis=1)) > MAX_OBJECT_SPEED):
             return result(INVALID, UNSTABLE, obj=obj)
-        idx, cobj, cpad = _gripper_object_contacts(layout, data)
+        idx, cobj, cpad = gripper_object_contacts(layout, data)
         if len(idx):
             total = np.zeros(n_objects)
             for i, o in zip(idx.tolist(), cobj.tolist()):
@@ -480,7 +300,7 @@ def _run_one(model, layout: _Layout, config: TrialConfig, gripper, trial: _Trial
         if obj is not None:
             touched[cpad[(cobj == obj) & (cpad > 0)]] = step_end
         if suction:
-            on_lip = cobj[cpad == _LIP]
+            on_lip = cobj[cpad == PAD_LIP]
             if sealed_at is None and command[k] >= 0.5 and step_end <= end_close:
                 if object_index is not None:
                     on_lip = on_lip[on_lip == object_index]
@@ -529,7 +349,7 @@ def _run_one(model, layout: _Layout, config: TrialConfig, gripper, trial: _Trial
         return result(INVALID, NO_CONTACT, obj=obj)
     a = layout.object_qadr[obj]
     risen = float((data.qpos[a:a + 3] - start[obj]) @ trial.lift_dir)
-    grip, drop = grip_at_end(touched[list(_pad_codes(suction))], sealed, suction,
+    grip, drop = grip_at_end(touched[list(pad_codes(suction))], sealed, suction,
                              -1 if drop_step is None else drop_step, config)
     grip, drop_step = bool(grip), (None if drop < 0 else int(drop))
     label = int(label_from_quantities(NONE, grip, risen, config.lift_height))
@@ -538,51 +358,8 @@ def _run_one(model, layout: _Layout, config: TrialConfig, gripper, trial: _Trial
     return result(label, NONE, time_held, np.linalg.norm(rel_end - rel_close), peak[obj], obj=obj)
 
 
-def check_trial_args(scene, grasps, config, object_index) -> None:
-    """The argument checks every engine's trial runner shares (ValueError naming the argument)."""
-    if not isinstance(scene, Scene):
-        fail("scene", "an mjxgrasp.Scene", type(scene).__name__)
-    if not isinstance(grasps, GraspSet):
-        fail("grasps", "an mjxgrasp.GraspSet", type(grasps).__name__)
-    if not isinstance(config, TrialConfig):
-        fail("config", "an mjxgrasp.trial.TrialConfig", type(config).__name__)
-    if grasps.frame != "world":
-        fail("grasps", 'grasps in the "world" frame', f'frame "{grasps.frame}"')
-    if object_index is not None and (isinstance(object_index, bool) or not isinstance(object_index, (int, np.integer))
-                                     or not 0 <= object_index < len(scene.objects)):
-        fail("object_index", f"None or an index from 0 to {len(scene.objects) - 1}", repr(object_index))
 
-
-def check_scales(scales, n: int) -> np.ndarray:
-    """Per-trial (friction, mass, vacuum) factors as an (n, 3) float64 array (ones for None)."""
-    if scales is None:
-        return np.ones((n, 3))
-    arr = np.asarray(scales, np.float64)
-    if arr.shape != (n, 3) or not np.all(np.isfinite(arr)) or np.any(arr <= 0):
-        fail("scales", f"an ({n}, 3) array of finite factors > 0 (friction, mass, vacuum)",
-             f"shape {arr.shape}" if arr.shape != (n, 3) else "non-finite or non-positive entries")
-    return arr
-
-
-def checked_inputs(scene, grasps, gripper, config, object_index, scales):
-    """The argument checks and defaults every engine's ``run_trials`` shares: returns
-    ``(config, scales)`` with the gripper's default trial and (N, 3) scales filled in."""
-    check_gripper(gripper)
-    if config is None:
-        config = SUCTION_CONFIG if isinstance(gripper, SuctionCup) else DEFAULT_CONFIG
-    check_trial_args(scene, grasps, config, object_index)
-    return config, check_scales(scales, len(grasps))
-
-
-def unsimulated(scene, n: int, object_index) -> dict:
-    """Outcome fields of ``n`` trials before simulation: ``invalid: no contact``, zeros, and the
-    object's initial pose (what padding rows keep)."""
-    pose = scene.poses[object_index or 0] if len(scene.objects) else np.zeros(7)
-    return dict(label=np.full(n, INVALID, np.int8), reason=np.full(n, NO_CONTACT, np.int8), time_held=np.zeros(n),
-                slip=np.zeros(n), peak_force=np.zeros(n), final_pose=np.tile(pose, (n, 1)).astype(np.float64))
-
-
-def _scale_model(model, base: dict, layout: _Layout, scale: np.ndarray) -> None:
+def _scale_model(model, base: dict, layout: TrialLayout, scale: np.ndarray) -> None:
     """Set the trial's friction and object mass factors on ``model`` (from the unscaled ``base``)."""
     model.geom_friction[:, 0] = base["friction"] * scale[0]
     model.body_mass[layout.object_body] = base["mass"] * scale[1]
@@ -601,7 +378,7 @@ def _rim_local(gripper) -> np.ndarray | None:
 def _run_block(model, names, n_objects, config, gripper, object_index, rim_local, pos, quat, command, lift_dirs,
                scales, recorder_factory=None):
     """Trials of one block on one model (a worker process's share); returns their result tuples."""
-    layout = _Layout(model, names, n_objects)
+    layout = TrialLayout(model, names, n_objects)
     base = {"friction": model.geom_friction[:, 0].copy(), "mass": model.body_mass[layout.object_body].copy(),
             "inertia": model.body_inertia[layout.object_body].copy()}
     max_pull = gripper.max_pull if layout.suction else 0.0
@@ -647,7 +424,7 @@ def run_trials(scene: Scene, grasps: GraspSet, gripper, config: TrialConfig | No
         closing and z approach); invalid (padding) rows get ``invalid: no contact`` without
         simulation.
       gripper: a :class:`mjxgrasp.ParallelJaw` or :class:`mjxgrasp.SuctionCup`.
-      config: the trial; default :data:`DEFAULT_CONFIG` for a jaw, ``trial.SUCTION_CONFIG``
+      config: the trial; default ``trial.DEFAULT_CONFIG`` for a jaw, ``trial.SUCTION_CONFIG``
         (2 mm press) for a cup.
       object_index: the object to grasp; default: the one the pads touch at the end of the
         close phase (the cup: the one it seals on, else the one its lip last touched).
@@ -655,7 +432,7 @@ def run_trials(scene: Scene, grasps: GraspSet, gripper, config: TrialConfig | No
         docstring); default all 1.
       workers: processes (None: every core this process may use); the results do not depend on it.
       recorder_factory: for logging: ``recorder_factory(j, model, layout)`` gives the recorder
-        of the j-th valid trial, given the trial model and its :class:`_Layout` (``recorder(data,
+        of the j-th valid trial, given the trial model and its :class:`~mjxgrasp.trial_model.TrialLayout` (``recorder(data,
         obj)`` after every step); only with ``workers=1``.
 
     Returns:

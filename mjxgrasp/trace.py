@@ -23,7 +23,9 @@ import numpy as np
 
 from ._checks import fail
 from .grasps import GraspSet
-from .rollout_mujoco import _gripper_object_contacts, _Layout, checked_inputs, run_trials
+from .rollout_mujoco import run_trials
+from .trial_inputs import checked_inputs
+from .trial_model import TrialLayout, gripper_object_contacts
 from .trial import TrialConfig, phase_at
 
 __all__ = ["TrialTrace", "record_trials"]
@@ -42,7 +44,7 @@ class TrialTrace:
       obj: (T,) int32 index of the grasped object as the engine knew it then (-1 unknown:
         a jaw decides at the end of the close phase, a cup at each lip contact until it seals).
       tcp_pose: (T, 7) position (m) and quaternion of the gripper's TCP site, world frame.
-      gripper_body: (B,) int32 ids, in the trial model (:func:`mjxgrasp.rollout_mujoco.trial_model`
+      gripper_body: (B,) int32 ids, in the trial model (:func:`mjxgrasp.trial_model.trial_model`
         of the same scene and gripper), of the gripper's bodies that have geoms.
       gripper_poses: (T, B, 7) world pose (position m, quaternion) of each of those bodies.
       object_poses: (T, n_objects, 7) world pose of each object's body.
@@ -83,7 +85,7 @@ def _pose(pos: np.ndarray, quat: np.ndarray) -> np.ndarray:
 class _Recorder:
     """The per-step buffers of one trial; ``recorder(data, obj)`` after every ``mj_step``."""
 
-    def __init__(self, model, layout: _Layout):
+    def __init__(self, model, layout: TrialLayout):
         self.model, self.layout = model, layout
         self.bodies = np.unique(model.geom_bodyid[layout.geom_gripper])      # the gripper's bodies with geoms
         self.tcp, self.gripper, self.objects, self.obj, self.points, self.forces = [], [], [], [], [], []
@@ -98,7 +100,7 @@ class _Recorder:
         self.gripper.append(_pose(data.xpos[self.bodies], data.xquat[self.bodies]))
         self.objects.append(_pose(data.xpos[layout.object_body], data.xquat[layout.object_body]))
         self.obj.append(-1 if obj is None else obj)
-        idx = _gripper_object_contacts(layout, data)[0]
+        idx = gripper_object_contacts(layout, data)[0]
         wrench = np.zeros(6)
         forces = np.zeros((len(idx), 3))
         for n, i in enumerate(idx.tolist()):

@@ -31,8 +31,8 @@ import numpy as np
 
 from ._checks import fail, positive_number
 
-__all__ = ["ShakeStep", "DEFAULT_SHAKE", "TrialConfig", "SUCTION_CONFIG", "Phase", "wrist_target",
-           "gripper_command", "phase_at"]
+__all__ = ["ShakeStep", "DEFAULT_SHAKE", "TrialConfig", "DEFAULT_CONFIG", "SUCTION_CONFIG", "Phase",
+           "wrist_target", "gripper_command", "phase_at"]
 
 
 class ShakeStep(NamedTuple):
@@ -246,5 +246,7 @@ def gripper_command(config: TrialConfig, t) -> jax.Array:
     return (jnp.asarray(t) >= config.boundaries()[2]).astype(jnp.float32)
 
 
+#: The default trial of a jaw.
+DEFAULT_CONFIG = TrialConfig()
 #: The default trial of a suction cup: the lip is pressed 2 mm onto the surface to seal.
 SUCTION_CONFIG = TrialConfig(press=0.002)

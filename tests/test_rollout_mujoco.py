@@ -9,7 +9,8 @@ from trial_helpers import grasps as _grasps
 import mjxgrasp as mg
 from mjxgrasp.grippers import GRIPPER_OPTION
 from mjxgrasp.outcomes import DROPPED, HELD, INVALID, NO_CONTACT, NONE
-from mjxgrasp.rollout_mujoco import run_jaw_trials, trial_model
+from mjxgrasp.rollout_mujoco import run_jaw_trials
+from mjxgrasp.trial_model import trial_model
 from mjxgrasp.trial import TrialConfig
 
 G = 9.81

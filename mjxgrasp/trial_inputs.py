@@ -1,0 +1,58 @@
+"""The argument checks and pre-simulation outcomes that both engines' ``run_trials`` share."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._checks import fail
+from .grasps import GraspSet
+from .grippers import SuctionCup, check_gripper
+from .outcomes import INVALID, NO_CONTACT
+from .scene import Scene
+from .trial import DEFAULT_CONFIG, SUCTION_CONFIG, TrialConfig
+
+__all__ = ["check_scales", "check_trial_args", "checked_inputs", "unsimulated"]
+
+
+def check_trial_args(scene, grasps, config, object_index) -> None:
+    """The argument checks every engine's trial runner shares (ValueError naming the argument)."""
+    if not isinstance(scene, Scene):
+        fail("scene", "an mjxgrasp.Scene", type(scene).__name__)
+    if not isinstance(grasps, GraspSet):
+        fail("grasps", "an mjxgrasp.GraspSet", type(grasps).__name__)
+    if not isinstance(config, TrialConfig):
+        fail("config", "an mjxgrasp.trial.TrialConfig", type(config).__name__)
+    if grasps.frame != "world":
+        fail("grasps", 'grasps in the "world" frame', f'frame "{grasps.frame}"')
+    if object_index is not None and (isinstance(object_index, bool) or not isinstance(object_index, (int, np.integer))
+                                     or not 0 <= object_index < len(scene.objects)):
+        fail("object_index", f"None or an index from 0 to {len(scene.objects) - 1}", repr(object_index))
+
+
+def check_scales(scales, n: int) -> np.ndarray:
+    """Per-trial (friction, mass, vacuum) factors as an (n, 3) float64 array (ones for None)."""
+    if scales is None:
+        return np.ones((n, 3))
+    arr = np.asarray(scales, np.float64)
+    if arr.shape != (n, 3) or not np.all(np.isfinite(arr)) or np.any(arr <= 0):
+        fail("scales", f"an ({n}, 3) array of finite factors > 0 (friction, mass, vacuum)",
+             f"shape {arr.shape}" if arr.shape != (n, 3) else "non-finite or non-positive entries")
+    return arr
+
+
+def checked_inputs(scene, grasps, gripper, config, object_index, scales):
+    """The argument checks and defaults every engine's ``run_trials`` shares: returns
+    ``(config, scales)`` with the gripper's default trial and (N, 3) scales filled in."""
+    check_gripper(gripper)
+    if config is None:
+        config = SUCTION_CONFIG if isinstance(gripper, SuctionCup) else DEFAULT_CONFIG
+    check_trial_args(scene, grasps, config, object_index)
+    return config, check_scales(scales, len(grasps))
+
+
+def unsimulated(scene, n: int, object_index) -> dict:
+    """Outcome fields of ``n`` trials before simulation: ``invalid: no contact``, zeros, and the
+    object's initial pose (what padding rows keep)."""
+    pose = scene.poses[object_index or 0] if len(scene.objects) else np.zeros(7)
+    return dict(label=np.full(n, INVALID, np.int8), reason=np.full(n, NO_CONTACT, np.int8), time_held=np.zeros(n),
+                slip=np.zeros(n), peak_force=np.zeros(n), final_pose=np.tile(pose, (n, 1)).astype(np.float64))

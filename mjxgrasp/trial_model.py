@@ -1,0 +1,203 @@
+"""The trial model both engines run: the scene's MJCF with the gripper (jaw or cup) merged in,
+and the indices into it that the engines' per-step bookkeeping needs.
+
+Collision shapes: every cylinder geom of the scene collides as a :data:`PRISM_SIDES`-sided
+prism hull (mesh) inscribed in it, in both engines (MJX has no box-cylinder or mesh-cylinder
+collisions); the cylinder itself stays, collision-free, as the render geom the seal check and
+the depth cameras see, and it carries the mass.
+
+Contact pads: every gripper geom that counts as a pad has a code (:data:`PAD_LEFT`,
+:data:`PAD_RIGHT` for the jaw's pads, :data:`PAD_LIP` for the cup's lip; 0 for the rest).
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+
+import numpy as np
+
+from ._checks import fail
+from .grippers import GRIPPER_OPTION, check_gripper
+from .scene import Scene
+from .trial import TrialConfig
+
+__all__ = ["GRIPPER_NAME", "MJX_MAX_CONTACTS", "PAD_LEFT", "PAD_LIP", "PAD_RIGHT", "PRISM_SIDES", "TrialLayout",
+           "gripper_object_contacts", "lift_directions", "pad_codes", "prepared_model", "trial_model"]
+
+#: MJCF name prefix of the gripper in trial models.
+GRIPPER_NAME = "gripper"
+#: Sides of the prism hull a cylinder collides as (MJX allows at most 20 vertices per face).
+PRISM_SIDES = 20
+#: MJX keeps this many contact candidates per step, the closest ones (MJX's ``max_contact_points``
+#: custom numeric, which MuJoCo C ignores); without a cap MJX evaluates every candidate of every
+#: geom pair (276 contacts, 1,099 constraint rows on the default scene: 20x slower per step).
+#: Trials on the default scene had at most 28 contacts at once in MuJoCo C; the MJX engine
+#: warns when a trial's active contacts reach the cap.
+MJX_MAX_CONTACTS = 64
+#: Pad codes of the jaw's left and right pads and of the cup's lip.
+PAD_LEFT, PAD_RIGHT, PAD_LIP = 1, 2, 3
+# Where the gripper sits in the compiled model before a trial places it (out of the way).
+_PARK_POS = (0.0, 0.0, 1.0)
+
+
+def pad_codes(suction: bool) -> tuple[int, ...]:
+    """Pad codes of a gripper's contact pads: the cup's lip, or the jaw's two pads."""
+    return (PAD_LIP,) if suction else (PAD_LEFT, PAD_RIGHT)
+
+
+def trial_model(scene: Scene, gripper, *, name: str = GRIPPER_NAME):
+    """The scene's MJCF with the gripper (jaw or cup) merged in.
+
+    Both are parsed with ``xml.etree``; each section of the gripper's
+    :class:`~mjxgrasp.grippers.MjcfFragment` is appended to the scene document's section
+    of that name (created where missing), and the ``<option>`` attributes of
+    :data:`~mjxgrasp.grippers.GRIPPER_OPTION` override the scene's. The gripper is parked
+    1 m above the world origin; trials move it. Cylinder geoms collide as prism hulls
+    (module docstring).
+
+    Args:
+      scene: a :class:`mjxgrasp.Scene`.
+      gripper: a :class:`mjxgrasp.ParallelJaw` or :class:`mjxgrasp.SuctionCup`.
+      name: the gripper's MJCF name prefix.
+
+    Returns:
+      ``(model, names)``: the ``mujoco.MjModel`` (its ``qpos0`` holds the scene's settled
+      object poses) and the fragment's role -> MJCF name mapping, plus ``"objects"``: the
+      object body names in scene order.
+    """
+    if not isinstance(scene, Scene):
+        fail("scene", "an mjxgrasp.Scene", type(scene).__name__)
+    check_gripper(gripper)
+    return _merged_model(scene, gripper, name)
+
+
+def _prism_hulls(root: ET.Element) -> None:
+    """Make every colliding cylinder geom render-only and add its inscribed prism hull (massless)."""
+    assets = root.find("asset")
+    if assets is None:
+        assets = ET.SubElement(root, "asset")
+    parents = {child: parent for parent in root.iter() for child in parent}
+    angle = 2 * np.pi * np.arange(PRISM_SIDES) / PRISM_SIDES
+    for k, geom in enumerate([g for g in root.iter("geom") if g.get("type") == "cylinder"]):
+        if geom.get("contype") == "0" and geom.get("conaffinity") == "0":
+            continue
+        radius, half = (float(v) for v in geom.get("size").split()[:2])
+        ring = np.stack([radius * np.cos(angle), radius * np.sin(angle)], 1)
+        verts = np.concatenate([np.c_[ring, np.full(PRISM_SIDES, z)] for z in (-half, half)])
+        mesh = f"cylinder_prism{k}"
+        ET.SubElement(assets, "mesh", name=mesh, vertex=" ".join(f"{v:.9g}" for v in verts.ravel()))
+        hull = ET.Element("geom", {key: v for key, v in geom.attrib.items()
+                                   if key not in ("name", "type", "size", "mass", "density", "rgba", "group")})
+        hull.set("name", f"{geom.get('name', mesh)}_prism")
+        hull.set("type", "mesh")
+        hull.set("mesh", mesh)
+        hull.set("mass", "0")
+        hull.set("group", "3")
+        parent = parents[geom]
+        parent.insert(list(parent).index(geom) + 1, hull)
+        geom.set("contype", "0")
+        geom.set("conaffinity", "0")
+
+
+def _merged_model(scene: Scene, gripper, name: str):
+    """The merge of :func:`trial_model` (arguments already checked)."""
+    import mujoco
+
+    root = ET.fromstring(scene.to_mjcf())
+    fragment = gripper.mjcf(name, pos=_PARK_POS, quat=(0.0, 1.0, 0.0, 0.0))
+    for section, text in fragment.sections().items():
+        if not text.strip():
+            continue
+        children = list(ET.fromstring(f"<{section}>{text}</{section}>"))
+        target = root.find(section)
+        if target is None:
+            target = ET.SubElement(root, section)
+        target.extend(children)
+    option = root.find("option")
+    if option is None:
+        option = ET.Element("option")
+        root.insert(0, option)
+    for key, value in GRIPPER_OPTION.items():
+        option.set(key, value)
+    _prism_hulls(root)
+    custom = root.find("custom")
+    if custom is None:
+        custom = ET.SubElement(root, "custom")
+    ET.SubElement(custom, "numeric", name="max_contact_points", data=str(MJX_MAX_CONTACTS))
+    model = mujoco.MjModel.from_xml_string(ET.tostring(root, encoding="unicode"))
+    names = dict(fragment.names)
+    names["objects"] = tuple(f"object{i}_{o.name}" for i, o in enumerate(scene.objects))
+    return model, names
+
+
+def prepared_model(scene: Scene, gripper, config: TrialConfig):
+    """:func:`trial_model` set up for ``config``: its timestep, and in free-floating mode a
+    support that collides with nothing (the world body's geoms lose contype / conaffinity)."""
+    model, names = trial_model(scene, gripper)
+    model.opt.timestep = config.timestep
+    if config.free_floating:
+        static = np.asarray(model.geom_bodyid) == 0
+        model.geom_contype[static] = 0
+        model.geom_conaffinity[static] = 0
+    return model, names
+
+
+def lift_directions(config: TrialConfig, grasps_rotation: np.ndarray) -> np.ndarray:
+    """(N, 3) unit direction along which each trial lifts and "risen" is measured: world +z on a
+    support, -approach in free-floating mode."""
+    rot = np.asarray(grasps_rotation, np.float64)
+    if config.free_floating:
+        return -rot[:, :, 2]
+    return np.tile([0.0, 0.0, 1.0], (len(rot), 1))
+
+
+class TrialLayout:
+    """Indices into the trial model that the per-step bookkeeping needs (jaw or cup)."""
+
+    def __init__(self, model, names, n_objects: int):
+        import mujoco
+
+        self.wrist_qadr = model.jnt_qposadr[model.joint(names["free_joint"]).id]
+        self.mocap = model.body_mocapid[model.body(names["target"]).id]
+        self.tcp = model.site(names["tcp"]).id
+        wrist = model.body(names["wrist"]).id
+        self.geom_gripper = model.body_rootid[model.geom_bodyid] == wrist
+        self.geom_pad = np.zeros(model.ngeom, np.int8)           # 1 left pad, 2 right pad, 3 the cup's lip
+        self.suction = "lip" in names
+        if self.suction:
+            self.actuator = -1
+            self.geom_pad[model.geom(names["lip"]).id] = PAD_LIP
+            self.lip_site = model.site(names["lip_site"]).id
+            self.cup_body = model.body(names["cup"]).id
+        else:
+            self.actuator = model.actuator(names["actuator"]).id
+            self.geom_pad[model.geom(names["left_pad"]).id] = PAD_LEFT
+            self.geom_pad[model.geom(names["right_pad"]).id] = PAD_RIGHT
+        self.geom_object = np.full(model.ngeom, -1, np.int32)
+        self.object_qadr = np.zeros(n_objects, np.int64)
+        self.object_vadr = np.zeros(n_objects, np.int64)
+        self.object_body = np.zeros(n_objects, np.int64)
+        for i, body_name in enumerate(names["objects"]):
+            body = model.body(body_name).id
+            self.object_body[i] = body
+            self.geom_object[model.geom_bodyid == body] = i
+            jnt = model.body_jntadr[body]
+            self.object_qadr[i], self.object_vadr[i] = model.jnt_qposadr[jnt], model.jnt_dofadr[jnt]
+        self.object_q = np.concatenate([np.arange(a, a + 7) for a in self.object_qadr]).astype(np.int64)
+        self.object_v = np.concatenate([np.arange(a, a + 6) for a in self.object_vadr]).astype(np.int64)
+        self.object_lin = np.concatenate([np.arange(a, a + 3) for a in self.object_vadr]).astype(np.int64)
+        self.badqacc = int(mujoco.mjtWarning.mjWARN_BADQACC)
+
+
+def gripper_object_contacts(layout: TrialLayout, data):
+    """(contact indices, object index, pad code) of every gripper-object contact."""
+    geom = data.contact.geom
+    if len(geom) == 0:
+        empty = np.zeros(0, np.int64)
+        return empty, empty, empty
+    g1, g2 = geom[:, 0], geom[:, 1]
+    grip1, grip2 = layout.geom_gripper[g1], layout.geom_gripper[g2]
+    obj = np.where(grip1, layout.geom_object[g2], layout.geom_object[g1])
+    pad = np.where(grip1, layout.geom_pad[g1], layout.geom_pad[g2])
+    idx = np.flatnonzero((grip1 != grip2) & (obj >= 0))
+    return idx, obj[idx], pad[idx]
