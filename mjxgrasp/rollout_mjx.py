@@ -51,7 +51,9 @@ runs the 512 standard trials in 100 s on an H200 against 229 s with 50 (H100), a
 C on 95.5% of them (84.2% with 50 and before the leak window). Newton needs ~3 iterations a
 step to CG's ~26 (float32, CPU), yet on the GPU it did not finish those 512 trials in 420 s,
 and on a CPU it is 2x slower than CG; capping CG at 30 iterations flipped 6 of 8 labels (its
-99th percentile is 52). Matrix products are traced at full float32 precision
+99th percentile is 52), and a looser tolerance saves almost none (mean 27.7, 26.9, 25.9 iterations
+at 1e-8, 1e-6, 1e-5: the elliptic cones' conditioning, not the stopping rule, sets the count), so
+the model's tolerance is kept. Matrix products are traced at full float32 precision
 (:func:`mjxgrasp.kernels.precision.full_precision`), not the TF32 GPUs default to.
 
 Not in this engine: MuJoCo's bad-acceleration warning (``mjWARN_BADQACC``) has no MJX
