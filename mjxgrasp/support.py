@@ -33,6 +33,7 @@ class SupportPlane:
     def height(self, frame: DepthFrame) -> np.ndarray:
         """(H, W) height in metres of every pixel above the plane (towards the camera; NaN if missing)."""
         pts = np.asarray(kd.backproject(jnp.asarray(frame.depth), jnp.asarray(frame.camera.intrinsics)))
+        pts = np.where(frame.observed[..., None], pts, 0.0)          # missing pixels: no NaN arithmetic
         return np.where(frame.observed, pts @ self.normal + self.offset, np.nan)
 
 
