@@ -10,6 +10,7 @@ import numpy as np
 
 from ._checks import fail, nonnegative_int
 from .camera import Camera, DepthFrame
+from .collision import prism_hulls
 from .objects import Object
 from .scenes import path as asset_path
 from .synthetic import look_at
@@ -229,10 +230,13 @@ class Scene:
         return cls.from_objects(objects, support, seed, lying=lying)
 
     def settled(self) -> "Scene":
-        """The scene after simulating it (MuJoCo C) until all objects rest (at most 3 s)."""
+        """The scene after simulating it (MuJoCo C) until all objects rest (at most 3 s), with the
+        collision shapes of the trial model (cylinders as prism hulls, :mod:`mjxgrasp.collision`)."""
         import mujoco
 
-        model = mujoco.MjModel.from_xml_string(self.to_mjcf())
+        root = ET.fromstring(self.to_mjcf())
+        prism_hulls(root)                          # the trial model's collision shapes
+        model = mujoco.MjModel.from_xml_string(ET.tostring(root, encoding="unicode"))
         data = mujoco.MjData(model)
         steps = int(SETTLE_SECONDS / model.opt.timestep)
         for step in range(steps):

@@ -1,10 +1,7 @@
 """The trial model both engines run: the scene's MJCF with the gripper (jaw or cup) merged in,
 and the indices into it that the engines' per-step bookkeeping needs.
 
-Collision shapes: every cylinder geom of the scene collides as a :data:`PRISM_SIDES`-sided
-prism hull (mesh) inscribed in it, in both engines (MJX has no box-cylinder or mesh-cylinder
-collisions); the cylinder itself stays, collision-free, as the render geom the seal check and
-the depth cameras see, and it carries the mass.
+Collision shapes: cylinders collide as prism hulls (:mod:`mjxgrasp.collision`).
 
 Contact pads: every gripper geom that counts as a pad has a code (:data:`PAD_LEFT`,
 :data:`PAD_RIGHT` for the jaw's pads, :data:`PAD_LIP` for the cup's lip; 0 for the rest).
@@ -17,17 +14,16 @@ import xml.etree.ElementTree as ET
 import numpy as np
 
 from ._checks import fail
+from .collision import prism_hulls
 from .grippers import GRIPPER_OPTION, check_gripper
 from .scene import Scene
 from .trial import TrialConfig
 
-__all__ = ["GRIPPER_NAME", "MJX_MAX_CONTACTS", "PAD_LEFT", "PAD_LIP", "PAD_RIGHT", "PRISM_SIDES", "TrialLayout",
+__all__ = ["GRIPPER_NAME", "MJX_MAX_CONTACTS", "PAD_LEFT", "PAD_LIP", "PAD_RIGHT", "TrialLayout",
            "gripper_object_contacts", "lift_directions", "pad_codes", "prepared_model", "trial_model"]
 
 #: MJCF name prefix of the gripper in trial models.
 GRIPPER_NAME = "gripper"
-#: Sides of the prism hull a cylinder collides as (MJX allows at most 20 vertices per face).
-PRISM_SIDES = 20
 #: MJX keeps this many contact candidates per step, the closest ones (MJX's ``max_contact_points``
 #: custom numeric, which MuJoCo C ignores); without a cap MJX evaluates every candidate of every
 #: geom pair (276 contacts, 1,099 constraint rows on the default scene: 20x slower per step).
@@ -71,34 +67,6 @@ def trial_model(scene: Scene, gripper, *, name: str = GRIPPER_NAME):
     return _merged_model(scene, gripper, name)
 
 
-def _prism_hulls(root: ET.Element) -> None:
-    """Make every colliding cylinder geom render-only and add its inscribed prism hull (massless)."""
-    assets = root.find("asset")
-    if assets is None:
-        assets = ET.SubElement(root, "asset")
-    parents = {child: parent for parent in root.iter() for child in parent}
-    angle = 2 * np.pi * np.arange(PRISM_SIDES) / PRISM_SIDES
-    for k, geom in enumerate([g for g in root.iter("geom") if g.get("type") == "cylinder"]):
-        if geom.get("contype") == "0" and geom.get("conaffinity") == "0":
-            continue
-        radius, half = (float(v) for v in geom.get("size").split()[:2])
-        ring = np.stack([radius * np.cos(angle), radius * np.sin(angle)], 1)
-        verts = np.concatenate([np.c_[ring, np.full(PRISM_SIDES, z)] for z in (-half, half)])
-        mesh = f"cylinder_prism{k}"
-        ET.SubElement(assets, "mesh", name=mesh, vertex=" ".join(f"{v:.9g}" for v in verts.ravel()))
-        hull = ET.Element("geom", {key: v for key, v in geom.attrib.items()
-                                   if key not in ("name", "type", "size", "mass", "density", "rgba", "group")})
-        hull.set("name", f"{geom.get('name', mesh)}_prism")
-        hull.set("type", "mesh")
-        hull.set("mesh", mesh)
-        hull.set("mass", "0")
-        hull.set("group", "3")
-        parent = parents[geom]
-        parent.insert(list(parent).index(geom) + 1, hull)
-        geom.set("contype", "0")
-        geom.set("conaffinity", "0")
-
-
 def _merged_model(scene: Scene, gripper, name: str):
     """The merge of :func:`trial_model` (arguments already checked)."""
     import mujoco
@@ -119,7 +87,7 @@ def _merged_model(scene: Scene, gripper, name: str):
         root.insert(0, option)
     for key, value in GRIPPER_OPTION.items():
         option.set(key, value)
-    _prism_hulls(root)
+    prism_hulls(root)
     custom = root.find("custom")
     if custom is None:
         custom = ET.SubElement(root, "custom")

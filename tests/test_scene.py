@@ -136,6 +136,26 @@ def test_settled_scene_rests_without_interpenetration(food):
     assert np.all(np.abs(q[:, :2]) < [0.26, 0.16]) and np.all(q[:, 2] > 0)      # in the tray
 
 
+def test_settled_scene_rests_in_the_trial_model():
+    """Settled with the trial model's collision shapes, objects stay put there: the lying juice
+    bottle (a 20-sided prism hull) rests on a face, not balanced on an edge it would roll off
+    (pi r / 20 = 4.7 mm) a few tenths of a second into a trial."""
+    from mjxgrasp.trial_model import TrialLayout, prepared_model
+
+    scene = mg.Scene.packaged_food(n_objects=6, seed=0)
+    assert "juice_bottle" in [o.name for o in scene.objects]
+    model, names = prepared_model(scene, mg.ParallelJaw(), mg.trial.DEFAULT_CONFIG)   # gripper parked above
+    layout = TrialLayout(model, names, len(scene.objects))
+    data = mujoco.MjData(model)
+    data.mocap_pos[layout.mocap] = data.qpos[layout.wrist_qadr:layout.wrist_qadr + 3]
+    mujoco.mj_forward(model, data)
+    start = np.array([data.qpos[a:a + 3] for a in layout.object_qadr])
+    for _ in range(750):                                                      # 1.5 s
+        mujoco.mj_step(model, data)
+    moved = np.linalg.norm(np.array([data.qpos[a:a + 3] for a in layout.object_qadr]) - start, axis=1)
+    assert moved.max() < 1e-4, moved
+
+
 @pytest.mark.parametrize("support", ["table", "bin"])
 def test_from_objects_on_other_supports(support):
     objs = [mg.Object.box((0.03, 0.02, 0.02), name="brick"), mg.Object.sphere(0.025, name="ball"),
