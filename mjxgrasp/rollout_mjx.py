@@ -17,10 +17,10 @@ the C engine's loop keeps:
   after it, the step at which the pads lost the object (reset when they touch it again);
 - cup (the vacuum model of :mod:`mjxgrasp.rollout_mujoco`): the pull as ``xfrc_applied``
   on the object and the cup while sealed (ramped over the cup's evacuation time), from the
-  previous step's kinematics; the seal at the first step of the close phase at which the lip
-  touches an object and every rim point lies within tolerance (``unsealed`` if the lip touched
-  but never sealed by the end of the close phase) and, afterwards, the break once a rim point
-  has leaked for ``TrialConfig.leak_window``, both by :func:`mjxgrasp.vacuum.scene_seal_gaps`
+  previous step's kinematics; the seal at any step of the close phase at which the cup is not
+  sealed, its lip touches an object and every rim point lies within tolerance (``unsealed`` if
+  the lip touched but the cup is not sealed at the end of the close phase) and the break once a
+  rim point has leaked for ``TrialConfig.leak_window``, both by :func:`mjxgrasp.vacuum.scene_seal_gaps`
   (JAX rays against the scene's render geoms, where the C engine's per-step check uses
   ``mj_ray``: the same geometry and criterion);
 - the object's position in the TCP frame at the end of the close phase, at the drop and at
@@ -241,7 +241,7 @@ def _make_rollout(layout: _MjxLayout, config: TrialConfig, gripper, object_index
             "touched": jnp.full(len(pads), -1, jnp.int32), "rel_end": zero3, "lip_touched": false,
             "sealed": false,
             "most_contacts": jnp.int32(0), "leak_since": jnp.int32(-1),
-            "sealed_at": jnp.float32(-1.0)}                     # < 0: never sealed
+            "sealed_at": jnp.float32(-1.0)}                     # the latest seal's time (< 0: none yet)
 
         def body(c, k):
             d = c["d"]
@@ -276,7 +276,7 @@ def _make_rollout(layout: _MjxLayout, config: TrialConfig, gripper, object_index
             touched = jnp.where(ok & known & touch_now, step_end, c["touched"]).astype(jnp.int32)
             if suction:
                 lip = counts[PAD_LIP] if fixed_obj < 0 else jnp.where(obj_ids == fixed_obj, counts[PAD_LIP], 0)
-                trying = ok & (c["sealed_at"] < 0) & closed & (step_end <= end_close) & jnp.any(lip > 0)
+                trying = ok & ~sealed & closed & (step_end <= end_close) & jnp.any(lip > 0)
                 obj = jnp.where(trying, jnp.argmax(lip), c["obj"]).astype(jnp.int32)
                 g = gaps(d, obj)
                 seals = trying & jnp.all(jnp.abs(g) <= tol)
@@ -287,7 +287,7 @@ def _make_rollout(layout: _MjxLayout, config: TrialConfig, gripper, object_index
                 sealed = seals | (sealed & ~broke)
                 no_contact = at_close & ~lip_touched
                 sealed_at = jnp.where(seals, step_end.astype(jnp.float32) * jnp.float32(dt), c["sealed_at"])
-                unsealed = at_close & lip_touched & (sealed_at < 0)
+                unsealed = at_close & lip_touched & ~sealed
                 new_drop = broke & (step_end > end_close)
                 drop_step = jnp.where(new_drop, step_end, c["drop_step"])
             else:

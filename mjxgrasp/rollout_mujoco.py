@@ -50,29 +50,35 @@ cylinders collide as prism hulls there (:mod:`mjxgrasp.trial_model`).
 
 Suction (:func:`run_suction_trials`; the same vacuum model is meant for the MJX engine):
 
-- **seal**: at every step of the close phase until the cup seals, if the cup's lip geom
+- **seal**: at every step of the close phase at which the cup is not sealed, if its lip geom
   touches an object (a MuJoCo contact: the TCP must reach the surface;
   ``trial.SUCTION_CONFIG`` presses 2 mm), the rim rays of :func:`mjxgrasp.vacuum.rim_rays`
   are cast from the lip site's pose now with ``mj_ray`` against the render geoms
   (primitives, visual meshes; past the cup's own body); the cup seals on *that* object at the
   first such step at which every rim point finds it first, within the lip tolerance of the
   lip plane (the MJX engine casts the same rays with :func:`mjxgrasp.vacuum.scene_seal_gaps`).
-  A cup whose lip touched but never sealed by the end of the close phase is ``invalid:
-  unsealed``; no lip contact by then -> ``invalid: no contact``. The seal forms at any step
-  of the press, not only at the first touch, as a pressed bellows conforms: a lip that meets
-  a flat face a little tilted first touches on one side, and the label must not hang on
-  which step that was (the engines' contact routines differ there by a step);
+  A cup whose lip touched but is not sealed at the end of the close phase (never sealed, or
+  its seal broke and did not form again) is ``invalid: unsealed``; no lip contact by then ->
+  ``invalid: no contact``. The seal forms at any step of the press, not only at the first
+  touch, as a pressed bellows conforms: a lip that meets a flat face a little tilted first
+  touches on one side, and the label must not hang on which step that was (the engines'
+  contact routines differ there by a step); for the same reason a seal that breaks during
+  the press may form again, and what counts is the seal the lift starts with (of the 15 of
+  the 512 standard trials on which the engines disagreed on a GPU, 4 rerun on a CPU had MJX's
+  seal form and break within the press);
 - **pull**: while sealed and ``gripper_command == 1``, ``data.xfrc_applied`` puts
   ``vacuum * area`` N (times the trial's vacuum scale; rising linearly over the cup's
-  ``evacuation_time`` from the seal on, as the ejector evacuates the cup) on the object at the lip centre along -approach (towards the cup), with
-  its moment about the object's COM, and the opposite on the cup body. Set before each
+  ``evacuation_time`` from the latest seal on, as the ejector evacuates the cup) on the
+  object at the lip centre along -approach (towards the cup), with its moment about the
+  object's COM, and the opposite on the cup body. Set before each
   ``mj_step`` from the kinematics of the previous step (one step of lag in the lever arm);
-- **break** (permanent): when some rim point has leaked for ``TrialConfig.leak_window``
-  (20 ms) without interruption, a leak being the object's surface under a rim point more than
-  ``lip_tolerance`` beyond the lip plane (the seal check's criterion, applied every step
-  with ``mj_ray`` from the rim points along the approach: :func:`_rim_gaps`) —
-  which is what happens when the load exceeds the pull and the object separates, or when
-  the object rocks or slides until the lip no longer covers a surface;
+- **break** (for good once the lift has begun): when some rim point has leaked for
+  ``TrialConfig.leak_window`` (20 ms) without interruption, a leak being the object's
+  surface under a rim point more than ``lip_tolerance`` beyond the lip plane (the seal
+  check's criterion, applied every step with ``mj_ray`` from the rim points along the
+  approach: :func:`_rim_gaps`) — which is what happens when the load exceeds the pull and
+  the object separates, or when the object rocks or slides until the lip no longer covers a
+  surface;
 - **held**: still sealed at the end, the lip touching the object (within the grip window),
   risen by at least half the lift height; ``dropped`` otherwise. ``time_held`` runs to the
   break.
@@ -265,7 +271,7 @@ def _run_one(model, layout: TrialLayout, config: TrialConfig, gripper, trial: _T
     drop_step = None
     # vacuum state: lip_touched (in the close phase), sealed (pull on)
     lip_touched = sealed = False
-    sealed_at = None                              # time the seal formed (the pull ramps up from it)
+    sealed_at = None                              # time the latest seal formed (the pull ramps up from it)
     leak_since = None                             # step_end at which the current leak began
     touched = np.full(PAD_LIP + 1, -1)               # per pad code: last step_end it touched the object
     warnings0 = data.warning[layout.badqacc].number
@@ -301,7 +307,7 @@ def _run_one(model, layout: TrialLayout, config: TrialConfig, gripper, trial: _T
             touched[cpad[(cobj == obj) & (cpad > 0)]] = step_end
         if suction:
             on_lip = cobj[cpad == PAD_LIP]
-            if sealed_at is None and command[k] >= 0.5 and step_end <= end_close:
+            if not sealed and command[k] >= 0.5 and step_end <= end_close:
                 if object_index is not None:
                     on_lip = on_lip[on_lip == object_index]
                 if len(on_lip):                   # a touch before the seal: try to seal
@@ -309,9 +315,8 @@ def _run_one(model, layout: TrialLayout, config: TrialConfig, gripper, trial: _T
                     lip_touched = True
                     gaps = _rim_gaps(model, data, layout, obj, gripper, rim_local)
                     if np.all(np.abs(gaps) <= gripper.lip_tolerance):
-                        sealed = True
-                        sealed_at = step_end * dt
-            elif sealed:                          # the seal breaks, for good, when a leak lasts
+                        sealed, sealed_at, leak_since = True, step_end * dt, None
+            elif sealed:                          # the seal breaks when a leak lasts (for good after the close phase)
                 if np.any(_rim_gaps(model, data, layout, obj, gripper, rim_local) > gripper.lip_tolerance):
                     leak_since = step_end if leak_since is None else leak_since
                     if step_end - leak_since + 1 >= config.leak_window_steps:
@@ -324,7 +329,7 @@ def _run_one(model, layout: TrialLayout, config: TrialConfig, gripper, trial: _T
             if step_end == end_close:
                 if not lip_touched:
                     return result(INVALID, NO_CONTACT, obj=obj)
-                if sealed_at is None:
+                if not sealed:
                     return result(INVALID, UNSEALED, obj=obj)
                 rel_close = _object_in_tcp(layout, data, obj)
             continue

@@ -95,26 +95,46 @@ def test_grasps_on_the_surface_need_the_lip_pressed():
     assert run_suction_trials(box, on_surface, CUP, replace(CONFIG, press=0.0)).names == ["invalid: no contact"]
 
 
+def _leaking(monkeypatch, first: int, steps: int):
+    """Make rim point 0 leak (gap inf) at steps ``first`` to ``first + steps - 1`` of the C engine's trials."""
+    import mjxgrasp.rollout_mujoco as rm
+
+    rim_gaps = rm._rim_gaps
+
+    def leaky(model, data, *args):
+        gaps = rim_gaps(model, data, *args)
+        k = int(np.rint(data.time / CONFIG.timestep))
+        return np.where(np.arange(len(gaps)) == 0, np.inf, gaps) if first <= k < first + steps else gaps
+
+    monkeypatch.setattr(rm, "_rim_gaps", leaky)
+
+
 def test_a_leak_breaks_the_seal_only_when_it_lasts_the_leak_window(monkeypatch):
     """A rim leak (a gap beyond the tolerance) shorter than ``leak_window`` is forgiven: held; one
     that lasts it breaks the seal for good at its last step: dropped, held until then."""
-    import mjxgrasp.rollout_mujoco as rm
-
     dt, window = CONFIG.timestep, CONFIG.leak_window_steps
     lift_start = CONFIG.boundaries()[3]
     first = int(np.rint((lift_start + 0.1) / dt))            # the first leaking step (data.time = first * dt)
-    rim_gaps = rm._rim_gaps
     box = _scene(mg.Object.box(HALF, mass=0.2))
     outcomes = {}
     for steps in (window - 1, window):
-        def leaky(model, data, *args, _steps=steps):
-            gaps = rim_gaps(model, data, *args)
-            k = int(np.rint(data.time / dt))
-            return np.where(np.arange(len(gaps)) == 0, np.inf, gaps) if first <= k < first + _steps else gaps
-        monkeypatch.setattr(rm, "_rim_gaps", leaky)
+        _leaking(monkeypatch, first, steps)
         outcomes[steps] = run_suction_trials(box, _grasps(TOP_CENTRE), CUP, CONFIG)
     assert window > 1
     assert outcomes[window - 1].names == ["held"]
     assert outcomes[window].names == ["dropped"]
     assert np.isclose(outcomes[window].time_held[0], (first + window - 1) * dt - lift_start)
     assert outcomes[window - 1].time_held[0] > outcomes[window].time_held[0]
+
+
+def test_a_seal_broken_during_the_press_forms_again_and_the_lift_needs_one(monkeypatch):
+    """Within the close phase a broken seal forms again once the rim is within tolerance (held);
+    a cup whose seal is broken when the close phase ends is ``invalid: unsealed``, not dropped."""
+    dt = CONFIG.timestep
+    close_start, lift_start = CONFIG.boundaries()[2], CONFIG.boundaries()[3]
+    first = int(np.rint((close_start + 0.2) / dt))          # well after the seal formed
+    box = _scene(mg.Object.box(HALF, mass=0.2))
+    _leaking(monkeypatch, first, 2 * CONFIG.leak_window_steps)
+    assert run_suction_trials(box, _grasps(TOP_CENTRE), CUP, CONFIG).names == ["held"]
+    _leaking(monkeypatch, first, int(np.rint(lift_start / dt)) - first + 1)   # leaking up to the lift
+    assert run_suction_trials(box, _grasps(TOP_CENTRE), CUP, CONFIG).names == ["invalid: unsealed"]
