@@ -5,7 +5,10 @@ default scene (:meth:`mjxgrasp.Scene.packaged_food`, 6 objects, seed 0, on its t
 heuristic on the overhead camera (dense: no pruning), each with its robustness copies
 (:class:`mjxgrasp.Perturbation` defaults, seed 0) so that any number of distinct trials can be
 drawn, in the default suction trial (``trial.SUCTION_CONFIG``, 2.31 s of simulated time,
-1,155 steps of 2 ms). Measured:
+1,155 steps of 2 ms). The candidates are computed on the CPU whatever the default JAX device:
+drawn on GPUs the set was not the same from one run to the next (MuJoCo C's label counts of the
+first 512 trials differed by 6 no-contact trials between two H100 runs, under contact rules
+that could not change them), so rows could not be rechecked on another machine. Measured:
 
 * MuJoCo C (:func:`mjxgrasp.rollout_mujoco.run_trials`) on ``os.cpu_count()`` worker
   processes, on the first ``c_trials`` trials (default 32 per core): the baseline, ratio 1.0;
@@ -61,7 +64,8 @@ def standard_trials(n: int, seed: int = 0):
 
     scene = mg.Scene.packaged_food(6, seed=0)
     cup = mg.SuctionCup()
-    base = scene_suction_grasps(scene, cup, BASE_CANDIDATES, seed=seed, prune=False)
+    with jax.default_device(jax.devices("cpu")[0]):          # the same candidates, in the same order, on any machine
+        base = scene_suction_grasps(scene, cup, BASE_CANDIDATES, seed=seed, prune=False)
     return _tiled(scene, cup, base, n, mg.trial.SUCTION_CONFIG, seed)
 
 
