@@ -48,8 +48,9 @@ same constraint problem. MJX's line search runs as a ``scan`` of ``lax.cond`` th
 turns into selects, so every step pays for all ``ls_iterations``; the engine sets
 :data:`LS_ITERATIONS` (8, MuJoCo's default 50). Measured: CG with 8 line-search iterations
 runs the 512 standard trials in 100 s on an H200 against 229 s with 50 (H100), and agrees with
-C on 97.1% of them (H100; 95.5% before the seal was tried at every step of the press and the
-scene settled with prism hulls, 84.2% with 50 and before the leak window). Newton needs ~3 iterations a
+C on 98.2% of them (H100; 95.5% before the seal was tried at every step of the press, could
+form again within it, and the scene settled with prism hulls; 84.2% with 50 and before the
+leak window). Newton needs ~3 iterations a
 step to CG's ~26 (float32, CPU), yet on the GPU it did not finish those 512 trials in 420 s,
 and on a CPU it is 2x slower than CG; capping CG at 30 iterations flipped 6 of 8 labels (its
 99th percentile is 52), and a looser tolerance saves almost none (mean 27.7, 26.9, 25.9 iterations
