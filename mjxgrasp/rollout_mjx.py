@@ -20,9 +20,9 @@ the C engine's loop keeps:
   previous step's kinematics; the seal at any step of the close phase at which the cup is not
   sealed, its lip touches an object and every rim point lies within tolerance (``unsealed`` if
   the lip touched but the cup is not sealed at the end of the close phase) and the break once a
-  rim point has leaked for ``TrialConfig.leak_window``, both by :func:`mjxgrasp.vacuum.scene_seal_gaps`
-  (JAX rays against the scene's render geoms, where the C engine's per-step check uses
-  ``mj_ray``: the same geometry and criterion);
+  rim point has leaked for ``TrialConfig.leak_window``, both by
+  :func:`mjxgrasp.vacuum.scene_seal_gaps` (JAX rays against the scene's render geoms, where
+  the C engine's per-step check uses ``mj_ray``: the same geometry and criterion);
 - the object's position in the TCP frame at the end of the close phase, at the drop and at
   the end (the slip);
 - instability (non-finite ``qpos`` / ``qvel`` or an object faster than
@@ -50,12 +50,12 @@ turns into selects, so every step pays for all ``ls_iterations``; the engine set
 runs the 512 standard trials in 100 s on an H200 against 229 s with 50 (H100), and agrees with
 C on 98.2% of them (H100; 95.5% before the seal was tried at every step of the press, could
 form again within it, and the scene settled with prism hulls; 84.2% with 50 and before the
-leak window). Newton needs ~3 iterations a
-step to CG's ~26 (float32, CPU), yet on the GPU it did not finish those 512 trials in 420 s,
-and on a CPU it is 2x slower than CG; capping CG at 30 iterations flipped 6 of 8 labels (its
-99th percentile is 52), and a looser tolerance saves almost none (mean 27.7, 26.9, 25.9 iterations
-at 1e-8, 1e-6, 1e-5: the elliptic cones' conditioning, not the stopping rule, sets the count), so
-the model's tolerance is kept. Matrix products are traced at full float32 precision
+leak window). Newton needs ~3 iterations a step to CG's ~26 (float32, CPU), yet on the GPU it
+did not finish those 512 trials in 420 s, and on a CPU it is 2x slower than CG; capping CG at
+30 iterations flipped 6 of 8 labels (its 99th percentile is 52), and a looser tolerance saves
+almost none (mean 27.7, 26.9, 25.9 iterations at 1e-8, 1e-6, 1e-5: the elliptic cones'
+conditioning, not the stopping rule, sets the count), so the model's tolerance is kept.
+Matrix products are traced at full float32 precision
 (:func:`mjxgrasp.kernels.precision.full_precision`), not the TF32 GPUs default to.
 
 Not in this engine: MuJoCo's bad-acceleration warning (``mjWARN_BADQACC``) has no MJX
@@ -105,7 +105,8 @@ from .rollout_mujoco import MAX_OBJECT_SPEED
 from .scene import Scene
 from .trial import TrialConfig, gripper_command, wrist_target
 from .trial_inputs import checked_inputs, unsimulated
-from .trial_model import MJX_MAX_CONTACTS, PAD_LIP, TrialLayout, lift_directions, pad_codes, prepared_model
+from .trial_model import (MJX_MAX_CONTACTS, PAD_LEFT, PAD_LIP, PAD_RIGHT, TrialLayout, lift_directions, pad_codes,
+                          prepared_model)
 
 __all__ = ["IMPLS", "LS_ITERATIONS", "default_batch_size", "label_from_quantities", "run_trials_mjx", "trace_count"]
 
@@ -293,7 +294,7 @@ def _make_rollout(layout: _MjxLayout, config: TrialConfig, gripper, object_index
                 drop_step = jnp.where(new_drop, step_end, c["drop_step"])
             else:
                 unsealed = false
-                left, right = counts[1] > 0, counts[2] > 0
+                left, right = counts[PAD_LEFT] > 0, counts[PAD_RIGHT] > 0
                 both = left & right
                 chosen = jnp.where(jnp.any(both), jnp.argmax(both), jnp.argmax(jnp.sum(on_pad, axis=1)))
                 obj = jnp.where(at_close & (fixed_obj < 0), chosen, c["obj"]).astype(jnp.int32)

@@ -46,7 +46,7 @@ until the end of the close phase, then released; the lift goes along -approach a
 is measured along it.
 
 The model (:func:`mjxgrasp.trial_model.prepared_model`) is the one the MJX engine runs too:
-cylinders collide as prism hulls there (:mod:`mjxgrasp.trial_model`).
+cylinders collide as prism hulls there (:mod:`mjxgrasp.collision`).
 
 Suction (:func:`run_suction_trials`; the same vacuum model is meant for the MJX engine):
 
@@ -125,7 +125,8 @@ from .outcomes import (
 from .scene import RENDER_GROUPS, Scene
 from .trial import DEFAULT_CONFIG, SUCTION_CONFIG, TrialConfig, gripper_command, wrist_target
 from .trial_inputs import checked_inputs, unsimulated
-from .trial_model import PAD_LIP, TrialLayout, gripper_object_contacts, lift_directions, pad_codes, prepared_model
+from .trial_model import (PAD_LEFT, PAD_LIP, PAD_RIGHT, TrialLayout, gripper_object_contacts, lift_directions,
+                          pad_codes, prepared_model)
 
 __all__ = ["MAX_OBJECT_SPEED", "run_jaw_trials", "run_suction_trials", "run_trials"]
 
@@ -158,8 +159,6 @@ def _trajectories(config: TrialConfig, position: np.ndarray, rotation: np.ndarra
         pos.append(np.asarray(p, np.float64))
         quat.append(np.asarray(q, np.float64))
     return np.concatenate(pos), np.concatenate(quat)
-
-
 
 
 def _object_in_tcp(layout: TrialLayout, data, obj: int) -> np.ndarray:
@@ -273,7 +272,7 @@ def _run_one(model, layout: TrialLayout, config: TrialConfig, gripper, trial: _T
     lip_touched = sealed = False
     sealed_at = None                              # time the latest seal formed (the pull ramps up from it)
     leak_since = None                             # step_end at which the current leak began
-    touched = np.full(PAD_LIP + 1, -1)               # per pad code: last step_end it touched the object
+    touched = np.full(PAD_LIP + 1, -1)            # per pad code: last step_end it touched the object
     warnings0 = data.warning[layout.badqacc].number
     open_ctrl = 0.0 if suction else gripper.stroke
     for k in range(config.n_steps):
@@ -339,13 +338,13 @@ def _run_one(model, layout: TrialLayout, config: TrialConfig, gripper, trial: _T
                 if len(on_pad) == 0:
                     return result(INVALID, NO_CONTACT)
                 both = [o for o in np.unique(on_pad)
-                        if {1, 2} <= set(cpad[(cobj == o) & (cpad > 0)].tolist())]
+                        if {PAD_LEFT, PAD_RIGHT} <= set(cpad[(cobj == o) & (cpad > 0)].tolist())]
                 obj = int(both[0]) if both else _pick(on_pad, n_objects)
             elif not np.any((cobj == obj) & (cpad > 0)):
                 return result(INVALID, NO_CONTACT, obj=obj)
             rel_close = _object_in_tcp(layout, data, obj)
         elif step_end > end_close:
-            if touched[1] == step_end or touched[2] == step_end:
+            if touched[PAD_LEFT] == step_end or touched[PAD_RIGHT] == step_end:
                 drop_step = None
             elif drop_step is None:               # lost the pads: a drop unless they touch again
                 drop_step = step_end
@@ -361,7 +360,6 @@ def _run_one(model, layout: TrialLayout, config: TrialConfig, gripper, trial: _T
     time_held = float(held_time(-1 if drop_step is None else drop_step, grip or sealed or not suction, config))
     rel_end = _object_in_tcp(layout, data, obj) if drop_step is None else rel_drop
     return result(label, NONE, time_held, np.linalg.norm(rel_end - rel_close), peak[obj], obj=obj)
-
 
 
 def _scale_model(model, base: dict, layout: TrialLayout, scale: np.ndarray) -> None:
@@ -437,8 +435,9 @@ def run_trials(scene: Scene, grasps: GraspSet, gripper, config: TrialConfig | No
         docstring); default all 1.
       workers: processes (None: every core this process may use); the results do not depend on it.
       recorder_factory: for logging: ``recorder_factory(j, model, layout)`` gives the recorder
-        of the j-th valid trial, given the trial model and its :class:`~mjxgrasp.trial_model.TrialLayout` (``recorder(data,
-        obj)`` after every step); only with ``workers=1``.
+        of the j-th valid trial, given the trial model and its
+        :class:`~mjxgrasp.trial_model.TrialLayout` (``recorder(data, obj)`` after every step);
+        only with ``workers=1``.
 
     Returns:
       :class:`~mjxgrasp.outcomes.Outcomes` of N trials: ``time_held`` (s from the lift's
