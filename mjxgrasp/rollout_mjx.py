@@ -1,12 +1,13 @@
 """MJX engine for grasp trials, jaw and suction: the same trial and labels as :mod:`mjxgrasp.rollout_mujoco`.
 
 The model is the C engine's (:func:`mjxgrasp.trial_model.prepared_model`, put on the
-device with ``mjx.put_model``). Every trial is one ``jax.lax.scan`` over the steps of the
-trial, and trials run as one ``jax.vmap`` over a batch. Inside the scan, step ``k`` sets
-the mocap target from :func:`mjxgrasp.trial.wrist_target` and the gripper's command from
+device with ``mjx.put_model``). A batch of trials is one ``jax.lax.scan`` over the steps of
+the trial with the batch's states in its carry. Step ``k`` sets, per trial (``jax.vmap``), the
+mocap target from :func:`mjxgrasp.trial.wrist_target` and the gripper's command from
 :func:`mjxgrasp.trial.gripper_command` at ``t_k = k * timestep`` (the very functions, not
-precomputed arrays), calls ``mjx.step`` and updates, in the carry, exactly the quantities
-the C engine's loop keeps:
+precomputed arrays), calls the batched ``mjx.step``, reduces the batch's contacts per trial
+(:mod:`mjxgrasp.mjx_contacts`, either data layout) and updates, per trial, exactly the
+quantities the C engine's loop keeps:
 
 - pre-grasp collision: any active gripper / non-gripper contact after ``mjx.forward`` of
   the initial state (t = 0);
@@ -63,11 +64,24 @@ counterpart, so only the NaN and speed checks mark a trial unstable. MJX runs in
 (unless ``jax_enable_x64`` is on) while the C engine runs in float64: labels agree away from
 the physical limits, metrics (slip, peak force, time held) agree only approximately.
 
-``impl``: ``"jax"`` (MJX's JAX implementation, the default and the one tested here) or
-``"warp"`` (MuJoCo Warp, which mujoco-mjx bundles; needs NVIDIA Warp, ``warp-lang``,
-installed, else a ValueError). This engine reads the contact list of MJX's JAX data layout;
-the Warp layout was not available to test against here (no ``warp-lang`` on either
-machine), so ``"warp"`` is passed to ``mjx.put_model`` as is and is untested.
+``impl``: ``"jax"`` (MJX's JAX implementation) or ``"warp"`` (MuJoCo Warp, which
+mujoco-mjx bundles; needs NVIDIA Warp, ``warp-lang``: the ``warp`` and ``test`` extras install
+it); ``impl=None`` picks ``"warp"`` where warp-lang is installed, else ``"jax"``
+(:func:`default_impl`). Both run the same model, trial and bookkeeping; what differs:
+
+- contacts: the JAX implementation evaluates a fixed list per trial (the
+  :data:`~mjxgrasp.trial_model.MJX_MAX_CONTACTS` closest candidates), MuJoCo Warp one list for
+  the whole batch with room for that many contacts per trial on average and up to that many
+  contacts' constraint rows per trial (:func:`_warp_data_sizes`; a warning tells when a trial
+  overflowed either);
+- speed and agreement, measured on an H100 against MuJoCo C on the machine's 16 cores (standard
+  set of ``mjxgrasp bench rollout``, BENCHMARKS.md): MuJoCo Warp ran 16,384 trials as one batch
+  at 388 trials/s (10.5x C's 37.0 trials/s) and gave C's labels on 99.7% of 2,048 trials; the
+  JAX implementation ran 22.9 trials/s at batch 4,096 and agreed on 97.5% of 512;
+- determinism: MuJoCo Warp fills its contact list with atomic operations, so the order of a
+  trial's contacts, and with it the last bits of its solution, changes from run to run: 0.16%
+  of 16,384 labels changed between two identical runs on the H100. Bitwise-repeatable labels
+  come from the C engine.
 
 Compilation: the jitted rollout is cached per (scene MJCF, gripper, config, object_index,
 impl) and compiled once per batch size; a second call with the same ones does not retrace
@@ -105,15 +119,19 @@ from .rollout_mujoco import MAX_OBJECT_SPEED
 from .scene import Scene
 from .trial import TrialConfig, gripper_command, wrist_target
 from .trial_inputs import checked_inputs, unsimulated
+from .mjx_contacts import contact_rows, contact_stats, is_warp
 from .trial_model import (MJX_MAX_CONTACTS, PAD_LEFT, PAD_LIP, PAD_RIGHT, TrialLayout, lift_directions, pad_codes,
                           prepared_model)
 
-__all__ = ["IMPLS", "LS_ITERATIONS", "default_batch_size", "label_from_quantities", "run_trials_mjx", "trace_count"]
+__all__ = ["IMPLS", "LS_ITERATIONS", "available_impls", "default_batch_size", "default_impl", "label_from_quantities", "run_trials_mjx", "trace_count"]
 
 IMPLS = ("jax", "warp")
 #: Line-search iterations of MJX's solver per solver iteration (module docstring: "Solver").
 LS_ITERATIONS = 8
 _TRACES = [0]
+# MuJoCo Warp's overflow bits (mujoco_warp OverflowType) that drop contacts or constraint rows:
+# NEFC, NJMAX_NNZ, BROADPHASE, NARROWPHASE, CCD.
+_WARP_DROPPED = 0b11111
 
 
 def trace_count() -> int:
@@ -121,9 +139,21 @@ def trace_count() -> int:
     return _TRACES[0]
 
 
-def default_batch_size(n: int) -> int:
+def available_impls() -> tuple[str, ...]:
+    """The MJX implementations this process can run: ``"jax"``, and ``"warp"`` where warp-lang is installed."""
+    return IMPLS if importlib.util.find_spec("warp") is not None else IMPLS[:1]
+
+
+def default_impl() -> str:
+    """The implementation ``impl=None`` picks: ``"warp"`` where warp-lang is installed, else ``"jax"``."""
+    return available_impls()[-1]
+
+
+def default_batch_size(n: int, impl: str = "jax") -> int:
     """Trials per vmapped call for ``n`` trials: the next power of two >= n (few distinct compiles),
-    capped at 4,096 on an accelerator (fits a 80 GB GPU with room) and 8 on a CPU.
+    capped on an accelerator at 4,096 for ``impl="jax"`` (fits a 80 GB GPU with room) and 16,384
+    for ``"warp"`` (an H100 ran 16,384 default-scene trials 15% faster as one batch than as two of
+    8,192), and at 8 on a CPU.
 
     The CPU cap is a workaround: on a 2-core CPU (jax 0.10.2), batches of 16 and 32 trials of
     the default scene hung in XLA's CPU runtime after compiling (4 of 4 runs: 0% CPU, the main
@@ -131,41 +161,47 @@ def default_batch_size(n: int) -> int:
     ``--xla_cpu_multi_thread_eigen=false`` nor ``jax_cpu_enable_async_dispatch=False`` helped),
     while batches of 8 finished (3 of 3). MJX on a CPU is slow anyway; the C engine is the CPU path.
     """
-    cap = 8 if jax.default_backend() == "cpu" else 4096
+    cap = 8 if jax.default_backend() == "cpu" else 16384 if impl == "warp" else 4096
     return int(min(cap, 1 << max(0, int(np.ceil(np.log2(max(n, 1)))))))
 
 
-class _MjxLayout(TrialLayout):
-    """The C engine's indices plus MJX's (fixed) contact list layout."""
-
-    def __init__(self, model, names, n_objects: int, data0):
-        super().__init__(model, names, n_objects)
-        self.c_efc = np.asarray(data0._impl.contact.efc_address)     # row of the normal force (elliptic cone)
+_KINEMATICS = ("qpos", "qvel", "xpos", "xquat", "xipos", "site_xpos", "site_xmat", "xfrc_applied", "mocap_pos",
+               "mocap_quat", "ctrl")
 
 
-def _active(d):
-    c = d._impl.contact
-    return c.dist < c.includemargin
+def _kinematics(d) -> dict:
+    """The fields of a batch of states that the per-trial bookkeeping reads (leading batch axis)."""
+    kin = {name: getattr(d, name) for name in _KINEMATICS}
+    kin["overflow"] = d._impl.overflow if is_warp(d) else jnp.zeros(d.qpos.shape[0], jnp.int32)
+    return kin
 
 
-def _classify(layout, d):
-    """Per MJX contact row: (gripper vs other geom, object index of gripper-object rows else -1, pad code else 0)."""
-    geom = d._impl.contact.geom.reshape(-1, 2)
-    g1, g2 = geom[:, 0], geom[:, 1]
-    gg, gp, go = (jnp.asarray(a) for a in (layout.geom_gripper, layout.geom_pad, layout.geom_object))
-    grip1, grip2 = gg[g1], gg[g2]
-    other = grip1 != grip2
-    obj = jnp.where(other, jnp.where(grip1, go[g2], go[g1]), -1)
-    pad = jnp.where(obj >= 0, jnp.where(grip1, gp[g1], gp[g2]), 0)
-    return other, obj, pad
+def _in_frame(kin, site: int, point):
+    return kin["site_xmat"][site].reshape(3, 3).T @ (point - kin["site_xpos"][site])
 
 
-def _in_frame(d, site: int, point):
-    return d.site_xmat[site].reshape(3, 3).T @ (point - d.site_xpos[site])
+def _scaled_models(m, scale, obj_body):
+    """The batch's models (per-trial friction, object mass and inertia, leading axis B) and the
+    ``in_axes`` that vmap them over those three fields only."""
+    def batched(x):
+        return jnp.broadcast_to(x, (len(scale),) + x.shape)
+
+    friction = batched(m.geom_friction).at[:, :, 0].multiply(scale[:, :1])
+    mass = batched(m.body_mass).at[:, obj_body].multiply(scale[:, 1:2])
+    inertia = batched(m.body_inertia).at[:, obj_body].multiply(scale[:, 1:2, None])
+    models = m.replace(geom_friction=friction, body_mass=mass, body_inertia=inertia)
+    axes = jax.tree_util.tree_map(lambda _: None, m).replace(geom_friction=0, body_mass=0, body_inertia=0)
+    return models, axes
 
 
-def _make_rollout(layout: _MjxLayout, config: TrialConfig, gripper, object_index, n_objects: int, geometry):
-    """jit(vmap(trial)) for one model / config / object choice; the mjx model and data are arguments."""
+def _make_rollout(layout: TrialLayout, config: TrialConfig, gripper, object_index, n_objects: int, geometry,
+                  efc_address):
+    """jit of the batched trial for one model / config / object choice; the mjx model and data are arguments.
+
+    The scan runs over the steps of the trial with the whole batch in its carry: the controls of
+    every trial (vmapped), one batched ``mjx.step``, the batch's contact statistics
+    (:mod:`mjxgrasp.mjx_contacts`, either data layout) and every trial's bookkeeping (vmapped).
+    """
     from mujoco import mjx
 
     suction = layout.suction
@@ -173,8 +209,6 @@ def _make_rollout(layout: _MjxLayout, config: TrialConfig, gripper, object_index
     b = config.boundaries()
     n_steps = config.n_steps
     end_close = int(np.rint(b[3] / dt))
-    c_efc = jnp.asarray(np.maximum(layout.c_efc, 0))
-    c_has_efc = jnp.asarray(layout.c_efc >= 0)
     obj_ids = jnp.arange(n_objects)
     qa = layout.wrist_qadr
     obj_qadr = jnp.asarray(layout.object_qadr)
@@ -190,159 +224,210 @@ def _make_rollout(layout: _MjxLayout, config: TrialConfig, gripper, object_index
         radius, tol = jnp.float32(gripper.radius), jnp.float32(gripper.lip_tolerance)
         pulled = jnp.asarray(np.append(layout.object_body, layout.cup_body))
 
-    def pose(d, obj):
-        return jax.lax.dynamic_slice(d.qpos, (obj_qadr[obj],), (7,))
+    def stats_of(d):
+        rows = contact_rows(d, efc_address)
+        return contact_stats(rows, layout.geom_gripper, layout.geom_pad, layout.geom_object, pads,
+                             d.qpos.shape[0], n_objects)
 
-    def contact_stats(d):
-        act = _active(d)
-        _, c_obj, c_pad = _classify(layout, d)
-        on_obj = act[None, :] & (c_obj[None, :] == obj_ids[:, None])             # (n_obj, ncon)
-        on_pad = on_obj & (c_pad[None, :] > 0)
-        counts = {code: jnp.sum(on_pad & (c_pad[None, :] == code), axis=1) for code in pads}
-        normal = jnp.where(c_has_efc, d._impl.efc_force[c_efc], 0.0)
-        force = jnp.sum(jnp.where(on_obj, normal[None, :], 0.0), axis=1)
-        return on_pad, counts, force
+    def pose(kin, obj):
+        return jax.lax.dynamic_slice(kin["qpos"], (obj_qadr[obj],), (7,))
 
-    def gaps(d, obj):
-        poses = jnp.concatenate([d.xpos[obj_body], d.xquat[obj_body]], axis=1)
-        axis = d.site_xmat[layout.lip_site].reshape(3, 3)[:, 2]
-        return vacuum.scene_seal_gaps(arrays, geom_object, poses, d.site_xpos[layout.lip_site], axis, radius, tol, obj)
+    def gaps(kin, obj):
+        poses = jnp.concatenate([kin["xpos"][obj_body], kin["xquat"][obj_body]], axis=1)
+        axis = kin["site_xmat"][layout.lip_site].reshape(3, 3)[:, 2]
+        return vacuum.scene_seal_gaps(arrays, geom_object, poses, kin["site_xpos"][layout.lip_site], axis, radius,
+                                      tol, obj)
 
-    def pull_forces(d, obj, pull):
+    def pull_forces(kin, obj, pull):
         """xfrc_applied rows of the objects and the cup: the vacuum pull (zero where ``pull`` is 0)."""
-        point = d.site_xpos[layout.lip_site]
-        force = -pull * d.site_xmat[layout.lip_site].reshape(3, 3)[:, 2]
+        point = kin["site_xpos"][layout.lip_site]
+        force = -pull * kin["site_xmat"][layout.lip_site].reshape(3, 3)[:, 2]
         on = jnp.zeros((n_objects + 1, 3), force.dtype).at[obj].set(force).at[n_objects].set(-force)
-        torque = jnp.cross(point[None, :] - d.xipos[pulled], on)
-        return d.xfrc_applied.at[pulled].set(jnp.concatenate([on, torque], axis=1))
+        torque = jnp.cross(point[None, :] - kin["xipos"][pulled], on)
+        return kin["xfrc_applied"].at[pulled].set(jnp.concatenate([on, torque], axis=1))
 
-    def trial(m, d0, position, rotation, scale, lift_dir):
-        _TRACES[0] += 1
-        m = m.replace(geom_friction=m.geom_friction.at[:, 0].multiply(scale[0]),
-                      body_mass=m.body_mass.at[obj_body].multiply(scale[1]),
-                      body_inertia=m.body_inertia.at[obj_body].multiply(scale[1]))
-        pull = (gripper.max_pull if suction else 0.0) * scale[2]
+    def placed(kin, position, rotation):
+        """One trial's state fields at t = 0: the wrist and its target at the pre-grasp pose, the jaw open."""
         p0, r0 = wrist_target(config, position, rotation, jnp.float32(0.0))
         q0 = kr.mat_to_quat(r0)
-        d = d0.replace(
-            qpos=d0.qpos.at[qa:qa + 3].set(p0).at[qa + 3:qa + 7].set(q0),
-            mocap_pos=d0.mocap_pos.at[layout.mocap].set(p0),
-            mocap_quat=d0.mocap_quat.at[layout.mocap].set(q0))
+        fields = {"qpos": kin["qpos"].at[qa:qa + 3].set(p0).at[qa + 3:qa + 7].set(q0),
+                  "mocap_pos": kin["mocap_pos"].at[layout.mocap].set(p0),
+                  "mocap_quat": kin["mocap_quat"].at[layout.mocap].set(q0)}
         if not suction:
-            d = d.replace(ctrl=d.ctrl.at[layout.actuator].set(stroke))
-        d = mjx.forward(m, d)
-        collision = jnp.any(_active(d) & _classify(layout, d)[0])
-        start = d.qpos[obj_qadr[:, None] + jnp.arange(3)]
-        held_q = d.qpos[layout.object_q]
-        zero3 = jnp.zeros(3, d.qpos.dtype)
+            fields["ctrl"] = kin["ctrl"].at[layout.actuator].set(stroke)
+        return fields
+
+    def carry0(kin, stats):
+        collision = stats.gripper_other
+        zero3 = jnp.zeros(3, kin["qpos"].dtype)
         false = jnp.bool_(False)
-        carry0 = {
-            "d": d, "stopped": collision, "reason": jnp.where(collision, COLLISION, NONE).astype(jnp.int32),
-            "obj": jnp.int32(max(fixed_obj, 0)), "peak": jnp.zeros(n_objects, d.qpos.dtype),
-            "rel_close": zero3, "rel_drop": zero3, "drop_step": jnp.int32(-1), "final": pose(d, max(fixed_obj, 0)),
+        return {
+            "stopped": collision, "reason": jnp.where(collision, COLLISION, NONE).astype(jnp.int32),
+            "obj": jnp.int32(max(fixed_obj, 0)), "peak": jnp.zeros(n_objects, kin["qpos"].dtype),
+            "rel_close": zero3, "rel_drop": zero3, "drop_step": jnp.int32(-1), "final": pose(kin, max(fixed_obj, 0)),
             "touched": jnp.full(len(pads), -1, jnp.int32), "rel_end": zero3, "lip_touched": false,
-            "sealed": false,
-            "most_contacts": jnp.int32(0), "leak_since": jnp.int32(-1),
-            "sealed_at": jnp.float32(-1.0)}                     # the latest seal's time (< 0: none yet)
+            "sealed": false, "most_contacts": jnp.int32(0), "leak_since": jnp.int32(-1),
+            "sealed_at": jnp.float32(-1.0),                     # the latest seal's time (< 0: none yet)
+            "start": kin["qpos"][obj_qadr[:, None] + jnp.arange(3)], "held_q": kin["qpos"][layout.object_q],
+            "overflow": jnp.int32(0)}
 
-        def body(c, k):
-            d = c["d"]
-            t = k.astype(jnp.float32) * jnp.float32(dt)
-            p, r = wrist_target(config, position, rotation, t)
-            closed = gripper_command(config, t) >= 0.5
-            d = d.replace(mocap_pos=d.mocap_pos.at[layout.mocap].set(p),
-                          mocap_quat=d.mocap_quat.at[layout.mocap].set(kr.mat_to_quat(r)))
-            if config.free_floating:
-                hold = k < end_close
-                d = d.replace(qpos=d.qpos.at[layout.object_q].set(jnp.where(hold, held_q, d.qpos[layout.object_q])),
-                              qvel=d.qvel.at[layout.object_v].set(jnp.where(hold, 0.0, d.qvel[layout.object_v])))
-            if suction:
-                ramp = jnp.minimum(1.0, (t - c["sealed_at"]) / gripper.evacuation_time)
-                d = d.replace(xfrc_applied=pull_forces(d, c["obj"], jnp.where(c["sealed"] & closed, pull * ramp, 0.0)))
-            else:
-                d = d.replace(ctrl=d.ctrl.at[layout.actuator].set(jnp.where(closed, 0.0, stroke)))
-            d = mjx.step(m, d)
-            live = ~c["stopped"]
-            speed = jnp.max(jnp.linalg.norm(d.qvel[layout.object_lin].reshape(-1, 3), axis=1))
-            bad = ~(jnp.all(jnp.isfinite(d.qpos)) & jnp.all(jnp.isfinite(d.qvel))) | (speed > MAX_OBJECT_SPEED)
-            unstable = live & bad
-            on_pad, counts, force = contact_stats(d)
-            ok = live & ~bad
-            peak = jnp.where(ok, jnp.maximum(c["peak"], force), c["peak"])
-            step_end = k + 1
-            at_close = ok & (step_end == end_close)
-            after = ok & (step_end > end_close)
-            lip_touched, sealed = c["lip_touched"], c["sealed"]
-            known = (fixed_obj >= 0) | (lip_touched if suction else step_end > end_close)   # the C engine's obj
-            touch_now = jnp.stack([counts[code][c["obj"]] > 0 for code in pads])
-            touched = jnp.where(ok & known & touch_now, step_end, c["touched"]).astype(jnp.int32)
-            if suction:
-                lip = counts[PAD_LIP] if fixed_obj < 0 else jnp.where(obj_ids == fixed_obj, counts[PAD_LIP], 0)
-                trying = ok & ~sealed & closed & (step_end <= end_close) & jnp.any(lip > 0)
-                obj = jnp.where(trying, jnp.argmax(lip), c["obj"]).astype(jnp.int32)
-                g = gaps(d, obj)
-                seals = trying & jnp.all(jnp.abs(g) <= tol)
-                leaking = ok & sealed & jnp.any(g > tol)
-                leak_since = jnp.where(leaking, jnp.where(c["leak_since"] < 0, step_end, c["leak_since"]), -1)
-                broke = leaking & (step_end - leak_since + 1 >= leak_steps)
-                lip_touched = lip_touched | trying
-                sealed = seals | (sealed & ~broke)
-                no_contact = at_close & ~lip_touched
-                sealed_at = jnp.where(seals, step_end.astype(jnp.float32) * jnp.float32(dt), c["sealed_at"])
-                unsealed = at_close & lip_touched & ~sealed
-                new_drop = broke & (step_end > end_close)
-                drop_step = jnp.where(new_drop, step_end, c["drop_step"])
-            else:
-                unsealed = false
-                left, right = counts[PAD_LEFT] > 0, counts[PAD_RIGHT] > 0
-                both = left & right
-                chosen = jnp.where(jnp.any(both), jnp.argmax(both), jnp.argmax(jnp.sum(on_pad, axis=1)))
-                obj = jnp.where(at_close & (fixed_obj < 0), chosen, c["obj"]).astype(jnp.int32)
-                touching = jnp.any(on_pad[obj])
-                no_contact = at_close & ~touching
-                new_drop = after & ~touching & (c["drop_step"] < 0)
-                drop_step = jnp.where(after & touching, -1, jnp.where(new_drop, step_end, c["drop_step"]))
-            rel = _in_frame(d, layout.tcp, d.xpos[obj_body[obj]])
-            reason = jnp.where(unstable, UNSTABLE, jnp.where(unsealed, UNSEALED,
-                                                             jnp.where(no_contact, NO_CONTACT, c["reason"])))
-            last = ok & (step_end == n_steps)
-            return {"d": d, "stopped": c["stopped"] | unstable | unsealed | no_contact,
-                    "reason": reason.astype(jnp.int32), "obj": obj, "peak": peak,
-                    "rel_close": jnp.where(at_close, rel, c["rel_close"]),
-                    "rel_drop": jnp.where(new_drop, rel, c["rel_drop"]), "drop_step": drop_step.astype(jnp.int32),
-                    "final": jnp.where(live, pose(d, obj), c["final"]),     # the C engine's pose at its return
-                    "touched": touched, "rel_end": jnp.where(last, rel, c["rel_end"]),
-                    "lip_touched": lip_touched, "sealed": sealed,
-                    "most_contacts": jnp.maximum(c["most_contacts"], jnp.sum(_active(d)).astype(jnp.int32)),
-                    "leak_since": leak_since.astype(jnp.int32) if suction else c["leak_since"],
-                    "sealed_at": sealed_at if suction else c["sealed_at"]}, None
+    def controls(c, kin, position, rotation, pull, k):
+        """One trial's state fields before step ``k``: wrist target, jaw command or vacuum pull, free-floating hold."""
+        t = k.astype(jnp.float32) * jnp.float32(dt)
+        p, r = wrist_target(config, position, rotation, t)
+        closed = gripper_command(config, t) >= 0.5
+        fields = {"mocap_pos": kin["mocap_pos"].at[layout.mocap].set(p),
+                  "mocap_quat": kin["mocap_quat"].at[layout.mocap].set(kr.mat_to_quat(r))}
+        if config.free_floating:
+            hold = k < end_close
+            fields["qpos"] = kin["qpos"].at[layout.object_q].set(
+                jnp.where(hold, c["held_q"], kin["qpos"][layout.object_q]))
+            fields["qvel"] = kin["qvel"].at[layout.object_v].set(jnp.where(hold, 0.0, kin["qvel"][layout.object_v]))
+        if suction:
+            ramp = jnp.minimum(1.0, (t - c["sealed_at"]) / gripper.evacuation_time)
+            fields["xfrc_applied"] = pull_forces(kin, c["obj"], jnp.where(c["sealed"] & closed, pull * ramp, 0.0))
+        else:
+            fields["ctrl"] = kin["ctrl"].at[layout.actuator].set(jnp.where(closed, 0.0, stroke))
+        return fields
 
-        c, _ = jax.lax.scan(body, carry0, jnp.arange(n_steps, dtype=jnp.int32))
+    def update(c, kin, stats, k):
+        """One trial's bookkeeping after step ``k`` (the C engine's loop body)."""
+        t = k.astype(jnp.float32) * jnp.float32(dt)
+        closed = gripper_command(config, t) >= 0.5
+        live = ~c["stopped"]
+        speed = jnp.max(jnp.linalg.norm(kin["qvel"][layout.object_lin].reshape(-1, 3), axis=1))
+        bad = ~(jnp.all(jnp.isfinite(kin["qpos"])) & jnp.all(jnp.isfinite(kin["qvel"]))) | (speed > MAX_OBJECT_SPEED)
+        unstable = live & bad
+        counts = dict(zip(pads, stats.pad_counts))
+        ok = live & ~bad
+        peak = jnp.where(ok, jnp.maximum(c["peak"], stats.force), c["peak"])
+        step_end = k + 1
+        at_close = ok & (step_end == end_close)
+        after = ok & (step_end > end_close)
+        lip_touched, sealed = c["lip_touched"], c["sealed"]
+        known = (fixed_obj >= 0) | (lip_touched if suction else step_end > end_close)   # the C engine's obj
+        touch_now = jnp.stack([counts[code][c["obj"]] > 0 for code in pads])
+        touched = jnp.where(ok & known & touch_now, step_end, c["touched"]).astype(jnp.int32)
+        leak_since, sealed_at = c["leak_since"], c["sealed_at"]
+        if suction:
+            lip = counts[PAD_LIP] if fixed_obj < 0 else jnp.where(obj_ids == fixed_obj, counts[PAD_LIP], 0)
+            trying = ok & ~sealed & closed & (step_end <= end_close) & jnp.any(lip > 0)
+            obj = jnp.where(trying, jnp.argmax(lip), c["obj"]).astype(jnp.int32)
+            g = gaps(kin, obj)
+            seals = trying & jnp.all(jnp.abs(g) <= tol)
+            leaking = ok & sealed & jnp.any(g > tol)
+            leak_since = jnp.where(leaking, jnp.where(leak_since < 0, step_end, leak_since), -1).astype(jnp.int32)
+            broke = leaking & (step_end - leak_since + 1 >= leak_steps)
+            lip_touched = lip_touched | trying
+            sealed = seals | (sealed & ~broke)
+            no_contact = at_close & ~lip_touched
+            sealed_at = jnp.where(seals, step_end.astype(jnp.float32) * jnp.float32(dt), sealed_at)
+            unsealed = at_close & lip_touched & ~sealed
+            new_drop = broke & (step_end > end_close)
+            drop_step = jnp.where(new_drop, step_end, c["drop_step"])
+        else:
+            unsealed = jnp.bool_(False)
+            pad_contacts = counts[PAD_LEFT] + counts[PAD_RIGHT]
+            both = (counts[PAD_LEFT] > 0) & (counts[PAD_RIGHT] > 0)
+            chosen = jnp.where(jnp.any(both), jnp.argmax(both), jnp.argmax(pad_contacts))
+            obj = jnp.where(at_close & (fixed_obj < 0), chosen, c["obj"]).astype(jnp.int32)
+            touching = pad_contacts[obj] > 0
+            no_contact = at_close & ~touching
+            new_drop = after & ~touching & (c["drop_step"] < 0)
+            drop_step = jnp.where(after & touching, -1, jnp.where(new_drop, step_end, c["drop_step"]))
+        rel = _in_frame(kin, layout.tcp, kin["xpos"][obj_body[obj]])
+        reason = jnp.where(unstable, UNSTABLE, jnp.where(unsealed, UNSEALED,
+                                                         jnp.where(no_contact, NO_CONTACT, c["reason"])))
+        last = ok & (step_end == n_steps)
+        return {**c, "stopped": c["stopped"] | unstable | unsealed | no_contact,
+                "reason": reason.astype(jnp.int32), "obj": obj, "peak": peak,
+                "rel_close": jnp.where(at_close, rel, c["rel_close"]),
+                "rel_drop": jnp.where(new_drop, rel, c["rel_drop"]), "drop_step": drop_step.astype(jnp.int32),
+                "final": jnp.where(live, pose(kin, obj), c["final"]),     # the C engine's pose at its return
+                "touched": touched, "rel_end": jnp.where(last, rel, c["rel_end"]),
+                "lip_touched": lip_touched, "sealed": sealed,
+                "most_contacts": jnp.maximum(c["most_contacts"], stats.n_active),
+                "leak_since": leak_since, "sealed_at": sealed_at, "overflow": c["overflow"] | kin["overflow"]}
+
+    def result(c, kin, lift_dir):
         obj = c["obj"]
-        risen = (c["d"].qpos[obj_qadr[obj] + jnp.arange(3)] - start[obj]) @ lift_dir
+        risen = (kin["qpos"][obj_qadr[obj] + jnp.arange(3)] - c["start"][obj]) @ lift_dir
         return {"reason": c["reason"], "touched": c["touched"], "sealed": c["sealed"], "risen": risen,
                 "drop_step": c["drop_step"], "rel_close": c["rel_close"], "rel_drop": c["rel_drop"],
-                "rel_end": c["rel_end"], "peak": c["peak"][obj], "final": c["final"], "most_contacts": c["most_contacts"]}
+                "rel_end": c["rel_end"], "peak": c["peak"][obj], "final": c["final"],
+                "most_contacts": c["most_contacts"], "overflow": c["overflow"]}
 
-    return jax.jit(full_precision(jax.vmap(trial, in_axes=(None, None, 0, 0, 0, 0))))
+    def rollout(m, d0, position, rotation, scale, lift_dir):
+        _TRACES[0] += 1
+        models, axes = _scaled_models(m, scale, obj_body)
+        step = jax.vmap(mjx.step, in_axes=(axes, 0))
+        pull = (gripper.max_pull if suction else 0.0) * scale[:, 2]
+        d = jax.vmap(lambda _: d0)(jnp.arange(len(position)))
+        d = d.replace(**jax.vmap(placed)(_kinematics(d), position, rotation))
+        d = jax.vmap(mjx.forward, in_axes=(axes, 0))(models, d)
+        lanes = jax.vmap(carry0)(_kinematics(d), stats_of(d))
+
+        def body(carry, k):
+            d, lanes = carry
+            fields = jax.vmap(controls, in_axes=(0, 0, 0, 0, 0, None))(lanes, _kinematics(d), position, rotation,
+                                                                         pull, k)
+            d = step(models, d.replace(**fields))
+            lanes = jax.vmap(update, in_axes=(0, 0, 0, None))(lanes, _kinematics(d), stats_of(d), k)
+            return (d, lanes), None
+
+        (d, lanes), _ = jax.lax.scan(body, (d, lanes), jnp.arange(n_steps, dtype=jnp.int32))
+        return jax.vmap(result)(lanes, _kinematics(d), lift_dir)
+
+    return jax.jit(full_precision(rollout))
+
+
+def _warp_data_sizes(model, batch_size: int) -> dict:
+    """MuJoCo Warp's contact and constraint capacities for a batch: :data:`MJX_MAX_CONTACTS`
+    contacts per trial on average (one list for the batch), and per trial the constraint rows of
+    that many contacts of the model's largest condim (elliptic cones) plus its equality and joint rows."""
+    condim = int(np.max(model.geom_condim)) if model.ngeom else 1
+    njmax = MJX_MAX_CONTACTS * condim + 6 * model.neq + model.njnt
+    return {"naconmax": batch_size * MJX_MAX_CONTACTS, "njmax": int(njmax)}
+
+
+class _Engine:
+    """The trial model on the device, its compiled rollout and its initial data per batch size."""
+
+    def __init__(self, scene: Scene, gripper, config: TrialConfig, object_index, impl: str):
+        import mujoco
+        from mujoco import mjx
+
+        model, names = prepared_model(scene, gripper, config)
+        model.opt.solver = mujoco.mjtSolver.mjSOL_CG          # module docstring: "Solver"
+        model.opt.ls_iterations = LS_ITERATIONS
+        self.model, self.impl = model, impl
+        m = mjx.put_model(model, impl=impl)
+        if impl == "warp":                                     # overflows are read from the data and warned about
+            m = m.replace(opt=m.opt.replace(_impl=m.opt._impl.replace(warn_overflow=0)))
+            efc_address = None
+        else:
+            efc_address = np.asarray(mjx.make_data(m)._impl.contact.efc_address)
+        self.m = m
+        self.layout = TrialLayout(model, names, len(scene.objects))
+        geometry = scene._geometry
+        self.rollout = _make_rollout(self.layout, config, gripper, object_index, len(scene.objects),
+                                     (geometry.arrays, geometry.geom_object), efc_address)
+        self._data = {}
+
+    def data(self, batch_size: int):
+        """The unbatched initial ``mjx.Data`` (Warp's is sized for ``batch_size`` trials)."""
+        from mujoco import mjx
+
+        key = batch_size if self.impl == "warp" else 0
+        if key not in self._data:
+            sizes = _warp_data_sizes(self.model, batch_size) if self.impl == "warp" else {}
+            self._data[key] = mjx.make_data(self.model if self.impl == "warp" else self.m, impl=self.impl, **sizes)
+        return self._data[key]
 
 
 @lru_cache(maxsize=8)
-def _engine(mjcf: str, gripper, config: TrialConfig, object_index, impl: str, _scene_ref):
-    import mujoco
-    from mujoco import mjx
-
-    scene = _scene_ref[0]
-    model, names = prepared_model(scene, gripper, config)
-    model.opt.solver = mujoco.mjtSolver.mjSOL_CG          # module docstring: "Solver"
-    model.opt.ls_iterations = LS_ITERATIONS
-    m = mjx.put_model(model, impl=impl)
-    d0 = mjx.make_data(m)
-    layout = _MjxLayout(model, names, len(scene.objects), d0)
-    geometry = scene._geometry
-    fn = _make_rollout(layout, config, gripper, object_index, len(scene.objects),
-                       (geometry.arrays, geometry.geom_object))
-    return m, d0, fn
+def _engine(mjcf: str, gripper, config: TrialConfig, object_index, impl: str, _scene_ref) -> _Engine:
+    return _Engine(_scene_ref[0], gripper, config, object_index, impl)
 
 
 class _Ref(tuple):
@@ -355,10 +440,11 @@ class _Ref(tuple):
         return 0
 
 
-
 def _check_impl(impl) -> str:
+    if impl is None:
+        return default_impl()
     if impl not in IMPLS:
-        fail("impl", f"one of {IMPLS}", repr(impl))
+        fail("impl", f"None or one of {IMPLS}", repr(impl))
     if impl == "warp" and importlib.util.find_spec("warp") is None:
         fail("impl", '"jax", or "warp" with NVIDIA Warp (warp-lang) installed', '"warp" without warp-lang')
     return impl
@@ -366,7 +452,7 @@ def _check_impl(impl) -> str:
 
 def run_trials_mjx(scene: Scene, grasps: GraspSet, gripper, config: TrialConfig | None = None, *,
                    object_index: int | None = None, scales=None, batch_size: int | None = None,
-                   impl: str = "jax") -> Outcomes:
+                   impl: str | None = None) -> Outcomes:
     """Run one trial per valid grasp on MJX (``jax.vmap`` of a ``lax.scan``) and label it, jaw or cup.
 
     Same trial, labels and metrics as :func:`mjxgrasp.rollout_mujoco.run_trials` (see the
@@ -383,7 +469,7 @@ def run_trials_mjx(scene: Scene, grasps: GraspSet, gripper, config: TrialConfig 
         by default). Bounds device memory: a chunk holds ``batch_size`` MJX states. The
         compiled rollout is reused for every chunk and every later call with the same scene,
         gripper, config, object_index, impl and batch size.
-      impl: MJX implementation, "jax" or "warp" (module docstring).
+      impl: MJX implementation, "jax" or "warp"; None: :func:`default_impl` (module docstring).
 
     Returns:
       :class:`~mjxgrasp.outcomes.Outcomes` of N trials.
@@ -399,8 +485,9 @@ def run_trials_mjx(scene: Scene, grasps: GraspSet, gripper, config: TrialConfig 
     if len(rows) == 0 or len(scene.objects) == 0:
         return Outcomes(**out)
     oi = None if object_index is None else int(object_index)
-    m, d0, fn = _engine(scene.to_mjcf(), gripper, config, oi, impl, _Ref((scene,)))
-    bs = int(batch_size or default_batch_size(len(rows)))
+    engine = _engine(scene.to_mjcf(), gripper, config, oi, impl, _Ref((scene,)))
+    bs = int(batch_size or default_batch_size(len(rows), impl))
+    d0 = engine.data(bs)
     inputs = (np.asarray(grasps.position[rows], np.float32), np.asarray(grasps.rotation[rows], np.float32),
               np.asarray(scales[rows], np.float32), lift_directions(config, grasps.rotation[rows]).astype(np.float32))
     parts = []
@@ -408,13 +495,17 @@ def run_trials_mjx(scene: Scene, grasps: GraspSet, gripper, config: TrialConfig 
         chunk = [a[start:start + bs] for a in inputs]
         k = len(chunk[0])
         chunk = [np.concatenate([a, np.repeat(a[:1], bs - k, 0)]) for a in chunk]   # pad to the static batch size
-        chunk_out = jax.device_get(fn(m, d0, *(jnp.asarray(a) for a in chunk)))
+        chunk_out = jax.device_get(engine.rollout(engine.m, d0, *(jnp.asarray(a) for a in chunk)))
         parts.append({key: np.asarray(v)[:k] for key, v in chunk_out.items()})
     res = {key: np.concatenate([p[key] for p in parts]) for key in parts[0]}
     full_lists = int(np.sum(res["most_contacts"] >= MJX_MAX_CONTACTS))
     if full_lists:
         warnings.warn(f"{full_lists} MJX trials filled the contact list ({MJX_MAX_CONTACTS} contacts, "
                       "trial_model.MJX_MAX_CONTACTS): contacts beyond it were dropped", stacklevel=2)
+    overflowed = int(np.sum(res["overflow"] & _WARP_DROPPED))
+    if overflowed:
+        warnings.warn(f"{overflowed} MuJoCo Warp trials overflowed the contact or constraint capacity "
+                      "(rollout_mjx._warp_data_sizes): contacts or constraints beyond it were dropped", stacklevel=2)
     rea = res["reason"].astype(np.int8)
     suction = isinstance(gripper, SuctionCup)
     grip, drop_step = grip_at_end(res["touched"], res["sealed"], suction, res["drop_step"], config)

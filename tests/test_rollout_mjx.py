@@ -1,4 +1,5 @@
-"""The MJX engine for jaw trials gives the C engine's labels on the same inputs (small, on CPU).
+"""The MJX engine gives the C engine's labels on the same inputs (small, on CPU), with each of
+MJX's implementations available here (``jax``; ``warp`` where warp-lang is installed).
 
 MJX on CPU compiles a trial in ~25 s (2 cores) and a new scene MJCF compiles again: the jaw
 tests share one scene (a heavier box is a mass scale, not a new scene), the cup tests another.
@@ -6,6 +7,7 @@ tests share one scene (a heavier box is a mass scale, not a new scene), the cup 
 
 from __future__ import annotations
 
+import importlib.util
 import time
 
 import numpy as np
@@ -17,6 +19,8 @@ import mjxgrasp as mg
 from mjxgrasp.bench.rollout import small_trials
 from mjxgrasp.outcomes import DROPPED, HELD, INVALID, NO_CONTACT, NONE
 from mjxgrasp.rollout_mjx import (
+    available_impls,
+    default_impl,
     label_from_quantities,
     run_trials_mjx,
     trace_count,
@@ -29,6 +33,12 @@ JAW = mg.ParallelJaw.franka(pad_friction=0.3)      # 2 mu F = 42 N: 0.5 kg holds
 # 387 steps: short approach, 0.5 s close (the Franka needs 0.4 s for 80 -> 40 mm), 3 cm lift
 CONFIG = TrialConfig(shake=(), settle_time=0.01, clearance=0.01, close_time=0.5, lift_acceleration=2.0,
                      lift_speed=0.8, lift_height=0.03, hold_time=0.05)
+
+
+@pytest.fixture(params=available_impls())
+def impl(request):
+    """Each MJX implementation this machine can run."""
+    return request.param
 
 
 def _scene(mass: float) -> mg.Scene:
@@ -76,13 +86,21 @@ def test_bad_arguments_name_the_argument():
         run_trials_mjx(scene, g, JAW, CONFIG, batch_size=0)
     with pytest.raises(ValueError, match="impl"):
         run_trials_mjx(scene, g, JAW, CONFIG, impl="torch")
+    assert default_impl() == ("warp" if importlib.util.find_spec("warp") else "jax")
     with pytest.raises(ValueError, match="scales"):
         run_trials_mjx(scene, g, JAW, CONFIG, scales=np.ones((1, 2)))
     none = run_trials_mjx(scene, _grasps([0.0, 0.0, H], valid=np.array([False])), JAW, CONFIG)
     assert none.names == ["invalid: no contact"]                 # padding rows: no simulation, no compile
 
 
-def test_light_box_held_and_beside_no_contact_agree_without_recompiling():
+def test_warp_without_warp_lang_is_a_clear_error(monkeypatch):
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None)
+    assert available_impls() == ("jax",) and default_impl() == "jax"
+    with pytest.raises(ValueError, match="impl.*warp-lang"):
+        run_trials_mjx(_scene(0.5), _grasps([0.0, 0.0, H]), JAW, CONFIG, impl="warp")
+
+
+def test_light_box_held_and_beside_no_contact_agree_without_recompiling(impl):
     scene = _scene(0.5)
     grasps = _grasps([[0.0, 0.0, H], [0.1, 0.0, H], [0.0, 0.0, 0.0], [0.0, 0.003, H]],
                      valid=np.array([True, True, False, True]))
@@ -90,7 +108,7 @@ def test_light_box_held_and_beside_no_contact_agree_without_recompiling():
     assert c.names == ["held", "invalid: no contact", "invalid: no contact", "held"]
     before = trace_count()
     t0 = time.perf_counter()
-    x = run_trials_mjx(scene, grasps, JAW, CONFIG, batch_size=2)       # 3 valid rows: 2 chunks, one padded
+    x = run_trials_mjx(scene, grasps, JAW, CONFIG, batch_size=2, impl=impl)       # 3 valid rows: 2 chunks, one padded
     first = time.perf_counter() - t0
     assert trace_count() == before + 1
     _agree(c, x)
@@ -98,7 +116,7 @@ def test_light_box_held_and_beside_no_contact_agree_without_recompiling():
     moved = _grasps([[0.0, 0.002, H], [0.0, 0.1, H], [0.0, 0.0, 0.0], [0.002, 0.0, H]],
                     valid=np.array([True, True, False, True]))
     t0 = time.perf_counter()
-    again = run_trials_mjx(scene, moved, JAW, CONFIG, batch_size=2)
+    again = run_trials_mjx(scene, moved, JAW, CONFIG, batch_size=2, impl=impl)
     second = time.perf_counter() - t0
     assert trace_count() == before + 1, "recompiled"
     _agree(run_jaw_trials(scene, moved, JAW, CONFIG), again)
@@ -106,7 +124,7 @@ def test_light_box_held_and_beside_no_contact_agree_without_recompiling():
           f"for {CONFIG.n_steps}-step trials, batch 2")
 
 
-def test_heavy_box_dropped_agrees_through_a_mass_scale_without_recompiling():
+def test_heavy_box_dropped_agrees_through_a_mass_scale_without_recompiling(impl):
     """The 0.5 kg box scaled to 8 kg (2 mu F = 42 N < 8 kg x g) slips out; same compiled rollout."""
     scene = _scene(0.5)
     grasps = _grasps([[0.0, 0.0, H], [0.1, 0.0, H], [0.0, 0.0, 0.0], [0.0, 0.0, H]],
@@ -116,7 +134,7 @@ def test_heavy_box_dropped_agrees_through_a_mass_scale_without_recompiling():
     c = run_trials(scene, grasps, JAW, CONFIG, scales=scales)
     assert c.names == ["dropped", "invalid: no contact", "invalid: no contact", "held"]
     before = trace_count()
-    x = run_trials_mjx(scene, grasps, JAW, CONFIG, scales=scales, batch_size=2)
+    x = run_trials_mjx(scene, grasps, JAW, CONFIG, scales=scales, batch_size=2, impl=impl)
     assert trace_count() == before
     _agree(c, x)
     assert x.slip[0] > 0.02                                     # slid out of the pads during the lift
@@ -135,14 +153,14 @@ def _suction_set():
     return scene, cup, g, scales, config, expected
 
 
-def test_suction_labels_agree_with_the_c_engine_and_a_blow_up_stays_in_its_lane():
+def test_suction_labels_agree_with_the_c_engine_and_a_blow_up_stays_in_its_lane(impl):
     """Cup trials on a box and a (prism-hull) cylinder: MJX gives the C engine's labels, which are
     the physics' ones. Then one trial's object gets a 1e-9 mass factor (a 0.2 ug box under an
     18.8 N pull): that trial is invalid: unstable, and the other trials' results do not change."""
     scene, cup, g, scales, config, expected = _suction_set()
     c = run_trials(scene, g, cup, config, scales=scales)
     assert c.names == expected
-    x = run_trials_mjx(scene, g, cup, config, scales=scales, batch_size=8)
+    x = run_trials_mjx(scene, g, cup, config, scales=scales, batch_size=8, impl=impl)
     assert x.names == expected
     held = c.label == HELD
     np.testing.assert_allclose(x.time_held[held], c.time_held[held], atol=2 * config.timestep + 1e-6)
@@ -153,14 +171,14 @@ def test_suction_labels_agree_with_the_c_engine_and_a_blow_up_stays_in_its_lane(
         assert np.all((out.time_held[4:6] > 0) & (out.time_held[4:6] < config.lift_time)), out.time_held
     blown = scales.copy()
     blown[2, 1] = 1e-9
-    y = run_trials_mjx(scene, g, cup, config, scales=blown, batch_size=8)
+    y = run_trials_mjx(scene, g, cup, config, scales=blown, batch_size=8, impl=impl)
     assert y.names[2] == "invalid: unstable simulation", y.names
     others = np.arange(8) != 2
     for field in ("label", "reason", "time_held", "slip", "peak_force", "final_pose"):
         np.testing.assert_array_equal(getattr(y, field)[others], getattr(x, field)[others])
 
 
-def test_free_floating_grasp_from_below_agrees():
+def test_free_floating_grasp_from_below_agrees(impl):
     """No support, the box held in place until the jaws closed: a grasp from below holds it and
     lifts it along -approach (down), as in the C engine."""
     from dataclasses import replace
@@ -171,4 +189,4 @@ def test_free_floating_grasp_from_below_agrees():
     c = run_trials(scene, below, JAW, floating)
     assert c.names == ["held", "invalid: no contact"]
     assert c.final_pose[0, 2] == pytest.approx(H - CONFIG.lift_height, abs=0.005)
-    _agree(c, run_trials_mjx(scene, below, JAW, floating))
+    _agree(c, run_trials_mjx(scene, below, JAW, floating, impl=impl))

@@ -1,0 +1,110 @@
+"""Contacts of a batch of MJX states, for both of MJX's data layouts, and the per-trial contact
+statistics the MJX engine's bookkeeping needs.
+
+The two layouts:
+
+- ``impl="jax"``: every state of the batch has its own fixed-size contact list (``(B, ncon)``
+  candidates; a candidate is a contact when ``dist < includemargin``) and its normal force sits
+  in row ``efc_address`` of its ``efc_force`` (elliptic cones: the cone's first row).
+- ``impl="warp"`` (MuJoCo Warp): one contact list for the whole batch, ``naconmax`` rows of
+  which the first ``nacon`` are filled, each naming its trial (``worldid``); the normal force sits
+  in row ``efc_address[:, 0]`` of that trial's ``efc_force``.
+
+:func:`contact_rows` flattens either into the same :class:`ContactRows`; :func:`contact_stats`
+reduces them per trial and object with segment sums, so the cost is linear in the rows whatever
+the layout (under ``vmap`` each Warp trial would otherwise scan the whole batch's list).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+__all__ = ["ContactRows", "ContactStats", "contact_rows", "contact_stats", "is_warp"]
+
+
+class ContactRows(NamedTuple):
+    """R contact rows of a batch of B trials (R = B x ncon for ``jax``, ``naconmax`` for ``warp``)."""
+
+    world: jax.Array     #: (R,) int32, the trial (batch index) of each row
+    geom: jax.Array      #: (R, 2) int32, the two geom ids
+    active: jax.Array    #: (R,) bool, the row is a contact (within its margin, and filled)
+    normal: jax.Array    #: (R,) float, normal force (N); 0 where the contact has no constraint row
+
+
+class ContactStats(NamedTuple):
+    """Per-trial contact statistics of a batch of B trials and n_objects objects."""
+
+    pad_counts: jax.Array     #: (B, P, n_objects) int32, contacts between the p-th pad code and each object
+    force: jax.Array          #: (B, n_objects) float, summed normal force (N) of gripper-object contacts
+    gripper_other: jax.Array  #: (B,) bool, any contact between a gripper geom and a non-gripper geom
+    n_active: jax.Array       #: (B,) int32, contacts of the trial
+
+
+def is_warp(d) -> bool:
+    """Whether ``d`` (an ``mjx.Data``) has MuJoCo Warp's layout."""
+    return hasattr(d._impl, "contact__worldid")
+
+
+def contact_rows(d, efc_address: np.ndarray | None = None) -> ContactRows:
+    """The contact rows of a batch of states ``d`` (leading batch axis B).
+
+    Args:
+      d: batched ``mjx.Data`` of either layout.
+      efc_address: ``jax`` layout only: (ncon,) row of each candidate's normal force, the model's
+        fixed contact-list layout (-1 where none), as read from an unbatched ``mjx.make_data``.
+    """
+    impl = d._impl
+    if is_warp(d):
+        filled = jnp.arange(impl.contact__dist.shape[0]) < impl.nacon[0]
+        world = impl.contact__worldid.astype(jnp.int32)
+        row = impl.contact__efc_address[:, 0]
+        has_row = filled & (row >= 0)
+        normal = impl.efc__force[jnp.where(has_row, world, 0), jnp.maximum(row, 0)]
+        active = filled & (impl.contact__dist < impl.contact__includemargin)
+        return ContactRows(world, impl.contact__geom.astype(jnp.int32), active, jnp.where(has_row, normal, 0.0))
+    c = impl.contact
+    n_batch, n_con = c.dist.shape
+    row = jnp.asarray(np.maximum(efc_address, 0))
+    normal = jnp.where(jnp.asarray(efc_address >= 0), impl.efc_force[:, row], 0.0)
+    world = jnp.repeat(jnp.arange(n_batch, dtype=jnp.int32), n_con)
+    return ContactRows(world, c.geom.reshape(-1, 2).astype(jnp.int32), (c.dist < c.includemargin).reshape(-1),
+                       normal.reshape(-1))
+
+
+def contact_stats(rows: ContactRows, geom_gripper, geom_pad, geom_object, pads: tuple[int, ...], n_batch: int,
+                  n_objects: int) -> ContactStats:
+    """Reduce contact rows per trial (and per object) with segment sums.
+
+    Args:
+      rows: :func:`contact_rows` of a batch of ``n_batch`` trials.
+      geom_gripper: (ngeom,) bool, the geom belongs to the gripper.
+      geom_pad: (ngeom,) int, pad code of gripper geoms that are pads, else 0.
+      geom_object: (ngeom,) int, object index of object geoms, else -1.
+      pads: the P pad codes to count (:func:`mjxgrasp.trial_model.pad_codes`).
+      n_batch, n_objects: B and the scene's object count.
+    """
+    gg, gp, go = (jnp.asarray(a) for a in (geom_gripper, geom_pad, geom_object))
+    g1, g2 = rows.geom[:, 0], rows.geom[:, 1]
+    grip1, grip2 = gg[g1], gg[g2]
+    other = grip1 != grip2
+    obj = jnp.where(other, jnp.where(grip1, go[g2], go[g1]), -1)
+    pad = jnp.where(grip1, gp[g1], gp[g2])
+    on = rows.active & (obj >= 0)
+    n_seg = n_batch * n_objects
+    seg = jnp.where(on, rows.world * n_objects + obj, n_seg)            # inactive rows: one spare segment
+
+    def per_object(x):
+        return jax.ops.segment_sum(x, seg, n_seg + 1)[:n_seg].reshape(n_batch, n_objects)
+
+    pad_counts = jnp.stack([per_object((pad == code).astype(jnp.int32)) for code in pads], axis=1)
+    force = per_object(jnp.where(on, rows.normal, 0.0))
+    world = jnp.where(rows.active, rows.world, n_batch)
+
+    def per_trial(x):
+        return jax.ops.segment_sum(x.astype(jnp.int32), world, n_batch + 1)[:n_batch]
+
+    return ContactStats(pad_counts, force, per_trial(other) > 0, per_trial(jnp.ones_like(other)))
