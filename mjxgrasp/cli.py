@@ -34,6 +34,8 @@ def _add_trial_settings(p: argparse.ArgumentParser, backend: str) -> None:
                    help=f"trial engine (default {backend}; auto: MJX when JAX has a GPU, else MuJoCo C)")
     g.add_argument("--workers", type=int, default=None, help="MuJoCo C processes (default: all cores)")
     g.add_argument("--batch-size", type=int, default=None, help="MJX trials per vmapped call")
+    g.add_argument("--impl", choices=["jax", "warp"], default=None,
+                   help="MJX implementation (default: warp where warp-lang is installed, else jax)")
     g.add_argument("--perturb", type=int, default=0, metavar="K",
                    help="K perturbed copies per trial (mg.Perturbation defaults); prints robustness")
     g.add_argument("--log-trials", type=int, default=4, metavar="K",
@@ -116,7 +118,7 @@ def _label(scene, grasps, gripper, args):
     perturb = mg.Perturbation(n=args.perturb) if args.perturb else None
     t0 = time.perf_counter()
     out = mg.evaluate(scene, grasps, gripper, backend=backend, perturb=perturb, seed=args.seed,
-                      workers=args.workers, batch_size=args.batch_size)
+                      workers=args.workers, batch_size=args.batch_size, impl=args.impl)
     seconds = time.perf_counter() - t0
     print(outcome_table(grasps, out, max_rows=args.max_rows))
     copies = f" + {len(out.copies)} perturbed copies" if perturb else ""
@@ -272,6 +274,10 @@ def _cmd_bench(args) -> None:
         from .bench import suction as bench
 
     sizes = {} if args.batch_sizes is None else {"batch_sizes": tuple(args.batch_sizes)}
+    if args.impls is not None:
+        if args.target != "rollout":
+            raise ValueError(f"--impls: only for 'bench rollout', given for 'bench {args.target}'")
+        sizes["impls"] = tuple(args.impls)
     rows = bench.run(quick=args.quick, **sizes)
     if args.json:
         _write_json(args.json, rows)
@@ -344,6 +350,8 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--batch-sizes", type=int, nargs="+", default=None,
                        help="JAX batch sizes (default: suction 1 64; render 1 256, the 256 capped at 16 on a "
                             "CPU-only JAX; quick render 1 4; rollout: MJX trial counts; boxes: objects per batch, default 64)")
+    bench.add_argument("--impls", nargs="+", choices=["jax", "warp"], default=None,
+                       help="rollout: MJX implementations (default: jax, and warp where warp-lang is installed)")
     bench.add_argument("--quick", action="store_true", help="few repeats (a smoke run)")
     bench.add_argument("--json", help="also write the rows as JSON")
     bench.set_defaults(func=_cmd_bench)

@@ -97,7 +97,7 @@ def _rotation_from_vector(v: np.ndarray) -> np.ndarray:
 
 def evaluate(scene, grasps: GraspSet, gripper, *, backend: str = "mjx", perturb: Perturbation | None = None,
              seed: int = 0, config: TrialConfig | None = None, object_index: int | None = None,
-             batch_size: int | None = None, impl: str = "jax", workers: int | None = None) -> Outcomes:
+             batch_size: int | None = None, impl: str | None = None, workers: int | None = None) -> Outcomes:
     """Label every grasp by a simulated trial (approach, close or seal, lift, shake, hold).
 
     Args:
@@ -106,6 +106,8 @@ def evaluate(scene, grasps: GraspSet, gripper, *, backend: str = "mjx", perturb:
       gripper: a :class:`mjxgrasp.ParallelJaw` or :class:`mjxgrasp.SuctionCup`.
       backend: "mjx" (MJX on the default JAX device; ``batch_size`` and ``impl`` apply) or
         "mujoco" (MuJoCo C on ``workers`` processes, default every core).
+      impl: MJX implementation, "jax" or "warp" (MuJoCo Warp); default "warp" where warp-lang
+        is installed, else "jax" (:mod:`mjxgrasp.rollout_mjx`).
       perturb: optional :class:`Perturbation`; its copies run in the same batch.
       seed: seed of the perturbation draws (nothing else is random).
       config: the trial (:class:`mjxgrasp.trial.TrialConfig`); default: the jaw's or the cup's

@@ -5,20 +5,30 @@ from __future__ import annotations
 import pytest
 
 from mjxgrasp.bench import rollout
+from mjxgrasp.rollout_mjx import available_impls
 
 
 def test_quick_rollout_benchmark_rows_and_agreement():
     lines = []
     rows = rollout.run(quick=True, out=lines.append)
-    assert [r["backend"] for r in rows] == ["mujoco", "mjx"]
-    c, x = rows
-    assert c["trials"] == 4 and x["trials"] == 4
-    assert c["agreement_trials"] == 4 and c["agreement"] == 1.0 and c["disagreements"] == []
+    impls = available_impls()
+    assert [r["backend"] for r in rows] == ["mujoco"] + ["mjx"] * len(impls)
+    assert [r["impl"] for r in rows[1:]] == list(impls)
+    c = rows[0]
+    assert c["trials"] == 4
     for r in rows:
         assert r["seconds"] > 0 and r["trials_per_s"] == pytest.approx(r["trials"] / r["seconds"])
-    assert x["speedup_vs_mujoco"] == pytest.approx(x["trials_per_s"] / c["trials_per_s"])
-    assert x["first_call_s"] >= x["seconds"]                     # the first call compiles
-    assert "labels agree with MJX on 100.0% of 4 trials" in lines[-1]
+    for x in rows[1:]:
+        assert x["trials"] == 4 and x["agreement_trials"] == 4
+        assert x["agreement"] == 1.0 and x["disagreements"] == []
+        assert x["speedup_vs_mujoco"] == pytest.approx(x["trials_per_s"] / c["trials_per_s"])
+        assert x["first_call_s"] >= x["seconds"]                     # the first call compiles
+        assert f"labels agree with MJX {x['impl']} on 100.0% of 4 trials" in lines[-1]
+
+
+def test_bad_impl_is_named():
+    with pytest.raises(ValueError, match="impl"):
+        rollout.run(quick=True, impls=["torch"], out=None)
 
 
 def test_small_set_is_copy_major_and_sized():

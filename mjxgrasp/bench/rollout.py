@@ -102,6 +102,7 @@ def agreement(c_outcomes, mjx_outcomes) -> float:
 
 COLUMNS = (
     Column("backend", 7, "<", lambda r: r["backend"]),
+    Column("impl", 4, "<", lambda r: r.get("impl", "-")),
     Column("device", 22, "<", lambda r: r["device"][:22]),
     Column("trials", 6, ">", lambda r: str(r["trials"])),
     Column("s", 8, ">", lambda r: f"{r['seconds']:.2f}"),
@@ -118,7 +119,8 @@ def format_table(rows: Sequence[dict]) -> str:
 
 
 def run(batch_sizes: Sequence[int] | None = None, c_trials: int | None = None, agreement_trials: int = 512,
-        quick: bool = False, out: Callable[[str], object] | None = print) -> list[dict]:
+        quick: bool = False, impls: Sequence[str] | None = None,
+        out: Callable[[str], object] | None = print) -> list[dict]:
     """Benchmark trials of the standard set; prints a table through ``out`` and returns its rows.
 
     Args:
@@ -128,16 +130,19 @@ def run(batch_sizes: Sequence[int] | None = None, c_trials: int | None = None, a
       agreement_trials: trials compared between the engines (default 512; quick: 4), at most
         the smallest MJX batch and ``c_trials`` (C runs ``max(c_trials, agreement_trials)``).
       quick: the small set of :func:`small_trials` (a smoke run).
+      impls: MJX implementations to measure (default: :func:`~mjxgrasp.rollout_mjx.available_impls`,
+        ``"jax"`` and, where warp-lang is installed, ``"warp"``).
       out: a ``print``-like function, or None for silence.
 
     Returns:
-      One dict per configuration: ``backend`` ("mujoco" / "mjx"), ``device``, ``trials``,
-      ``seconds``, ``trials_per_s``, ``speedup_vs_mujoco``, ``first_call_s`` (MJX: compile and
-      one run), ``sim_seconds`` (simulated time of one trial), ``note``; the MuJoCo row's note
-      holds the label agreement, also under ``agreement`` (fraction) and ``agreement_trials``,
-      and ``disagreements`` lists the trials whose labels differ (row, both names).
+      One dict per configuration: ``backend`` ("mujoco" / "mjx"), ``impl`` (MJX rows), ``device``,
+      ``trials``, ``seconds``, ``trials_per_s``, ``speedup_vs_mujoco``, ``first_call_s`` (MJX:
+      compile and one run), ``sim_seconds`` (simulated time of one trial), ``note``. MJX rows
+      also hold the label agreement with MuJoCo C on the first ``agreement_trials`` trials:
+      ``agreement`` (fraction), ``agreement_trials`` and ``disagreements`` (row, both names);
+      the MuJoCo row's note sums them up per implementation.
     """
-    from ..rollout_mjx import default_batch_size, run_trials_mjx
+    from ..rollout_mjx import available_impls, default_batch_size, run_trials_mjx
     from ..rollout_mujoco import run_trials
 
     say = out if out is not None else (lambda *_: None)
@@ -146,6 +151,10 @@ def run(batch_sizes: Sequence[int] | None = None, c_trials: int | None = None, a
                                               else DEFAULT_BATCH_SIZES))]
     if not sizes or min(sizes) < 1:
         raise ValueError(f"batch_sizes: expected positive integers, got {batch_sizes!r}")
+    impls = tuple(impls or available_impls())
+    if not set(impls) <= set(available_impls()):
+        raise ValueError(f"impls: expected some of {available_impls()} (the MJX implementations installed), "
+                         f"got {impls!r}")
     cores = os.cpu_count() or 1
     n_c = int(c_trials or (4 if quick else 32 * cores))
     n_agree = min(4 if quick else int(agreement_trials), min(sizes))
@@ -156,7 +165,7 @@ def run(batch_sizes: Sequence[int] | None = None, c_trials: int | None = None, a
 
     say(f"rollout benchmark: {'small set' if quick else 'standard set'} of suction trials "
         f"({config.duration:.2f} s simulated, {config.n_steps} steps); jax {jax.__version__} on {device}, "
-        f"mujoco {mujoco.__version__}; CPU {cpu_name() or 'unknown'}, {cores} cores")
+        f"mujoco {mujoco.__version__}; CPU {cpu_name() or 'unknown'}, {cores} cores; MJX impls {', '.join(impls)}")
 
     def first(n):
         return grasps.take(np.arange(n)), scales[:n]
@@ -168,28 +177,33 @@ def run(batch_sizes: Sequence[int] | None = None, c_trials: int | None = None, a
     c_s = time.perf_counter() - t0
     c_rate = n_cr / c_s
     say(f"  mujoco {n_cr} trials on {cores} processes: {c_s:.1f} s")
+    c_names = c_out.names[:n_agree]
     rows = [dict(backend="mujoco", device=cpu_label(), trials=n_cr, seconds=c_s, trials_per_s=c_rate,
                  speedup_vs_mujoco=1.0, first_call_s=0.0, sim_seconds=config.duration, note="")]
-    agree = None
-    for b in sizes:
-        g, s = first(b)
-        t0 = time.perf_counter()
-        x_out = run_trials_mjx(scene, g, cup, config, scales=s)
-        first_s = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        run_trials_mjx(scene, g, cup, config, scales=s)
-        sec = time.perf_counter() - t0
-        if agree is None:
+    for impl in impls:
+        for b in sizes:
+            g, s = first(b)
+            t0 = time.perf_counter()
+            x_out = run_trials_mjx(scene, g, cup, config, scales=s, impl=impl)
+            first_s = time.perf_counter() - t0
+            t0 = time.perf_counter()
+            run_trials_mjx(scene, g, cup, config, scales=s, impl=impl)
+            sec = time.perf_counter() - t0
             agree = agreement(c_out.take(np.arange(n_agree)), x_out.take(np.arange(n_agree)))
-            differ = [(i, c_out.names[i], x_out.names[i]) for i in range(n_agree) if c_out.names[i] != x_out.names[i]]
-        rows.append(dict(backend="mjx", device=device, trials=b, seconds=sec, trials_per_s=b / sec,
-                         speedup_vs_mujoco=(b / sec) / c_rate, first_call_s=first_s, sim_seconds=config.duration,
-                         note=f"chunks of {default_batch_size(b)}"))
-        say(f"  mjx batch {b}: {sec:.1f} s (first call {first_s:.1f} s)")
-    rows[0]["note"] = f"labels agree with MJX on {100 * agree:.1f}% of {n_agree} trials"
-    rows[0]["agreement"], rows[0]["agreement_trials"] = agree, n_agree
-    rows[0]["disagreements"] = [dict(row=i, mujoco=c, mjx=x) for i, c, x in differ]
-    for i, c, x in differ[:10]:
-        say(f"  trial {i}: mujoco {c}, mjx {x}")
+            differ = [dict(row=i, mujoco=c, mjx=x) for i, (c, x) in enumerate(zip(c_names, x_out.names)) if c != x]
+            rows.append(dict(backend="mjx", impl=impl, device=device, trials=b, seconds=sec, trials_per_s=b / sec,
+                             speedup_vs_mujoco=(b / sec) / c_rate, first_call_s=first_s,
+                             sim_seconds=config.duration, note=f"chunks of {default_batch_size(b, impl)}; labels as "
+                             f"mujoco on {100 * agree:.1f}% of {n_agree}", agreement=agree,
+                             agreement_trials=n_agree, disagreements=differ))
+            say(f"  mjx ({impl}) batch {b}: {sec:.1f} s (first call {first_s:.1f} s), labels agree on "
+                f"{100 * agree:.1f}% of {n_agree}")
+            for d in differ[:10]:
+                say(f"    trial {d['row']}: mujoco {d['mujoco']}, mjx {d['mjx']}")
+    first_rows = {}
+    for r in rows[1:]:
+        first_rows.setdefault(r["impl"], r)
+    rows[0]["note"] = "; ".join(f"labels agree with MJX {impl} on {100 * r['agreement']:.1f}% of {n_agree} trials"
+                                for impl, r in first_rows.items())
     say(format_table(rows))
     return rows
