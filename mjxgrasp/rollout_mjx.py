@@ -43,11 +43,15 @@ A contact is "there" when ``dist < includemargin`` (MuJoCo C keeps exactly the c
 with ``dist < margin``; the trial models have no ``gap``). Like the C engine, contacts and
 kinematics (``xpos``, ``site_xpos``) after a step belong to the state the step started from.
 
-Solver: the trial model's physics (elliptic cones, ``impratio`` 10, tolerance, at most 100
-iterations), solved by MJX's conjugate-gradient solver where the C engine runs Newton: the
-same constraint problem. MJX's line search runs as a ``scan`` of ``lax.cond`` that ``vmap``
+Solver (:data:`SOLVERS`): the trial model's physics (elliptic cones, ``impratio`` 10,
+tolerance, at most 100 iterations), solved with Newton, as the C engine does, on MuJoCo Warp
+and with conjugate gradients on the JAX implementation: the same constraint problem. On an
+H100, Warp with Newton ran the standard set 3.8x faster than Warp with CG (1,486 against 388
+trials/s at batch 16,384) with the same agreement with C (99.8% of 512). The JAX
+implementation's line search runs as a ``scan`` of ``lax.cond`` that ``vmap``
 turns into selects, so every step pays for all ``ls_iterations``; the engine sets
-:data:`LS_ITERATIONS` (8, MuJoCo's default 50). Measured: CG with 8 line-search iterations
+:data:`LS_ITERATIONS` (8, MuJoCo's default 50; Warp with 4 was no faster). Measured on the JAX
+implementation: CG with 8 line-search iterations
 runs the 512 standard trials in 100 s on an H200 against 229 s with 50 (H100), and agrees with
 C on 98.2% of them (H100; 95.5% before the seal was tried at every step of the press, could
 form again within it, and the scene settled with prism hulls; 84.2% with 50 and before the
@@ -75,9 +79,10 @@ it); ``impl=None`` picks ``"warp"`` where warp-lang is installed, else ``"jax"``
   contacts' constraint rows per trial (:func:`_warp_data_sizes`; a warning tells when a trial
   overflowed either);
 - speed and agreement, measured on an H100 against MuJoCo C on the machine's 16 cores (standard
-  set of ``mjxgrasp bench rollout``, BENCHMARKS.md): MuJoCo Warp ran 16,384 trials as one batch
-  at 388 trials/s (10.5x C's 37.0 trials/s) and gave C's labels on 99.7% of 2,048 trials; the
-  JAX implementation ran 22.9 trials/s at batch 4,096 and agreed on 97.5% of 512;
+  set of ``mjxgrasp bench rollout``, BENCHMARKS.md): MuJoCo Warp with Newton ran 16,384 trials
+  as one batch at 1,486 trials/s (34x C's rate in the same run) and gave C's labels on 99.8% of
+  512 (with CG: 388 trials/s, 99.7% of 2,048); the JAX implementation ran 22.9 trials/s at batch
+  4,096 and agreed on 97.5% of 512;
 - determinism: MuJoCo Warp fills its contact list with atomic operations, so the order of a
   trial's contacts, and with it the last bits of its solution, changes from run to run: 0.16%
   of 16,384 labels changed between two identical runs on the H100. Bitwise-repeatable labels
@@ -123,11 +128,13 @@ from .mjx_contacts import contact_rows, contact_stats, is_warp
 from .trial_model import (MJX_MAX_CONTACTS, PAD_LEFT, PAD_LIP, PAD_RIGHT, TrialLayout, lift_directions, pad_codes,
                           prepared_model)
 
-__all__ = ["IMPLS", "LS_ITERATIONS", "available_impls", "default_batch_size", "default_impl", "label_from_quantities", "run_trials_mjx", "trace_count"]
+__all__ = ["IMPLS", "LS_ITERATIONS", "SOLVERS", "available_impls", "default_batch_size", "default_impl", "label_from_quantities", "run_trials_mjx", "trace_count"]
 
 IMPLS = ("jax", "warp")
 #: Line-search iterations of MJX's solver per solver iteration (module docstring: "Solver").
 LS_ITERATIONS = 8
+#: The constraint solver per implementation, ``mujoco.mjtSolver`` names (module docstring: "Solver").
+SOLVERS = {"jax": "mjSOL_CG", "warp": "mjSOL_NEWTON"}
 _TRACES = [0]
 # MuJoCo Warp's overflow bits (mujoco_warp OverflowType) that drop contacts or constraint rows:
 # NEFC, NJMAX_NNZ, BROADPHASE, NARROWPHASE, CCD.
@@ -398,7 +405,7 @@ class _Engine:
         from mujoco import mjx
 
         model, names = prepared_model(scene, gripper, config)
-        model.opt.solver = mujoco.mjtSolver.mjSOL_CG          # module docstring: "Solver"
+        model.opt.solver = getattr(mujoco.mjtSolver, SOLVERS[impl])    # module docstring: "Solver"
         model.opt.ls_iterations = LS_ITERATIONS
         self.model, self.impl = model, impl
         m = mjx.put_model(model, impl=impl)

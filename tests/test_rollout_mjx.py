@@ -51,13 +51,16 @@ def _agree(c, x):
     # a sliding drop's moment moves with the solvers' convergence (CG float32 against Newton float64)
     np.testing.assert_allclose(x.time_held, c.time_held, atol=5 * CONFIG.timestep + 1e-6)
     np.testing.assert_allclose(x.slip, c.slip, atol=1e-3)
-    # the squeeze of a held grasp is the actuators' force limit; a sliding drop's peak is an impact
-    # transient that moves with the solver's convergence, so there both need only the squeeze
-    held = c.label == HELD
-    np.testing.assert_allclose(x.peak_force[held], c.peak_force[held], rtol=0.02, atol=1.0)
-    dropped = c.label == DROPPED
+    # a held grasp's peak is the squeeze (both actuators at their force limit) plus the closing
+    # impact (160-170 N against 140 N here), which moves with the solver (float32 CG or Newton
+    # against float64 Newton: up to 5% apart); a sliding drop's peak is an impact transient
+    # alone, so there both need only the squeeze
     squeeze = 2 * JAW.force
-    assert np.all(c.peak_force[dropped] >= squeeze) and np.all(x.peak_force[dropped] >= squeeze)
+    held = c.label == HELD
+    np.testing.assert_allclose(x.peak_force[held], c.peak_force[held], rtol=0.06)
+    dropped = c.label == DROPPED
+    for out in (c, x):
+        assert np.all(out.peak_force[held | dropped] >= squeeze), out.peak_force
     np.testing.assert_allclose(x.final_pose[:, :3], c.final_pose[:, :3], atol=1e-3)
 
 
