@@ -28,9 +28,10 @@ quantities the C engine's loop keeps:
   the end (the slip);
 - instability (non-finite ``qpos`` / ``qvel`` or an object faster than
   :data:`~mjxgrasp.rollout_mujoco.MAX_OBJECT_SPEED`), which stops the trial's bookkeeping
-  (the C engine returns at that step; here the trial's state is frozen at it). Trials of a
-  batch are independent lanes of the ``vmap``: a trial that blows up leaves the others'
-  results unchanged;
+  (the C engine returns at that step; here the trial's bookkeeping is frozen at it). Trials
+  of a batch are independent: a trial that blows up leaves the others' results unchanged (on
+  MuJoCo Warp, whose trials share one contact list, as long as that list does not overflow:
+  the engine warns when it does);
 - free-floating mode: objects held at their initial pose until the end of the close phase.
 
 Per-trial ``scales`` (friction, mass, vacuum) replace the model's fields inside the trial
@@ -160,15 +161,18 @@ def default_batch_size(n: int, impl: str = "jax") -> int:
     """Trials per vmapped call for ``n`` trials: the next power of two >= n (few distinct compiles),
     capped on an accelerator at 4,096 for ``impl="jax"`` (fits a 80 GB GPU with room) and 16,384
     for ``"warp"`` (an H100 ran 16,384 default-scene trials 15% faster as one batch than as two of
-    8,192), and at 8 on a CPU.
+    8,192), and on a CPU at 8 for ``"jax"`` and 32 for ``"warp"``.
 
-    The CPU cap is a workaround: on a 2-core CPU (jax 0.10.2), batches of 16 and 32 trials of
-    the default scene hung in XLA's CPU runtime after compiling (4 of 4 runs: 0% CPU, the main
-    thread waiting for the result, every XLA worker idle; neither
+    The CPU cap of ``"jax"`` is a workaround: on a 2-core CPU (jax 0.10.2), batches of 16 and 32
+    trials of the default scene hung in XLA's CPU runtime after compiling (4 of 4 runs: 0% CPU,
+    the main thread waiting for the result, every XLA worker idle; neither
     ``--xla_cpu_multi_thread_eigen=false`` nor ``jax_cpu_enable_async_dispatch=False`` helped),
-    while batches of 8 finished (3 of 3). MJX on a CPU is slow anyway; the C engine is the CPU path.
+    while batches of 8 finished (3 of 3); a batch of 16 hung again after the batch became one scan
+    of vmapped steps. MuJoCo Warp on the same CPU ran a batch of 32 (in 49 s,
+    compilation included, against 115 s for four batches of 8). The C engine is the CPU path.
     """
-    cap = 8 if jax.default_backend() == "cpu" else 16384 if impl == "warp" else 4096
+    on_cpu = jax.default_backend() == "cpu"
+    cap = (32 if on_cpu else 16384) if impl == "warp" else (8 if on_cpu else 4096)
     return int(min(cap, 1 << max(0, int(np.ceil(np.log2(max(n, 1)))))))
 
 
