@@ -193,3 +193,15 @@ def test_free_floating_grasp_from_below_agrees(impl):
     assert c.names == ["held", "invalid: no contact"]
     assert c.final_pose[0, 2] == pytest.approx(H - CONFIG.lift_height, abs=0.005)
     _agree(c, run_trials_mjx(scene, below, JAW, floating, impl=impl))
+
+
+@pytest.mark.skipif("warp" not in available_impls(), reason="needs warp-lang")
+def test_warp_contact_list_overflow_is_warned(monkeypatch):
+    """A shared contact list too small for the batch (2 rows for a box resting on a table with 4
+    corner contacts) drops contacts, and the engine says so (its own scene: a cached engine with
+    this tiny list is used by no other test)."""
+    from mjxgrasp import rollout_mjx
+
+    monkeypatch.setattr(rollout_mjx, "_warp_data_sizes", lambda model, batch_size: {"naconmax": 2, "njmax": 64})
+    with pytest.warns(UserWarning, match="overflowed the contact or constraint capacity"):
+        run_trials_mjx(_scene(0.6), _grasps([0.0, 0.0, H]), JAW, CONFIG, impl="warp", batch_size=1)
