@@ -509,13 +509,12 @@ def run_trials_mjx(scene: Scene, grasps: GraspSet, gripper, config: TrialConfig 
         chunk_out = jax.device_get(engine.rollout(engine.m, d0, *(jnp.asarray(a) for a in chunk)))
         parts.append({key: np.asarray(v)[:k] for key, v in chunk_out.items()})
     res = {key: np.concatenate([p[key] for p in parts]) for key in parts[0]}
-    full_lists = int(np.sum(res["most_contacts"] >= MJX_MAX_CONTACTS))
-    if full_lists:
+    full_lists = int(np.count_nonzero(res["most_contacts"] >= MJX_MAX_CONTACTS))
+    if impl == "jax" and full_lists:
         warnings.warn(f"{full_lists} MJX trials filled the contact list ({MJX_MAX_CONTACTS} contacts, "
                       "trial_model.MJX_MAX_CONTACTS): contacts beyond it were dropped", stacklevel=2)
-    overflowed = int(np.sum(res["overflow"] & _WARP_DROPPED))
-    if overflowed:
-        warnings.warn(f"{overflowed} MuJoCo Warp trials overflowed the contact or constraint capacity "
+    if np.any(res["overflow"] & _WARP_DROPPED):          # Warp's flags: the batch's shared list or a trial's rows
+        warnings.warn("MuJoCo Warp overflowed its contact or constraint capacity in this call "
                       "(rollout_mjx._warp_data_sizes): contacts or constraints beyond it were dropped", stacklevel=2)
     rea = res["reason"].astype(np.int8)
     suction = isinstance(gripper, SuctionCup)

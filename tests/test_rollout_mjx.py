@@ -203,5 +203,5 @@ def test_warp_contact_list_overflow_is_warned(monkeypatch):
     from mjxgrasp import rollout_mjx
 
     monkeypatch.setattr(rollout_mjx, "_warp_data_sizes", lambda model, batch_size: {"naconmax": 2, "njmax": 64})
-    with pytest.warns(UserWarning, match="overflowed the contact or constraint capacity"):
+    with pytest.warns(UserWarning, match="overflowed its contact or constraint capacity"):
         run_trials_mjx(_scene(0.6), _grasps([0.0, 0.0, H]), JAW, CONFIG, impl="warp", batch_size=1)
