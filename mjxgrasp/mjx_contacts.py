@@ -7,8 +7,9 @@ The two layouts:
   candidates; a candidate is a contact when ``dist < includemargin``) and its normal force sits
   in row ``efc_address`` of its ``efc_force`` (elliptic cones: the cone's first row).
 - ``impl="warp"`` (MuJoCo Warp): one contact list for the whole batch, ``naconmax`` rows of
-  which the first ``nacon`` are filled, each naming its trial (``worldid``); the normal force sits
-  in row ``efc_address[:, 0]`` of that trial's ``efc_force``.
+  which the first ``min(nacon, naconmax)`` are filled (``nacon`` counts past the end when the
+  list overflows), each naming its trial (``worldid``); the normal force sits in row
+  ``efc_address[:, 0]`` of that trial's ``efc_force``.
 
 :func:`contact_rows` flattens either into the same :class:`ContactRows`; :func:`contact_stats`
 reduces them per trial and object with segment sums, so the cost is linear in the rows whatever

@@ -34,11 +34,9 @@ quantities the C engine's loop keeps:
   the engine warns when it does);
 - free-floating mode: objects held at their initial pose until the end of the close phase.
 
-Per-trial ``scales`` (friction, mass, vacuum) replace the model's fields inside the trial
-(``Model.replace``), so perturbed copies share one compiled program.
-
-MJX evaluates the :data:`~mjxgrasp.trial_model.MJX_MAX_CONTACTS` closest contact
-candidates each step (a warning tells when a trial's active contacts fill that list).
+Per-trial ``scales`` (friction, mass, vacuum) become batched model fields (friction, body
+mass and inertia with a leading batch axis, the rest of the model shared through ``vmap``'s
+``in_axes``), so perturbed copies share one compiled program.
 
 A contact is "there" when ``dist < includemargin`` (MuJoCo C keeps exactly the contacts
 with ``dist < margin``; the trial models have no ``gap``). Like the C engine, contacts and
@@ -74,11 +72,12 @@ mujoco-mjx bundles; needs NVIDIA Warp, ``warp-lang``: the ``warp`` and ``test`` 
 it); ``impl=None`` picks ``"warp"`` where warp-lang is installed, else ``"jax"``
 (:func:`default_impl`). Both run the same model, trial and bookkeeping; what differs:
 
-- contacts: the JAX implementation evaluates a fixed list per trial (the
-  :data:`~mjxgrasp.trial_model.MJX_MAX_CONTACTS` closest candidates), MuJoCo Warp one list for
-  the whole batch with room for that many contacts per trial on average and up to that many
-  contacts' constraint rows per trial (:func:`_warp_data_sizes`; a warning tells when a trial
-  overflowed either);
+- contacts: the JAX implementation evaluates a fixed list per trial, the
+  :data:`~mjxgrasp.trial_model.MJX_MAX_CONTACTS` closest candidates (a warning tells how many
+  trials' active contacts filled it); MuJoCo Warp one list for the whole batch with room for
+  that many contacts per trial on average, and up to that many contacts' constraint rows per
+  trial (:func:`_warp_data_sizes`; a warning tells when a call overflowed either, which Warp
+  flags per batch, not per trial);
 - speed and agreement, measured on an H100 against MuJoCo C on the machine's 16 cores (standard
   set of ``mjxgrasp bench rollout``, BENCHMARKS.md): MuJoCo Warp with Newton ran 16,384 trials
   as one batch at 1,486 trials/s (34x C's rate in the same run) and gave C's labels on 99.8% of
@@ -86,8 +85,10 @@ it); ``impl=None`` picks ``"warp"`` where warp-lang is installed, else ``"jax"``
   4,096 and agreed on 97.5% of 512;
 - determinism: MuJoCo Warp fills its contact list with atomic operations, so the order of a
   trial's contacts, and with it the last bits of its solution, changes from run to run: 0.16%
-  of 16,384 labels changed between two identical runs on the H100. Bitwise-repeatable labels
-  come from the C engine.
+  of 16,384 labels changed between two identical runs on the H100. Both implementations sum
+  the contact forces per trial with scatter-adds (:mod:`mjxgrasp.mjx_contacts`), which GPUs run
+  in no fixed order, so peak forces may differ in their last bits between runs there (the
+  labels do not depend on them). Bitwise-repeatable results come from the C engine.
 
 Compilation: the jitted rollout is cached per (scene MJCF, gripper, config, object_index,
 impl) and compiled once per batch size; a second call with the same ones does not retrace
@@ -137,9 +138,10 @@ LS_ITERATIONS = 8
 #: The constraint solver per implementation, ``mujoco.mjtSolver`` names (module docstring: "Solver").
 SOLVERS = {"jax": "mjSOL_CG", "warp": "mjSOL_NEWTON"}
 _TRACES = [0]
-# MuJoCo Warp's overflow bits (mujoco_warp OverflowType) that drop contacts or constraint rows:
-# NEFC, NJMAX_NNZ, BROADPHASE, NARROWPHASE, CCD.
-_WARP_DROPPED = 0b11111
+# MuJoCo Warp's overflow bits (mujoco_warp OverflowType) that drop contacts or constraint rows or
+# leave the step undefined: NEFC, NJMAX_NNZ, BROADPHASE, NARROWPHASE, CCD, HFIELD (bits 0-5) and
+# NVMAX (bit 7); not the solver's iteration limits, which CG and Newton reach as MuJoCo C does.
+_WARP_DROPPED = 0b10111111
 
 
 def trace_count() -> int:
@@ -464,7 +466,7 @@ def _check_impl(impl) -> str:
 def run_trials_mjx(scene: Scene, grasps: GraspSet, gripper, config: TrialConfig | None = None, *,
                    object_index: int | None = None, scales=None, batch_size: int | None = None,
                    impl: str | None = None) -> Outcomes:
-    """Run one trial per valid grasp on MJX (``jax.vmap`` of a ``lax.scan``) and label it, jaw or cup.
+    """Run one trial per valid grasp on MJX (a ``lax.scan`` over the steps of a batch) and label it, jaw or cup.
 
     Same trial, labels and metrics as :func:`mjxgrasp.rollout_mujoco.run_trials` (see the
     module docstring for what differs).

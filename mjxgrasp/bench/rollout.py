@@ -12,12 +12,14 @@ that could not change them), so rows could not be rechecked on another machine. 
 
 * MuJoCo C (:func:`mjxgrasp.rollout_mujoco.run_trials`) on ``os.cpu_count()`` worker
   processes, on the first ``c_trials`` trials (default 32 per core): the baseline, ratio 1.0;
-* MJX (:func:`mjxgrasp.rollout_mjx.run_trials_mjx`) for each trial count B, on the first B
-  trials, in vmapped chunks of :func:`~mjxgrasp.rollout_mjx.default_batch_size` (B itself up
-  to 4,096 on a GPU; 16,384 trials run as 4 chunks of 4,096 with the same compiled program):
-  the first call (compilation, when the chunk size is new, and one run) is reported apart,
-  the timed one is the second call; trials/s = B / its wall time;
-* label agreement: MJX against MuJoCo C on the first ``agreement`` trials (>= 98% expected).
+* MJX (:func:`mjxgrasp.rollout_mjx.run_trials_mjx`) for each implementation (``impls``) and
+  trial count B, on the first B trials, in chunks of
+  :func:`~mjxgrasp.rollout_mjx.default_batch_size` (on a GPU B itself up to 4,096 for
+  ``jax``, larger B as chunks of 4,096 with the same compiled program; up to 16,384 for
+  ``warp``): the first call (compilation, when the chunk size is new, and one run) is reported
+  apart, the timed one is the second call; trials/s = B / its wall time;
+* label agreement, per MJX row: its labels against MuJoCo C's on the first ``agreement``
+  trials (>= 98% expected).
 
 ``quick`` mode (a smoke run on any machine) uses :func:`small_trials` instead: one box and
 one cylinder on a table and a short trial, a few trials each.
