@@ -97,7 +97,6 @@ impl) and compiled once per batch size; a second call with the same ones does no
 
 from __future__ import annotations
 
-import importlib.util
 import warnings
 from functools import lru_cache
 
@@ -150,8 +149,11 @@ def trace_count() -> int:
 
 
 def available_impls() -> tuple[str, ...]:
-    """The MJX implementations this process can run: ``"jax"``, and ``"warp"`` where warp-lang is installed."""
-    return IMPLS if importlib.util.find_spec("warp") is not None else IMPLS[:1]
+    """The MJX implementations this process can run: ``"jax"``, and ``"warp"`` where warp-lang is
+    installed and imports (MJX's own test, ``mujoco.mjx.warp.WARP_INSTALLED``)."""
+    from mujoco.mjx import warp as mjx_warp
+
+    return IMPLS if mjx_warp.WARP_INSTALLED else IMPLS[:1]
 
 
 def default_impl() -> str:
@@ -458,7 +460,7 @@ def _check_impl(impl) -> str:
         return default_impl()
     if impl not in IMPLS:
         fail("impl", f"None or one of {IMPLS}", repr(impl))
-    if impl == "warp" and importlib.util.find_spec("warp") is None:
+    if impl not in available_impls():
         fail("impl", '"jax", or "warp" with NVIDIA Warp (warp-lang) installed', '"warp" without warp-lang')
     return impl
 

@@ -89,7 +89,7 @@ def test_bad_arguments_name_the_argument():
         run_trials_mjx(scene, g, JAW, CONFIG, batch_size=0)
     with pytest.raises(ValueError, match="impl"):
         run_trials_mjx(scene, g, JAW, CONFIG, impl="torch")
-    assert default_impl() == ("warp" if importlib.util.find_spec("warp") else "jax")
+    assert default_impl() == ("warp" if importlib.util.find_spec("warp") else "jax")    # warp-lang installed
     with pytest.raises(ValueError, match="scales"):
         run_trials_mjx(scene, g, JAW, CONFIG, scales=np.ones((1, 2)))
     none = run_trials_mjx(scene, _grasps([0.0, 0.0, H], valid=np.array([False])), JAW, CONFIG)
@@ -97,7 +97,9 @@ def test_bad_arguments_name_the_argument():
 
 
 def test_warp_without_warp_lang_is_a_clear_error(monkeypatch):
-    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None)
+    from mujoco.mjx import warp as mjx_warp
+
+    monkeypatch.setattr(mjx_warp, "WARP_INSTALLED", False)                # as where warp-lang is missing
     assert available_impls() == ("jax",) and default_impl() == "jax"
     with pytest.raises(ValueError, match="impl.*warp-lang"):
         run_trials_mjx(_scene(0.5), _grasps([0.0, 0.0, H]), JAW, CONFIG, impl="warp")
