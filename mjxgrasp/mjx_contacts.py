@@ -24,6 +24,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .trial_model import classify_contacts
+
 __all__ = ["ContactRows", "ContactStats", "contact_rows", "contact_stats", "is_warp"]
 
 
@@ -82,18 +84,13 @@ def contact_stats(rows: ContactRows, geom_gripper, geom_pad, geom_object, pads: 
 
     Args:
       rows: :func:`contact_rows` of a batch of ``n_batch`` trials.
-      geom_gripper: (ngeom,) bool, the geom belongs to the gripper.
-      geom_pad: (ngeom,) int, pad code of gripper geoms that are pads, else 0.
-      geom_object: (ngeom,) int, object index of object geoms, else -1.
+      geom_gripper, geom_pad, geom_object: a :class:`~mjxgrasp.trial_model.TrialLayout`'s
+        per-geom arrays (:func:`~mjxgrasp.trial_model.classify_contacts`).
       pads: the P pad codes to count (:func:`mjxgrasp.trial_model.pad_codes`).
       n_batch, n_objects: B and the scene's object count.
     """
-    gg, gp, go = (jnp.asarray(a) for a in (geom_gripper, geom_pad, geom_object))
-    g1, g2 = rows.geom[:, 0], rows.geom[:, 1]
-    grip1, grip2 = gg[g1], gg[g2]
-    other = grip1 != grip2
-    obj = jnp.where(other, jnp.where(grip1, go[g2], go[g1]), -1)
-    pad = jnp.where(grip1, gp[g1], gp[g2])
+    other, obj, pad = classify_contacts(*(jnp.asarray(a) for a in (geom_gripper, geom_pad, geom_object)), rows.geom,
+                                        xp=jnp)
     on = rows.active & (obj >= 0)
     n_seg = n_batch * n_objects
     seg = jnp.where(on, rows.world * n_objects + obj, n_seg)            # inactive rows: one spare segment

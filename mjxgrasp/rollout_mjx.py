@@ -286,11 +286,10 @@ def _make_rollout(layout: TrialLayout, config: TrialConfig, gripper, object_inde
             "start": kin["qpos"][obj_qadr[:, None] + jnp.arange(3)], "held_q": kin["qpos"][layout.object_q],
             "overflow": jnp.int32(0)}
 
-    def controls(c, kin, position, rotation, pull, k):
-        """One trial's state fields before step ``k``: wrist target, jaw command or vacuum pull, free-floating hold."""
-        t = k.astype(jnp.float32) * jnp.float32(dt)
+    def controls(c, kin, position, rotation, pull, k, t, closed):
+        """One trial's state fields before step ``k`` (at time ``t``, the gripper commanded closed or
+        not): wrist target, jaw command or vacuum pull, free-floating hold."""
         p, r = wrist_target(config, position, rotation, t)
-        closed = gripper_command(config, t) >= 0.5
         fields = {"mocap_pos": kin["mocap_pos"].at[layout.mocap].set(p),
                   "mocap_quat": kin["mocap_quat"].at[layout.mocap].set(kr.mat_to_quat(r))}
         if config.free_floating:
@@ -305,10 +304,8 @@ def _make_rollout(layout: TrialLayout, config: TrialConfig, gripper, object_inde
             fields["ctrl"] = kin["ctrl"].at[layout.actuator].set(jnp.where(closed, 0.0, stroke))
         return fields
 
-    def update(c, kin, stats, k):
+    def update(c, kin, stats, k, closed):
         """One trial's bookkeeping after step ``k`` (the C engine's loop body)."""
-        t = k.astype(jnp.float32) * jnp.float32(dt)
-        closed = gripper_command(config, t) >= 0.5
         live = ~c["stopped"]
         speed = jnp.max(jnp.linalg.norm(kin["qvel"][layout.object_lin].reshape(-1, 3), axis=1))
         bad = ~(jnp.all(jnp.isfinite(kin["qpos"])) & jnp.all(jnp.isfinite(kin["qvel"]))) | (speed > MAX_OBJECT_SPEED)
@@ -384,10 +381,12 @@ def _make_rollout(layout: TrialLayout, config: TrialConfig, gripper, object_inde
 
         def body(carry, k):
             d, lanes = carry
-            fields = jax.vmap(controls, in_axes=(0, 0, 0, 0, 0, None))(lanes, _kinematics(d), position, rotation,
-                                                                         pull, k)
+            t = k.astype(jnp.float32) * jnp.float32(dt)
+            closed = gripper_command(config, t) >= 0.5
+            fields = jax.vmap(controls, in_axes=(0, 0, 0, 0, 0, None, None, None))(
+                lanes, _kinematics(d), position, rotation, pull, k, t, closed)
             d = step(models, d.replace(**fields))
-            lanes = jax.vmap(update, in_axes=(0, 0, 0, None))(lanes, _kinematics(d), stats_of(d), k)
+            lanes = jax.vmap(update, in_axes=(0, 0, 0, None, None))(lanes, _kinematics(d), stats_of(d), k, closed)
             return (d, lanes), None
 
         (d, lanes), _ = jax.lax.scan(body, (d, lanes), jnp.arange(n_steps, dtype=jnp.int32))
@@ -417,27 +416,28 @@ class _Engine:
         model.opt.ls_iterations = LS_ITERATIONS
         self.model, self.impl = model, impl
         m = mjx.put_model(model, impl=impl)
+        self._data = {}                                        # batch size (0: any) -> initial data
         if impl == "warp":                                     # overflows are read from the data and warned about
             m = m.replace(opt=m.opt.replace(_impl=m.opt._impl.replace(warn_overflow=0)))
             efc_address = None
         else:
-            efc_address = np.asarray(mjx.make_data(m)._impl.contact.efc_address)
+            self._data[0] = mjx.make_data(m)
+            efc_address = np.asarray(self._data[0]._impl.contact.efc_address)
         self.m = m
         self.layout = TrialLayout(model, names, len(scene.objects))
         geometry = scene._geometry
         self.rollout = _make_rollout(self.layout, config, gripper, object_index, len(scene.objects),
                                      (geometry.arrays, geometry.geom_object), efc_address)
-        self._data = {}
 
     def data(self, batch_size: int):
         """The unbatched initial ``mjx.Data`` (Warp's is sized for ``batch_size`` trials)."""
         from mujoco import mjx
 
-        key = batch_size if self.impl == "warp" else 0
-        if key not in self._data:
-            sizes = _warp_data_sizes(self.model, batch_size) if self.impl == "warp" else {}
-            self._data[key] = mjx.make_data(self.model if self.impl == "warp" else self.m, impl=self.impl, **sizes)
-        return self._data[key]
+        if self.impl != "warp":
+            return self._data[0]
+        if batch_size not in self._data:
+            self._data[batch_size] = mjx.make_data(self.model, impl="warp", **_warp_data_sizes(self.model, batch_size))
+        return self._data[batch_size]
 
 
 @lru_cache(maxsize=8)

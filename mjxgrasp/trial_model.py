@@ -20,7 +20,7 @@ from .scene import Scene
 from .trial import TrialConfig
 
 __all__ = ["GRIPPER_NAME", "MJX_MAX_CONTACTS", "PAD_LEFT", "PAD_LIP", "PAD_RIGHT", "TrialLayout",
-           "gripper_object_contacts", "lift_directions", "pad_codes", "prepared_model", "trial_model"]
+           "classify_contacts", "gripper_object_contacts", "lift_directions", "pad_codes", "prepared_model", "trial_model"]
 
 #: MJCF name prefix of the gripper in trial models.
 GRIPPER_NAME = "gripper"
@@ -157,15 +157,26 @@ class TrialLayout:
         self.badqacc = int(mujoco.mjtWarning.mjWARN_BADQACC)
 
 
+def classify_contacts(geom_gripper, geom_pad, geom_object, geom, xp=np):
+    """Per contact of (R, 2) geom pairs ``geom``: (gripper geom against a non-gripper geom, the
+    object index of that other geom where it is an object's else -1, the gripper geom's pad code).
+
+    ``geom_gripper`` / ``geom_pad`` / ``geom_object`` are a :class:`TrialLayout`'s per-geom
+    arrays; ``xp`` is ``numpy`` (the C engine) or ``jax.numpy`` (traced, the MJX engine)."""
+    g1, g2 = geom[:, 0], geom[:, 1]
+    grip1, grip2 = geom_gripper[g1], geom_gripper[g2]
+    other = grip1 != grip2
+    obj = xp.where(other, xp.where(grip1, geom_object[g2], geom_object[g1]), -1)
+    pad = xp.where(grip1, geom_pad[g1], geom_pad[g2])
+    return other, obj, pad
+
+
 def gripper_object_contacts(layout: TrialLayout, data):
     """(contact indices, object index, pad code) of every gripper-object contact."""
     geom = data.contact.geom
     if len(geom) == 0:
         empty = np.zeros(0, np.int64)
         return empty, empty, empty
-    g1, g2 = geom[:, 0], geom[:, 1]
-    grip1, grip2 = layout.geom_gripper[g1], layout.geom_gripper[g2]
-    obj = np.where(grip1, layout.geom_object[g2], layout.geom_object[g1])
-    pad = np.where(grip1, layout.geom_pad[g1], layout.geom_pad[g2])
-    idx = np.flatnonzero((grip1 != grip2) & (obj >= 0))
+    _, obj, pad = classify_contacts(layout.geom_gripper, layout.geom_pad, layout.geom_object, geom)
+    idx = np.flatnonzero(obj >= 0)
     return idx, obj[idx], pad[idx]
