@@ -59,6 +59,12 @@ did not finish those 512 trials in 420 s, and on a CPU it is 2x slower than CG; 
 30 iterations flipped 6 of 8 labels (its 99th percentile is 52), and a looser tolerance saves
 almost none (mean 27.7, 26.9, 25.9 iterations at 1e-8, 1e-6, 1e-5: the elliptic cones'
 conditioning, not the stopping rule, sets the count), so the model's tolerance is kept.
+MuJoCo Warp's solver loop: as MJX sets it up, every step runs all ``opt.iterations`` (100)
+solver iterations, kernels launched for the whole batch that trials already converged skip;
+the engine turns on MuJoCo Warp's ``graph_conditional`` instead, a loop that ends once every
+trial of the batch has converged (a conditional node of the step's CUDA graph, CUDA >= 12.4;
+:func:`_solver_loop_conditional`). Each trial does the same iterations either way, so results
+do not change: 8 standard trials on a 2-core CPU gave the same labels in 23 s against 98 s.
 Matrix products are traced at full float32 precision
 (:func:`mjxgrasp.kernels.precision.full_precision`), not the TF32 GPUs default to.
 
@@ -141,6 +147,14 @@ _TRACES = [0]
 # leave the step undefined: NEFC, NJMAX_NNZ, BROADPHASE, NARROWPHASE, CCD, HFIELD (bits 0-5) and
 # NVMAX (bit 7); not the solver's iteration limits, which CG and Newton reach as MuJoCo C does.
 _WARP_DROPPED = 0b10111111
+
+
+def _solver_loop_conditional() -> bool:
+    """Whether MuJoCo Warp's solver loop can stop once every trial has converged (module docstring:
+    "Solver"): always on a CPU, on a GPU where CUDA supports conditional graph nodes (CUDA >= 12.4)."""
+    import warp as wp
+
+    return jax.default_backend() == "cpu" or wp.is_conditional_graph_supported()
 
 
 def trace_count() -> int:
@@ -418,7 +432,8 @@ class _Engine:
         m = mjx.put_model(model, impl=impl)
         self._data = {}                                        # batch size (0: any) -> initial data
         if impl == "warp":                                     # overflows are read from the data and warned about
-            m = m.replace(opt=m.opt.replace(_impl=m.opt._impl.replace(warn_overflow=0)))
+            m = m.replace(opt=m.opt.replace(_impl=m.opt._impl.replace(warn_overflow=0,
+                                                                        graph_conditional=_solver_loop_conditional())))
             efc_address = None
         else:
             self._data[0] = mjx.make_data(m)
