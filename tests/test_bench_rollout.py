@@ -18,6 +18,8 @@ def test_quick_rollout_benchmark_rows_and_agreement():
     assert c["trials"] == 4
     for r in rows:
         assert r["seconds"] > 0 and r["trials_per_s"] == pytest.approx(r["trials"] / r["seconds"])
+        assert r["trials_per_s_2s"] == pytest.approx(r["trials_per_s"] * r["sim_seconds"] / 2)   # 0.5 s trials: 4x fewer
+        assert r["sim_seconds"] < 1.0 and r["trials_per_s_2s"] < r["trials_per_s"]
     for x in rows[1:]:
         assert x["trials"] == 4 and x["agreement_trials"] == 4
         assert x["agreement"] == 1.0 and x["disagreements"] == []

@@ -17,7 +17,8 @@ that could not change them), so rows could not be rechecked on another machine. 
   :func:`~mjxgrasp.rollout_mjx.default_batch_size` (on a GPU B itself up to 4,096 for
   ``jax``, larger B as chunks of 4,096 with the same compiled program; up to 16,384 for
   ``warp``): the first call (compilation, when the chunk size is new, and one run) is reported
-  apart, the timed one is the second call; trials/s = B / its wall time;
+  apart, the timed one is the second call; trials/s = B / its wall time (and, as speed targets
+  are set, in trials of 2 s simulated time: x duration / 2 s);
 * label agreement, per MJX row: its labels against MuJoCo C's on the first ``agreement``
   trials (>= 98% expected).
 
@@ -109,6 +110,7 @@ COLUMNS = (
     Column("trials", 6, ">", lambda r: str(r["trials"])),
     Column("s", 8, ">", lambda r: f"{r['seconds']:.2f}"),
     Column("trials/s", 9, ">", lambda r: f"{r['trials_per_s']:.1f}"),
+    Column("2 s trials/s", 12, ">", lambda r: f"{r['trials_per_s_2s']:.1f}"),
     Column("vs mujoco", 9, ">", lambda r: ratio_cell(r["speedup_vs_mujoco"])),
     Column("first call s", 12, ">", lambda r: f"{r['first_call_s']:.1f}" if r["backend"] == "mjx" else "-"),
     Column("note", 0, "<", lambda r: r["note"]),
@@ -138,7 +140,9 @@ def run(batch_sizes: Sequence[int] | None = None, c_trials: int | None = None, a
 
     Returns:
       One dict per configuration: ``backend`` ("mujoco" / "mjx"), ``impl`` (MJX rows), ``device``,
-      ``trials``, ``seconds``, ``trials_per_s``, ``speedup_vs_mujoco``, ``first_call_s`` (MJX:
+      ``trials``, ``seconds``, ``trials_per_s``, ``trials_per_s_2s`` (the rate in trials of 2 s
+      simulated time, the unit of the speed target: ``trials_per_s * sim_seconds / 2``, a trial's
+      cost being its steps), ``speedup_vs_mujoco``, ``first_call_s`` (MJX:
       compile and one run), ``sim_seconds`` (simulated time of one trial), ``note``. MJX rows
       also hold the label agreement with MuJoCo C on the first ``agreement_trials`` trials:
       ``agreement`` (fraction), ``agreement_trials`` and ``disagreements`` (row, both names);
@@ -180,8 +184,10 @@ def run(batch_sizes: Sequence[int] | None = None, c_trials: int | None = None, a
     c_rate = n_cr / c_s
     say(f"  mujoco {n_cr} trials on {cores} processes: {c_s:.1f} s")
     c_names = c_out.names[:n_agree]
+    per_2s = config.duration / 2.0
     rows = [dict(backend="mujoco", device=cpu_label(), trials=n_cr, seconds=c_s, trials_per_s=c_rate,
-                 speedup_vs_mujoco=1.0, first_call_s=0.0, sim_seconds=config.duration, note="")]
+                 trials_per_s_2s=c_rate * per_2s, speedup_vs_mujoco=1.0, first_call_s=0.0,
+                 sim_seconds=config.duration, note="")]
     for impl in impls:
         for b in sizes:
             g, s = first(b)
@@ -194,7 +200,7 @@ def run(batch_sizes: Sequence[int] | None = None, c_trials: int | None = None, a
             agree = agreement(c_out.take(np.arange(n_agree)), x_out.take(np.arange(n_agree)))
             differ = [dict(row=i, mujoco=c, mjx=x) for i, (c, x) in enumerate(zip(c_names, x_out.names)) if c != x]
             rows.append(dict(backend="mjx", impl=impl, device=device, trials=b, seconds=sec, trials_per_s=b / sec,
-                             speedup_vs_mujoco=(b / sec) / c_rate, first_call_s=first_s,
+                             trials_per_s_2s=b / sec * per_2s, speedup_vs_mujoco=(b / sec) / c_rate, first_call_s=first_s,
                              sim_seconds=config.duration, note=f"chunks of {default_batch_size(b, impl)}; labels as "
                              f"mujoco on {100 * agree:.1f}% of {n_agree}", agreement=agree,
                              agreement_trials=n_agree, disagreements=differ))
