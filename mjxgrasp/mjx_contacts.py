@@ -12,7 +12,7 @@ The two layouts:
   ``efc_address[:, 0]`` of that trial's ``efc_force``.
 
 :func:`contact_rows` flattens either into the same :class:`ContactRows`; :func:`contact_stats`
-reduces them per trial and object with segment sums, so the cost is linear in the rows whatever
+reduces them per trial and object with one segment sum, so the cost is linear in the rows whatever
 the layout (under ``vmap`` each Warp trial would otherwise scan the whole batch's list).
 """
 
@@ -80,7 +80,14 @@ def contact_rows(d, efc_address: np.ndarray | None = None) -> ContactRows:
 
 def contact_stats(rows: ContactRows, geom_gripper, geom_pad, geom_object, pads: tuple[int, ...], n_batch: int,
                   n_objects: int) -> ContactStats:
-    """Reduce contact rows per trial (and per object) with segment sums.
+    """Reduce contact rows per trial (and per object) with one segment sum.
+
+    Every active row falls in one of its trial's ``(P + 1) * n_objects + 1`` bins (pad code p or
+    another gripper geom, times the object touched; or none of them) and adds (1, its normal force
+    where it touches an object, 1 where it is gripper / non-gripper) there; rows that are no
+    contact get a segment id past the end, which ``segment_sum`` drops. On a GPU the sum is a
+    scatter-add with atomics: rows sent to one shared spare bin instead (most rows of MuJoCo
+    Warp's list are unfilled) would all contend for that one address.
 
     Args:
       rows: :func:`contact_rows` of a batch of ``n_batch`` trials.
@@ -91,18 +98,19 @@ def contact_stats(rows: ContactRows, geom_gripper, geom_pad, geom_object, pads: 
     """
     other, obj, pad = classify_contacts(*(jnp.asarray(a) for a in (geom_gripper, geom_pad, geom_object)), rows.geom,
                                         xp=jnp)
-    on = rows.active & (obj >= 0)
-    n_seg = n_batch * n_objects
-    seg = jnp.where(on, rows.world * n_objects + obj, n_seg)            # inactive rows: one spare segment
-
-    def per_object(x):
-        return jax.ops.segment_sum(x, seg, n_seg + 1)[:n_seg].reshape(n_batch, n_objects)
-
-    pad_counts = jnp.stack([per_object((pad == code).astype(jnp.int32)) for code in pads], axis=1)
-    force = per_object(jnp.where(on, rows.normal, 0.0))
-    world = jnp.where(rows.active, rows.world, n_batch)
-
-    def per_trial(x):
-        return jax.ops.segment_sum(x.astype(jnp.int32), world, n_batch + 1)[:n_batch]
-
-    return ContactStats(pad_counts, force, per_trial(other) > 0, per_trial(jnp.ones_like(other)))
+    n_pads = len(pads)
+    is_code = pad[:, None] == jnp.asarray(pads, pad.dtype)[None, :]
+    slot = jnp.where(jnp.any(is_code, axis=1), jnp.argmax(is_code, axis=1), n_pads)   # n_pads: another gripper geom
+    n_bins = (n_pads + 1) * n_objects + 1
+    touches = obj >= 0
+    bin_ = jnp.where(touches, slot * n_objects + obj, n_bins - 1)
+    seg = jnp.where(rows.active, rows.world * n_bins + bin_, n_batch * n_bins)          # past the end: dropped
+    values = jnp.stack([jnp.ones_like(rows.normal), jnp.where(touches, rows.normal, 0.0),
+                        other.astype(rows.normal.dtype)], axis=1)
+    sums = jax.ops.segment_sum(values, seg, n_batch * n_bins).reshape(n_batch, n_bins, 3)
+    count = sums[..., 0]
+    per_object = (n_batch, n_pads + 1, n_objects)
+    return ContactStats(pad_counts=count[:, :-1].reshape(per_object)[:, :n_pads].astype(jnp.int32),
+                        force=sums[:, :-1, 1].reshape(per_object).sum(axis=1),
+                        gripper_other=jnp.sum(sums[..., 2], axis=1) > 0,
+                        n_active=jnp.sum(count, axis=1).astype(jnp.int32))
