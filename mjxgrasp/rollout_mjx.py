@@ -64,7 +64,8 @@ solver iterations, kernels launched for the whole batch that trials already conv
 the engine turns on MuJoCo Warp's ``graph_conditional`` instead, a loop that ends once every
 trial of the batch has converged (a conditional node of the step's CUDA graph, CUDA >= 12.4;
 :func:`_solver_loop_conditional`). Each trial does the same iterations either way, so results
-do not change: 8 standard trials on a 2-core CPU gave the same labels in 23 s against 98 s.
+do not change: 8 standard trials on a 2-core CPU gave the same labels in 23 s against 98 s, and
+on an H200 a step of 16,384 resting trials took 4.8 ms against 23.0 ms (BENCHMARKS.md).
 Matrix products are traced at full float32 precision
 (:func:`mjxgrasp.kernels.precision.full_precision`), not the TF32 GPUs default to.
 
@@ -84,11 +85,12 @@ it); ``impl=None`` picks ``"warp"`` where warp-lang is installed, else ``"jax"``
   that many contacts per trial on average, and up to that many contacts' constraint rows per
   trial (:func:`_warp_data_sizes`; a warning tells when a call overflowed either, which Warp
   flags per batch, not per trial);
-- speed and agreement, measured on an H100 against MuJoCo C on the machine's 16 cores (standard
-  set of ``mjxgrasp bench rollout``, BENCHMARKS.md): MuJoCo Warp with Newton ran 16,384 trials
-  as one batch at 1,486 trials/s (34x C's rate in the same run) and gave C's labels on 99.8% of
-  512 (with CG: 388 trials/s, 99.7% of 2,048); the JAX implementation ran 22.9 trials/s at batch
-  4,096 and agreed on 97.5% of 512;
+- speed and agreement, measured against MuJoCo C on the machine's 16 cores (standard set of
+  ``mjxgrasp bench rollout``, BENCHMARKS.md): on an H200, MuJoCo Warp with Newton ran 16,384
+  trials as one batch at 1,549 trials/s (48x C's rate in the same run; 1,791 trials/s of 2 s
+  trials) and gave C's labels on 99.8% of 512 (on an H100: 1,486 trials/s before the solver loop
+  became a graph conditional; with CG: 388 trials/s, 99.7% of 2,048); the JAX implementation ran
+  22.9 trials/s at batch 4,096 (H100) and agreed on 97.5% of 512;
 - determinism: MuJoCo Warp fills its contact list with atomic operations, so the order of a
   trial's contacts, and with it the last bits of its solution, changes from run to run: 0.16%
   of 16,384 labels changed between two identical runs on the H100. Both implementations sum
