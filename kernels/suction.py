@@ -69,6 +69,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from .precision import full_precision
 from .depth import box_mean, inpaint, normals_from_depth, observed_mask, project
 
 __all__ = [
@@ -426,6 +427,7 @@ STATIC_ARGS = ("A", "T", "normal_window", "max_candidates", "top_k", "ray_check_
 
 
 @functools.partial(jax.jit, static_argnames=STATIC_ARGS)
+@full_precision
 def suction_batch(depth: jax.Array, intrinsics: jax.Array, mask: jax.Array, params: SuctionParams,
                   *, A: int = 5, T: int = 5, normal_window: int = 7, max_candidates: int = 256,
                   top_k: int = 32, ray_check_enabled: bool = True, prune: bool = True,
@@ -433,6 +435,7 @@ def suction_batch(depth: jax.Array, intrinsics: jax.Array, mask: jax.Array, para
     """:func:`suction_image` vmapped over a batch: (B, H, W), (B, 4), (B, H, W) -> (B, ...) results.
 
     ``params`` is shared by the batch; the keywords are static, as in :func:`suction_image`.
+    Matrix products run at full float32 precision, on GPUs too (:func:`~.precision.full_precision`).
     """
     single = functools.partial(
         suction_image, A=A, T=T, normal_window=normal_window, max_candidates=max_candidates,

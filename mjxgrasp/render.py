@@ -16,6 +16,7 @@ import numpy as np
 from ._checks import fail
 from .camera import Camera
 from .kernels import raycast as kr
+from .kernels.precision import full_precision
 
 __all__ = ["depth_and_geoms", "render_depth_mujoco", "SceneGeometry", "scene_geometry", "place", "render_arrays",
            "render_depth_batch"]
@@ -139,6 +140,7 @@ def scene_geometry(scene) -> SceneGeometry:
 
 
 @functools.partial(jax.jit, static_argnames=("height", "width"))
+@full_precision
 def render_arrays(arrays, object_poses, origins, rotations, intrinsics, *, height, width):
     """Depth (B, H, W) metres (0: no hit) and geom ids (B, H, W) (-1: no hit) of B scene states.
 
@@ -146,6 +148,9 @@ def render_arrays(arrays, object_poses, origins, rotations, intrinsics, *, heigh
       arrays: :attr:`SceneGeometry.arrays` (shared by the batch).
       object_poses: (B, n, 7); origins: (B, 3); rotations: (B, 3, 3) camera-to-world;
       intrinsics: (B, 4) ``(fx, fy, cx, cy)``.
+
+    Matrix products run at full float32 precision, on GPUs too (not TF32: a 1e-3 relative error
+    would move a hit at 0.5 m by half a millimetre).
     """
     def one(poses, origin, rotation, k):
         prims, meshes = place(arrays, poses)

@@ -110,6 +110,7 @@ from .grasps import GraspSet
 from . import vacuum
 from .grippers import ParallelJaw, SuctionCup
 from .kernels import raycast as kr
+from .kernels.precision import full_precision
 from .outcomes import (
     COLLISION,
     INVALID,
@@ -143,7 +144,7 @@ def _trajectory_fn(config: TrialConfig):
     def one(p, r):
         pos, rot = wrist_target(config, p, r, t)
         return pos, kr.mat_to_quat(rot)
-    return jax.jit(jax.vmap(one))
+    return jax.jit(full_precision(jax.vmap(one)))   # the MJX engine's wrist targets, on any device
 
 
 def _trajectories(config: TrialConfig, position: np.ndarray, rotation: np.ndarray):

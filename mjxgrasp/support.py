@@ -12,6 +12,7 @@ from ._checks import fail, float_array, positive_number
 from .camera import DepthFrame
 from .kernels import depth as kd
 from .kernels import plane as kp
+from .kernels.precision import full_precision
 
 __all__ = ["SupportPlane", "fit_support_plane", "remove_support", "support_plane_array", "world_support"]
 
@@ -38,6 +39,7 @@ class SupportPlane:
 
 
 @jax.jit
+@full_precision
 def _fit(depth, intrinsics, key, threshold):
     observed = kd.observed_mask(depth)
     pts = kd.backproject(jnp.where(observed, depth, 0.0), intrinsics).reshape(-1, 3)   # no NaN in sums
