@@ -253,8 +253,10 @@ class SuctionCup:
     ``<name>_cup``, which slides along the approach axis on ``<name>_lip_slide`` (range
     ``[-lip_travel, 0]``, 0 = relaxed, with stiff end stops) held by a spring of
     ``lip_stiffness`` and damped near critically: the lip's compliance is a joint, not a soft contact, so the contact
-    itself stays stiff (no sinking) and the compression is a state that the vacuum model
-    and the labels can read (sensor ``<name>_lip_compression``). The cup is a convex
+    itself stays stiff (no sinking: priority 1 gives its contacts the lip's solref 4 ms,
+    solimp 0.95-0.99 and friction 1, as :class:`ParallelJaw`'s pads) and the compression
+    is a state that the vacuum model and the labels can read (sensor
+    ``<name>_lip_compression``). The cup is a convex
     16-sided prism mesh (so that MJX collides it with boxes and meshes) of the configured
     diameter and ``cup_length``; its lip face is at the TCP when relaxed, where the site
     ``<name>_lip`` (on the cup) sits. The vacuum itself is not in the MJCF: the rollout's
@@ -346,7 +348,7 @@ class SuctionCup:
         ])
         default = (f'<default class="{name}_cup">\n'
                    f'  <geom type="mesh" friction="1 0.005 0.0001" condim="4" solref="0.004 1" '
-                   f'solimp="0.95 0.99 0.001" solmix="1000" rgba="0.15 0.35 0.75 1"/>\n'
+                   f'solimp="0.95 0.99 0.001" priority="1" rgba="0.15 0.35 0.75 1"/>\n'
                    f'</default>')
         names = {**_base_names(name), "shaft": f"{name}_shaft", "cup": f"{name}_cup", "lip": f"{name}_lip",
                  "lip_site": f"{name}_lip", "lip_joint": f"{name}_lip_slide",
@@ -387,10 +389,10 @@ class ParallelJaw:
       finger_length: metres from the palm face to the fingertip (>= pad length); the
         pad sits at the tip.
       finger_thickness: metres of finger behind each pad, along x.
-      pad_friction: sliding friction coefficient of the pads (rubber-like, high).
-        MuJoCo uses the larger of the two geoms' coefficients for a contact, so a
-        grasp's friction is ``max(pad_friction, object friction)``; lower it to let the
-        object's friction decide.
+      pad_friction: sliding friction coefficient of the pads (rubber-like, high). The
+        pads have contact priority (below), so a pad contact takes this coefficient
+        whatever the object's friction is: it is the grasp's friction; the object's own
+        friction governs its contacts with the support and with other objects.
       speed: closing speed in m/s (rate of change of the opening when the drive is at
         its force limit and nothing resists).
       mass: gripper mass in kg (housing and fingers; weight-compensated in the model).
@@ -421,7 +423,10 @@ class ParallelJaw:
       mechanical coupling of real grippers (it centres an object that one pad touches
       first);
     - pads (geoms ``<name>_left_pad``, ``<name>_right_pad``) are stiff (solref 4 ms,
-      solimp 0.95-0.99) and set the contact softness (``solmix`` 1000), so they sink
+      solimp 0.95-0.99) and have contact priority 1, so their contacts take the pads'
+      friction, solref and solimp instead of a mix with the object's (MuJoCo 4.1 removed
+      the per-geom ``solmix`` weight the pads used before; priority means the same on
+      every MuJoCo version and in MJX and MuJoCo Warp), so they sink
       well under a millimetre into what they grip at full force; condim 4 adds
       torsional friction (0.005 m) so a held object does not spin about the jaw axis.
     """
@@ -595,7 +600,7 @@ class ParallelJaw:
                    f'</default>\n'
                    f'<default class="{name}_pad">\n'
                    f'  <geom type="box" mass="0" friction="{_f(self.pad_friction)} 0.005 0.0001" condim="4" '
-                   f'solref="0.004 1" solimp="0.95 0.99 0.001" solmix="1000" rgba="0.12 0.12 0.12 1"/>\n'
+                   f'solref="0.004 1" solimp="0.95 0.99 0.001" priority="1" rgba="0.12 0.12 0.12 1"/>\n'
                    f'</default>')
         names = {**_base_names(name), "palm": f"{name}_palm", "tendon": f"{name}_opening",
                  "actuator": f"{name}_fingers", "sync": f"{name}_sync",

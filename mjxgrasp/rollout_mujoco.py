@@ -36,7 +36,8 @@ identical :class:`Outcomes`, whatever the number of workers.
 
 Per-trial physics (the robustness perturbations of :func:`mjxgrasp.evaluate`): ``scales``
 (N, 3) multiplies, for one trial, the sliding friction of every geom (so every contact's
-friction, the larger of its two geoms', scales by the same factor), the mass and inertia of
+friction, the gripper's at the pads and the lip, the larger of the two geoms' elsewhere,
+scales by the same factor), the mass and inertia of
 every object, and the cup's vacuum pull. The derived constants of the model (``mj_setConst``)
 are not recomputed, exactly as in the MJX engine.
 

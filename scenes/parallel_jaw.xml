@@ -12,7 +12,7 @@
       <joint type="slide" damping="2000" armature="2"/>
     </default>
     <default class="gripper_pad">
-      <geom type="box" mass="0" friction="1 0.005 0.0001" condim="4" solref="0.004 1" solimp="0.95 0.99 0.001" solmix="1000" rgba="0.12 0.12 0.12 1"/>
+      <geom type="box" mass="0" friction="1 0.005 0.0001" condim="4" solref="0.004 1" solimp="0.95 0.99 0.001" priority="1" rgba="0.12 0.12 0.12 1"/>
     </default>
   </default>
   <worldbody>

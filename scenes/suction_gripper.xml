@@ -11,7 +11,7 @@
   </asset>
   <default>
     <default class="gripper_cup">
-      <geom type="mesh" friction="1 0.005 0.0001" condim="4" solref="0.004 1" solimp="0.95 0.99 0.001" solmix="1000" rgba="0.15 0.35 0.75 1"/>
+      <geom type="mesh" friction="1 0.005 0.0001" condim="4" solref="0.004 1" solimp="0.95 0.99 0.001" priority="1" rgba="0.15 0.35 0.75 1"/>
     </default>
   </default>
   <worldbody>

@@ -45,6 +45,16 @@ def _normal_force(m, d, geom_a: str, geom_b: str) -> float:
     return total
 
 
+def _contact_parameters(m, d, geom_a: str, geom_b: str) -> list[tuple[float, tuple, tuple]]:
+    """(sliding friction, solref, solimp[:3]) of every contact between two geoms."""
+    a, b = m.geom(geom_a).id, m.geom(geom_b).id
+    return [(float(c.friction[0]), tuple(np.round(c.solref, 6)), tuple(np.round(c.solimp[:3], 6)))
+            for c in d.contact[:d.ncon] if {int(c.geom1), int(c.geom2)} == {a, b}]
+
+
+GRIPPER_SURFACE = ((0.004, 1.0), (0.95, 0.99, 0.001))      # the pads' and the lip's solref, solimp[:3]
+
+
 def _wrist_error(d, name="gripper") -> tuple[float, float]:
     """(position error in m, rotation error in degrees) of the wrist against its target."""
     pos = np.linalg.norm(d.body(f"{name}_wrist").xpos - d.mocap_pos[0])
@@ -127,6 +137,22 @@ def test_jaw_closing_on_a_fixed_box_stops_at_its_width_and_presses_with_its_forc
     for side in ("left", "right"):
         assert _normal_force(m, d, f"gripper_{side}_pad", "box") == pytest.approx(jaw.force, rel=0.15)
     assert d.sensor("gripper_grip_force").data[0] == pytest.approx(-jaw.force, rel=1e-6)
+
+
+@pytest.mark.parametrize("box_friction", [0.05, 0.9])
+def test_pad_contacts_take_the_pads_friction_and_softness(box_friction):
+    """Priority 1 on the pads: slippery or grippy box, softer default solref/solimp, the
+    contact has the pads' parameters (MuJoCo would otherwise take the larger friction and
+    average the softness)."""
+    jaw = ParallelJaw.franka(pad_friction=0.3)
+    box = f'<geom name="box" type="box" size="0.02 0.04 0.02" pos="0 0 0.3" friction="{box_friction} 0.005 0.0001"/>'
+    m, d = _jaw_with(jaw, box)
+    _run(m, d, 0.1)
+    d.ctrl[0] = 0.0
+    _run(m, d, 0.5)
+    for side in ("left", "right"):
+        found = _contact_parameters(m, d, f"gripper_{side}_pad", "box")
+        assert found and set(found) == {(0.3, *GRIPPER_SURFACE)}
 
 
 @pytest.mark.parametrize("mass, held", [(1.4, True), (4.0, False)])
@@ -217,6 +243,8 @@ def test_suction_lip_is_a_spring_along_the_approach():
     assert -cup.lip_travel < q < -0.0025                           # pushed back by nearly the 3 mm
     assert _normal_force(m, d, "gripper_lip", "floor") == pytest.approx(-cup.lip_stiffness * q, rel=0.02)
     assert abs(d.site("gripper_lip").xpos[2]) < 1e-4               # stiff contact: the lip does not sink
+    found = _contact_parameters(m, d, "gripper_lip", "floor")       # the lip's parameters, not the floor's
+    assert found and set(found) == {(1.0, *GRIPPER_SURFACE)}
     assert np.abs(d.qvel[:3]).max() < 1e-3 and _wrist_error(d)[1] < 0.1   # at rest, upright
 
 

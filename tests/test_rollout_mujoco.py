@@ -15,7 +15,7 @@ from mjxgrasp.trial import TrialConfig
 
 G = 9.81
 MU, HALF = 0.3, (0.02, 0.02, 0.02)              # a 40 mm cube of low friction
-# Pads no more slippery than the box: MuJoCo takes the larger friction of the pair, so mu = 0.3.
+# Pads as slippery as the box: the pads' contacts take the pads' friction (priority), mu = 0.3.
 JAW = mg.ParallelJaw.franka(pad_friction=MU)    # F = 70 N per pad
 # Shake-free, so the lift's start is the largest acceleration the object feels. The Franka
 # closes at 0.1 m/s: 80 mm -> 40 mm takes 0.4 s, longer than the default close_time. The lift
