@@ -6,7 +6,7 @@ import numbers
 
 import numpy as np
 
-__all__ = ["fail", "positive_number", "odd_int", "nonnegative_int", "float_array", "bool_array"]
+__all__ = ["fail", "flag", "positive_number", "odd_int", "nonnegative_int", "float_array", "bool_array"]
 
 
 def fail(name: str, expected: str, got) -> None:
@@ -18,6 +18,13 @@ def _describe(x) -> str:
     if isinstance(x, np.ndarray):
         return f"array of shape {x.shape} and dtype {x.dtype}"
     return repr(x)
+
+
+def flag(name: str, value) -> bool:
+    """``True`` or ``False`` (a Python or NumPy bool), as ``bool``."""
+    if not isinstance(value, (bool, np.bool_)):
+        fail(name, "True or False", _describe(value))
+    return bool(value)
 
 
 def positive_number(name: str, value) -> float:

@@ -85,12 +85,19 @@ it); ``impl=None`` picks ``"warp"`` where warp-lang is installed, else ``"jax"``
   that many contacts per trial on average, and up to that many contacts' constraint rows per
   trial (:func:`_warp_data_sizes`; a warning tells when a call overflowed either, which Warp
   flags per batch, not per trial);
+- sleeping (:attr:`~mjxgrasp.trial.TrialConfig.sleep`, :func:`_sleeps`): MuJoCo Warp on a GPU
+  puts resting objects to sleep as MuJoCo C does (16,384 standard trials 1.22x faster on an H100,
+  99.85% of labels as without it); MJX's JAX implementation has no sleeping, and MuJoCo Warp on a
+  CPU runs without it too (its sleeping path ran 4 and 36x slower there: 8 standard trials in
+  88.8 s against 20.2 s, the 4 small ones in 94.6 s against 2.6 s, 2-core CPU); without it
+  resting objects are simulated awake: the same physics up to their creep below the sleep
+  tolerance (MuJoCo C's labels of 128 standard trials are the same either way);
 - speed and agreement, measured against MuJoCo C on the machine's 16 cores (standard set of
-  ``mjxgrasp bench rollout``, BENCHMARKS.md): on an H200, MuJoCo Warp with Newton ran 16,384
-  trials as one batch at 1,549 trials/s (48x C's rate in the same run; 1,791 trials/s of 2 s
-  trials) and gave C's labels on 99.8% of 512 (on an H100: 1,486 trials/s before the solver loop
-  became a graph conditional; with CG: 388 trials/s, 99.7% of 2,048); the JAX implementation ran
-  22.9 trials/s at batch 4,096 (H100) and agreed on 97.5% of 512;
+  ``mjxgrasp bench rollout``, BENCHMARKS.md): on an H100, MuJoCo Warp with Newton and sleeping
+  ran 16,384 trials as one batch at 1,818 trials/s (62x C's rate in the same run; 2,102 trials/s
+  of 2 s trials; 1,490 without sleeping on the same card) and gave C's labels on 99.8% of 512
+  (H200, before sleeping: 1,549 trials/s; with CG: 388 trials/s, H100); the JAX implementation
+  ran 22.9 trials/s at batch 4,096 (H100) and agreed on 97.5% of 512;
 - determinism: MuJoCo Warp fills its contact list with atomic operations, so the order of a
   trial's contacts, and with it the last bits of its solution, changes from run to run: 0.16%
   of 16,384 labels changed between two identical runs on the H100. Both implementations sum
@@ -157,6 +164,12 @@ def _solver_loop_conditional() -> bool:
     import warp as wp
 
     return jax.default_backend() == "cpu" or wp.is_conditional_graph_supported()
+
+
+def _sleeps(impl: str) -> bool:
+    """Whether the engine keeps the trial model's sleeping (module docstring: "sleeping"): on
+    MuJoCo Warp on a GPU only."""
+    return impl == "warp" and jax.default_backend() != "cpu"
 
 
 def trace_count() -> int:
@@ -430,6 +443,8 @@ class _Engine:
         model, names = prepared_model(scene, gripper, config)
         model.opt.solver = getattr(mujoco.mjtSolver, SOLVERS[impl])    # module docstring: "Solver"
         model.opt.ls_iterations = LS_ITERATIONS
+        if not _sleeps(impl):
+            model.opt.enableflags &= ~int(mujoco.mjtEnableBit.mjENBL_SLEEP)
         self.model, self.impl = model, impl
         m = mjx.put_model(model, impl=impl)
         self._data = {}                                        # batch size (0: any) -> initial data

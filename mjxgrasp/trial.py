@@ -29,7 +29,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._checks import fail, positive_number
+from ._checks import fail, flag, positive_number
 
 __all__ = ["ShakeStep", "DEFAULT_SHAKE", "TrialConfig", "DEFAULT_CONFIG", "SUCTION_CONFIG", "Phase",
            "wrist_target", "gripper_command", "phase_at"]
@@ -103,6 +103,17 @@ class TrialConfig:
         a few milliseconds vents little air (the cup's pressure changes on the scale of its
         ``evacuation_time``, 50 ms by default), and without the window the label of a cup on a
         light object rocking under the shake hung on single steps.
+      sleep: objects at rest sleep (MuJoCo's sleeping, both engines): a body whose
+        velocities have stayed below the model's ``opt.sleep_tolerance`` (1e-3) for 10 steps
+        (``mujoco.mjMINAWAKE``) is not simulated, no contacts and no degrees of freedom in the
+        constraint solve, until an awake body touches it; the gripper never sleeps, and a body
+        pulled by the vacuum stays awake. The neighbours of the grasped object then cost
+        nothing while nothing touches them (on the default scene 25 contacts per step become
+        5). It changes no physics a trial can see beyond a resting body's creep below the
+        tolerance: on the first 128 trials of the standard set MuJoCo C gave the same label with
+        and without it (``BENCHMARKS.md``). Off in free-floating mode (nothing rests there: the
+        objects are held, then fall). The MJX engine keeps it on MuJoCo Warp on a GPU only
+        (:mod:`mjxgrasp.rollout_mjx`, "sleeping").
     """
 
     timestep: float = 0.002
@@ -119,10 +130,13 @@ class TrialConfig:
     press: float = 0.0
     grip_window: float = 0.02
     leak_window: float = 0.02
+    sleep: bool = True
 
     def __post_init__(self):
+        for name in ("free_floating", "sleep"):
+            object.__setattr__(self, name, flag(name, getattr(self, name)))
         for f in fields(self):
-            if f.name not in ("shake", "free_floating", "press"):
+            if f.name not in ("shake", "free_floating", "press", "sleep"):
                 object.__setattr__(self, f.name, positive_number(f.name, getattr(self, f.name)))
         if self.press != 0:
             object.__setattr__(self, "press", positive_number("press", self.press))

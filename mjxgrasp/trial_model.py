@@ -99,14 +99,24 @@ def _merged_model(scene: Scene, gripper, name: str):
 
 
 def prepared_model(scene: Scene, gripper, config: TrialConfig):
-    """:func:`trial_model` set up for ``config``: its timestep, and in free-floating mode a
-    support that collides with nothing (the world body's geoms lose contype / conaffinity)."""
+    """:func:`trial_model` set up for ``config``: its timestep; with ``config.sleep`` (on a support)
+    MuJoCo's sleeping on (``mjENBL_SLEEP``) and the gripper's kinematic tree marked as never
+    sleeping (``mjSLEEP_AUTO_NEVER``, the policy MuJoCo's compiler gives actuated trees: the cup
+    has no actuator, and a wrist waiting at the pre-grasp pose must not fall asleep before its
+    target moves); in free-floating mode a support that collides with nothing (the world body's
+    geoms lose contype / conaffinity)."""
+    import mujoco
+
     model, names = trial_model(scene, gripper)
     model.opt.timestep = config.timestep
     if config.free_floating:
         static = np.asarray(model.geom_bodyid) == 0
         model.geom_contype[static] = 0
         model.geom_conaffinity[static] = 0
+    elif config.sleep:
+        model.opt.enableflags |= mujoco.mjtEnableBit.mjENBL_SLEEP
+        wrist_tree = model.body_treeid[model.body(names["wrist"]).id]
+        model.tree_sleep_policy[wrist_tree] = mujoco.mjtSleepPolicy.mjSLEEP_AUTO_NEVER
     return model, names
 
 

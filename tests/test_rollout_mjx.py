@@ -197,6 +197,22 @@ def test_free_floating_grasp_from_below_agrees(impl):
     _agree(c, run_trials_mjx(scene, below, JAW, floating, impl=impl))
 
 
+def test_the_engine_keeps_sleeping_on_warp_gpus_only(monkeypatch):
+    """MuJoCo Warp's sleeping is 4-36x slower on a CPU, JAX has none (rollout_mjx: "sleeping")."""
+    import mujoco
+
+    from mjxgrasp import rollout_mjx
+
+    scene, cup, _, _, config = small_trials(1)
+    for impl in available_impls():
+        engine = rollout_mjx._Engine(scene, cup, config, None, impl)
+        assert bool(engine.model.opt.enableflags & mujoco.mjtEnableBit.mjENBL_SLEEP) is rollout_mjx._sleeps(impl)
+    monkeypatch.setattr(rollout_mjx.jax, "default_backend", lambda: "cpu")
+    assert not rollout_mjx._sleeps("warp") and not rollout_mjx._sleeps("jax")
+    monkeypatch.setattr(rollout_mjx.jax, "default_backend", lambda: "gpu")
+    assert rollout_mjx._sleeps("warp") and not rollout_mjx._sleeps("jax")
+
+
 @pytest.mark.skipif("warp" not in available_impls(), reason="needs warp-lang")
 def test_warp_contact_list_overflow_is_warned(monkeypatch):
     """A shared contact list too small for the batch (2 rows for a box resting on a table with 4

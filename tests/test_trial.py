@@ -78,7 +78,7 @@ def test_gripper_closes_at_the_close_phase():
     (dict(clearance=0.0), "clearance"), (dict(lift_speed=-1), "lift_speed"), (dict(timestep=float("nan")), "timestep"),
     (dict(shake=(("w", "translate", 0.01, 2.0, 1),)), "shake"), (dict(shake=(("z", "translate", 0.01, 2.0, 0),)), "shake"),
     (dict(grip_window=0.0), "grip_window"), (dict(grip_window=-0.01), "grip_window"),
-    (dict(leak_window=0.0), "leak_window"),
+    (dict(leak_window=0.0), "leak_window"), (dict(sleep="yes"), "sleep"), (dict(free_floating=1), "free_floating"),
 ])
 def test_bad_configs_name_the_argument(kwargs, name):
     with pytest.raises(ValueError, match=rf"^{name}: expected"):
