@@ -8,7 +8,10 @@ import pytest
 
 import mjxgrasp as mg
 from mjxgrasp import synthetic as sy
+from mjxgrasp.bench.rollout import small_trials
 from mjxgrasp.kernels import suction as ks
+from mjxgrasp.rollout_mjx import available_impls, run_trials_mjx
+from mjxgrasp.rollout_mujoco import run_trials
 
 
 def _gpus():
@@ -34,7 +37,22 @@ def test_gpu_batch_matches_cpu():
     for name, device in (("cpu", jax.devices("cpu")[0]), ("gpu", _gpus()[0])):
         args = jax.device_put((depth, k, mask, params), device)
         out[name] = jax.device_get(ks.suction_batch(*args, with_maps=True))
-    np.testing.assert_allclose(out["gpu"].quality_map, out["cpu"].quality_map, atol=1e-4)
+    # A pixel's quality counts neighbours whose normals agree within the threshold c: where a dot
+    # product lies within float32 rounding of c, the two devices' roundings flip that neighbour
+    # (one flip moves a quality by about 1 / 25); measured on an H100: 201 of 1,228,800 pixels.
+    diff = np.abs(out["gpu"].quality_map - out["cpu"].quality_map)
+    assert np.mean(diff > 1e-4) < 1e-3
+    assert np.max(diff) <= 2.5 / 25
     for b in range(len(frames)):
         assert abs(int(out["gpu"].valid[b].sum()) - int(out["cpu"].valid[b].sum())) <= 2
         np.testing.assert_allclose(out["gpu"].position[b, 0], out["cpu"].position[b, 0], atol=1e-3)
+
+
+@pytest.mark.skipif("warp" not in available_impls(), reason="needs warp-lang")
+def test_warp_with_sleeping_gives_the_c_labels():
+    """On a GPU MuJoCo Warp keeps the trial model's sleeping (rollout_mjx: "sleeping"), as C does."""
+    scene, cup, grasps, scales, config = small_trials(8)
+    c = run_trials(scene, grasps, cup, config, scales=scales, workers=1)
+    x = run_trials_mjx(scene, grasps, cup, config, scales=scales, impl="warp")
+    assert x.names == c.names
+    np.testing.assert_allclose(x.time_held, c.time_held, atol=5 * config.timestep)
