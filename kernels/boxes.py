@@ -25,7 +25,12 @@ search over rotations that is exact for the extents of the frame it picks:
    SO(3): moves ``R @ exp(h w)`` along the 18 directions ``w`` (the 3 axes and 6 face
    diagonals, both signs), keeping the best improving move and halving ``h`` (from
    ``STEP0`` radians) when none improves, for ``N_REFINE`` iterations; the best start wins.
-4. The frame's extents over **all** points give the box: every point is inside it, so its
+4. *Polish*: the best refined frame is searched again over **all** points (``N_POLISH``
+   iterations from ``POLISH_STEP`` radians): the subset's extents are only lower bounds,
+   and on random clouds of 1,500-10,000 points the subset's best frame alone gave boxes up
+   to 6% above trimesh's ``oriented_bounds`` (3-4 of 30 sets above 2%); polished, at most
+   0.5% above it (over 40 sets each of Gaussian and uniform clouds).
+5. The frame's extents over **all** points give the box: every point is inside it, so its
    volume is never below the true minimum (nor the hull's volume).
 
 The search minimises ``prod(2 h_i + eps)`` with ``eps = EPS_REL`` x the points' bounding
@@ -72,6 +77,8 @@ N_SUPPORT_DIRS = 512
 N_GRID_UP, N_GRID_SPIN = 64, 8
 #: Candidate frames refined by the pattern search, its iterations and first step (rad).
 N_STARTS, N_REFINE, STEP0 = 6, 40, 0.15
+#: The polish of the best frame over all points: iterations and first step (rad).
+N_POLISH, POLISH_STEP = 16, 0.03
 #: Volume regularisation relative to the bounding diagonal (flat sets keep a defined area).
 EPS_REL = 1e-5
 #: Defaults of :func:`decompose`: least relative volume gain of a split, least points on each
@@ -159,18 +166,22 @@ def _principal_axes(points, mask):
     return vecs.at[:, 0].multiply(jnp.sign(jnp.linalg.det(vecs)) + (jnp.linalg.det(vecs) == 0))
 
 
+def _counted(points, mask):
+    """``points`` with the padding replaced by a counted point (no later step needs the mask)."""
+    return jnp.where(mask[:, None], points, points[jnp.argmax(mask)])
+
+
 def _support_subset(points, mask):
-    """Points extreme along the fixed directions, or all points for small arrays with the
-    padding replaced by a counted point (so that no later step needs the mask)."""
+    """Points extreme along the fixed directions, or all (:func:`_counted`) points of small arrays."""
     if points.shape[0] <= 2 * N_SUPPORT_DIRS:
-        return jnp.where(mask[:, None], points, points[jnp.argmax(mask)])
+        return _counted(points, mask)
     proj = jnp.asarray(_SUPPORT_DIRS) @ points.T                                 # (D, N)
     bias = jnp.where(mask, 0.0, jnp.inf)[None]
     idx = jnp.concatenate([jnp.argmax(proj - bias, axis=1), jnp.argmin(proj + bias, axis=1)])
     return points[idx]
 
 
-def _refine(points, rotation, eps):
+def _refine(points, rotation, eps, iterations: int = N_REFINE, step0: float = STEP0):
     """Pattern search on SO(3) from ``rotation``: (rotation, objective)."""
     moves = jnp.asarray(_MOVES)
 
@@ -182,8 +193,8 @@ def _refine(points, rotation, eps):
         better = fc[k] < f
         return jnp.where(better, cand[k], rot), jnp.minimum(fc[k], f), jnp.where(better, h, 0.5 * h)
 
-    rot, f, _ = jax.lax.fori_loop(0, N_REFINE, step, (rotation, _objective(points, rotation, eps),
-                                                      jnp.float32(STEP0)))
+    rot, f, _ = jax.lax.fori_loop(0, iterations, step, (rotation, _objective(points, rotation, eps),
+                                                        jnp.float32(step0)))
     return rot, f
 
 
@@ -236,7 +247,10 @@ def _mvbb(points, mask, eps) -> Box:
     f = jax.vmap(lambda r: _objective(sub, r, eps))(cands)
     _, start = jax.lax.top_k(-f, N_STARTS)
     rots, fs = jax.vmap(lambda r: _refine(sub, r, eps))(cands[start])
-    rot = _orthonormal(rots[jnp.argmin(fs)])
+    rot = rots[jnp.argmin(fs)]
+    if sub.shape[0] < points.shape[0]:                                      # the subset was searched
+        rot, _ = _refine(_counted(points, mask), rot, eps, N_POLISH, POLISH_STEP)
+    rot = _orthonormal(rot)
     lo, hi = _bounds(points, mask, rot)
     some = jnp.any(mask)
     lo, hi = jnp.where(some, lo, 0.0), jnp.where(some, hi, 0.0)

@@ -77,6 +77,20 @@ def test_min_volume_box_within_2_percent_of_trimesh_and_contains_the_hull(name, 
     assert np.linalg.det(rot) > 0.999 and np.all(np.diff(np.asarray(box.half_extents)) <= 0)
 
 
+def test_random_clouds_larger_than_the_support_subset_stay_within_2_percent_of_trimesh():
+    """Clouds of more than 2 x N_SUPPORT_DIRS points are searched on their support subset, then
+    polished over all points: without the polish 3 of these 16 were 2.4-4.9% above trimesh."""
+    assert N > 2 * kb.N_SUPPORT_DIRS
+    ratios = []
+    for seed in range(16):
+        rng = np.random.default_rng(seed)
+        points = (rng.normal(size=(N, 3)) * [0.1, 0.05, 0.015]) @ _rotation(100 + seed).T
+        _, extents = trimesh.bounds.oriented_bounds(points)
+        box = mvbb(points)
+        assert np.all(inside(points.astype(np.float32), box.centre, box.rotation, box.half_extents))
+        ratios.append(volume(box) / np.prod(extents))
+    assert max(ratios) <= 1.02, np.round(ratios, 4)
+
 def test_rotated_cuboid_gives_one_box_that_matches_it():
     size = np.array([0.12, 0.07, 0.03])
     rot = _rotation(7)

@@ -9,7 +9,8 @@ module docstring there explains them), in float32:
 
 * :func:`min_volume_box`: support subset, candidate frames (identity, principal axes, grid),
   pattern search on SO(3) from the ``N_STARTS`` best candidates (all starts refined together,
-  18 moves each per iteration), extents over all points, canonical frame.
+  18 moves each per iteration), the best one polished over all points where the subset was
+  searched, extents over all points, canonical frame.
 * :func:`decompose`: best cut along the box axes by prefix / suffix extents of the sorted
   projections, children's minimum-volume boxes, splits made best-first while the gain
   (volumes grown by ``resolution``) is at least ``gain`` and fewer than ``max_boxes`` boxes exist.
@@ -39,9 +40,11 @@ from ..kernels.boxes import (
     DEFAULT_MIN_POINTS,
     DEFAULT_RESOLUTION,
     EPS_REL,
+    N_POLISH,
     N_REFINE,
     N_STARTS,
     N_SUPPORT_DIRS,
+    POLISH_STEP,
     STEP0,
 )
 
@@ -100,12 +103,12 @@ def _support_subset(points: np.ndarray) -> np.ndarray:
     return points[np.unique(np.concatenate([proj.argmax(axis=0), proj.argmin(axis=0)]))]
 
 
-def _refine(points: np.ndarray, rotations: np.ndarray, eps):
+def _refine(points: np.ndarray, rotations: np.ndarray, eps, iterations: int = N_REFINE, step0: float = STEP0):
     """Pattern search on SO(3) from each of (S, 3, 3) ``rotations``: (rotations, objectives (S,))."""
     rot = rotations.copy()
     f = _objective(points, rot, eps)
-    h = np.full(len(rot), STEP0, F32)
-    for _ in range(N_REFINE):
+    h = np.full(len(rot), step0, F32)
+    for _ in range(iterations):
         cand = rot[:, None] @ _rotvec_to_mat(h[:, None, None] * _MOVES)    # (S, 18, 3, 3)
         fc = _objective(points, cand, eps)                                 # (S, 18)
         k = fc.argmin(axis=1)
@@ -144,7 +147,10 @@ def _mvbb(points: np.ndarray, eps) -> Box:
     f = _objective(sub, cands, eps)
     starts = np.argsort(f, kind="stable")[:N_STARTS]
     rots, fs = _refine(sub, cands[starts], eps)
-    rot = _orthonormal(rots[fs.argmin()])
+    rot = rots[fs.argmin()]
+    if len(sub) < len(points):                                             # the subset was searched: polish
+        rot = _refine(points, rot[None], eps, N_POLISH, POLISH_STEP)[0][0]
+    rot = _orthonormal(rot)
     return _canonical(rot, *_bounds(points, rot))
 
 
