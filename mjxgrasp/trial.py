@@ -22,7 +22,7 @@ the same arrays precomputed.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 from typing import NamedTuple
 
 import jax
@@ -31,7 +31,7 @@ import numpy as np
 
 from ._checks import fail, flag, positive_number
 
-__all__ = ["ShakeStep", "DEFAULT_SHAKE", "TrialConfig", "DEFAULT_CONFIG", "SUCTION_CONFIG", "Phase",
+__all__ = ["ShakeStep", "DEFAULT_SHAKE", "TrialConfig", "DEFAULT_CONFIG", "SUCTION_CONFIG", "SUCTION_PRESS", "Phase",
            "wrist_target", "gripper_command", "phase_at"]
 
 
@@ -91,8 +91,10 @@ class TrialConfig:
         and lifted along -approach (as large simulated grasp datasets do).
       press: metres the target moves past the grasp point along the approach at the start
         of the close phase (at ``approach_speed``), >= 0. A suction cup needs its lip pressed
-        onto the surface to touch and seal (``SUCTION_CONFIG`` presses 2 mm); jaws close at
-        the grasp point (0).
+        onto the surface to touch and seal; jaws close at the grasp point. ``None`` (the
+        default) is the gripper's own press, filled in by the engines
+        (:meth:`for_gripper`): ``SUCTION_PRESS`` (2 mm) for a cup, 0 for a jaw, so that a
+        config written for one gripper (say a longer hold) still seals with a cup.
       grip_window: the label reads the grip over the trial's last ``grip_window`` seconds:
         a pad (or the cup's lip) holds the object at the end if it touched it at some step of
         that window, and a jaw's loss of contact within the window is no drop. The contact set
@@ -127,7 +129,7 @@ class TrialConfig:
     shake: tuple = DEFAULT_SHAKE
     hold_time: float = 0.25
     free_floating: bool = False
-    press: float = 0.0
+    press: float | None = None
     grip_window: float = 0.02
     leak_window: float = 0.02
     sleep: bool = True
@@ -138,7 +140,7 @@ class TrialConfig:
         for f in fields(self):
             if f.name not in ("shake", "free_floating", "press", "sleep"):
                 object.__setattr__(self, f.name, positive_number(f.name, getattr(self, f.name)))
-        if self.press != 0:
+        if self.press is not None and self.press != 0:
             object.__setattr__(self, "press", positive_number("press", self.press))
         steps = tuple(ShakeStep(*s) for s in self.shake)
         for s in steps:
@@ -158,6 +160,15 @@ class TrialConfig:
         if unknown:
             fail("trial", f"keys among {sorted(known)}", f"unknown keys {unknown}")
         return cls(**d)
+
+    def for_gripper(self, gripper) -> "TrialConfig":
+        """This trial with an unset ``press`` (None) set to ``gripper``'s: ``SUCTION_PRESS`` for
+        a :class:`mjxgrasp.SuctionCup`, 0 for a jaw; a set ``press`` is kept."""
+        from .grippers import SuctionCup
+
+        if self.press is not None:
+            return self
+        return replace(self, press=SUCTION_PRESS if isinstance(gripper, SuctionCup) else 0.0)
 
     # ---- phase boundaries (seconds from the start) ------------------------------------
     @property
@@ -225,13 +236,16 @@ def _axis_angle(axis: jax.Array, angle) -> jax.Array:
 def wrist_target(config: TrialConfig, position, rotation, t):
     """Wrist (TCP) target pose at time ``t`` for a grasp at ``position`` (3,) / ``rotation`` (3, 3).
 
-    ``rotation`` columns are the gripper frame (x closing, y, z approach) in the world.
+    ``rotation`` columns are the gripper frame (x closing, y, z approach) in the world;
+    ``config.press`` must be set (:meth:`TrialConfig.for_gripper`).
 
     Returns:
       ``(position (..., 3), rotation (..., 3, 3))`` for ``t`` of shape (...).
     """
     position, rotation = jnp.asarray(position, jnp.float32), jnp.asarray(rotation, jnp.float32)
     t = jnp.asarray(t, jnp.float32)
+    if config.press is None:
+        fail("config.press", "a number of metres (TrialConfig.for_gripper fills in the gripper's)", "None")
     b = config.boundaries()
     approach = rotation[:, 2]
     # back off along the approach, then move in at constant speed
@@ -260,7 +274,9 @@ def gripper_command(config: TrialConfig, t) -> jax.Array:
     return (jnp.asarray(t) >= config.boundaries()[2]).astype(jnp.float32)
 
 
+#: Metres a suction cup's lip is pressed past the grasp point by default (``TrialConfig.press``).
+SUCTION_PRESS = 0.002
 #: The default trial of a jaw.
-DEFAULT_CONFIG = TrialConfig()
+DEFAULT_CONFIG = TrialConfig(press=0.0)
 #: The default trial of a suction cup: the lip is pressed 2 mm onto the surface to seal.
-SUCTION_CONFIG = TrialConfig(press=0.002)
+SUCTION_CONFIG = TrialConfig(press=SUCTION_PRESS)

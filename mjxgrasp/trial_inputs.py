@@ -47,6 +47,7 @@ def checked_inputs(scene, grasps, gripper, config, object_index, scales):
     if config is None:
         config = SUCTION_CONFIG if isinstance(gripper, SuctionCup) else DEFAULT_CONFIG
     check_trial_args(scene, grasps, config, object_index)
+    config = config.for_gripper(gripper)
     return config, check_scales(scales, len(grasps))
 
 

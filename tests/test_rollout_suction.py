@@ -14,7 +14,7 @@ G = 9.81
 CUP = mg.SuctionCup(diameter=0.02, vacuum=20_000.0)   # pull dP A = 6.28 N
 HALF = (0.03, 0.03, 0.02)                        # a flat-topped 60 x 60 x 40 mm box
 # Shake-free: the lift's start (a = 2 m/s^2 for 0.15 s) is the largest load, m (g + a).
-CONFIG = TrialConfig(shake=(), close_time=0.3, lift_acceleration=2.0, lift_speed=0.3, lift_height=0.1)
+CONFIG = TrialConfig(shake=(), close_time=0.3, lift_acceleration=2.0, lift_speed=0.3, lift_height=0.1, press=0.0)
 # The lip must touch (a MuJoCo contact) to seal: the TCP goes 0.2 mm past the surface. Much
 # more overtravel (1 mm) makes the lift start with the bellows relaxing, so the cup jerks the
 # object off the table at speed and breaks the seal early.
@@ -93,6 +93,7 @@ def test_grasps_on_the_surface_need_the_lip_pressed():
     pressed = run_suction_trials(box, on_surface, CUP, replace(CONFIG, press=0.002))
     assert pressed.names == ["held"]
     assert run_suction_trials(box, on_surface, CUP, replace(CONFIG, press=0.0)).names == ["invalid: no contact"]
+    assert run_suction_trials(box, on_surface, CUP, replace(CONFIG, press=None)).names == ["held"]   # the cup's 2 mm
 
 
 def _leaking(monkeypatch, first: int, steps: int):

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+import mjxgrasp as mg
 from mjxgrasp.trial import Phase, TrialConfig, gripper_command, phase_at, wrist_target
 
 TOP_DOWN = np.diag([1.0, -1.0, -1.0])           # x closing along world x, approach straight down
@@ -17,7 +18,7 @@ def _at(config, t):
 
 
 def test_phases_in_order_and_durations():
-    c = TrialConfig()
+    c = TrialConfig(press=0.0)
     b = c.boundaries()
     assert np.all(np.diff(b) > 0) and c.duration == pytest.approx(b[-1])
     assert b[2] - b[1] == pytest.approx(c.clearance / c.approach_speed)
@@ -30,7 +31,7 @@ def test_phases_in_order_and_durations():
 
 
 def test_wrist_path_pregrasp_contact_lift_and_rest():
-    c = TrialConfig()
+    c = TrialConfig(press=0.0)
     b = c.boundaries()
     pos, rot = _at(c, [0.0, b[2], (b[2] + b[3]) / 2, b[4], b[-1]])
     np.testing.assert_allclose(pos[0], GRASP + [0, 0, c.clearance], atol=1e-6)     # backed off, above
@@ -43,7 +44,7 @@ def test_wrist_path_pregrasp_contact_lift_and_rest():
 
 
 def test_lift_starts_with_the_configured_acceleration():
-    c = TrialConfig(lift_acceleration=3.0, lift_speed=0.3)
+    c = TrialConfig(lift_acceleration=3.0, lift_speed=0.3, press=0.0)
     b = c.boundaries()
     dt = 1e-3
     z = _at(c, b[3] + np.array([0.0, dt, 2 * dt]))[0][:, 2]
@@ -53,7 +54,7 @@ def test_lift_starts_with_the_configured_acceleration():
 
 
 def test_shake_peak_acceleration_matches_its_sinusoid():
-    c = TrialConfig()
+    c = TrialConfig(press=0.0)
     step = c.shake[0]
     t = np.linspace(c.boundaries()[4], c.boundaries()[4] + 1 / step.frequency, 201)   # float32 poses: coarse steps
     z = _at(c, t)[0][:, 2]
@@ -62,14 +63,14 @@ def test_shake_peak_acceleration_matches_its_sinusoid():
 
 
 def test_free_floating_lifts_against_the_approach():
-    c = TrialConfig(free_floating=True)
+    c = TrialConfig(free_floating=True, press=0.0)
     side = np.array([[0, 0, 1.0], [0, 1.0, 0], [-1.0, 0, 0]])          # columns: approach (z) along +x
     pos, _ = wrist_target(c, GRASP, side, np.float32(c.boundaries()[4]))
     np.testing.assert_allclose(np.asarray(pos), GRASP - [c.lift_height, 0, 0], atol=1e-6)
 
 
 def test_gripper_closes_at_the_close_phase():
-    c = TrialConfig()
+    c = TrialConfig(press=0.0)
     b = c.boundaries()
     assert list(np.asarray(gripper_command(c, [b[2] - 1e-3, b[2] + 1e-3, b[-1]]))) == [0.0, 1.0, 1.0]
 
@@ -106,3 +107,18 @@ def test_press_moves_the_target_past_the_grasp_during_close():
     np.testing.assert_allclose(pos[:, 2], GRASP[2] - np.array([0.0, 0.001, 0.002]), atol=1e-6)
     with pytest.raises(ValueError, match="^press: expected"):
         TrialConfig(press=-0.001)
+
+
+def test_an_unset_press_is_the_grippers():
+    """``press=None``: 2 mm for a cup (a config written for a longer hold still seals), 0 for a
+    jaw; a set press is kept; the wrist path needs it set."""
+    from mjxgrasp.trial import SUCTION_PRESS
+
+    c = TrialConfig(hold_time=0.5)
+    assert c.press is None
+    assert c.for_gripper(mg.SuctionCup()).press == SUCTION_PRESS == 0.002
+    assert c.for_gripper(mg.ParallelJaw()).press == 0.0
+    assert c.for_gripper(mg.SuctionCup()).hold_time == 0.5
+    assert TrialConfig(press=0.0).for_gripper(mg.SuctionCup()).press == 0.0
+    with pytest.raises(ValueError, match=r"^config.press: expected a number of metres"):
+        wrist_target(c, GRASP, TOP_DOWN, np.float32(0.0))
