@@ -133,9 +133,9 @@ class Outcomes:
 
     def with_robustness(self, copies: "Outcomes", valid: np.ndarray) -> "Outcomes":
         """These outcomes with ``copies`` (N * K rows) attached and :attr:`robustness` computed from them."""
-        k = len(copies) // len(self)
+        k = len(copies) // max(len(self), 1)
         held = (copies.label == HELD).reshape(len(self), k)
-        return replace(self, robustness=np.where(valid, held.mean(axis=1), np.nan), copies=copies)
+        return replace(self, robustness=np.where(valid, held.sum(axis=1) / max(k, 1), np.nan), copies=copies)
 
     def take(self, rows) -> "Outcomes":
         """The outcomes of ``rows`` (indices or a bool mask), without robustness or copies."""
@@ -144,9 +144,11 @@ class Outcomes:
 
     def to_records(self) -> list[dict]:
         """One JSON-ready dict per trial: label name, seconds held, slip (m), peak force (N),
-        final object pose, and robustness where computed."""
+        final object pose, and robustness where computed (None on padding rows, which strict
+        JSON has no NaN for)."""
         names = self.names
+        robust = None if self.robustness is None else [None if np.isnan(r) else float(r) for r in self.robustness]
         return [{"row": i, "label": names[i], "time_held": float(self.time_held[i]), "slip": float(self.slip[i]),
                  "peak_force": float(self.peak_force[i]), "final_pose": self.final_pose[i].tolist(),
-                 **({"robustness": float(self.robustness[i])} if self.robustness is not None else {})}
+                 **({"robustness": robust[i]} if robust is not None else {})}
                 for i in range(len(self))]

@@ -69,6 +69,21 @@ def test_robustness_and_bitwise_seeds():
     assert not np.array_equal(other.copies.final_pose, light.copies.final_pose)
 
 
+def test_padding_rows_and_an_empty_set_with_perturbation():
+    """Padding rows have no robustness (NaN; None in the records, valid strict JSON); an empty
+    set gives empty outcomes, as without perturbation."""
+    import json
+
+    perturb, scene = mg.Perturbation(n=2), box_scene(HALF, 0.3, friction=0.3)
+    padded = mg.evaluate(scene, grasps([TOP], valid=np.array([False])), JAW, backend="mujoco", perturb=perturb,
+                         config=CONFIG, workers=1)
+    assert padded.names == ["invalid: no contact"] and np.isnan(padded.robustness[0])
+    records = padded.to_records()
+    assert records[0]["robustness"] is None and json.loads(json.dumps(records, allow_nan=False)) == records
+    empty = mg.evaluate(scene, grasps([TOP]).take(np.arange(0)), JAW, backend="mujoco", perturb=perturb,
+                        config=CONFIG, workers=1)
+    assert len(empty) == 0 and empty.robustness.shape == (0,) and len(empty.copies) == 0
+
 def test_friction_scale_moves_the_friction_limit():
     """2 kg needs 2 x 0.3 x 70 N > 2 kg (g + a): held at mu = 0.3; at half the friction it slips."""
     from mjxgrasp.rollout_mujoco import run_trials
