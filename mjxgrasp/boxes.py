@@ -126,6 +126,8 @@ class BoxSet:
 
 def _checked_sets(points, mask) -> list[np.ndarray]:
     """The caller's point sets as a list of (N_i, 3) float32 arrays of the counted points."""
+    if isinstance(points, (list, tuple)) and points and all(np.ndim(p) == 1 for p in points):
+        points = np.asarray(points)                            # one set given as a list of points
     if isinstance(points, (list, tuple)):
         if mask is not None:
             fail("mask", "None when points is a list of arrays (each array holds only its points)", "a mask")
@@ -171,8 +173,8 @@ def decompose_boxes(points, *, mask=None, gain: float = kb.DEFAULT_GAIN, min_poi
     most :data:`OBJECT_CHUNK` objects, padded to a power of two).
 
     Args:
-      points: one object's (N, 3) points, O objects' (O, N, 3) points (with ``mask``), or a
-        list of O arrays (N_i, 3) (metres).
+      points: one object's (N, 3) points (an array, or a list of N points), O objects'
+        (O, N, 3) points (with ``mask``), or a list of O arrays (N_i, 3) (metres).
       mask: optional (N,) or (O, N) bool, the points that count (e.g. False on padding).
       gain: least relative volume gain ``1 - (V1 + V2) / V`` of a split, in [0, 1)
         (default 0.1; lower gives more, smaller boxes).
@@ -188,10 +190,9 @@ def decompose_boxes(points, *, mask=None, gain: float = kb.DEFAULT_GAIN, min_poi
     """
     if isinstance(gain, bool) or not isinstance(gain, numbers.Real) or not 0 <= gain < 1:
         fail("gain", "a relative volume gain in [0, 1)", repr(gain))
-    if nonnegative_int("min_points", min_points) < 1:
-        fail("min_points", "an integer >= 1", repr(min_points))
-    if nonnegative_int("max_boxes", max_boxes) < 1:
-        fail("max_boxes", "an integer >= 1", repr(max_boxes))
+    for name, value in (("min_points", min_points), ("max_boxes", max_boxes)):
+        if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 1:
+            fail(name, "an integer >= 1", repr(value))
     if isinstance(resolution, bool) or not isinstance(resolution, numbers.Real) or not 0 <= resolution < np.inf:
         fail("resolution", "a length in metres >= 0", repr(resolution))
     if frame not in ("world", "camera"):
@@ -212,7 +213,8 @@ def decompose_boxes(points, *, mask=None, gain: float = kb.DEFAULT_GAIN, min_poi
         extra = chunk - len(pts)
         pts = np.concatenate([pts, np.zeros((extra, n, 3), np.float32)])
         ok = np.concatenate([ok, np.zeros((extra, n), bool)])
-        res = kb.decompose_batch(jnp.asarray(pts), jnp.asarray(ok), jnp.float32(gain), jnp.int32(min_points),
+        res = kb.decompose_batch(jnp.asarray(pts), jnp.asarray(ok), jnp.float32(gain),
+                                 jnp.int32(min(min_points, np.iinfo(np.int32).max)),       # more than any set: no cut
                                  jnp.float32(resolution), max_boxes=int(max_boxes))
         parts.append([np.asarray(x)[:chunk - extra] for x in (*res.boxes[:3], res.valid, res.membership)])
     centre, rotation, half, box_valid, membership = (np.concatenate(x) for x in zip(*parts))

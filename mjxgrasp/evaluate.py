@@ -111,7 +111,8 @@ def evaluate(scene, grasps: GraspSet, gripper, *, backend: str = "mjx", perturb:
       perturb: optional :class:`Perturbation`; its copies run in the same batch.
       seed: seed of the perturbation draws (nothing else is random).
       config: the trial (:class:`mjxgrasp.trial.TrialConfig`); default: the jaw's or the cup's
-        default trial (the cup's presses the lip 2 mm onto the surface).
+        default trial (the cup's presses the lip 2 mm onto the surface); a config whose
+        ``press`` is None (the default) gets the gripper's press (``TrialConfig.for_gripper``).
       object_index: the object to grasp; default: the one the gripper touches.
 
     Returns:

@@ -236,12 +236,23 @@ def test_bad_settings_raise_naming_the_argument():
     for kwargs, name in [(dict(gain=1.0), "gain"), (dict(gain=-0.1), "gain"), (dict(min_points=0), "min_points"),
                          (dict(max_boxes=0), "max_boxes"), (dict(resolution=-1.0), "resolution"),
                          (dict(frame="robot"), "frame"), (dict(mask=np.ones(5, bool)), "mask"),
-                         (dict(labels=[1, 2]), "labels")]:
+                         (dict(labels=[1, 2]), "labels"), (dict(min_points=-1), "min_points"),
+                         (dict(min_points=2.5), "min_points"), (dict(max_boxes=True), "max_boxes")]:
         with pytest.raises(ValueError, match=f"^{name}: expected"):
             mg.decompose_boxes(pts, **kwargs)
+    with pytest.raises(ValueError, match=r"^min_points: expected an integer >= 1, got -1"):
+        mg.decompose_boxes(pts, min_points=-1)
     with pytest.raises(ValueError, match=r"points\[1\]: expected at least 4"):
         mg.decompose_boxes([pts, pts[:2]])
 
+
+def test_a_list_of_points_is_one_set_and_a_huge_min_points_means_no_cut():
+    points, _ = parts_points(SHAPES["L"], n=600, seed=0)
+    as_array = mg.decompose_boxes(points)
+    as_list = mg.decompose_boxes(points.tolist())
+    assert as_list.n_objects == 1 and as_array.counts.tolist() == as_list.counts.tolist() == [2]
+    np.testing.assert_allclose(as_list.half_extents, as_array.half_extents, atol=1e-6)
+    assert mg.decompose_boxes(points, min_points=10 ** 12).counts.tolist() == [1]
 
 def test_list_of_objects_keeps_labels_and_order():
     a, _ = parts_points(SHAPES["L"], n=600, seed=0)
