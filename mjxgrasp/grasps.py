@@ -48,11 +48,22 @@ def _tcp_vector(tcp_offset) -> np.ndarray:
     return float_array("tcp_offset", off, (3,), np.float64)
 
 
-def _check_worst(err: np.ndarray, tol: float, expected: str) -> None:
-    """Fail on ``poses`` if any per-pose error exceeds ``tol``, naming the worst pose."""
+def _check_worst(err: np.ndarray, tol: float, expected: str, name: str = "poses", row: str = "pose") -> None:
+    """Fail on ``name`` if any per-row error exceeds ``tol``, naming the worst row."""
     if err.size and err.max() > tol:
         i = int(err.argmax())
-        fail("poses", f"{expected} (within {tol:g})", f"pose {i} off by {err[i]:.3g}")
+        fail(name, f"{expected} (within {tol:g})", f"{row} {i} off by {err[i]:.3g}")
+
+
+def _rotation_error(rot: np.ndarray) -> np.ndarray:
+    """(N,) largest deviation of (N, 3, 3) matrices from orthonormal with det +1."""
+    rot = rot.astype(np.float64)
+    orth = np.abs(np.swapaxes(rot, -1, -2) @ rot - np.eye(3)).max(axis=(-2, -1), initial=0.0)
+    return np.maximum(orth, np.abs(np.linalg.det(rot) - 1.0))
+
+
+#: Tolerance of the rotation and approach checks of :class:`GraspSet` (float32 frames).
+FRAME_TOL = 1e-3
 
 
 @dataclass(frozen=True)
@@ -66,7 +77,8 @@ class GraspSet:
         point on the surface, for a jaw the point midway between the pad centres.
       approach: (N, 3) unit vectors from the gripper into the surface.
       rotation: (N, 3, 3) gripper frames, columns x = closing direction (jaw axis;
-        arbitrary but fixed for suction), y = z x x, z = approach.
+        arbitrary but fixed for suction), y = z x x, z = approach: on valid rows
+        orthonormal with det +1 and z equal to ``approach``, within ``FRAME_TOL`` (1e-3).
       score: (N,) ranking score (higher is better; -inf on padding).
       uv: (N, 2) pixel (column, row) the grasp came from, or NaN where it has none.
       valid: (N,) bool, False on padding rows.
@@ -93,6 +105,10 @@ class GraspSet:
             "approach", np.where(valid[:, None], self.approach, 0), (n, 3)))
         object.__setattr__(self, "rotation", float_array(
             "rotation", np.where(valid[:, None, None], self.rotation, 0), (n, 3, 3)))
+        _check_worst(np.where(valid, _rotation_error(self.rotation), 0.0), FRAME_TOL,
+                     "frames orthonormal with det +1 on valid rows", "rotation", "row")
+        _check_worst(np.where(valid, np.abs(self.approach - self.rotation[:, :, 2]).max(axis=-1, initial=0.0), 0.0),
+                     FRAME_TOL, "the z column of rotation on valid rows", "approach", "row")
         score = np.asarray(self.score, np.float32)
         if score.shape != (n,) or np.any(np.isnan(score)):
             fail("score", f"({n},) numbers without NaN", f"shape {score.shape}")
@@ -132,9 +148,7 @@ class GraspSet:
         _check_worst(np.abs(poses[:, 3] - [0.0, 0.0, 0.0, 1.0]).max(axis=-1), 1e-6,
                      "last row [0, 0, 0, 1]")
         rot = poses[:, :3, :3]
-        orth = np.abs(np.swapaxes(rot, -1, -2) @ rot - np.eye(3)).max(axis=(-2, -1))
-        _check_worst(np.maximum(orth, np.abs(np.linalg.det(rot) - 1.0)), 1e-4,
-                     "rotation blocks orthonormal with det +1")
+        _check_worst(_rotation_error(rot), 1e-4, "rotation blocks orthonormal with det +1")
         u, _, vt = np.linalg.svd(rot)
         rot = u @ vt
         n = len(poses)

@@ -115,3 +115,19 @@ def test_bad_tcp_offset_names_the_argument(tcp_offset):
         mg.GraspSet.from_poses(_random_poses(2), tcp_offset=tcp_offset)
     with pytest.raises(ValueError, match=r"^tcp_offset: expected"):
         mg.GraspSet.from_poses(_random_poses(2)).to_poses(tcp_offset=tcp_offset)
+
+
+@pytest.mark.parametrize("rotation, approach, name", [
+    (np.diag([2.0, -1.0, -1.0]), [0.0, 0.0, -1.0], "rotation"),      # not orthonormal
+    (np.diag([1.0, 1.0, -1.0]), [0.0, 0.0, -1.0], "rotation"),       # a reflection
+    (np.zeros((3, 3)), [0.0, 0.0, -1.0], "rotation"),
+    (np.diag([1.0, -1.0, -1.0]), [0.0, 0.0, 1.0], "approach"),       # not the frame's z column
+])
+def test_grasp_frames_must_be_rotations_whose_z_is_the_approach(rotation, approach, name):
+    """A bad frame would run as a wrong trial (a reflected gripper 'collides'); padding rows may hold anything."""
+    rows = np.stack([np.diag([1.0, -1.0, -1.0]), rotation])
+    args = dict(position=np.zeros((2, 3)), approach=np.array([[0.0, 0.0, -1.0], approach]), rotation=rows,
+                score=np.zeros(2), uv=np.zeros((2, 2)))
+    with pytest.raises(ValueError, match=rf"^{name}: expected .* on valid rows \(within 0.001\), got row 1 off by"):
+        mg.GraspSet(**args, valid=np.ones(2, bool))
+    assert len(mg.GraspSet(**args, valid=np.array([True, False]))) == 2
