@@ -302,9 +302,7 @@ def log_grasps(rec, grasps: GraspSet, entity: str | None = None, *, length: floa
         fail("grasps", "an mjxgrasp.GraspSet", type(grasps).__name__)
     length = positive_number("length", length)
     cam = _check_entity("camera_entity", camera_entity)
-    if entity is None:
-        entity = "world/grasps" if grasps.frame == "world" else f"{cam}/grasps"
-    entity = _check_entity("entity", entity)
+    entity = _frame_entity(entity, grasps.frame, "grasps", cam)
     g = grasps.compact()
     score = g.score.astype(np.float64)
     if score_range is None:
@@ -795,10 +793,19 @@ def _box_colors(n: int) -> np.ndarray:
                      for i in range(n)], np.uint8).reshape(-1, 3)
 
 
-def log_boxes(rec, boxes, entity: str = "world/boxes") -> None:
+def _frame_entity(entity: str | None, frame: str, name: str, camera_entity: str) -> str:
+    """``entity``, or by default ``world/<name>`` for world-frame data and ``<camera>/<name>``
+    for camera-frame data (drawn in the camera's frame)."""
+    if entity is None:
+        entity = f"world/{name}" if frame == "world" else f"{_check_entity('camera_entity', camera_entity)}/{name}"
+    return _check_entity("entity", entity)
+
+
+def log_boxes(rec, boxes, entity: str | None = None, *, camera_entity: str = CAMERA) -> None:
     """Log a :class:`mjxgrasp.BoxSet`: each object's boxes and its points coloured by box.
 
-    Logs, for every object (``<entity>/object_<label>``):
+    Logs, for every object (``<entity>/object_<label>``; default entity ``world/boxes``, or
+    ``<camera_entity>/boxes`` for a BoxSet in the camera frame):
 
     - ``.../boxes``: ``Boxes3D`` of its valid boxes (centres, half-sizes, orientations as
       quaternions; metres in the BoxSet's frame), labelled ``"box j"``, colour of box j;
@@ -809,7 +816,7 @@ def log_boxes(rec, boxes, entity: str = "world/boxes") -> None:
     rr = _check_rec(rec)
     if not isinstance(boxes, BoxSet):
         fail("boxes", "an mjxgrasp.BoxSet", type(boxes).__name__)
-    base = _check_entity("entity", entity)
+    base = _frame_entity(entity, boxes.frame, "boxes", camera_entity)
     colors = _box_colors(boxes.valid.shape[1])
     for o in range(boxes.n_objects):
         path = f"{base}/object_{boxes.labels[o]}"
@@ -822,8 +829,11 @@ def log_boxes(rec, boxes, entity: str = "world/boxes") -> None:
         rec.log(f"{path}/points", rr.Points3D(boxes.points[o, kept], colors=colors[member[kept]], radii=0.001))
 
 
-def log_box_grasps(rec, grasps: GraspSet, entity: str = "world/box_grasps", *, length: float = 0.04) -> None:
+def log_box_grasps(rec, grasps: GraspSet, entity: str | None = None, *, length: float = 0.04,
+                   camera_entity: str = CAMERA) -> None:
     """Log ranked grasp hypotheses as gripper frames coloured by rank (viridis: best yellow, last purple).
+
+    Default entity: ``world/box_grasps``, or ``<camera_entity>/box_grasps`` for camera-frame grasps.
 
     ``<entity>/approach``: ``Arrows3D`` along each valid grasp's approach ending at its TCP
     (``length`` metres), labelled ``"rank i"``; ``<entity>/closing``: ``LineStrips3D`` of
@@ -834,7 +844,7 @@ def log_box_grasps(rec, grasps: GraspSet, entity: str = "world/box_grasps", *, l
     if not isinstance(grasps, GraspSet):
         fail("grasps", "an mjxgrasp.GraspSet", type(grasps).__name__)
     length = positive_number("length", length)
-    base = _check_entity("entity", entity)
+    base = _frame_entity(entity, grasps.frame, "box_grasps", camera_entity)
     g = grasps.compact()
     n = len(g)
     colors = viridis(1.0 - np.arange(n) / max(n - 1, 1)).reshape(-1, 3)

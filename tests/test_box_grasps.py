@@ -208,14 +208,21 @@ def test_boxes_and_ranked_hypotheses_in_rerun(tmp_path):
 
     t = trimesh.util.concatenate([trimesh.creation.box((0.2, 0.04, 0.04)),
                                   trimesh.creation.box((0.04, 0.04, 0.15)).apply_translation((0, 0, -0.095))])
-    boxes = mg.decompose_boxes(np.asarray(t.sample(N, seed=0)), labels=[4])
+    points = np.asarray(t.sample(N, seed=0))
+    boxes = mg.decompose_boxes(points, labels=[4])
     grasps = mg.box_grasps(boxes, CUP)
+    in_camera = mg.decompose_boxes(points, labels=[4], frame="camera")      # drawn in the camera's frame
     path = tmp_path / "boxes.rrd"
     rec = log.recording(path=path)
     log.log_boxes(rec, boxes)
     log.log_box_grasps(rec, grasps)
+    log.log_boxes(rec, in_camera)
+    log.log_box_grasps(rec, mg.box_grasps(in_camera, CUP))
     rec.disconnect()
     data, _ = read_recording(str(path), with_types=False)
+    for entity in ("/world/camera/boxes/object_4/boxes", "/world/camera/boxes/object_4/points",
+                   "/world/camera/box_grasps/approach"):
+        assert entity in data, entity
     logged = data["/world/boxes/object_4/boxes"]
     np.testing.assert_allclose(as_array(logged["Boxes3D:half_sizes"], 3), boxes.half_extents[0, :2], atol=1e-6)
     np.testing.assert_allclose(as_array(logged["Boxes3D:centers"], 3), boxes.centres[0, :2], atol=1e-6)
