@@ -54,7 +54,11 @@ Volumes in the cut search and the gain are those of the boxes grown by ``resolut
 along every axis, ``prod(2 h_i + resolution)``: the point cloud's noise or sampling
 resolution. Without it a thin, noisy patch (a box top seen by one depth camera) is
 "almost flat", and splitting it into slivers that each follow the noise looks like a large
-relative gain; with it, parts thinner than the resolution count as that thick.
+relative gain; with it, parts thinner than the resolution count as that thick. The boxes'
+frames are fitted with the same growth (the search minimises ``prod(2 h_i + resolution)``;
+the extents stay the tight ones over the points): two visible faces of a box seen by one
+camera are two flat boxes, where tight fits, for which a frame diagonal to both faces ties with
+the aligned one, cut them into 5-6 strips.
 """
 
 from __future__ import annotations
@@ -338,6 +342,7 @@ def decompose(points: jax.Array, mask: jax.Array, gain=DEFAULT_GAIN, min_points=
       :class:`Decomposition`; boxes beyond ``count`` are zero boxes with ``valid`` False.
     """
     shift, p, eps = _centred(points, mask)
+    eps = jnp.maximum(eps, resolution)                  # the fits minimise grown volumes too
     root = _mvbb(p, mask, eps)
     first = _split(p, mask, root, min_points, eps, resolution)
     n = p.shape[0]

@@ -172,6 +172,13 @@ def decompose_boxes(points, *, mask=None, gain: float = kb.DEFAULT_GAIN, min_poi
     """Decompose each object's points into oriented boxes (vmapped over objects, in calls of at
     most :data:`OBJECT_CHUNK` objects, padded to a power of two).
 
+    The volume criterion sees surfaces, not solids: points of one camera that see two faces
+    of a box give two flat boxes (one per face), three faces the whole box, and thin parts seen
+    from one side come out as their visible faces (a one-camera view of an L made of 40 mm
+    bars gave 2-3 boxes in 10 of 16 views, up to 6 flat strips in the others). For boxes of
+    the solid, fill a view down to its support first (:func:`extrude_to_support`, as
+    :func:`mjxgrasp.box_grasps.scene_box_grasps` does).
+
     Args:
       points: one object's (N, 3) points (an array, or a list of N points), O objects'
         (O, N, 3) points (with ``mask``), or a list of O arrays (N_i, 3) (metres).

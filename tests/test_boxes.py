@@ -163,6 +163,26 @@ def test_noise_and_a_single_view_still_give_the_box():
     np.testing.assert_allclose(2 * boxes.half_extents[0, 0], size, atol=0.006)
 
 
+def _seen_from(mesh, viewpoint, n: int = N, seed: int = 1) -> np.ndarray:
+    """n surface points of ``mesh`` whose faces look towards ``viewpoint`` (one camera, no shadows)."""
+    pts, face = trimesh.sample.sample_surface(mesh, 6 * n, seed=seed)
+    seen = np.einsum("ij,ij->i", mesh.face_normals[face], np.asarray(viewpoint) - pts) > 0
+    return np.asarray(pts[seen][:n])
+
+
+@pytest.mark.parametrize("viewpoint, faces", [((0.0, -0.3, 0.4), ((0.10, 0.06), (0.10, 0.04))),
+                                              ((0.4, -0.5, 0.0), ((0.10, 0.04), (0.06, 0.04)))])
+def test_two_faces_seen_by_one_camera_give_two_flat_boxes(viewpoint, faces):
+    """Tight fits tie a frame diagonal to both faces with the aligned one and cut the faces
+    into 5-6 strips; fits with the resolution's growth take the aligned one."""
+    boxes = mg.decompose_boxes(_seen_from(trimesh.creation.box((0.10, 0.06, 0.04)), viewpoint))
+    assert boxes.counts.tolist() == [2]
+    sizes = 2 * boxes.half_extents[0, :2]
+    assert np.all(sizes[:, 2] < 1e-3)                                # flat
+    found = sorted(tuple(np.round(s[:2], 2)) for s in sizes)
+    assert found == sorted(faces)
+
+
 def test_noisy_l_shape_still_splits_into_its_parts():
     parts = SHAPES["L"]
     pts, own = parts_points(parts, seed=5)

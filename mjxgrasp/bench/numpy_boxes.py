@@ -245,7 +245,8 @@ def decompose(points, gain: float = DEFAULT_GAIN, min_points: int = DEFAULT_MIN_
     points = np.asarray(points, F32)
     shift = points.mean(axis=0)
     p = points - shift
-    eps, grow = F32(EPS_REL) * _diagonal(p), F32(resolution)
+    grow = F32(resolution)
+    eps = max(F32(EPS_REL) * _diagonal(p), grow)                           # the fits minimise grown volumes too
     members = [np.arange(len(p))]
     boxes = [_mvbb(p, eps)]
     splits = [_split(p, members[0], boxes[0], min_points, eps, grow)]
