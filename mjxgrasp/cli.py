@@ -117,8 +117,8 @@ def _label(scene, grasps, gripper, args):
         backend = "mujoco" if jax.default_backend() == "cpu" else "mjx"
     perturb = mg.Perturbation(n=args.perturb) if args.perturb else None
     t0 = time.perf_counter()
-    out = mg.evaluate(scene, grasps, gripper, backend=backend, perturb=perturb, seed=args.seed,
-                      workers=args.workers, batch_size=args.batch_size, impl=args.impl)
+    engine = dict(workers=args.workers) if backend == "mujoco" else dict(batch_size=args.batch_size, impl=args.impl)
+    out = mg.evaluate(scene, grasps, gripper, backend=backend, perturb=perturb, seed=args.seed, **engine)
     seconds = time.perf_counter() - t0
     print(outcome_table(grasps, out, max_rows=args.max_rows))
     copies = f" + {len(out.copies)} perturbed copies" if perturb else ""

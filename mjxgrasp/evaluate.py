@@ -14,6 +14,7 @@ same seed gives the same labels (bitwise on the C engine).
 
 from __future__ import annotations
 
+import numbers
 from dataclasses import dataclass
 
 import numpy as np
@@ -60,7 +61,7 @@ class Perturbation:
         if nonnegative_int("n", self.n) < 1:
             fail("n", "an integer >= 1", repr(self.n))
         pose = tuple(self.pose) if np.ndim(self.pose) == 1 and len(self.pose) == 2 else None
-        if pose is None or not all(isinstance(p, (int, float)) and not isinstance(p, bool) and 0 <= p < np.inf
+        if pose is None or not all(isinstance(p, numbers.Real) and not isinstance(p, (bool, np.bool_)) and 0 <= p < np.inf
                                    for p in pose):
             fail("pose", "(translation std in m, rotation std in rad), both finite and >= 0", repr(self.pose))
         object.__setattr__(self, "pose", tuple(float(p) for p in pose))
@@ -105,7 +106,8 @@ def evaluate(scene, grasps: GraspSet, gripper, *, backend: str = "mjx", perturb:
       grasps: N grasps in the world frame (padding rows come back ``invalid: no contact``).
       gripper: a :class:`mjxgrasp.ParallelJaw` or :class:`mjxgrasp.SuctionCup`.
       backend: "mjx" (MJX on the default JAX device; ``batch_size`` and ``impl`` apply) or
-        "mujoco" (MuJoCo C on ``workers`` processes, default every core).
+        "mujoco" (MuJoCo C on ``workers`` processes, default every core); an option of the
+        other backend is a ValueError, not silently ignored.
       impl: MJX implementation, "jax" or "warp" (MuJoCo Warp); default "warp" where warp-lang
         is installed, else "jax" (:mod:`mjxgrasp.rollout_mjx`).
       perturb: optional :class:`Perturbation`; its copies run in the same batch.
@@ -124,6 +126,10 @@ def evaluate(scene, grasps: GraspSet, gripper, *, backend: str = "mjx", perturb:
 
     if backend not in BACKENDS:
         fail("backend", f"one of {BACKENDS}", repr(backend))
+    others = {"mjx": {"workers": workers}, "mujoco": {"batch_size": batch_size, "impl": impl}}[backend]
+    for name, value in others.items():                  # an option of the other engine would be ignored
+        if value is not None:
+            fail(name, f"None with backend={backend!r} (it applies to the other backend)", repr(value))
     if perturb is not None and not isinstance(perturb, Perturbation):
         fail("perturb", "None or an mjxgrasp.Perturbation", type(perturb).__name__)
     if not isinstance(grasps, GraspSet):

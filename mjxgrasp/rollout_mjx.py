@@ -529,7 +529,7 @@ def run_trials_mjx(scene: Scene, grasps: GraspSet, gripper, config: TrialConfig 
         fail("batch_size", "None or a positive integer", repr(batch_size))
     out = unsimulated(scene, n, object_index)
     rows = np.flatnonzero(grasps.valid)
-    if len(rows) == 0 or len(scene.objects) == 0:
+    if len(rows) == 0:
         return Outcomes(**out)
     oi = None if object_index is None else int(object_index)
     engine = _engine(scene.to_mjcf(), gripper, config, oi, impl, _Ref((scene,)))

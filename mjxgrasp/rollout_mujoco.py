@@ -257,8 +257,6 @@ def _run_one(model, layout: TrialLayout, config: TrialConfig, gripper, trial: _T
             final = np.full(7, np.nan)
         return label, reason, float(time_held), float(slip), float(peak), final
 
-    if n_objects == 0:
-        return result(INVALID, NO_CONTACT)
     geom = data.contact.geom
     if len(geom) and np.any(layout.geom_gripper[geom[:, 0]] != layout.geom_gripper[geom[:, 1]]):
         return result(INVALID, COLLISION)

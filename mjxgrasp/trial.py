@@ -142,7 +142,10 @@ class TrialConfig:
                 object.__setattr__(self, f.name, positive_number(f.name, getattr(self, f.name)))
         if self.press is not None and self.press != 0:
             object.__setattr__(self, "press", positive_number("press", self.press))
-        steps = tuple(ShakeStep(*s) for s in self.shake)
+        try:
+            steps = tuple(ShakeStep(*s) for s in self.shake)
+        except TypeError:
+            fail("shake", "steps of (axis, kind, amplitude, frequency, cycles)", repr(self.shake))
         for s in steps:
             if s.axis not in ("x", "y", "z") or s.kind not in ("translate", "rotate"):
                 fail("shake", 'steps with axis "x" | "y" | "z" and kind "translate" | "rotate"', repr(s))

@@ -18,6 +18,8 @@ def check_trial_args(scene, grasps, config, object_index) -> None:
     """The argument checks every engine's trial runner shares (ValueError naming the argument)."""
     if not isinstance(scene, Scene):
         fail("scene", "an mjxgrasp.Scene", type(scene).__name__)
+    if not len(scene.objects):
+        fail("scene", "a scene with at least one object to grasp", "no objects")
     if not isinstance(grasps, GraspSet):
         fail("grasps", "an mjxgrasp.GraspSet", type(grasps).__name__)
     if not isinstance(config, TrialConfig):
@@ -54,6 +56,6 @@ def checked_inputs(scene, grasps, gripper, config, object_index, scales):
 def unsimulated(scene, n: int, object_index) -> dict:
     """Outcome fields of ``n`` trials before simulation: ``invalid: no contact``, zeros, and the
     object's initial pose (what padding rows keep)."""
-    pose = scene.poses[object_index or 0] if len(scene.objects) else np.zeros(7)
+    pose = scene.poses[object_index or 0]
     return dict(label=np.full(n, INVALID, np.int8), reason=np.full(n, NO_CONTACT, np.int8), time_held=np.zeros(n),
                 slip=np.zeros(n), peak_force=np.zeros(n), final_pose=np.tile(pose, (n, 1)).astype(np.float64))

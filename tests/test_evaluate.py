@@ -118,6 +118,15 @@ def test_evaluate_names_bad_arguments():
         mg.evaluate(scene, np.zeros((1, 3)), JAW)
     with pytest.raises(ValueError, match="gripper"):
         mg.evaluate(scene, g, "franka", backend="mujoco")
+    for backend, kwargs in (("mujoco", dict(impl="foo")), ("mujoco", dict(batch_size=-3)), ("mjx", dict(workers=2))):
+        name = next(iter(kwargs))                       # the other engine's option would be ignored
+        with pytest.raises(ValueError, match=rf"^{name}: expected None with backend='{backend}'"):
+            mg.evaluate(scene, g, JAW, backend=backend, **kwargs)
+    with pytest.raises(ValueError, match=r"^scene: expected a scene with at least one object"):
+        mg.evaluate(mg.Scene((), "table", np.zeros((0, 7))), g, JAW, backend="mujoco")
+    assert mg.Perturbation(pose=(np.float32(0.01), np.float32(0.1))).pose == pytest.approx((0.01, 0.1))
+    with pytest.raises(ValueError, match=r"^shake: expected steps of"):
+        TrialConfig(shake=[("x", "translate", 0.01)])
 
 
 def test_grasps_from_4x4_poses_run_like_their_grasp_set():
