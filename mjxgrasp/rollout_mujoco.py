@@ -86,6 +86,17 @@ Suction (:func:`run_suction_trials`; the same vacuum model is meant for the MJX 
 
 Shear and moment limits are not separate thresholds: shear is carried by the lip contact's
 friction (normal force = pull - load), moments by the contact patch and the pull's lever arm.
+
+Source: the suction contact model of Mahler et al., "Dex-Net 3.0: Computing Robust Vacuum
+Suction Grasp Targets in Point Clouds using a New Analytic Model and Deep Learning" (ICRA
+2018): a seal forms where the cup's ring can conform to the surface (here: every rim ray within
+``lip_tolerance``), and a sealed cup resists a wrench whose pull is bounded by the vacuum force,
+its shear by friction and its moments by the ring of contact; the vacuum force is the
+theoretical holding force of suction-cup sizing, pressure difference x cup area. Where that
+model bounds shear and moments analytically, this one lets MuJoCo's lip contact carry them
+(tested: the pull limit within 10% of dP A / (g + a); a plate held on its side face, the load
+all shear, held at 0.8 and dropped at 1.5 x mu dP A / (g + a) with the lip's mu = 1; measured,
+the drop comes between 1.1 and 1.25 x, the bellows' push adding to the pull's normal force).
 Not modelled: pressure-dependent area, leakage flow, the
 bellows' tilt and lateral compliance (the lip is a rigid 16-gon on an axial spring, so on
 curved surfaces it rocks where a real bellows would conform, and shake twists can open a rim

@@ -45,6 +45,20 @@ def test_suction_limit_transition_within_10_percent():
     assert abs(transition - 1.0) <= 0.1, (ratios, labels)
 
 
+def test_a_side_face_grasp_holds_by_friction_up_to_mu_times_the_pull():
+    """The load of a plate held on its side face is all shear, carried by the lip's friction
+    (mu = 1) under the pull: held well below mu dP A / (g + a), dropped well above."""
+    plate = (0.03, 0.005, 0.04)                                      # standing, 10 mm thick
+    side = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])   # approach +y, closing x
+    m_star = 1.0 * CUP.max_pull / (G + CONFIG.lift_acceleration)
+    names = []
+    for ratio in (0.8, 1.5):
+        scene = mg.Scene((mg.Object.box(plate, mass=ratio * m_star),), "table",
+                         np.array([[0.0, 0.0, plate[2], 1.0, 0.0, 0.0, 0.0]]))
+        names += run_suction_trials(scene, _grasps([0.0, -plate[1] + PRESS, plate[2]], rotation=side), CUP,
+                                    CONFIG).names
+    assert names == ["held", "dropped"]
+
 def test_seal_check_edge_small_sphere_and_face():
     box = _scene(mg.Object.box(HALF, mass=0.2))
     face = run_suction_trials(box, _grasps(TOP_CENTRE), CUP, CONFIG)
