@@ -115,6 +115,12 @@ class Outcomes:
             object.__setattr__(self, "robustness", rob)
         if self.copies is not None and (not isinstance(self.copies, Outcomes) or len(self.copies) % max(n, 1)):
             fail("copies", f"Outcomes with a multiple of {n} rows", repr(self.copies)[:80])
+        for name, names in (("label", LABELS), ("reason", REASONS)):
+            codes = getattr(self, name)
+            if codes.size and (not np.issubdtype(codes.dtype, np.integer) or codes.min() < 0
+                               or codes.max() >= len(names)):
+                fail(name, f"integer codes 0 to {len(names) - 1} ({', '.join(map(repr, names))})",
+                     f"{codes.dtype} values {np.unique(codes)[:5].tolist()}")
         bad = (self.label == INVALID) != (self.reason != NONE)
         if np.any(bad):
             fail("reason", "a reason exactly for the invalid trials", f"{int(bad.sum())} mismatches")

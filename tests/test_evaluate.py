@@ -125,8 +125,13 @@ def test_evaluate_names_bad_arguments():
     with pytest.raises(ValueError, match=r"^scene: expected a scene with at least one object"):
         mg.evaluate(mg.Scene((), "table", np.zeros((0, 7))), g, JAW, backend="mujoco")
     assert mg.Perturbation(pose=(np.float32(0.01), np.float32(0.1))).pose == pytest.approx((0.01, 0.1))
-    with pytest.raises(ValueError, match=r"^shake: expected steps of"):
-        TrialConfig(shake=[("x", "translate", 0.01)])
+
+
+@pytest.mark.parametrize("label, reason, name", [([7], [0], "label"), ([2], [9], "reason"), ([0.5], [0], "label")])
+def test_outcomes_take_only_known_codes(label, reason, name):
+    fields = dict(time_held=[0.0], slip=[0.0], peak_force=[0.0], final_pose=np.zeros((1, 7)))
+    with pytest.raises(ValueError, match=rf"^{name}: expected integer codes 0 to"):
+        mg.Outcomes(label=np.asarray(label), reason=np.asarray(reason), **fields)
 
 
 def test_grasps_from_4x4_poses_run_like_their_grasp_set():

@@ -80,6 +80,8 @@ def test_gripper_closes_at_the_close_phase():
     (dict(shake=(("w", "translate", 0.01, 2.0, 1),)), "shake"), (dict(shake=(("z", "translate", 0.01, 2.0, 0),)), "shake"),
     (dict(grip_window=0.0), "grip_window"), (dict(grip_window=-0.01), "grip_window"),
     (dict(leak_window=0.0), "leak_window"), (dict(sleep="yes"), "sleep"), (dict(free_floating=1), "free_floating"),
+    (dict(timestep=0.06), "timestep"),                                  # longer than the 50 ms settle phase
+    (dict(shake=[("x", "translate", 0.01)]), "shake"),
 ])
 def test_bad_configs_name_the_argument(kwargs, name):
     with pytest.raises(ValueError, match=rf"^{name}: expected"):
