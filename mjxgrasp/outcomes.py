@@ -84,7 +84,12 @@ class Outcomes:
       slip: (N,) metres the object moved in the gripper (TCP) frame from the end of the
         close phase to the end of the trial (or to the drop).
       peak_force: (N,) newtons, largest total normal force between gripper and object.
-      final_pose: (N, 7) object position (m) and quaternion (w, x, y, z) at the end.
+      final_pose: (N, 7) object position (m) and quaternion (w, x, y, z) at the end: of
+        ``object``, or where that is -1 of the grasp's ``object_index`` (object 0 by default).
+      object: (N,) int16 index into the scene's objects of the trial's object: the
+        ``object_index`` the trials were run for, else the object the cup's lip touched or
+        the jaw's pads held at the end of the close; -1 where there is none (a collision at
+        the pre-grasp pose, nothing touched, padding rows).
       robustness: (N,) fraction of the trial's perturbed copies that were held
         (:class:`mjxgrasp.Perturbation`; NaN on padding rows), or None without perturbation.
       copies: the perturbed copies' own :class:`Outcomes`, N * K rows (copy k of trial i
@@ -97,13 +102,14 @@ class Outcomes:
     slip: np.ndarray
     peak_force: np.ndarray
     final_pose: np.ndarray
+    object: np.ndarray
     robustness: np.ndarray | None = None
     copies: "Outcomes | None" = None
 
     def __post_init__(self):
         n = len(np.asarray(self.label))
         for name, shape in (("label", (n,)), ("reason", (n,)), ("time_held", (n,)), ("slip", (n,)),
-                            ("peak_force", (n,)), ("final_pose", (n, 7))):
+                            ("peak_force", (n,)), ("final_pose", (n, 7)), ("object", (n,))):
             value = np.asarray(getattr(self, name))
             if value.shape != shape:
                 fail(name, f"shape {shape}", f"shape {value.shape}")
@@ -121,6 +127,8 @@ class Outcomes:
                                or codes.max() >= len(names)):
                 fail(name, f"integer codes 0 to {len(names) - 1} ({', '.join(map(repr, names))})",
                      f"{codes.dtype} values {np.unique(codes)[:5].tolist()}")
+        if self.object.size and (not np.issubdtype(self.object.dtype, np.integer) or self.object.min() < -1):
+            fail("object", "integer object indices, -1 for none", f"{self.object.dtype} values {np.unique(self.object)[:5].tolist()}")
         bad = (self.label == INVALID) != (self.reason != NONE)
         if np.any(bad):
             fail("reason", "a reason exactly for the invalid trials", f"{int(bad.sum())} mismatches")
@@ -146,15 +154,16 @@ class Outcomes:
     def take(self, rows) -> "Outcomes":
         """The outcomes of ``rows`` (indices or a bool mask), without robustness or copies."""
         return Outcomes(self.label[rows], self.reason[rows], self.time_held[rows], self.slip[rows],
-                        self.peak_force[rows], self.final_pose[rows])
+                        self.peak_force[rows], self.final_pose[rows], self.object[rows])
 
     def to_records(self) -> list[dict]:
-        """One JSON-ready dict per trial: label name, seconds held, slip (m), peak force (N),
-        final object pose, and robustness where computed (None on padding rows, which strict
+        """One JSON-ready dict per trial: label name, the trial's object (-1: none), seconds
+        held, slip (m), peak force (N), final object pose, and robustness where computed (None on padding rows, which strict
         JSON has no NaN for)."""
         names = self.names
         robust = None if self.robustness is None else [None if np.isnan(r) else float(r) for r in self.robustness]
-        return [{"row": i, "label": names[i], "time_held": float(self.time_held[i]), "slip": float(self.slip[i]),
+        return [{"row": i, "label": names[i], "object": int(self.object[i]), "time_held": float(self.time_held[i]),
+                 "slip": float(self.slip[i]),
                  "peak_force": float(self.peak_force[i]), "final_pose": self.final_pose[i].tolist(),
                  **({"robustness": robust[i]} if robust is not None else {})}
                 for i in range(len(self))]

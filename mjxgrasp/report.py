@@ -36,17 +36,19 @@ def grasp_table(grasps: GraspSet, segmentation: np.ndarray | None = None, max_ro
 
 
 def outcome_table(grasps: GraspSet, outcomes, max_rows: int = 20) -> str:
-    """Grasps with their trial outcomes, in the order given: label, time held (s), slip (mm),
-    peak force (N) and, with robustness copies, the fraction of copies held."""
-    headers = ["row", "score", "x mm", "y mm", "z mm", "label", "held s", "slip mm", "peak N"]
+    """Grasps with their trial outcomes, in the order given: label, the trial's object ("-" for
+    none), time held (s), slip (mm), peak force (N) and, with robustness copies, the fraction of
+    copies held."""
+    headers = ["row", "score", "x mm", "y mm", "z mm", "label", "object", "held s", "slip mm", "peak N"]
     robust = outcomes.robustness is not None
     if robust:
         headers.append("robust")
     rows = []
     names = outcomes.names
     for i in np.flatnonzero(grasps.valid)[:max_rows]:
+        obj = int(outcomes.object[i])
         row = [i, f"{grasps.score[i]:.4f}", *(f"{1000 * x:.1f}" for x in grasps.position[i]), names[i],
-               f"{outcomes.time_held[i]:.2f}", f"{1000 * outcomes.slip[i]:.1f}", f"{outcomes.peak_force[i]:.1f}"]
+               obj if obj >= 0 else "-", f"{outcomes.time_held[i]:.2f}", f"{1000 * outcomes.slip[i]:.1f}", f"{outcomes.peak_force[i]:.1f}"]
         if robust:
             row.append(f"{outcomes.robustness[i]:.2f}")
         rows.append(row)

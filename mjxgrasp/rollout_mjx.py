@@ -308,6 +308,7 @@ def _make_rollout(layout: TrialLayout, config: TrialConfig, gripper, object_inde
         return {
             "stopped": collision, "reason": jnp.where(collision, COLLISION, NONE).astype(jnp.int32),
             "obj": jnp.int32(max(fixed_obj, 0)), "peak": jnp.zeros(n_objects, kin["qpos"].dtype),
+            "object": jnp.where(collision, -1, fixed_obj).astype(jnp.int32),   # the C engine's obj, -1 for None
             "rel_close": zero3, "rel_drop": zero3, "drop_step": jnp.int32(-1), "final": pose(kin, max(fixed_obj, 0)),
             "touched": jnp.full(len(pads), -1, jnp.int32), "rel_end": zero3, "lip_touched": false,
             "sealed": false, "most_contacts": jnp.int32(0), "leak_since": jnp.int32(-1),
@@ -354,6 +355,7 @@ def _make_rollout(layout: TrialLayout, config: TrialConfig, gripper, object_inde
             lip = counts[PAD_LIP] if fixed_obj < 0 else jnp.where(obj_ids == fixed_obj, counts[PAD_LIP], 0)
             trying = ok & ~sealed & closed & (step_end <= end_close) & jnp.any(lip > 0)
             obj = jnp.where(trying, jnp.argmax(lip), c["obj"]).astype(jnp.int32)
+            picked = trying
             g = gaps(kin, obj)
             seals = trying & jnp.all(jnp.abs(g) <= tol)
             leaking = ok & sealed & jnp.any(g > tol)
@@ -372,6 +374,7 @@ def _make_rollout(layout: TrialLayout, config: TrialConfig, gripper, object_inde
             both = (counts[PAD_LEFT] > 0) & (counts[PAD_RIGHT] > 0)
             chosen = jnp.where(jnp.any(both), jnp.argmax(both), jnp.argmax(pad_contacts))
             obj = jnp.where(at_close & (fixed_obj < 0), chosen, c["obj"]).astype(jnp.int32)
+            picked = at_close & (fixed_obj < 0) & jnp.any(pad_contacts > 0)
             touching = pad_contacts[obj] > 0
             no_contact = at_close & ~touching
             new_drop = after & ~touching & (c["drop_step"] < 0)
@@ -382,6 +385,7 @@ def _make_rollout(layout: TrialLayout, config: TrialConfig, gripper, object_inde
         last = ok & (step_end == n_steps)
         return {**c, "stopped": c["stopped"] | unstable | unsealed | no_contact,
                 "reason": reason.astype(jnp.int32), "obj": obj, "peak": peak,
+                "object": jnp.where(picked, obj, c["object"]).astype(jnp.int32),
                 "rel_close": jnp.where(at_close, rel, c["rel_close"]),
                 "rel_drop": jnp.where(new_drop, rel, c["rel_drop"]), "drop_step": drop_step.astype(jnp.int32),
                 "final": jnp.where(live, pose(kin, obj), c["final"]),     # the C engine's pose at its return
@@ -395,7 +399,7 @@ def _make_rollout(layout: TrialLayout, config: TrialConfig, gripper, object_inde
         risen = (kin["qpos"][obj_qadr[obj] + jnp.arange(3)] - c["start"][obj]) @ lift_dir
         return {"reason": c["reason"], "touched": c["touched"], "sealed": c["sealed"], "risen": risen,
                 "drop_step": c["drop_step"], "rel_close": c["rel_close"], "rel_drop": c["rel_drop"],
-                "rel_end": c["rel_end"], "peak": c["peak"][obj], "final": c["final"],
+                "rel_end": c["rel_end"], "peak": c["peak"][obj], "final": c["final"], "object": c["object"],
                 "most_contacts": c["most_contacts"], "overflow": c["overflow"]}
 
     def rollout(m, d0, position, rotation, scale, lift_dir):
@@ -563,6 +567,7 @@ def run_trials_mjx(scene: Scene, grasps: GraspSet, gripper, config: TrialConfig 
     fin = res["final"].astype(np.float64)
     fin = np.where(np.all(np.isfinite(fin), axis=1, keepdims=True), fin, np.nan)
     out["label"][rows], out["reason"][rows], out["final_pose"][rows] = lab, rea, fin
+    out["object"][rows] = res["object"]
     out["time_held"][rows] = np.where(valid, th, 0.0)
     out["slip"][rows] = np.where(valid, np.linalg.norm(rel_end - res["rel_close"], axis=1), 0.0)
     out["peak_force"][rows] = np.where(valid, res["peak"], 0.0)

@@ -236,7 +236,8 @@ class _Trial(NamedTuple):
 
 def _run_one(model, layout: TrialLayout, config: TrialConfig, gripper, trial: _Trial, object_index: int | None,
              rim_local: np.ndarray | None, recorder=None):
-    """One trial (jaw or cup); returns (label, reason, time_held, slip, peak_force, final_pose (7,)).
+    """One trial (jaw or cup); returns (label, reason, time_held, slip, peak_force, final_pose (7,),
+    object index or -1).
 
     ``rim_local``: the cup's rim-ray origins in the lip frame (:func:`_rim_local`), None for a jaw.
 
@@ -266,7 +267,7 @@ def _run_one(model, layout: TrialLayout, config: TrialConfig, gripper, trial: _T
         final = pose(obj if obj is not None else (object_index if object_index is not None else 0))
         if not np.all(np.isfinite(final)):
             final = np.full(7, np.nan)
-        return label, reason, float(time_held), float(slip), float(peak), final
+        return label, reason, float(time_held), float(slip), float(peak), final, -1 if obj is None else int(obj)
 
     geom = data.contact.geom
     if len(geom) and np.any(layout.geom_gripper[geom[:, 0]] != layout.geom_gripper[geom[:, 1]]):
@@ -486,7 +487,8 @@ def run_trials(scene: Scene, grasps: GraspSet, gripper, config: TrialConfig | No
                            for b in blocks]
                 results = [r for f in futures for r in f.result()]
         for row, result in zip(rows, results):
-            for field, value in zip(("label", "reason", "time_held", "slip", "peak_force", "final_pose"), result):
+            for field, value in zip(("label", "reason", "time_held", "slip", "peak_force", "final_pose", "object"),
+                                    result):
                 out[field][row] = value
     return Outcomes(**out)
 

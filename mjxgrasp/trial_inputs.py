@@ -54,8 +54,9 @@ def checked_inputs(scene, grasps, gripper, config, object_index, scales):
 
 
 def unsimulated(scene, n: int, object_index) -> dict:
-    """Outcome fields of ``n`` trials before simulation: ``invalid: no contact``, zeros, and the
-    object's initial pose (what padding rows keep)."""
+    """Outcome fields of ``n`` trials before simulation: ``invalid: no contact``, zeros, no
+    object (-1) and the initial pose of ``object_index`` or object 0 (what padding rows keep)."""
     pose = scene.poses[object_index or 0]
     return dict(label=np.full(n, INVALID, np.int8), reason=np.full(n, NO_CONTACT, np.int8), time_held=np.zeros(n),
-                slip=np.zeros(n), peak_force=np.zeros(n), final_pose=np.tile(pose, (n, 1)).astype(np.float64))
+                slip=np.zeros(n), peak_force=np.zeros(n), final_pose=np.tile(pose, (n, 1)).astype(np.float64),
+                object=np.full(n, -1, np.int16))

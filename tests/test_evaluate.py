@@ -129,7 +129,7 @@ def test_evaluate_names_bad_arguments():
 
 @pytest.mark.parametrize("label, reason, name", [([7], [0], "label"), ([2], [9], "reason"), ([0.5], [0], "label")])
 def test_outcomes_take_only_known_codes(label, reason, name):
-    fields = dict(time_held=[0.0], slip=[0.0], peak_force=[0.0], final_pose=np.zeros((1, 7)))
+    fields = dict(time_held=[0.0], slip=[0.0], peak_force=[0.0], final_pose=np.zeros((1, 7)), object=np.array([0]))
     with pytest.raises(ValueError, match=rf"^{name}: expected integer codes 0 to"):
         mg.Outcomes(label=np.asarray(label), reason=np.asarray(reason), **fields)
 

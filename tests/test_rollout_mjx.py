@@ -48,6 +48,7 @@ def _scene(mass: float) -> mg.Scene:
 
 def _agree(c, x):
     assert list(x.label) == list(c.label) and list(x.reason) == list(c.reason), (c.names, x.names)
+    assert x.object.tolist() == c.object.tolist()
     # a sliding drop's moment moves with the solvers' convergence (CG float32 against Newton float64)
     np.testing.assert_allclose(x.time_held, c.time_held, atol=5 * CONFIG.timestep + 1e-6)
     np.testing.assert_allclose(x.slip, c.slip, atol=1e-3)

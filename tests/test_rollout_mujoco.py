@@ -80,11 +80,11 @@ def test_no_contact_and_collision_are_invalid_not_dropped():
     scene = _box_scene(0.2)
     # closing on air 10 cm beside the box
     beside = run_jaw_trials(scene, _grasps([0.1, 0.0, HALF[2]]), JAW, CONFIG)
-    assert beside.names == ["invalid: no contact"]
+    assert beside.names == ["invalid: no contact"] and beside.object.tolist() == [-1]     # touched nothing
     # pre-grasp (5 cm back along the approach) puts the gripper inside a large box
     big = (0.06, 0.06, 0.04)
     inside = run_jaw_trials(_box_scene(0.5, big), _grasps([0.0, 0.0, big[2] - CONFIG.clearance]), JAW, CONFIG)
-    assert inside.names == ["invalid: collision at pre-grasp"]
+    assert inside.names == ["invalid: collision at pre-grasp"] and inside.object.tolist() == [-1]
     assert inside.slip[0] == 0 and inside.peak_force[0] == 0 and inside.time_held[0] == 0
 
 
@@ -96,9 +96,10 @@ def test_batch_rows_padding_and_bitwise_determinism():
     first = run_jaw_trials(scene, grasps, JAW, config, workers=2)
     assert list(first.label) == [HELD, INVALID, INVALID, HELD]
     assert list(first.reason) == [NONE, NO_CONTACT, NO_CONTACT, NONE]
+    assert first.object.tolist() == [0, -1, -1, 0]                  # padding row 2: none
     again = run_jaw_trials(scene, grasps, JAW, config, workers=2)
     serial = run_jaw_trials(scene, grasps, JAW, config, workers=1)
-    for name in ("label", "reason", "time_held", "slip", "peak_force", "final_pose"):
+    for name in ("label", "reason", "time_held", "slip", "peak_force", "final_pose", "object"):
         for other in (again, serial):
             assert np.array_equal(getattr(first, name), getattr(other, name)), name     # bitwise
 
@@ -125,3 +126,15 @@ def test_explosion_is_invalid_unstable(monkeypatch):
     monkeypatch.setattr(rm, "MAX_OBJECT_SPEED", 0.1)
     out = run_jaw_trials(_box_scene(1.0), _grasps([0.0, 0.0, HALF[2]]), JAW, CONFIG)
     assert out.names == ["invalid: unstable simulation"]
+
+
+def test_outcomes_name_the_object_the_jaw_held():
+    """Two boxes: a grasp on the second reports object 1 and its pose; one between them none."""
+    boxes = tuple(mg.Object.box(HALF, mass=0.2, friction=MU, name=f"box{i}") for i in range(2))
+    poses = np.array([[0.0, 0.0, HALF[2], 1.0, 0.0, 0.0, 0.0], [0.15, 0.0, HALF[2], 1.0, 0.0, 0.0, 0.0]])
+    out = run_jaw_trials(mg.Scene(boxes, "table", poses), _grasps([[0.15, 0.0, HALF[2]], [0.075, 0.0, HALF[2]]]),
+                         JAW, CONFIG)
+    assert out.names == ["held", "invalid: no contact"] and out.object.tolist() == [1, -1]
+    assert out.final_pose[0, 0] == pytest.approx(0.15, abs=0.01)    # the held box, lifted
+    assert out.final_pose[0, 2] > HALF[2] + 0.5 * CONFIG.lift_height
+    assert out.to_records()[0]["object"] == 1
