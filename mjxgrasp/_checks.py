@@ -6,7 +6,8 @@ import numbers
 
 import numpy as np
 
-__all__ = ["fail", "flag", "positive_number", "odd_int", "nonnegative_int", "float_array", "bool_array"]
+__all__ = ["fail", "flag", "positive_number", "odd_int", "int_at_least", "nonnegative_int", "float_array",
+           "bool_array"]
 
 
 def fail(name: str, expected: str, got) -> None:
@@ -41,11 +42,16 @@ def odd_int(name: str, value, minimum: int) -> int:
     return int(value)
 
 
+def int_at_least(name: str, value, minimum: int) -> int:
+    """An integer >= ``minimum`` (not a bool)."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < minimum:
+        fail(name, f"an integer >= {minimum}", _describe(value))
+    return int(value)
+
+
 def nonnegative_int(name: str, value) -> int:
     """An integer >= 0."""
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 0:
-        fail(name, "an integer >= 0", _describe(value))
-    return int(value)
+    return int_at_least(name, value, 0)
 
 
 def float_array(name: str, value, shape: tuple, dtype=np.float32) -> np.ndarray:

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import jax.numpy as jnp
 import numpy as np
 
-from ._checks import fail, nonnegative_int
+from ._checks import fail, int_at_least
 from .camera import DepthFrame, transform_points
 from .kernels import boxes as kb
 from .support import support_plane_array
@@ -197,9 +197,8 @@ def decompose_boxes(points, *, mask=None, gain: float = kb.DEFAULT_GAIN, min_poi
     """
     if isinstance(gain, bool) or not isinstance(gain, numbers.Real) or not 0 <= gain < 1:
         fail("gain", "a relative volume gain in [0, 1)", repr(gain))
-    for name, value in (("min_points", min_points), ("max_boxes", max_boxes)):
-        if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 1:
-            fail(name, "an integer >= 1", repr(value))
+    int_at_least("min_points", min_points, 1)
+    int_at_least("max_boxes", max_boxes, 1)
     if isinstance(resolution, bool) or not isinstance(resolution, numbers.Real) or not 0 <= resolution < np.inf:
         fail("resolution", "a length in metres >= 0", repr(resolution))
     if frame not in ("world", "camera"):
@@ -247,8 +246,7 @@ def object_points(frame: DepthFrame, labels=None, *, max_points: int = 4096, see
         fail("labels", "an (H, W) integer label image (the frame has no segmentation)", None)
     if labels.shape != frame.depth.shape or labels.dtype.kind not in "iu":
         fail("labels", f"an integer array of shape {frame.depth.shape}", f"shape {labels.shape}, dtype {labels.dtype}")
-    if nonnegative_int("max_points", max_points) < 4:
-        fail("max_points", "an integer >= 4", repr(max_points))
+    int_at_least("max_points", max_points, 4)
     pts = transform_points(frame.camera.pose, frame.points())      # observed pixels, row-major
     lab = labels[frame.observed]
     counted = frame.allowed[frame.observed]
@@ -287,8 +285,7 @@ def extrude_to_support(points: np.ndarray, support, levels: int = 4) -> np.ndarr
       ((levels + 1) N, 3) float32: the points, then the copies level by level (points below
       the plane are moved up onto it, so a point set never reaches below the support).
     """
-    if nonnegative_int("levels", levels) < 2:
-        fail("levels", "an integer >= 2", repr(levels))
+    int_at_least("levels", levels, 2)
     p = np.asarray(points, np.float64)
     plane = support_plane_array(support, "world")
     n = plane[:3]

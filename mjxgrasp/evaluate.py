@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._checks import fail, nonnegative_int
+from ._checks import fail, int_at_least, nonnegative_int
 from .grasps import GraspSet
 from .outcomes import Outcomes
 from .trial import TrialConfig
@@ -58,8 +58,7 @@ class Perturbation:
     vacuum: float = 0.1
 
     def __post_init__(self):
-        if nonnegative_int("n", self.n) < 1:
-            fail("n", "an integer >= 1", repr(self.n))
+        int_at_least("n", self.n, 1)
         pose = tuple(self.pose) if np.ndim(self.pose) == 1 and len(self.pose) == 2 else None
         if pose is None or not all(isinstance(p, numbers.Real) and not isinstance(p, (bool, np.bool_)) and 0 <= p < np.inf
                                    for p in pose):

@@ -9,7 +9,7 @@ from typing import Sequence
 import jax.numpy as jnp
 import numpy as np
 
-from ._checks import fail, nonnegative_int, odd_int
+from ._checks import fail, int_at_least, nonnegative_int, odd_int
 from .camera import DepthFrame, transform_directions, transform_points
 from .grasps import GraspSet, frames_from_approach
 from .grippers import SuctionCup
@@ -43,8 +43,7 @@ def _check_settings(cup, A, c, T, floor, top_k, max_candidates, normal_window):
     nonnegative_int("T", T)
     if isinstance(floor, bool) or not isinstance(floor, numbers.Real) or not 0 <= floor <= 1:
         fail("floor", "a quality in [0, 1]", repr(floor))
-    if nonnegative_int("top_k", top_k) < 1:
-        fail("top_k", "an integer >= 1", repr(top_k))
+    int_at_least("top_k", top_k, 1)
     if nonnegative_int("max_candidates", max_candidates) < top_k:
         fail("max_candidates", f"an integer >= top_k ({top_k})", repr(max_candidates))
 
@@ -140,8 +139,7 @@ def scene_suction_grasps(scene, cup: SuctionCup = SuctionCup(), n: int = 32, *, 
     """
     from .noise import DepthNoise
 
-    if nonnegative_int("n", n) < 1:
-        fail("n", "an integer >= 1", repr(n))
+    int_at_least("n", n, 1)
     frame = scene.render_depth(scene.default_camera(profile), noise=DepthNoise() if noise else None, seed=seed)
     frame = frame.with_mask(frame.segmentation >= 0)
     return suction_grasps(frame, cup, top_k=n, prune=prune, max_candidates=max(256, 2 * n)).compact()

@@ -155,8 +155,9 @@ class TrialConfig:
                 fail("shake", "whole numbers of cycles >= 1", repr(s))
         object.__setattr__(self, "shake", steps)
         phases = np.diff(self.boundaries())
-        if self.timestep > phases[phases > 0].min():
-            fail("timestep", f"seconds at most the shortest phase ({phases[phases > 0].min():g} s)", repr(self.timestep))
+        shortest = phases[phases > 0].min()
+        if self.timestep > shortest:
+            fail("timestep", f"seconds at most the shortest phase ({shortest:g} s)", repr(self.timestep))
 
     @classmethod
     def from_dict(cls, d: dict) -> "TrialConfig":

@@ -6,10 +6,10 @@ import numpy as np
 
 from ._checks import fail
 from .grasps import GraspSet
-from .grippers import SuctionCup, check_gripper
+from .grippers import check_gripper
 from .outcomes import INVALID, NO_CONTACT
 from .scene import Scene
-from .trial import DEFAULT_CONFIG, SUCTION_CONFIG, TrialConfig
+from .trial import TrialConfig
 
 __all__ = ["check_scales", "check_trial_args", "checked_inputs", "unsimulated"]
 
@@ -46,8 +46,7 @@ def checked_inputs(scene, grasps, gripper, config, object_index, scales):
     """The argument checks and defaults every engine's ``run_trials`` shares: returns
     ``(config, scales)`` with the gripper's default trial and (N, 3) scales filled in."""
     check_gripper(gripper)
-    if config is None:
-        config = SUCTION_CONFIG if isinstance(gripper, SuctionCup) else DEFAULT_CONFIG
+    config = TrialConfig() if config is None else config           # the gripper's default trial, below
     check_trial_args(scene, grasps, config, object_index)
     config = config.for_gripper(gripper)
     return config, check_scales(scales, len(grasps))

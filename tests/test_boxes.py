@@ -151,23 +151,21 @@ def test_composite_shapes_give_2_to_3_boxes_covering_their_parts(shape_boxes, k,
     _covers_parts(boxes, k, owns[k], SHAPES[name])
 
 
+def _seen_from(mesh, viewpoint, n: int = N, seed: int = 1, oversample: int = 6) -> np.ndarray:
+    """n surface points of ``mesh`` whose faces look towards ``viewpoint`` (one camera, no
+    shadows), the first of ``oversample * n`` samples."""
+    pts, face = trimesh.sample.sample_surface(mesh, oversample * n, seed=seed)
+    seen = np.einsum("ij,ij->i", mesh.face_normals[face], np.asarray(viewpoint) - pts) > 0
+    return np.asarray(pts[seen][:n])
+
+
 def test_noise_and_a_single_view_still_give_the_box():
     size = np.array([0.10, 0.06, 0.04])
-    m = trimesh.creation.box(size)
-    pts, face = trimesh.sample.sample_surface(m, 3 * N, seed=1)
-    viewpoint = np.array([0.4, -0.5, 0.6])                      # sees the +x, -y and +z faces
-    seen = np.einsum("ij,ij->i", m.face_normals[face], viewpoint - pts) > 0
-    pts = pts[seen][:N] + np.random.default_rng(0).normal(0, 0.001, (N, 3))
+    seen = _seen_from(trimesh.creation.box(size), (0.4, -0.5, 0.6), oversample=3)   # the +x, -y and +z faces
+    pts = seen + np.random.default_rng(0).normal(0, 0.001, (N, 3))
     boxes = mg.decompose_boxes(pts)
     assert boxes.counts.tolist() == [1]
     np.testing.assert_allclose(2 * boxes.half_extents[0, 0], size, atol=0.006)
-
-
-def _seen_from(mesh, viewpoint, n: int = N, seed: int = 1) -> np.ndarray:
-    """n surface points of ``mesh`` whose faces look towards ``viewpoint`` (one camera, no shadows)."""
-    pts, face = trimesh.sample.sample_surface(mesh, 6 * n, seed=seed)
-    seen = np.einsum("ij,ij->i", mesh.face_normals[face], np.asarray(viewpoint) - pts) > 0
-    return np.asarray(pts[seen][:n])
 
 
 @pytest.mark.parametrize("viewpoint, faces", [((0.0, -0.3, 0.4), ((0.10, 0.06), (0.10, 0.04))),
