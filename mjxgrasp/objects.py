@@ -11,7 +11,7 @@ import numpy as np
 
 from ._checks import fail, positive_number
 
-__all__ = ["Object", "MeshGeometry", "PRIMITIVES"]
+__all__ = ["Object", "MeshGeometry", "PRIMITIVES", "MESH_AXES"]
 
 # MuJoCo size conventions (metres): what each number of ``Object.size`` means.
 PRIMITIVES = {
@@ -21,6 +21,8 @@ PRIMITIVES = {
     "capsule": ("radius", "half_length"),
     "ellipsoid": ("semi_x", "semi_y", "semi_z"),
 }
+#: Body axes of a mesh object (:meth:`Object.from_mesh`): the file's, or the principal axes of inertia.
+MESH_AXES = ("file", "principal")
 MAX_EXTENT = 2.0          # metres; a larger object is most likely in millimetres
 DEFAULT_DENSITY = 500.0   # kg/m^3, packaged food with air inside (cartons, cups, bottles ~300-1000)
 
@@ -40,16 +42,21 @@ def _volume(shape: str, size) -> float:
 
 @dataclass(frozen=True)
 class MeshGeometry:
-    """A triangle mesh in the object's body frame (origin = centre of mass, axes = principal axes).
+    """A triangle mesh in the object's body frame (origin = centre of mass; axes: the file's by
+    default, or the principal axes, :meth:`Object.from_mesh`).
 
     Attributes:
       vertices: (V, 3) float64 metres; faces: (F, 3) int32 (the visual surface, also used by
         depth rendering).
-      hulls: convex pieces for collision, each (Vi, 3) float64 metres. MuJoCo collides meshes
-        as their convex hulls, so a concave object needs several pieces to be grasped in its
-        concavities; one piece (the hull) otherwise.
-      inertia: (3,) principal moments in kg m^2 for the object's mass.
+      hulls: convex pieces for collision, each (Vi, 3) float64 metres in the body frame, on
+        the visual surface. MuJoCo collides meshes as their convex hulls, so a concave object
+        needs several pieces to be grasped in its concavities; one piece (the hull) otherwise.
+      inertia: (3, 3) inertia tensor in kg m^2 about the centre of mass, in the body axes, for
+        the object's mass (diagonal with principal axes).
       volume: m^3 of the solid (the mesh, or its convex hull if the mesh is open).
+      file_pose: (4, 4) pose of the body frame in the mesh file's frame, in metres (the
+        file's numbers times ``scale``): a body-frame point ``p`` is ``R p + t`` there. Maps
+        grasps and poses given in the file's frame (as datasets give them) into the body frame.
     """
 
     vertices: np.ndarray
@@ -57,6 +64,7 @@ class MeshGeometry:
     hulls: tuple
     inertia: np.ndarray
     volume: float
+    file_pose: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -144,47 +152,36 @@ class Object:
 
     @classmethod
     def from_mesh(cls, path, *, name=None, scale: float = 1.0, mass: float | None = None,
-                  density: float = DEFAULT_DENSITY, decompose: bool = False, **kw) -> "Object":
+                  density: float = DEFAULT_DENSITY, decompose: bool = False, axes: str = "file",
+                  **kw) -> "Object":
         """An object from a mesh file (OBJ, STL, PLY, GLB, ... through trimesh).
 
         Units: the file's numbers times ``scale`` are metres (``scale=0.001`` for millimetres);
         an object larger than 2 m is rejected as most likely in millimetres.
 
-        Mass: ``mass`` (kg), or ``density`` (kg/m^3) times the mesh volume. Inertia from the
-        mesh (trimesh's exact polyhedral integrals). The body frame is the centre of mass
-        with the principal axes. A mesh that is not watertight has no defined volume: a
-        warning names it and its convex hull gives volume and inertia instead.
+        Body frame: its origin is the centre of mass; its axes are the file's (``axes="file"``,
+        the default: an object stands in a scene as it stands in its file, "upright" meaning the
+        file's z up) or the principal axes of inertia (``axes="principal"``: x along the axis of
+        the smallest moment, z along the largest's, right-handed). ``MeshGeometry.file_pose`` keeps the
+        body frame's pose in the file's frame.
 
-        Collision: MuJoCo collides meshes as convex hulls; with ``decompose=True`` the mesh
-        is split into several convex pieces with CoACD (``pip install coacd``), so that
-        concave shapes (bowls, mugs) are not filled in.
+        Mass: ``mass`` (kg), or ``density`` (kg/m^3) times the mesh volume. Inertia from the
+        mesh (trimesh's exact polyhedral integrals), the full tensor in the body axes. A mesh
+        that is not watertight has no defined volume: a warning names it and its convex hull
+        gives volume and inertia instead.
+
+        Collision: MuJoCo collides meshes as convex hulls; one hull of the visual mesh by
+        default, or with ``decompose=True`` several convex pieces from CoACD (``pip install
+        coacd``), so that concave shapes (bowls, mugs) are not filled in.
         """
         import trimesh
 
         path = Path(path)
         label = name or path.stem
-        if not path.is_file():
-            fail("path", f"an existing mesh file for {label!r}", f"{str(path)!r} (no such file)")
-        try:
-            loaded = trimesh.load(path, force="mesh")
-        except Exception as e:  # trimesh raises many types for unreadable files
-            fail("path", f"a mesh file trimesh can read for {label!r}", f"{str(path)!r}: {type(e).__name__}: {e}")
-        if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
-            fail("path", f"a mesh with triangles for {label!r}", f"{str(path)!r} with no faces")
-        mesh = loaded.copy()
-        mesh.apply_scale(positive_number("scale", scale))
-        extent = float(np.max(mesh.extents))
-        if extent > MAX_EXTENT:
-            fail("scale", f"a scale that makes {label!r} smaller than {MAX_EXTENT} m (is the file in "
-                 "millimetres? use scale=0.001)", f"{scale} giving a size of {extent:.3g} m")
-        centred = mesh.vertices - mesh.vertices.mean(axis=0)
-        thinnest = float(np.linalg.svd(centred, compute_uv=False)[-1]) / np.sqrt(len(centred))
-        if thinnest < 1e-6:
-            fail("path", f"a mesh of non-zero volume for {label!r}",
-                 f"{str(path)!r} whose vertices lie in a plane or on a line")
-        if mesh.is_watertight and mesh.volume < 0:     # inward-facing triangles: turn them out
-            mesh.invert()
-        solid = mesh
+        if axes not in MESH_AXES:
+            fail("axes", f"one of {MESH_AXES} for {label!r}", repr(axes))
+        mesh = _load_mesh(path, label, scale)
+        solid = mesh.copy()
         if not mesh.is_watertight:
             warnings.warn(f"mesh {label!r} ({path.name}) is not watertight: using its convex hull for "
                           "volume, mass and inertia", stacklevel=2)
@@ -193,21 +190,20 @@ class Object:
             fail("path", f"a mesh of non-zero volume for {label!r}", f"{str(path)!r} with volume {solid.volume:.3g}")
         if mass is None:
             mass = positive_number("density", density) * float(solid.volume)
-        # body frame: centre of mass, principal axes
-        moments, axes = trimesh.inertia.principal_axis(solid.moment_inertia)
-        frame = np.eye(4)
-        frame[:3, :3] = axes
-        frame[:3, 3] = solid.center_mass
-        if np.linalg.det(axes) < 0:
-            frame[:3, 2] *= -1
-        to_body = np.linalg.inv(frame)
-        mesh.apply_transform(to_body)
-        solid = solid.copy()
+        file_pose = np.eye(4)
+        if axes == "principal":
+            _, principal = trimesh.inertia.principal_axis(solid.moment_inertia)
+            file_pose[:3, :3] = principal.T                 # trimesh gives the axes as rows
+            if np.linalg.det(file_pose[:3, :3]) < 0:
+                file_pose[:3, 2] *= -1
+        file_pose[:3, 3] = solid.center_mass
+        to_body = np.linalg.inv(file_pose)
+        mesh.apply_transform(to_body)                      # the mesh and the solid are separate copies
         solid.apply_transform(to_body)
-        hulls = _convex_pieces(mesh, label) if decompose else (np.asarray(solid.convex_hull.vertices),)
-        inertia = np.asarray(moments) * (float(mass) / float(solid.mass))
+        hulls = _convex_pieces(mesh, label) if decompose else (np.asarray(mesh.convex_hull.vertices, float),)
+        inertia = np.asarray(solid.moment_inertia, float) * (float(mass) / float(solid.mass))
         geometry = MeshGeometry(np.asarray(mesh.vertices, float), np.asarray(mesh.faces, np.int32),
-                                tuple(hulls), inertia, float(solid.volume))
+                                tuple(hulls), 0.5 * (inertia + inertia.T), float(solid.volume), file_pose)
         half = np.maximum(np.abs(mesh.bounds).max(axis=0), 1e-6)
         return cls(name=label, shape="mesh", size=tuple(half), mass=mass, mesh=geometry, **kw)
 
@@ -231,6 +227,35 @@ class Object:
         if self.shape == "cylinder":
             return np.array([s[0], s[0], s[1]])
         return np.array([s[0], s[0], s[1] + s[0]])          # capsule
+
+
+def _load_mesh(path: Path, label: str, scale: float):
+    """The mesh of ``path`` scaled to metres, checked (readable, triangles, size, volume) and turned
+    outwards; a ValueError names ``path`` or ``scale`` otherwise."""
+    import trimesh
+
+    if not path.is_file():
+        fail("path", f"an existing mesh file for {label!r}", f"{str(path)!r} (no such file)")
+    try:
+        loaded = trimesh.load(path, force="mesh")
+    except Exception as e:  # trimesh raises many types for unreadable files
+        fail("path", f"a mesh file trimesh can read for {label!r}", f"{str(path)!r}: {type(e).__name__}: {e}")
+    if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
+        fail("path", f"a mesh with triangles for {label!r}", f"{str(path)!r} with no faces")
+    mesh = loaded.copy()
+    mesh.apply_scale(positive_number("scale", scale))
+    extent = float(np.max(mesh.extents))
+    if extent > MAX_EXTENT:
+        fail("scale", f"a scale that makes {label!r} smaller than {MAX_EXTENT} m (is the file in "
+             "millimetres? use scale=0.001)", f"{scale} giving a size of {extent:.3g} m")
+    centred = mesh.vertices - mesh.vertices.mean(axis=0)
+    thinnest = float(np.linalg.svd(centred, compute_uv=False)[-1]) / np.sqrt(len(centred))
+    if thinnest < 1e-6:
+        fail("path", f"a mesh of non-zero volume for {label!r}",
+             f"{str(path)!r} whose vertices lie in a plane or on a line")
+    if mesh.is_watertight and mesh.volume < 0:     # inward-facing triangles: turn them out
+        mesh.invert()
+    return mesh
 
 
 def _convex_pieces(mesh, label: str) -> list[np.ndarray]:

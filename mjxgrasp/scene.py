@@ -20,6 +20,7 @@ __all__ = ["Scene", "SUPPORTS", "PACKAGED_FOOD", "camera_profile"]
 SUPPORTS = ("table", "tray", "bin")
 TIMESTEP = 0.002            # s
 SETTLE_SECONDS = 3.0        # simulated time at most
+FALLEN_DEPTH = 0.05        # m below the support's top: an object there fell through it
 SETTLED_SPEED = 0.005       # m/s and rad/s: every object slower than this counts as at rest
 PLACEMENT_GAP = 0.005       # m between the bounding rectangles of neighbouring objects
 DROP_HEIGHT = 0.002         # m above the support at which objects are released
@@ -85,7 +86,9 @@ def _object_xml(obj: Object, index: int, pose: np.ndarray, assets: ET.Element) -
                       mass=f"{obj.mass:.9g}", friction=friction, condim="4", rgba=rgba, group="0")
         return body
     m = obj.mesh
-    ET.SubElement(body, "inertial", pos="0 0 0", mass=f"{obj.mass:.9g}", diaginertia=_fmt(m.inertia))
+    i = m.inertia
+    ET.SubElement(body, "inertial", pos="0 0 0", mass=f"{obj.mass:.9g}",
+                  fullinertia=_fmt([i[0, 0], i[1, 1], i[2, 2], i[0, 1], i[0, 2], i[1, 2]]))
     ET.SubElement(assets, "mesh", name=f"object{index}_visual", vertex=_fmt(m.vertices), face=_fmt(m.faces))
     ET.SubElement(body, "geom", name=f"object{index}_visual", type="mesh", mesh=f"object{index}_visual",
                   contype="0", conaffinity="0", group="2", rgba=rgba)
@@ -244,9 +247,11 @@ class Scene:
             if step * model.opt.timestep > 0.2 and np.max(np.abs(data.qvel), initial=0.0) < SETTLED_SPEED:
                 break
         poses = data.qpos.reshape(-1, 7).copy()
-        if not np.all(np.isfinite(poses)) or np.any(poses[:, 2] < -0.05):
-            fail("objects", "objects that rest stably on the support",
-                 f"a simulation in which objects fell or diverged (z = {poses[:, 2].round(3)})")
+        lost = ~np.all(np.isfinite(poses), axis=1) | ~(poses[:, 2] >= -FALLEN_DEPTH)
+        if np.any(lost):
+            which = ", ".join(f"{i} {self.objects[i].name!r} (z = {poses[i, 2]:.3g} m)" for i in np.flatnonzero(lost))
+            fail("objects", f"objects that rest stably on the {self.support}",
+                 f"objects that fell through it or diverged while settling: {which}")
         poses[:, 3:] /= np.linalg.norm(poses[:, 3:], axis=1, keepdims=True)
         return Scene(self.objects, self.support, poses, self.seed)
 

@@ -53,7 +53,7 @@ def test_mesh_object_mass_and_inertia_from_the_mesh(box_mesh_file, suffix):
     assert obj.mass == pytest.approx(500.0 * 0.1 * 0.06 * 0.04, rel=1e-6)
     m, (a, b, c) = obj.mass, (0.1, 0.06, 0.04)
     expected = sorted([m * (b * b + c * c) / 12, m * (a * a + c * c) / 12, m * (a * a + b * b) / 12])
-    assert sorted(obj.mesh.inertia) == pytest.approx(expected, rel=1e-6)
+    assert sorted(np.linalg.eigvalsh(obj.mesh.inertia)) == pytest.approx(expected, rel=1e-6)
     assert sorted(2 * obj.half_extents()) == pytest.approx(sorted([0.1, 0.06, 0.04]), rel=1e-6)
 
 
