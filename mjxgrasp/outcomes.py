@@ -8,15 +8,27 @@ import numpy as np
 
 from ._checks import fail
 
-__all__ = ["LABELS", "REASONS", "Outcomes", "is_held", "label_from_quantities", "held_time", "HELD_RISE_FRACTION"]
+__all__ = ["LABELS", "REASONS", "Outcomes", "is_held", "label_from_quantities", "held_time", "still_closing",
+           "HELD_RISE_FRACTION", "STILL_CLOSING_FRACTION"]
 
 #: Labels, by code.
 LABELS = ("held", "dropped", "invalid")
 HELD, DROPPED, INVALID = range(3)
 
 #: Why a trial is invalid, by code (0 for valid trials).
-REASONS = ("", "collision at pre-grasp", "no contact", "unsealed", "unstable simulation")
-NONE, COLLISION, NO_CONTACT, UNSEALED, UNSTABLE = range(5)
+REASONS = ("", "collision at pre-grasp", "no contact", "unsealed", "unstable simulation", "still closing")
+NONE, COLLISION, NO_CONTACT, UNSEALED, UNSTABLE, STILL_CLOSING = range(6)
+
+#: A jaw whose opening still shrinks faster than this fraction of its closing speed at the end of
+#: the close phase is still closing (``invalid: still closing``): the close phase was too short
+#: for its pads to reach the object, or to settle on it.
+STILL_CLOSING_FRACTION = 0.1
+
+
+def still_closing(opening_rate, speed: float):
+    """Whether a jaw is still closing at the end of the close phase: its opening's rate of change
+    ``opening_rate`` (m/s, any shape; negative while closing) against its closing ``speed`` (m/s)."""
+    return opening_rate < -STILL_CLOSING_FRACTION * speed
 
 
 #: A held object has risen by at least this fraction of the lift height.

@@ -13,8 +13,9 @@ quantities the C engine's loop keeps:
   the initial state (t = 0);
 - per-object peak of the summed contact normal force between gripper and object (the
   elliptic cone's normal row of ``efc_force``, as ``mj_contactForce`` reads it);
-- jaw: at the end of the close phase, the object grasped (``object_index``, else the one
-  touched by both pads, else by most pad contacts, lowest index on ties) or ``no contact``;
+- jaw: at the end of the close phase, ``still closing`` (the opening's rate, the finger joints'
+  velocities summed, as the C engine reads it), else the object grasped (``object_index``, else
+  the one touched by both pads, else by most pad contacts, lowest index on ties) or ``no contact``;
   after it, the step at which the pads lost the object (reset when they touch it again);
 - cup (the vacuum model of :mod:`mjxgrasp.rollout_mujoco`): the pull as ``xfrc_applied``
   on the object and the cup while sealed (ramped over the cup's evacuation time), from the
@@ -126,12 +127,14 @@ from .outcomes import (
     COLLISION,
     NO_CONTACT,
     NONE,
+    STILL_CLOSING,
     UNSEALED,
     UNSTABLE,
     Outcomes,
     grip_at_end,
     held_time,
     label_from_quantities,
+    still_closing,
 )
 from .kernels import raycast as kr
 from .kernels.precision import full_precision
@@ -259,6 +262,8 @@ def _make_rollout(layout: TrialLayout, config: TrialConfig, gripper, object_inde
     obj_body = jnp.asarray(layout.object_body)
     fixed_obj = -1 if object_index is None else int(object_index)
     stroke = 0.0 if suction else float(gripper.stroke)
+    finger_dofs = None if suction else jnp.asarray(layout.finger_dofs)
+    close_failure = UNSEALED if suction else STILL_CLOSING    # the close's own failure: no seal, jaws still moving
     pads = pad_codes(suction)
     leak_steps = config.leak_window_steps
     if suction:
@@ -365,25 +370,26 @@ def _make_rollout(layout: TrialLayout, config: TrialConfig, gripper, object_inde
             sealed = seals | (sealed & ~broke)
             no_contact = at_close & ~lip_touched
             sealed_at = jnp.where(seals, step_end.astype(jnp.float32) * jnp.float32(dt), sealed_at)
-            unsealed = at_close & lip_touched & ~sealed
+            close_failed = at_close & lip_touched & ~sealed                          # unsealed
             new_drop = broke & (step_end > end_close)
             drop_step = jnp.where(new_drop, step_end, c["drop_step"])
         else:
-            unsealed = jnp.bool_(False)
+            close_failed = at_close & still_closing(jnp.sum(kin["qvel"][finger_dofs]), gripper.speed)
             pad_contacts = counts[PAD_LEFT] + counts[PAD_RIGHT]
             both = (counts[PAD_LEFT] > 0) & (counts[PAD_RIGHT] > 0)
             chosen = jnp.where(jnp.any(both), jnp.argmax(both), jnp.argmax(pad_contacts))
-            obj = jnp.where(at_close & (fixed_obj < 0), chosen, c["obj"]).astype(jnp.int32)
-            picked = at_close & (fixed_obj < 0) & jnp.any(pad_contacts > 0)
+            settled = at_close & ~close_failed
+            obj = jnp.where(settled & (fixed_obj < 0), chosen, c["obj"]).astype(jnp.int32)
+            picked = settled & (fixed_obj < 0) & jnp.any(pad_contacts > 0)
             touching = pad_contacts[obj] > 0
-            no_contact = at_close & ~touching
+            no_contact = settled & ~touching
             new_drop = after & ~touching & (c["drop_step"] < 0)
             drop_step = jnp.where(after & touching, -1, jnp.where(new_drop, step_end, c["drop_step"]))
         rel = _in_frame(kin, layout.tcp, kin["xpos"][obj_body[obj]])
-        reason = jnp.where(unstable, UNSTABLE, jnp.where(unsealed, UNSEALED,
+        reason = jnp.where(unstable, UNSTABLE, jnp.where(close_failed, close_failure,
                                                          jnp.where(no_contact, NO_CONTACT, c["reason"])))
         last = ok & (step_end == n_steps)
-        return {**c, "stopped": c["stopped"] | unstable | unsealed | no_contact,
+        return {**c, "stopped": c["stopped"] | unstable | close_failed | no_contact,
                 "reason": reason.astype(jnp.int32), "obj": obj, "peak": peak,
                 "object": jnp.where(picked, obj, c["object"]).astype(jnp.int32),
                 "rel_close": jnp.where(at_close, rel, c["rel_close"]),

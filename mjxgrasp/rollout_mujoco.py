@@ -12,6 +12,9 @@ Labels (codes of :mod:`mjxgrasp.outcomes`), decided by the physics:
 - ``invalid: collision at pre-grasp``: at t = 0 (wrist and target at the pre-grasp pose,
   jaws open, objects at the scene's settled poses) a gripper geom touches or penetrates
   any other geom;
+- ``invalid: still closing`` (jaw): at the end of the close phase the opening still shrinks
+  faster than :data:`~mjxgrasp.outcomes.STILL_CLOSING_FRACTION` of the jaw's speed (a close
+  phase set too short for the pads to reach the object from the full opening);
 - ``invalid: no contact``: at the end of the close phase no pad touches the object;
 - ``invalid: unstable simulation``: NaN / inf in ``qpos`` / ``qvel``, an object faster than
   :data:`MAX_OBJECT_SPEED`, or MuJoCo's bad-acceleration reset (``mjWARN_BADQACC``, which
@@ -128,12 +131,14 @@ from .outcomes import (
     INVALID,
     NO_CONTACT,
     NONE,
+    STILL_CLOSING,
     UNSEALED,
     UNSTABLE,
     Outcomes,
     grip_at_end,
     held_time,
     label_from_quantities,
+    still_closing,
 )
 from .scene import RENDER_GROUPS, Scene
 from .trial import DEFAULT_CONFIG, SUCTION_CONFIG, TrialConfig, gripper_command, wrist_target
@@ -345,6 +350,8 @@ def _run_one(model, layout: TrialLayout, config: TrialConfig, gripper, trial: _T
                 rel_close = _object_in_tcp(layout, data, obj)
             continue
         if step_end == end_close:
+            if still_closing(float(np.sum(data.qvel[layout.finger_dofs])), gripper.speed):
+                return result(INVALID, STILL_CLOSING, obj=object_index)
             if obj is None:
                 on_pad = cobj[cpad > 0]
                 if len(on_pad) == 0:

@@ -30,9 +30,11 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._checks import fail, flag, positive_number
+from .grippers import ParallelJaw, SuctionCup
 
-__all__ = ["ShakeStep", "DEFAULT_SHAKE", "TrialConfig", "DEFAULT_CONFIG", "SUCTION_CONFIG", "SUCTION_PRESS", "Phase",
-           "wrist_target", "gripper_command", "phase_at"]
+__all__ = ["ShakeStep", "DEFAULT_SHAKE", "TrialConfig", "DEFAULT_CONFIG", "SUCTION_CONFIG", "SUCTION_PRESS",
+           "SUCTION_CLOSE_TIME", "GRIP_SETTLE_TIME", "Phase", "gripper_close_time", "wrist_target", "gripper_command",
+           "phase_at"]
 
 
 class ShakeStep(NamedTuple):
@@ -79,8 +81,13 @@ class TrialConfig:
       settle_time: wait at the pre-grasp pose (transients of the spawn die out).
       clearance: pre-grasp distance back along the approach direction.
       approach_speed: speed of the approach.
-      close_time: time for the jaws to close or the cup to seal, wrist still (0.6 s: a
-        Franka Hand closes 60 mm at its 0.1 m/s, then the grip force settles).
+      close_time: time for the jaws to close or the cup to seal, wrist still. ``None`` (the
+        default) is the gripper's own (:meth:`for_gripper`): for a jaw the time its pads need
+        to travel from fully open to closed at its speed plus :data:`GRIP_SETTLE_TIME` (1.0 s
+        for the Franka Hand, 80 mm at 0.1 m/s; 1.05 s for the default jaw), so that a thin
+        object is reached from the full opening; :data:`SUCTION_CLOSE_TIME` for a cup (the
+        press, the seal and the evacuation take well under it). A set value is kept; jaws still
+        closing when it ends make the trial ``invalid: still closing``.
       lift_height: how far the object is lifted.
       lift_acceleration: acceleration of the lift's start (the jaw friction limit is
         m (g + a) < 2 mu F with this a).
@@ -122,7 +129,7 @@ class TrialConfig:
     settle_time: float = 0.05
     clearance: float = 0.05
     approach_speed: float = 0.25
-    close_time: float = 0.6
+    close_time: float | None = None
     lift_height: float = 0.10
     lift_acceleration: float = 2.0
     lift_speed: float = 0.25
@@ -138,8 +145,10 @@ class TrialConfig:
         for name in ("free_floating", "sleep"):
             object.__setattr__(self, name, flag(name, getattr(self, name)))
         for f in fields(self):
-            if f.name not in ("shake", "free_floating", "press", "sleep"):
+            if f.name not in ("shake", "free_floating", "press", "sleep", "close_time"):
                 object.__setattr__(self, f.name, positive_number(f.name, getattr(self, f.name)))
+        if self.close_time is not None:
+            object.__setattr__(self, "close_time", positive_number("close_time", self.close_time))
         if self.press is not None and self.press != 0:
             object.__setattr__(self, "press", positive_number("press", self.press))
         try:
@@ -154,7 +163,9 @@ class TrialConfig:
             if int(s.cycles) != s.cycles or s.cycles < 1:
                 fail("shake", "whole numbers of cycles >= 1", repr(s))
         object.__setattr__(self, "shake", steps)
-        phases = np.diff(self.boundaries())
+        phases = np.diff(self._boundaries(1.0 if self.close_time is None else self.close_time))
+        if self.close_time is None:
+            phases = np.delete(phases, Phase.CLOSE)     # the gripper's close, checked by for_gripper
         shortest = phases[phases > 0].min()
         if self.timestep > shortest:
             fail("timestep", f"seconds at most the shortest phase ({shortest:g} s)", repr(self.timestep))
@@ -169,13 +180,20 @@ class TrialConfig:
         return cls(**d)
 
     def for_gripper(self, gripper) -> "TrialConfig":
-        """This trial with an unset ``press`` (None) set to ``gripper``'s: ``SUCTION_PRESS`` for
-        a :class:`mjxgrasp.SuctionCup`, 0 for a jaw; a set ``press`` is kept."""
-        from .grippers import SuctionCup
-
-        if self.press is not None:
+        """This trial with what is unset (None) set to ``gripper``'s: ``press`` (``SUCTION_PRESS``
+        for a :class:`mjxgrasp.SuctionCup`, 0 for a jaw) and ``close_time``
+        (:func:`gripper_close_time`); set values are kept."""
+        suction = isinstance(gripper, SuctionCup)
+        press = self.press if self.press is not None else (SUCTION_PRESS if suction else 0.0)
+        close = self.close_time if self.close_time is not None else gripper_close_time(gripper)
+        if (press, close) == (self.press, self.close_time):
             return self
-        return replace(self, press=SUCTION_PRESS if isinstance(gripper, SuctionCup) else 0.0)
+        return replace(self, press=press, close_time=close)
+
+    @property
+    def resolved(self) -> bool:
+        """Whether every gripper-dependent setting is set (:meth:`for_gripper`), as running needs."""
+        return self.press is not None and self.close_time is not None
 
     # ---- phase boundaries (seconds from the start) ------------------------------------
     @property
@@ -188,8 +206,14 @@ class TrialConfig:
         return ramp + (self.lift_height - ramp_distance) / self.lift_speed
 
     def boundaries(self) -> np.ndarray:
-        """(7,) end times of pregrasp, approach, close, lift, shake, hold (and the start, 0)."""
-        durations = [self.settle_time, self.clearance / self.approach_speed, self.close_time, self.lift_time,
+        """(7,) end times of pregrasp, approach, close, lift, shake, hold (and the start, 0);
+        needs ``close_time`` (:meth:`for_gripper` sets the gripper's)."""
+        if self.close_time is None:
+            fail("config.close_time", "seconds (TrialConfig.for_gripper fills in the gripper's)", "None")
+        return self._boundaries(self.close_time)
+
+    def _boundaries(self, close_time: float) -> np.ndarray:
+        durations = [self.settle_time, self.clearance / self.approach_speed, close_time, self.lift_time,
                      sum(s.cycles / s.frequency for s in self.shake), self.hold_time]
         return np.concatenate([[0.0], np.cumsum(durations)])
 
@@ -281,9 +305,26 @@ def gripper_command(config: TrialConfig, t) -> jax.Array:
     return (jnp.asarray(t) >= config.boundaries()[2]).astype(jnp.float32)
 
 
+def gripper_close_time(gripper) -> float:
+    """The gripper's close phase in seconds (``TrialConfig.close_time`` = None): a jaw's
+    ``stroke / speed + GRIP_SETTLE_TIME`` (its pads start fully open and close at ``speed``),
+    a cup's :data:`SUCTION_CLOSE_TIME`."""
+    if isinstance(gripper, ParallelJaw):
+        return float(gripper.stroke / gripper.speed + GRIP_SETTLE_TIME)
+    return SUCTION_CLOSE_TIME
+
+
 #: Metres a suction cup's lip is pressed past the grasp point by default (``TrialConfig.press``).
 SUCTION_PRESS = 0.002
-#: The default trial of a jaw.
-DEFAULT_CONFIG = TrialConfig(press=0.0)
+#: Seconds a jaw's close phase lasts beyond the travel from fully open to closed: the grip force
+#: settles within ~30 ms of contact (:class:`mjxgrasp.ParallelJaw`), and an object that one pad
+#: reaches first is pushed to the centre by the fingers' coupling before the other pad presses.
+GRIP_SETTLE_TIME = 0.2
+#: Seconds of a cup's close phase by default: the 2 mm press takes 8 ms at the approach speed, the
+#: seal forms within it and the pull rises over the cup's evacuation time (50 ms by default); the
+#: rest lets the bellows and the object settle under the full pull.
+SUCTION_CLOSE_TIME = 0.6
+#: The default trial of the default jaw (:class:`mjxgrasp.ParallelJaw`: a 1.05 s close).
+DEFAULT_CONFIG = TrialConfig().for_gripper(ParallelJaw())
 #: The default trial of a suction cup: the lip is pressed 2 mm onto the surface to seal.
-SUCTION_CONFIG = TrialConfig(press=SUCTION_PRESS)
+SUCTION_CONFIG = TrialConfig().for_gripper(SuctionCup())

@@ -149,6 +149,9 @@ class TrialLayout:
             self.cup_body = model.body(names["cup"]).id
         else:
             self.actuator = model.actuator(names["actuator"]).id
+            # the two finger joints' velocities add up to the rate of change of the opening
+            self.finger_dofs = np.array([model.jnt_dofadr[model.joint(names[f"{side}_joint"]).id]
+                                         for side in ("left", "right")], np.int64)
             self.geom_pad[model.geom(names["left_pad"]).id] = PAD_LEFT
             self.geom_pad[model.geom(names["right_pad"]).id] = PAD_RIGHT
         self.geom_object = np.full(model.ngeom, -1, np.int32)

@@ -8,7 +8,7 @@ from trial_helpers import grasps as _grasps
 
 import mjxgrasp as mg
 from mjxgrasp.grippers import GRIPPER_OPTION
-from mjxgrasp.outcomes import DROPPED, HELD, INVALID, NO_CONTACT, NONE
+from mjxgrasp.outcomes import DROPPED, HELD, INVALID, NO_CONTACT, NONE, STILL_CLOSING
 from mjxgrasp.rollout_mujoco import run_jaw_trials
 from mjxgrasp.trial_model import trial_model
 from mjxgrasp.trial import TrialConfig
@@ -18,7 +18,8 @@ MU, HALF = 0.3, (0.02, 0.02, 0.02)              # a 40 mm cube of low friction
 # Pads as slippery as the box: the pads' contacts take the pads' friction (priority), mu = 0.3.
 JAW = mg.ParallelJaw.franka(pad_friction=MU)    # F = 70 N per pad
 # Shake-free, so the lift's start is the largest acceleration the object feels. The Franka
-# closes at 0.1 m/s: 80 mm -> 40 mm takes 0.4 s, longer than the default close_time. The lift
+# closes at 0.1 m/s: 80 mm -> 40 mm takes 0.4 s, so a 0.6 s close (shorter than the Franka's
+# default 1.0 s, and too short to close on air: "still closing") is enough for the cube. The lift
 # accelerates for 0.4 s (up to 0.8 m/s): a box only slightly too heavy slips by more than the
 # pad's half length plus the box's half height (28.5 mm) during the ramp, so the label's
 # transition sits at the onset of slip, m (g + a) = 2 mu F.
@@ -78,9 +79,12 @@ def test_held_box_metrics():
 
 def test_no_contact_and_collision_are_invalid_not_dropped():
     scene = _box_scene(0.2)
-    # closing on air 10 cm beside the box
-    beside = run_jaw_trials(scene, _grasps([0.1, 0.0, HALF[2]]), JAW, CONFIG)
+    # closing on air 10 cm beside the box: the full close ends with the jaws shut on nothing
+    beside = run_jaw_trials(scene, _grasps([0.1, 0.0, HALF[2]]), JAW, TrialConfig(shake=()))
     assert beside.names == ["invalid: no contact"] and beside.object.tolist() == [-1]     # touched nothing
+    # in 0.6 s the Franka closes 60 of its 80 mm: its jaws are still moving when the close ends
+    short = run_jaw_trials(scene, _grasps([0.1, 0.0, HALF[2]]), JAW, CONFIG)
+    assert short.names == ["invalid: still closing"] and short.object.tolist() == [-1]
     # pre-grasp (5 cm back along the approach) puts the gripper inside a large box
     big = (0.06, 0.06, 0.04)
     inside = run_jaw_trials(_box_scene(0.5, big), _grasps([0.0, 0.0, big[2] - CONFIG.clearance]), JAW, CONFIG)
@@ -95,7 +99,7 @@ def test_batch_rows_padding_and_bitwise_determinism():
     config = TrialConfig(shake=(), close_time=0.6)                 # a short trial, default lift
     first = run_jaw_trials(scene, grasps, JAW, config, workers=2)
     assert list(first.label) == [HELD, INVALID, INVALID, HELD]
-    assert list(first.reason) == [NONE, NO_CONTACT, NO_CONTACT, NONE]
+    assert list(first.reason) == [NONE, STILL_CLOSING, NO_CONTACT, NONE]     # padding: no contact
     assert first.object.tolist() == [0, -1, -1, 0]                  # padding row 2: none
     again = run_jaw_trials(scene, grasps, JAW, config, workers=2)
     serial = run_jaw_trials(scene, grasps, JAW, config, workers=1)
@@ -134,7 +138,23 @@ def test_outcomes_name_the_object_the_jaw_held():
     poses = np.array([[0.0, 0.0, HALF[2], 1.0, 0.0, 0.0, 0.0], [0.15, 0.0, HALF[2], 1.0, 0.0, 0.0, 0.0]])
     out = run_jaw_trials(mg.Scene(boxes, "table", poses), _grasps([[0.15, 0.0, HALF[2]], [0.075, 0.0, HALF[2]]]),
                          JAW, CONFIG)
-    assert out.names == ["held", "invalid: no contact"] and out.object.tolist() == [1, -1]
+    assert out.names == ["held", "invalid: still closing"] and out.object.tolist() == [1, -1]   # 0.6 s close
     assert out.final_pose[0, 0] == pytest.approx(0.15, abs=0.01)    # the held box, lifted
     assert out.final_pose[0, 2] > HALF[2] + 0.5 * CONFIG.lift_height
     assert out.to_records()[0]["object"] == 1
+
+
+@pytest.mark.parametrize("jaw", [mg.ParallelJaw.franka(), mg.ParallelJaw()], ids=["franka", "default"])
+def test_thin_plates_are_reached_from_the_full_opening(jaw):
+    """10 and 18 mm plates standing on the table, grasped top-down across their thickness: the
+    gripper's default close (stroke / speed + the settle time) reaches them from the full opening
+    and holds them through the default lift and shake; a 0.6 s close ends with the jaws still
+    moving (the Franka closes 60 of its 80 mm in 0.6 s)."""
+    scene_of = {t: _box_scene(0.05, (t / 2, 0.04, 0.03), friction=0.5) for t in (0.010, 0.018)}
+    tcp_depth = 0.06 - 0.5 * jaw.pad[0]                               # the pads cover the plate's top
+    for thickness, scene in scene_of.items():
+        grasp = _grasps([0.0, 0.0, tcp_depth])
+        full = run_jaw_trials(scene, grasp, jaw)
+        assert full.names == ["held"], (thickness, full.names)
+        short = run_jaw_trials(scene, grasp, jaw, TrialConfig(close_time=0.6))
+        assert short.names == ["invalid: still closing"], (thickness, short.names)
