@@ -7,9 +7,12 @@ normal is ``n = +-rotation[:, i]`` and the face centre ``f = centre + n h_i``.
 
 **Hypotheses.** Approach ``a = -n`` (the inward normal).
 
-* Jaw: 4 orientations per face, the closing direction ``x`` along the face's edge
+* Jaw: the seed's 4 orientations per face, the closing direction ``x`` along the face's edge
   directions ``+e_j, +e_k, -e_j, -e_k`` (the other two box axes; the seed's "4 clockwise
-  facet edge vectors"), ``y = a x x``. The opening the grasp needs (``width``) is the box's
+  facet edge vectors"), ``y = a x x``, less the duplicates: a :class:`mjxgrasp.ParallelJaw`
+  is the same after a half turn about its approach (two identical fingers, coupled to stay
+  symmetric about the TCP), so closing along ``-e`` is the grasp of closing along ``+e``; a face
+  gets the 2 orientations ``+e_j, +e_k`` and no trial is run twice. The opening the grasp needs (``width``) is the box's
   extent along ``x``. The TCP (midway between the pads) sits ``depth = min(pad length / 2,
   h_i)`` inside the face: the pads cover the box side from the face down, and never go past
   the box centre.
@@ -172,7 +175,7 @@ def box_hypotheses(boxes: BoxSet, gripper, *, viewpoint=None, support=None,
         the support are "blocked". Default None (no such check).
 
     Returns:
-      :class:`BoxHypotheses` of ``O * B * 6 * 4`` (jaw) or ``O * B * 6`` (suction) rows,
+      :class:`BoxHypotheses` of ``O * B * 6 * 2`` (jaw) or ``O * B * 6`` (suction) rows,
       ordered object, box, face, orientation.
     """
     view = _check_args(boxes, gripper, viewpoint)
@@ -236,10 +239,10 @@ def _snapped(boxes: BoxSet, centre, normal, reason, radius: float) -> np.ndarray
 
 
 def _jaw_rows(gripper: ParallelJaw, plane, clearance, centre, approach, h, edges, edge_half, reason, terms, source):
-    """Rows of the 4 jaw orientations per face: positions, rotations, widths, reasons, scores, sources
-    (``plane``: the support for the fingertip check, or None)."""
-    x = np.concatenate([edges, -edges], axis=-2)                          # (O, B, 6, 4, 3)
-    width = 2.0 * np.concatenate([edge_half, edge_half], axis=-1)         # (O, B, 6, 4)
+    """Rows of the 2 jaw orientations per face (module docstring): positions, rotations, widths,
+    reasons, scores, sources (``plane``: the support for the fingertip check, or None)."""
+    x = edges                                                             # (O, B, 6, 2, 3)
+    width = 2.0 * edge_half                                               # (O, B, 6, 2)
     z = np.broadcast_to(approach[..., None, :], x.shape)
     rot = np.stack([x, np.cross(z, x), z], axis=-1)                       # columns x, y, z
     depth = np.broadcast_to(np.minimum(0.5 * gripper.pad[0], h)[..., None], width.shape).copy()

@@ -38,28 +38,42 @@ def reasons(hyp) -> dict:
     return hyp.counts()
 
 
-def test_cube_gives_24_hypotheses_minus_the_table_face(cube):
+def test_cube_gives_12_hypotheses_minus_the_table_face(cube):
     free = mg.box_hypotheses(cube, JAW)
-    assert reasons(free)["kept"] == 24                            # 6 faces x 4 orientations
+    assert reasons(free)["kept"] == 12                            # 6 faces x 2 closing directions
     on_table = mg.box_hypotheses(cube, JAW, support=0.0)
-    assert reasons(on_table)["kept"] == 20 and reasons(on_table)["on support"] == 4
+    assert reasons(on_table)["kept"] == 10 and reasons(on_table)["on support"] == 2
     down = on_table.grasps.approach[on_table.rejected == REJECT_REASONS.index("on support")]
-    np.testing.assert_allclose(down, np.tile([0.0, 0.0, 1.0], (4, 1)), atol=1e-5)   # approach from below
+    np.testing.assert_allclose(down, np.tile([0.0, 0.0, 1.0], (2, 1)), atol=1e-5)   # approach from below
+
+
+def test_no_two_jaw_hypotheses_are_the_same_grasp(cube):
+    """A jaw is the same after a half turn about its approach: of the seed's 4 orientations per
+    face (closing along +-e_j, +-e_k) the two pairs are one grasp each, and one of each is kept."""
+    hyp = mg.box_hypotheses(cube, JAW)
+    g = hyp.grasps.take(hyp.grasps.valid)                        # the cube's one box, not the padding slots
+    closing = g.rotation[:, :, 0].astype(np.float64)
+    for i in range(len(g)):
+        for j in range(i + 1, len(g)):
+            same_place = np.allclose(g.position[i], g.position[j], atol=1e-6)
+            same_axis = abs(closing[i] @ closing[j]) > 0.999 and g.approach[i] @ g.approach[j] > 0.999
+            assert not (same_place and same_axis), (i, j)
+    assert len(g) == 12 and np.all(np.bincount(hyp.face[hyp.grasps.valid]) == 2)
 
 
 def test_cube_wider_than_the_aperture_has_no_jaw_hypothesis():
     big = box_on_table((0.1, 0.1, 0.1))
     hyp = mg.box_hypotheses(big, JAW, support=0.0)
-    assert reasons(hyp)["kept"] == 0 and reasons(hyp)["too wide"] == 20
+    assert reasons(hyp)["kept"] == 0 and reasons(hyp)["too wide"] == 10
     assert len(mg.box_grasps(big, JAW, support=0.0)) == 0
 
 
 def test_tall_box_is_only_graspable_across_its_narrow_sides(tall):
     hyp = mg.box_hypotheses(tall, JAW, support=0.0)
     kept = hyp.rejected == 0
-    assert kept.sum() == 12 and reasons(hyp)["too wide"] == 8   # top 4 + 4 sides x 2 horizontal closings
+    assert kept.sum() == 6 and reasons(hyp)["too wide"] == 4    # top 2 + 4 sides x 1 horizontal closing
     g = hyp.grasps
-    assert g.n_valid == 24 and np.all(hyp.width[kept] < 0.045)
+    assert g.n_valid == 12 and np.all(hyp.width[kept] < 0.045)
     closing = g.rotation[kept][:, :, 0]
     np.testing.assert_allclose(closing[:, 2], 0.0, atol=1e-4)    # never closes along the 120 mm height
 
@@ -102,10 +116,10 @@ def test_suction_point_lands_on_the_noisy_surface_not_on_the_outliers():
 def test_viewpoint_keeps_only_faces_turned_to_it(cube):
     hyp = mg.box_hypotheses(cube, JAW, viewpoint=(0.0, 0.0, 1.0))
     kept = hyp.rejected == 0
-    assert kept.sum() == 4 and np.allclose(hyp.grasps.approach[kept], [0.0, 0.0, -1.0], atol=1e-5)
-    assert reasons(hyp)["not visible"] == 20
+    assert kept.sum() == 2 and np.allclose(hyp.grasps.approach[kept], [0.0, 0.0, -1.0], atol=1e-5)
+    assert reasons(hyp)["not visible"] == 10
     side_view = mg.box_hypotheses(cube, JAW, viewpoint=(1.0, -1.0, 1.0))
-    assert side_view.rejected.tolist().count(0) == 12                # +x, -y and top faces
+    assert side_view.rejected.tolist().count(0) == 6                 # +x, -y and top faces
 
 
 def test_faces_between_adjacent_boxes_are_occluded():
@@ -130,14 +144,14 @@ def test_finger_clearance_raises_or_blocks_top_down_jaw_grasps():
     high = box_on_table((0.06, 0.04, 0.04))
     hyp = mg.box_hypotheses(high, JAW, support=0.0, finger_clearance=FINGER_CLEARANCE)
     top = (hyp.grasps.approach[:, 2] < -0.99) & (hyp.rejected == 0)
-    assert top.sum() == 4
+    assert top.sum() == 2
     lowest = hyp.grasps.position[top][:, 2] - 0.5 * JAW.pad[0]
     assert np.all(lowest >= FINGER_CLEARANCE - 1e-4)
     np.testing.assert_allclose(hyp.grasps.position[top][:, 2], 0.04 - 0.5 * JAW.pad[0], atol=1e-3)   # room: full depth
     mid = box_on_table((0.06, 0.04, 0.025))                        # room for a raised TCP
     hyp = mg.box_hypotheses(mid, JAW, support=0.0, finger_clearance=FINGER_CLEARANCE)
     top = (hyp.grasps.approach[:, 2] < -0.99) & (hyp.rejected == 0)
-    assert top.sum() == 4
+    assert top.sum() == 2
     np.testing.assert_allclose(hyp.grasps.position[top][:, 2], 0.5 * JAW.pad[0] + FINGER_CLEARANCE, atol=1e-3)
 
 
