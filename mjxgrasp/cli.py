@@ -31,7 +31,8 @@ def _add_suction_settings(p: argparse.ArgumentParser) -> None:
 def _add_trial_settings(p: argparse.ArgumentParser, backend: str) -> None:
     g = p.add_argument_group("simulated trials")
     g.add_argument("--backend", choices=["auto", "mjx", "mujoco"], default=backend,
-                   help=f"trial engine (default {backend}; auto: MJX when JAX has a GPU, else MuJoCo C)")
+                   help=f"trial engine (default {backend}; auto: MJX when JAX has an accelerator, else MuJoCo C, "
+                        "as mg.evaluate chooses)")
     g.add_argument("--workers", type=int, default=None, help="MuJoCo C processes (default: all cores)")
     g.add_argument("--batch-size", type=int, default=None, help="MJX trials per vmapped call")
     g.add_argument("--impl", choices=["jax", "warp"], default=None,
@@ -108,13 +109,10 @@ def _log_labelled(rec, scene, grasps, outcomes, gripper, n_trials: int) -> None:
 def _label(scene, grasps, gripper, args):
     """Run the trials of the ``evaluate`` settings in ``args``; prints the table, returns the outcomes."""
     import mjxgrasp as mg
+    from .evaluate import default_backend
     from .report import outcome_table
 
-    backend = args.backend
-    if backend == "auto":
-        import jax
-
-        backend = "mujoco" if jax.default_backend() == "cpu" else "mjx"
+    backend = default_backend() if args.backend == "auto" else args.backend
     perturb = mg.Perturbation(n=args.perturb) if args.perturb else None
     t0 = time.perf_counter()
     engine = dict(workers=args.workers) if backend == "mujoco" else dict(batch_size=args.batch_size, impl=args.impl)
@@ -122,7 +120,7 @@ def _label(scene, grasps, gripper, args):
     seconds = time.perf_counter() - t0
     print(outcome_table(grasps, out, max_rows=args.max_rows))
     copies = f" + {len(out.copies)} perturbed copies" if perturb else ""
-    print(f"labelled {len(grasps)} grasps{copies} on {backend} in {seconds:.1f} s")
+    print(f"labelled {len(grasps)} grasps{copies} on {out.engine} in {seconds:.1f} s")
     return out
 
 

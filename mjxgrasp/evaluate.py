@@ -24,9 +24,18 @@ from .grasps import GraspSet
 from .outcomes import Outcomes
 from .trial import TrialConfig
 
-__all__ = ["BACKENDS", "Perturbation", "evaluate"]
+__all__ = ["BACKENDS", "Perturbation", "default_backend", "evaluate"]
 
 BACKENDS = ("mjx", "mujoco")
+
+
+def default_backend() -> str:
+    """The engine ``backend=None`` picks: "mjx" where JAX's default device is an accelerator (GPU,
+    TPU), "mujoco" (MuJoCo C on every core) where it is the CPU, on which MuJoCo C is tens of
+    times faster than MJX (BENCHMARKS.md). The CLI's ``--backend auto`` is the same choice."""
+    import jax
+
+    return "mujoco" if jax.default_backend() == "cpu" else "mjx"
 
 
 def _fraction(name: str, value) -> float:
@@ -95,7 +104,7 @@ def _rotation_from_vector(v: np.ndarray) -> np.ndarray:
     return np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * (k @ k)
 
 
-def evaluate(scene, grasps: GraspSet, gripper, *, backend: str = "mjx", perturb: Perturbation | None = None,
+def evaluate(scene, grasps: GraspSet, gripper, *, backend: str | None = None, perturb: Perturbation | None = None,
              seed: int = 0, config: TrialConfig | None = None, object_index: int | None = None,
              batch_size: int | None = None, impl: str | None = None, workers: int | None = None) -> Outcomes:
     """Label every grasp by a simulated trial (approach, close or seal, lift, shake, hold).
@@ -104,9 +113,11 @@ def evaluate(scene, grasps: GraspSet, gripper, *, backend: str = "mjx", perturb:
       scene: a :class:`mjxgrasp.Scene`.
       grasps: N grasps in the world frame (padding rows come back ``invalid: no contact``).
       gripper: a :class:`mjxgrasp.ParallelJaw` or :class:`mjxgrasp.SuctionCup`.
-      backend: "mjx" (MJX on the default JAX device; ``batch_size`` and ``impl`` apply) or
-        "mujoco" (MuJoCo C on ``workers`` processes, default every core); an option of the
-        other backend is a ValueError, not silently ignored.
+      backend: "mjx" (MJX on the default JAX device; ``batch_size`` and ``impl`` apply),
+        "mujoco" (MuJoCo C on ``workers`` processes, default every core), or None (the
+        default): :func:`default_backend`, MJX where JAX has an accelerator, else MuJoCo C.
+        An option of the other backend is a ValueError, not silently ignored.
+        ``Outcomes.engine`` says which engine ran.
       impl: MJX implementation, "jax" or "warp" (MuJoCo Warp); default "warp" where warp-lang
         is installed, else "jax" (:mod:`mjxgrasp.rollout_mjx`).
       perturb: optional :class:`Perturbation`; its copies run in the same batch.
@@ -123,8 +134,10 @@ def evaluate(scene, grasps: GraspSet, gripper, *, backend: str = "mjx", perturb:
     from .rollout_mjx import run_trials_mjx
     from .rollout_mujoco import run_trials
 
+    if backend is None:
+        backend = default_backend()
     if backend not in BACKENDS:
-        fail("backend", f"one of {BACKENDS}", repr(backend))
+        fail("backend", f"None or one of {BACKENDS}", repr(backend))
     others = {"mjx": {"workers": workers}, "mujoco": {"batch_size": batch_size, "impl": impl}}[backend]
     for name, value in others.items():                  # an option of the other engine would be ignored
         if value is not None:

@@ -106,6 +106,8 @@ class Outcomes:
         (:class:`mjxgrasp.Perturbation`; NaN on padding rows), or None without perturbation.
       copies: the perturbed copies' own :class:`Outcomes`, N * K rows (copy k of trial i
         at row i * K + k), or None.
+      engine: what ran the trials: "mujoco" (MuJoCo C), "mjx-jax" or "mjx-warp" (MJX's JAX
+        implementation or MuJoCo Warp); None where unknown.
     """
 
     label: np.ndarray
@@ -117,6 +119,7 @@ class Outcomes:
     object: np.ndarray
     robustness: np.ndarray | None = None
     copies: "Outcomes | None" = None
+    engine: str | None = None
 
     def __post_init__(self):
         n = len(np.asarray(self.label))
@@ -164,9 +167,9 @@ class Outcomes:
         return replace(self, robustness=np.where(valid, held.sum(axis=1) / max(k, 1), np.nan), copies=copies)
 
     def take(self, rows) -> "Outcomes":
-        """The outcomes of ``rows`` (indices or a bool mask), without robustness or copies."""
+        """The outcomes of ``rows`` (indices or a bool mask), without robustness or copies (same engine)."""
         return Outcomes(self.label[rows], self.reason[rows], self.time_held[rows], self.slip[rows],
-                        self.peak_force[rows], self.final_pose[rows], self.object[rows])
+                        self.peak_force[rows], self.final_pose[rows], self.object[rows], engine=self.engine)
 
     def to_records(self) -> list[dict]:
         """One JSON-ready dict per trial: label name, the trial's object (-1: none), seconds

@@ -113,6 +113,7 @@ impl) and compiled once per batch size; a second call with the same ones does no
 
 from __future__ import annotations
 
+import os
 import warnings
 from functools import lru_cache
 
@@ -139,6 +140,7 @@ from .outcomes import (
 from .kernels import raycast as kr
 from .kernels.precision import full_precision
 from . import vacuum
+from .progress import progress
 from .rollout_mujoco import MAX_OBJECT_SPEED
 from .scene import Scene
 from .trial import TrialConfig, gripper_command, wrist_target
@@ -167,6 +169,16 @@ def _solver_loop_conditional() -> bool:
     import warp as wp
 
     return jax.default_backend() == "cpu" or wp.is_conditional_graph_supported()
+
+
+def _quiet_warp() -> None:
+    """NVIDIA Warp's messages off (its ``config.quiet``): without it, every MJX call on MuJoCo Warp
+    printed a line per kernel module loaded (~45 on the first call of a process) to standard
+    output. ``MJXGRASP_WARP_VERBOSE=1`` in the environment keeps them."""
+    import warp as wp
+
+    if os.environ.get("MJXGRASP_WARP_VERBOSE", "0").strip().lower() in ("0", "", "false", "no", "off"):
+        wp.config.quiet = True
 
 
 def _sleeps(impl: str) -> bool:
@@ -450,6 +462,8 @@ class _Engine:
         import mujoco
         from mujoco import mjx
 
+        if impl == "warp":
+            _quiet_warp()
         model, names = prepared_model(scene, gripper, config)
         model.opt.solver = getattr(mujoco.mjtSolver, SOLVERS[impl])    # module docstring: "Solver"
         model.opt.ls_iterations = LS_ITERATIONS
@@ -540,7 +554,7 @@ def run_trials_mjx(scene: Scene, grasps: GraspSet, gripper, config: TrialConfig 
     out = unsimulated(scene, n, object_index)
     rows = np.flatnonzero(grasps.valid)
     if len(rows) == 0:
-        return Outcomes(**out)
+        return Outcomes(**out, engine=f"mjx-{impl}")
     oi = None if object_index is None else int(object_index)
     engine = _engine(scene.to_mjcf(), gripper, config, oi, impl, _Ref((scene,)))
     bs = int(batch_size or default_batch_size(len(rows), impl))
@@ -548,12 +562,14 @@ def run_trials_mjx(scene: Scene, grasps: GraspSet, gripper, config: TrialConfig 
     inputs = (np.asarray(grasps.position[rows], np.float32), np.asarray(grasps.rotation[rows], np.float32),
               np.asarray(scales[rows], np.float32), lift_directions(config, grasps.rotation[rows]).astype(np.float32))
     parts = []
-    for start in range(0, len(rows), bs):
-        chunk = [a[start:start + bs] for a in inputs]
-        k = len(chunk[0])
-        chunk = [np.concatenate([a, np.repeat(a[:1], bs - k, 0)]) for a in chunk]   # pad to the static batch size
-        chunk_out = jax.device_get(engine.rollout(engine.m, d0, *(jnp.asarray(a) for a in chunk)))
-        parts.append({key: np.asarray(v)[:k] for key, v in chunk_out.items()})
+    with progress(len(rows), "trials") as bar:
+        for start in range(0, len(rows), bs):
+            chunk = [a[start:start + bs] for a in inputs]
+            k = len(chunk[0])
+            chunk = [np.concatenate([a, np.repeat(a[:1], bs - k, 0)]) for a in chunk]   # pad to the static batch size
+            chunk_out = jax.device_get(engine.rollout(engine.m, d0, *(jnp.asarray(a) for a in chunk)))
+            parts.append({key: np.asarray(v)[:k] for key, v in chunk_out.items()})
+            bar.update(k)
     res = {key: np.concatenate([p[key] for p in parts]) for key in parts[0]}
     full_lists = int(np.count_nonzero(res["most_contacts"] >= MJX_MAX_CONTACTS))
     if impl == "jax" and full_lists:
@@ -577,5 +593,5 @@ def run_trials_mjx(scene: Scene, grasps: GraspSet, gripper, config: TrialConfig 
     out["time_held"][rows] = np.where(valid, th, 0.0)
     out["slip"][rows] = np.where(valid, np.linalg.norm(rel_end - res["rel_close"], axis=1), 0.0)
     out["peak_force"][rows] = np.where(valid, res["peak"], 0.0)
-    return Outcomes(**out)
+    return Outcomes(**out, engine=f"mjx-{impl}")
 

@@ -112,7 +112,7 @@ from __future__ import annotations
 import multiprocessing
 import os
 import warnings
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from functools import lru_cache
 from typing import NamedTuple
 
@@ -140,6 +140,7 @@ from .outcomes import (
     label_from_quantities,
     still_closing,
 )
+from .progress import progress
 from .scene import RENDER_GROUPS, Scene
 from .trial import DEFAULT_CONFIG, SUCTION_CONFIG, TrialConfig, gripper_command, wrist_target
 from .trial_inputs import checked_inputs, unsimulated
@@ -152,6 +153,8 @@ __all__ = ["MAX_OBJECT_SPEED", "run_jaw_trials", "run_suction_trials", "run_tria
 MAX_OBJECT_SPEED = 20.0
 # Trajectories are computed for this many trials at a time (bounds memory: T x 12 floats each).
 _CHUNK = 256
+# Blocks of trials per worker process in one call (progress and load balance).
+_BLOCKS_PER_WORKER = 8
 
 
 @lru_cache(maxsize=16)
@@ -397,29 +400,60 @@ def _rim_local(gripper) -> np.ndarray | None:
     return np.asarray(origins, np.float64)
 
 
-def _run_block(model, names, n_objects, config, gripper, object_index, rim_local, pos, quat, command, lift_dirs,
-               scales, recorder_factory=None):
-    """Trials of one block on one model (a worker process's share); returns their result tuples."""
+class _Shared(NamedTuple):
+    """What every block of a call shares: the trial model and its names, the number of objects, the
+    trial, the gripper, the object choice, the cup's rim-ray origins and the closure command (T,)."""
+
+    model: object
+    names: dict
+    n_objects: int
+    config: TrialConfig
+    gripper: object
+    object_index: int | None
+    rim_local: np.ndarray | None
+    command: np.ndarray
+
+
+_WORKER_SHARED: list = []          # a worker process's _Shared, set once by its pool initializer
+
+
+def _set_worker_shared(shared: _Shared) -> None:
+    _WORKER_SHARED[:] = [shared]
+
+
+def _run_worker_block(pos, quat, lift_dirs, scales):
+    """:func:`_run_block` in a worker process, on the call's :class:`_Shared` given at its start."""
+    return _run_block(_WORKER_SHARED[0], pos, quat, lift_dirs, scales)
+
+
+def _run_block(shared: _Shared, pos, quat, lift_dirs, scales, recorder_factory=None, first: int = 0):
+    """Trials of one block on one model; returns their result tuples. ``first``: the index among
+    the call's valid trials of the block's first trial (what ``recorder_factory`` is given)."""
+    model, names, n_objects, config, gripper, object_index, rim_local, command = shared
     layout = TrialLayout(model, names, n_objects)
     base = {"friction": model.geom_friction[:, 0].copy(), "mass": model.body_mass[layout.object_body].copy(),
             "inertia": model.body_inertia[layout.object_body].copy()}
     max_pull = gripper.max_pull if layout.suction else 0.0
     results = []
-    for j in range(len(pos)):
-        _scale_model(model, base, layout, scales[j])
-        recorder = recorder_factory(j, model, layout) if recorder_factory is not None else None
-        trial = _Trial(pos[j], quat[j], command, lift_dirs[j], max_pull * scales[j, 2])
-        results.append(_run_one(model, layout, config, gripper, trial, object_index, rim_local, recorder))
+    try:
+        for j in range(len(pos)):
+            _scale_model(model, base, layout, scales[j])
+            recorder = recorder_factory(first + j, model, layout) if recorder_factory is not None else None
+            trial = _Trial(pos[j], quat[j], command, lift_dirs[j], max_pull * scales[j, 2])
+            results.append(_run_one(model, layout, config, gripper, trial, object_index, rim_local, recorder))
+    finally:
+        _scale_model(model, base, layout, np.ones(3))         # the next block starts from the unscaled model
     return results
 
 
-def _pool(workers: int) -> ProcessPoolExecutor:
-    """A process pool of ``workers``, forked where the platform can (workers then need no
-    ``__main__`` guard in the caller's script); workers run only MuJoCo C, never JAX, so
-    JAX's warning about forking a multithreaded process does not apply and is silenced."""
+def _pool(workers: int, shared: _Shared) -> ProcessPoolExecutor:
+    """A process pool of ``workers`` holding ``shared`` (sent once per worker), forked where the
+    platform can (workers then need no ``__main__`` guard in the caller's script); workers run only
+    MuJoCo C, never JAX, so JAX's warning about forking a multithreaded process does not apply and
+    is silenced."""
     methods = multiprocessing.get_all_start_methods()
     context = multiprocessing.get_context("fork" if "fork" in methods else "spawn")
-    pool = ProcessPoolExecutor(workers, mp_context=context)
+    pool = ProcessPoolExecutor(workers, mp_context=context, initializer=_set_worker_shared, initargs=(shared,))
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=".*fork.*", category=RuntimeWarning)
         for _ in range(workers):                   # start the workers now, inside the filter
@@ -483,21 +517,28 @@ def run_trials(scene: Scene, grasps: GraspSet, gripper, config: TrialConfig | No
         command = np.asarray(gripper_command(config, jnp.asarray(t, jnp.float32)))
         lift = lift_directions(config, grasps.rotation[rows])
         oi = None if object_index is None else int(object_index)
-        common = (names, len(scene.objects), config, gripper, oi, _rim_local(gripper))
+        shared = _Shared(model, names, len(scene.objects), config, gripper, oi, _rim_local(gripper), command)
         workers = max(1, min(int(workers), len(rows)))
-        if workers == 1:
-            results = _run_block(model, *common, pos, quat, command, lift, scales[rows], recorder_factory)
-        else:
-            blocks = np.array_split(np.arange(len(rows)), workers)
-            with _pool(workers) as pool:
-                futures = [pool.submit(_run_block, model, *common, pos[b], quat[b], command, lift[b], scales[rows][b])
-                           for b in blocks]
-                results = [r for f in futures for r in f.result()]
+        # blocks of a few trials each, so that the progress bar moves and the workers stay busy
+        blocks = np.array_split(np.arange(len(rows)), min(len(rows), workers * _BLOCKS_PER_WORKER))
+        block_args = [(pos[b], quat[b], lift[b], scales[rows][b]) for b in blocks]
+        with progress(len(rows), "trials") as bar:
+            if workers == 1:
+                results = []
+                for args in block_args:
+                    results += _run_block(shared, *args, recorder_factory=recorder_factory, first=len(results))
+                    bar.update(len(args[0]))
+            else:
+                with _pool(workers, shared) as pool:
+                    futures = [pool.submit(_run_worker_block, *args) for args in block_args]
+                    for future in as_completed(futures):
+                        bar.update(len(future.result()))
+                    results = [r for f in futures for r in f.result()]
         for row, result in zip(rows, results):
             for field, value in zip(("label", "reason", "time_held", "slip", "peak_force", "final_pose", "object"),
                                     result):
                 out[field][row] = value
-    return Outcomes(**out)
+    return Outcomes(**out, engine="mujoco")
 
 
 def run_jaw_trials(scene: Scene, grasps: GraspSet, gripper: ParallelJaw, config: TrialConfig = DEFAULT_CONFIG, *,

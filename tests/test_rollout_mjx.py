@@ -30,7 +30,8 @@ from mjxgrasp.trial import TrialConfig
 
 H = 0.02                                             # 40 mm cube
 JAW = mg.ParallelJaw.franka(pad_friction=0.3)      # 2 mu F = 42 N: 0.5 kg holds, 8 kg slips
-# 387 steps: short approach, 0.5 s close (the Franka needs 0.4 s for 80 -> 40 mm), 3 cm lift
+# 387 steps: short approach, 0.5 s close (the Franka needs 0.4 s for 80 -> 40 mm, so closing on
+# air it is still moving at the end: "still closing"), 3 cm lift
 CONFIG = TrialConfig(shake=(), settle_time=0.01, clearance=0.01, close_time=0.5, lift_acceleration=2.0,
                      lift_speed=0.8, lift_height=0.03, hold_time=0.05)
 
@@ -106,12 +107,13 @@ def test_warp_without_warp_lang_is_a_clear_error(monkeypatch):
         run_trials_mjx(_scene(0.5), _grasps([0.0, 0.0, H]), JAW, CONFIG, impl="warp")
 
 
-def test_light_box_held_and_beside_no_contact_agree_without_recompiling(impl):
+def test_light_box_held_and_beside_still_closing_agree_without_recompiling(impl):
+    """Beside the box, the Franka closes on air and is still moving when the 0.5 s close ends."""
     scene = _scene(0.5)
     grasps = _grasps([[0.0, 0.0, H], [0.1, 0.0, H], [0.0, 0.0, 0.0], [0.0, 0.003, H]],
                      valid=np.array([True, True, False, True]))
     c = run_jaw_trials(scene, grasps, JAW, CONFIG)
-    assert c.names == ["held", "invalid: no contact", "invalid: no contact", "held"]
+    assert c.names == ["held", "invalid: still closing", "invalid: no contact", "held"]    # row 2: padding
     before = trace_count()
     t0 = time.perf_counter()
     x = run_trials_mjx(scene, grasps, JAW, CONFIG, batch_size=2, impl=impl)       # 3 valid rows: 2 chunks, one padded
@@ -138,7 +140,7 @@ def test_heavy_box_dropped_agrees_through_a_mass_scale_without_recompiling(impl)
     scales = np.ones((4, 3))
     scales[[0, 1], 1] = 16.0
     c = run_trials(scene, grasps, JAW, CONFIG, scales=scales)
-    assert c.names == ["dropped", "invalid: no contact", "invalid: no contact", "held"]
+    assert c.names == ["dropped", "invalid: still closing", "invalid: no contact", "held"]
     before = trace_count()
     x = run_trials_mjx(scene, grasps, JAW, CONFIG, scales=scales, batch_size=2, impl=impl)
     assert trace_count() == before
@@ -193,7 +195,7 @@ def test_free_floating_grasp_from_below_agrees(impl):
     floating = replace(CONFIG, free_floating=True)
     below = _grasps([[0.0, 0.0, H], [0.1, 0.0, H]], rotation=np.eye(3))       # approach +z
     c = run_trials(scene, below, JAW, floating)
-    assert c.names == ["held", "invalid: no contact"]
+    assert c.names == ["held", "invalid: still closing"]
     assert c.final_pose[0, 2] == pytest.approx(H - CONFIG.lift_height, abs=0.005)
     _agree(c, run_trials_mjx(scene, below, JAW, floating, impl=impl))
 

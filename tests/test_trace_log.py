@@ -15,7 +15,8 @@ TOP_DOWN = np.diag([1.0, -1.0, -1.0])           # x closing along world x, appro
 HALF, MASS = 0.02, 0.2                          # a 40 mm cube of 200 g
 JAW = mg.ParallelJaw.franka()
 CONFIG = TrialConfig(shake=(), close_time=0.6)  # 1.56 s, 782 steps
-# rows: held (centred), no contact (10 cm beside), padding, collision at pre-grasp (4 cm off
+# rows: held (centred), still closing (10 cm beside: the Franka closes on air for longer than the
+# 0.6 s close), padding, collision at pre-grasp (4 cm off
 # centre and low: the pre-grasp pose, 5 cm back along the approach, puts the left pad in the box)
 POSITIONS = [[0.0, 0.0, HALF], [0.1, 0.0, HALF], [0.0, 0.0, 0.0], [0.04, 0.0, HALF - CONFIG.clearance]]
 VALID = np.array([True, True, False, True])
@@ -43,7 +44,7 @@ def test_labels_are_those_of_run_trials(scene, grasps, traces):
     names = run_trials(scene, grasps, JAW, CONFIG).names
     assert [t.index for t in traces] == CHOSEN
     assert [t.label for t in traces] == [names[i] for i in CHOSEN]
-    assert [t.label for t in traces] == ["held", "invalid: no contact", "invalid: collision at pre-grasp"]
+    assert [t.label for t in traces] == ["held", "invalid: still closing", "invalid: collision at pre-grasp"]
 
 
 def test_shapes_time_and_phases(traces):
