@@ -522,18 +522,18 @@ def run_trials(scene: Scene, grasps: GraspSet, gripper, config: TrialConfig | No
         # blocks of a few trials each, so that the progress bar moves and the workers stay busy
         blocks = np.array_split(np.arange(len(rows)), min(len(rows), workers * _BLOCKS_PER_WORKER))
         block_args = [(pos[b], quat[b], lift[b], scales[rows][b]) for b in blocks]
-        with progress(len(rows), "trials") as bar:
-            if workers == 1:
-                results = []
+        if workers == 1:
+            results = []
+            with progress(len(rows), "trials") as bar:
                 for args in block_args:
                     results += _run_block(shared, *args, recorder_factory=recorder_factory, first=len(results))
                     bar.update(len(args[0]))
-            else:
-                with _pool(workers, shared) as pool:
-                    futures = [pool.submit(_run_worker_block, *args) for args in block_args]
-                    for future in as_completed(futures):
-                        bar.update(len(future.result()))
-                    results = [r for f in futures for r in f.result()]
+        else:
+            with _pool(workers, shared) as pool, progress(len(rows), "trials") as bar:   # forked before the bar's thread
+                futures = [pool.submit(_run_worker_block, *args) for args in block_args]
+                for future in as_completed(futures):
+                    bar.update(len(future.result()))
+                results = [r for f in futures for r in f.result()]
         for row, result in zip(rows, results):
             for field, value in zip(("label", "reason", "time_held", "slip", "peak_force", "final_pose", "object"),
                                     result):
