@@ -1,84 +1,43 @@
-"""MJX engine for grasp trials, jaw and suction: the same trial and labels as :mod:`mjxgrasp.rollout_mujoco`.
+"""MJX engine for grasp trials, jaw and suction: the rules of :mod:`mjxgrasp.trial_rules` on MJX.
 
-The model is the C engine's (:func:`mjxgrasp.trial_model.prepared_model`, put on the
-device with ``mjx.put_model``). A batch of trials is one ``jax.lax.scan`` over the steps of
-the trial with the batch's states in its carry. Step ``k`` sets, per trial (``jax.vmap``), the
-mocap target from :func:`mjxgrasp.trial.wrist_target` and the gripper's command from
-:func:`mjxgrasp.trial.gripper_command` at ``t_k = k * timestep`` (the very functions, not
-precomputed arrays), calls the batched ``mjx.step``, reduces the batch's contacts per trial
-(:mod:`mjxgrasp.mjx_contacts`, either data layout) and updates, per trial, exactly the
-quantities the C engine's loop keeps:
-
-- pre-grasp collision: any active gripper / non-gripper contact after ``mjx.forward`` of
-  the initial state (t = 0);
-- per-object peak of the summed contact normal force between gripper and object (the
-  elliptic cone's normal row of ``efc_force``, as ``mj_contactForce`` reads it);
-- jaw: at the end of the close phase, ``still closing`` (the opening's rate, the finger joints'
-  velocities summed, as the C engine reads it), else the object grasped (``object_index``, else
-  the one touched by both pads, else by most pad contacts, lowest index on ties) or ``no contact``;
-  after it, the step at which the pads lost the object (reset when they touch it again);
-- cup (the vacuum model of :mod:`mjxgrasp.rollout_mujoco`): the pull as ``xfrc_applied``
-  on the object and the cup while sealed (ramped over the cup's evacuation time), from the
-  previous step's kinematics; the seal at any step of the close phase at which the cup is not
-  sealed, its lip touches an object and every rim point lies within tolerance (``unsealed`` if
-  the lip touched but the cup is not sealed at the end of the close phase) and the break once a
-  rim point has leaked for ``TrialConfig.leak_window``, both by
-  :func:`mjxgrasp.vacuum.scene_seal_gaps` (JAX rays against the scene's render geoms, where
-  the C engine's per-step check uses ``mj_ray``: the same geometry and criterion);
-- the object's position in the TCP frame at the end of the close phase, at the drop and at
-  the end (the slip);
-- instability (non-finite ``qpos`` / ``qvel`` or an object faster than
-  :data:`~mjxgrasp.rollout_mujoco.MAX_OBJECT_SPEED`), which stops the trial's bookkeeping
-  (the C engine returns at that step; here the trial's bookkeeping is frozen at it). Trials
-  of a batch are independent: a trial that blows up leaves the others' results unchanged (on
-  MuJoCo Warp, whose trials share one contact list, as long as that list does not overflow:
-  the engine warns when it does);
-- free-floating mode: objects held at their initial pose until the end of the close phase.
+The model is the C engine's (:func:`mjxgrasp.trial_model.prepared_model`, put on the device
+with ``mjx.put_model``). A batch of trials is one ``jax.lax.scan`` over the steps of the trial
+with the batch's states and :class:`~mjxgrasp.trial_rules.TrialState` in its carry. Step ``k``
+sets, per trial, the mocap target from :func:`mjxgrasp.trial.wrist_target` at
+``t_k = k * timestep`` (the very function, vmapped, not precomputed arrays) and the gripper's
+controls from its rules, calls the batched ``mjx.step``, reduces the batch's contacts per trial
+(:mod:`mjxgrasp.mjx_contacts`, either data layout) and runs the rules' update on ``jax.numpy``
+over the batch: the same functions the C engine runs on NumPy. The cup's seal rays are cast
+with :func:`mjxgrasp.vacuum.scene_seal_gaps` (JAX rays against the scene's render geoms; the C
+engine uses ``mj_ray``: the same geometry and criterion). A contact is "there" when
+``dist < includemargin`` (MuJoCo C keeps exactly the contacts with ``dist < margin``; the trial
+models have no ``gap``). Trials of a batch are independent: a trial that blows up leaves the
+others' results unchanged (on MuJoCo Warp, whose trials share one contact list, as long as that
+list does not overflow: the engine warns when it does).
 
 Per-trial ``scales`` (friction, mass, vacuum) become batched model fields (friction, body
 mass and inertia with a leading batch axis, the rest of the model shared through ``vmap``'s
 ``in_axes``), so perturbed copies share one compiled program.
 
-A contact is "there" when ``dist < includemargin`` (MuJoCo C keeps exactly the contacts
-with ``dist < margin``; the trial models have no ``gap``). Like the C engine, contacts and
-kinematics (``xpos``, ``site_xpos``) after a step belong to the state the step started from.
-
 Solver (:data:`SOLVERS`): the trial model's physics (elliptic cones, ``impratio`` 10,
-tolerance, at most 100 iterations), solved with Newton, as the C engine does, on MuJoCo Warp
-and with conjugate gradients on the JAX implementation: the same constraint problem. On an
-H100, Warp with Newton ran the standard set 3.8x faster than Warp with CG (1,486 against 388
-trials/s at batch 16,384) with the same agreement with C (99.8% of 512). The JAX
-implementation's line search runs as a ``scan`` of ``lax.cond`` that ``vmap``
-turns into selects, so every step pays for all ``ls_iterations``; the engine sets
-:data:`LS_ITERATIONS` (8, MuJoCo's default 50; Warp with 4 was no faster). Measured on the JAX
-implementation: CG with 8 line-search iterations
-runs the 512 standard trials in 100 s on an H200 against 229 s with 50 (H100), and agrees with
-C on 98.2% of them (H100; 95.5% before the seal was tried at every step of the press, could
-form again within it, and the scene settled with prism hulls; 84.2% with 50 and before the
-leak window). Newton needs ~3 iterations a step to CG's ~26 (float32, CPU), yet on the GPU it
-did not finish those 512 trials in 420 s, and on a CPU it is 2x slower than CG; capping CG at
-30 iterations flipped 6 of 8 labels (its 99th percentile is 52), and a looser tolerance saves
-almost none (mean 27.7, 26.9, 25.9 iterations at 1e-8, 1e-6, 1e-5: the elliptic cones'
-conditioning, not the stopping rule, sets the count), so the model's tolerance is kept.
-MuJoCo Warp's solver loop: as MJX sets it up, every step runs all ``opt.iterations`` (100)
-solver iterations, kernels launched for the whole batch that trials already converged skip;
-the engine turns on MuJoCo Warp's ``graph_conditional`` instead, a loop that ends once every
-trial of the batch has converged (a conditional node of the step's CUDA graph, CUDA >= 12.4;
-:func:`_solver_loop_conditional`). Each trial does the same iterations either way, so results
-do not change: 8 standard trials on a 2-core CPU gave the same labels in 23 s against 98 s, and
-on an H200 a step of 16,384 resting trials took 4.8 ms against 23.0 ms (BENCHMARKS.md).
-Matrix products are traced at full float32 precision
-(:func:`mjxgrasp.kernels.precision.full_precision`), not the TF32 GPUs default to.
+tolerance, at most 100 iterations), solved with Newton on MuJoCo Warp (as the C engine does)
+and with conjugate gradients on the JAX implementation, whose vmapped line search pays for every
+one of its ``ls_iterations`` (:data:`LS_ITERATIONS`, 8 instead of MuJoCo's 50); on MuJoCo Warp
+the solver loop ends once every trial of the batch has converged (``graph_conditional``, a
+conditional node of the step's CUDA graph, CUDA >= 12.4; :func:`_solver_loop_conditional`):
+each trial does the same iterations either way. Matrix products are traced at full float32
+precision (:func:`mjxgrasp.kernels.precision.full_precision`), not the TF32 GPUs default to.
+The measurements behind these choices are in BENCHMARKS.md ("Grasp trials").
 
 Not in this engine: MuJoCo's bad-acceleration warning (``mjWARN_BADQACC``) has no MJX
-counterpart, so only the NaN and speed checks mark a trial unstable. MJX runs in float32
+counterpart, so only the non-finite and speed checks mark a trial unstable. MJX runs in float32
 (unless ``jax_enable_x64`` is on) while the C engine runs in float64: labels agree away from
 the physical limits, metrics (slip, peak force, time held) agree only approximately.
 
-``impl``: ``"jax"`` (MJX's JAX implementation) or ``"warp"`` (MuJoCo Warp, which
-mujoco-mjx bundles; needs NVIDIA Warp, ``warp-lang``: the ``warp`` and ``test`` extras install
-it); ``impl=None`` picks ``"warp"`` where warp-lang is installed, else ``"jax"``
-(:func:`default_impl`). Both run the same model, trial and bookkeeping; what differs:
+``impl``: ``"jax"`` (MJX's JAX implementation) or ``"warp"`` (MuJoCo Warp, which mujoco-mjx
+bundles; needs NVIDIA Warp, ``warp-lang``: the ``warp`` and ``test`` extras install it);
+``impl=None`` picks ``"warp"`` where warp-lang is installed, else ``"jax"``
+(:func:`default_impl`). Both run the same model, trial and rules; what differs:
 
 - contacts: the JAX implementation evaluates a fixed list per trial, the
   :data:`~mjxgrasp.trial_model.MJX_MAX_CONTACTS` closest candidates (a warning tells how many
@@ -87,28 +46,20 @@ it); ``impl=None`` picks ``"warp"`` where warp-lang is installed, else ``"jax"``
   trial (:func:`_warp_data_sizes`; a warning tells when a call overflowed either, which Warp
   flags per batch, not per trial);
 - sleeping (:attr:`~mjxgrasp.trial.TrialConfig.sleep`, :func:`_sleeps`): MuJoCo Warp on a GPU
-  puts resting objects to sleep as MuJoCo C does (16,384 standard trials 1.22x faster on an H100,
-  99.85% of labels as without it); MJX's JAX implementation has no sleeping, and MuJoCo Warp on a
-  CPU runs without it too (its sleeping path ran 4 and 36x slower there: 8 standard trials in
-  88.8 s against 20.2 s, the 4 small ones in 94.6 s against 2.6 s, 2-core CPU); without it
-  resting objects are simulated awake: the same physics up to their creep below the sleep
-  tolerance (MuJoCo C's labels of 128 standard trials are the same either way);
-- speed and agreement, measured against MuJoCo C on the machine's 16 cores (standard set of
-  ``mjxgrasp bench rollout``, BENCHMARKS.md): on an H100, MuJoCo Warp with Newton and sleeping
-  ran 16,384 trials as one batch at 1,818 trials/s (62x C's rate in the same run; 2,102 trials/s
-  of 2 s trials; 1,490 without sleeping on the same card) and gave C's labels on 99.8% of 512
-  (H200, before sleeping: 1,549 trials/s; with CG: 388 trials/s, H100); the JAX implementation
-  ran 22.9 trials/s at batch 4,096 (H100) and agreed on 97.5% of 512;
+  puts resting objects to sleep as MuJoCo C does; MJX's JAX implementation has no sleeping, and
+  MuJoCo Warp on a CPU runs without it too (its sleeping path is several times slower there);
+  without it resting objects are simulated awake: the same physics up to their creep below the
+  sleep tolerance;
 - determinism: MuJoCo Warp fills its contact list with atomic operations, so the order of a
-  trial's contacts, and with it the last bits of its solution, changes from run to run: 0.16%
-  of 16,384 labels changed between two identical runs on the H100. Both implementations sum
-  the contact forces per trial with scatter-adds (:mod:`mjxgrasp.mjx_contacts`), which GPUs run
-  in no fixed order, so peak forces may differ in their last bits between runs there (the
-  labels do not depend on them). Bitwise-repeatable results come from the C engine.
+  trial's contacts, and with it the last bits of its solution, changes from run to run (a few
+  labels in ten thousand change between identical runs on a GPU). Both implementations sum the
+  contact forces per trial with scatter-adds (:mod:`mjxgrasp.mjx_contacts`), which GPUs run in
+  no fixed order, so peak forces may differ in their last bits between runs there.
+  Bitwise-repeatable results come from the C engine.
 
 Compilation: the jitted rollout is cached per (scene MJCF, gripper, config, object_index,
 impl) and compiled once per batch size; a second call with the same ones does not retrace
-(:func:`trace_count`).
+(:func:`trace_count`). MuJoCo Warp's messages are off (:func:`_quiet_warp`).
 """
 
 from __future__ import annotations
@@ -123,33 +74,20 @@ import numpy as np
 
 from ._checks import fail
 from .grasps import GraspSet
-from .grippers import SuctionCup
-from .outcomes import (
-    COLLISION,
-    NO_CONTACT,
-    NONE,
-    STILL_CLOSING,
-    UNSEALED,
-    UNSTABLE,
-    Outcomes,
-    grip_at_end,
-    held_time,
-    label_from_quantities,
-    still_closing,
-)
 from .kernels import raycast as kr
 from .kernels.precision import full_precision
 from . import vacuum
-from .progress import progress
-from .rollout_mujoco import MAX_OBJECT_SPEED
-from .scene import Scene
-from .trial import TrialConfig, gripper_command, wrist_target
-from .trial_inputs import checked_inputs, unsimulated
 from .mjx_contacts import contact_rows, contact_stats, is_warp
-from .trial_model import (MJX_MAX_CONTACTS, PAD_LEFT, PAD_LIP, PAD_RIGHT, TrialLayout, lift_directions, pad_codes,
-                          prepared_model)
+from .outcomes import Outcomes
+from .progress import progress
+from .scene import Scene
+from .trial import TrialConfig, wrist_target
+from .trial_inputs import checked_inputs, unsimulated
+from .trial_model import MJX_MAX_CONTACTS, TrialLayout, lift_directions, prepared_model
+from .trial_rules import (Observation, PullKinematics, Schedule, TrialState, gripper_rules, initial_state,
+                          outcome_fields, update)
 
-__all__ = ["IMPLS", "LS_ITERATIONS", "SOLVERS", "available_impls", "default_batch_size", "default_impl", "label_from_quantities", "run_trials_mjx", "trace_count"]
+__all__ = ["IMPLS", "LS_ITERATIONS", "SOLVERS", "available_impls", "default_batch_size", "default_impl", "run_trials_mjx", "trace_count"]
 
 IMPLS = ("jax", "warp")
 #: Line-search iterations of MJX's solver per solver iteration (module docstring: "Solver").
@@ -224,19 +162,9 @@ def default_batch_size(n: int, impl: str = "jax") -> int:
     return int(min(cap, 1 << max(0, int(np.ceil(np.log2(max(n, 1)))))))
 
 
-_KINEMATICS = ("qpos", "qvel", "xpos", "xquat", "xipos", "site_xpos", "site_xmat", "xfrc_applied", "mocap_pos",
-               "mocap_quat", "ctrl")
-
-
-def _kinematics(d) -> dict:
-    """The fields of a batch of states that the per-trial bookkeeping reads (leading batch axis)."""
-    kin = {name: getattr(d, name) for name in _KINEMATICS}
-    kin["overflow"] = d._impl.overflow if is_warp(d) else jnp.zeros(d.qpos.shape[0], jnp.int32)
-    return kin
-
-
-def _in_frame(kin, site: int, point):
-    return kin["site_xmat"][site].reshape(3, 3).T @ (point - kin["site_xpos"][site])
+def _overflow(d):
+    """(B,) MuJoCo Warp's overflow bits of a batch of states (0 for the JAX implementation)."""
+    return d._impl.overflow if is_warp(d) else jnp.zeros(d.qpos.shape[0], jnp.int32)
 
 
 def _scaled_models(m, scale, obj_body):
@@ -253,195 +181,108 @@ def _scaled_models(m, scale, obj_body):
     return models, axes
 
 
-def _make_rollout(layout: TrialLayout, config: TrialConfig, gripper, object_index, n_objects: int, geometry,
-                  efc_address):
-    """jit of the batched trial for one model / config / object choice; the mjx model and data are arguments.
+def _make_rollout(layout: TrialLayout, schedule: Schedule, gripper, geometry, efc_address):
+    """jit of the batched trial for one model / schedule; the mjx model and data are arguments.
 
-    The scan runs over the steps of the trial with the whole batch in its carry: the controls of
-    every trial (vmapped), one batched ``mjx.step``, the batch's contact statistics
-    (:mod:`mjxgrasp.mjx_contacts`, either data layout) and every trial's bookkeeping (vmapped).
+    The scan runs over the steps of the trial with the whole batch in its carry: the wrist targets
+    of every trial (vmapped :func:`~mjxgrasp.trial.wrist_target`), the gripper's controls and one
+    batched ``mjx.step``, then the batch's observation (contacts reduced per trial,
+    :mod:`mjxgrasp.mjx_contacts`) and the rules' update (:mod:`mjxgrasp.trial_rules`, on
+    ``jax.numpy``), all batched.
     """
     from mujoco import mjx
 
-    suction = layout.suction
+    config = schedule.config
+    rules = gripper_rules(gripper)
     dt = config.timestep
-    b = config.boundaries()
-    n_steps = config.n_steps
-    end_close = int(np.rint(b[3] / dt))
-    obj_ids = jnp.arange(n_objects)
     qa = layout.wrist_qadr
-    obj_qadr = jnp.asarray(layout.object_qadr)
     obj_body = jnp.asarray(layout.object_body)
-    fixed_obj = -1 if object_index is None else int(object_index)
-    stroke = 0.0 if suction else float(gripper.stroke)
-    finger_dofs = None if suction else jnp.asarray(layout.finger_dofs)
-    close_failure = UNSEALED if suction else STILL_CLOSING    # the close's own failure: no seal, jaws still moving
-    pads = pad_codes(suction)
-    leak_steps = config.leak_window_steps
-    if suction:
+    object_q = jnp.asarray(layout.object_q)
+    object_v = jnp.asarray(layout.object_v)
+    object_lin = jnp.asarray(layout.object_lin)
+    finger_dofs = None if layout.suction else jnp.asarray(layout.finger_dofs)
+    pulled = jnp.asarray(np.append(layout.object_body, layout.cup_body)) if layout.suction else None
+    if layout.suction:
         arrays, geom_object = geometry
         arrays = jax.tree_util.tree_map(jnp.asarray, arrays)
         geom_object = jnp.asarray(geom_object)
         radius, tol = jnp.float32(gripper.radius), jnp.float32(gripper.lip_tolerance)
-        pulled = jnp.asarray(np.append(layout.object_body, layout.cup_body))
 
-    def stats_of(d):
+    def observe(d) -> Observation:
+        b = d.qpos.shape[0]
         rows = contact_rows(d, efc_address)
-        return contact_stats(rows, layout.geom_gripper, layout.geom_pad, layout.geom_object, pads,
-                             d.qpos.shape[0], n_objects)
+        stats = contact_stats(rows, layout.geom_gripper, layout.geom_pad, layout.geom_object, rules.pads, b,
+                              schedule.n_objects)
+        velocity = d.qvel[:, object_lin].reshape(b, -1, 3)
+        opening = jnp.zeros(b, d.qvel.dtype) if finger_dofs is None else jnp.sum(d.qvel[:, finger_dofs], axis=1)
+        return Observation(
+            finite=jnp.all(jnp.isfinite(d.qpos), axis=1) & jnp.all(jnp.isfinite(d.qvel), axis=1),
+            object_speed=jnp.sqrt(jnp.max(jnp.sum(velocity * velocity, axis=2), axis=1)),
+            object_pos=d.xpos[:, obj_body], object_pose=d.qpos[:, object_q].reshape(b, -1, 7),
+            tcp_pos=d.site_xpos[:, layout.tcp], tcp_rot=d.site_xmat[:, layout.tcp].reshape(b, 3, 3),
+            opening_rate=opening, pad_counts=stats.pad_counts, force=stats.force, n_active=stats.n_active,
+            gripper_other=stats.gripper_other)
 
-    def pose(kin, obj):
-        return jax.lax.dynamic_slice(kin["qpos"], (obj_qadr[obj],), (7,))
+    def gaps_of(d):
+        """The rules' ``gaps(obj, need)`` on the states ``d``: every trial's rays (``need`` unused)."""
+        def one(xpos, xquat, lip_pos, lip_mat, obj):
+            poses = jnp.concatenate([xpos[obj_body], xquat[obj_body]], axis=1)
+            return vacuum.scene_seal_gaps(arrays, geom_object, poses, lip_pos, lip_mat.reshape(3, 3)[:, 2], radius,
+                                          tol, obj)
 
-    def gaps(kin, obj):
-        poses = jnp.concatenate([kin["xpos"][obj_body], kin["xquat"][obj_body]], axis=1)
-        axis = kin["site_xmat"][layout.lip_site].reshape(3, 3)[:, 2]
-        return vacuum.scene_seal_gaps(arrays, geom_object, poses, kin["site_xpos"][layout.lip_site], axis, radius,
-                                      tol, obj)
+        def gaps(obj, need):
+            return jax.vmap(one)(d.xpos, d.xquat, d.site_xpos[:, layout.lip_site], d.site_xmat[:, layout.lip_site],
+                                 obj)
+        return gaps
 
-    def pull_forces(kin, obj, pull):
-        """xfrc_applied rows of the objects and the cup: the vacuum pull (zero where ``pull`` is 0)."""
-        point = kin["site_xpos"][layout.lip_site]
-        force = -pull * kin["site_xmat"][layout.lip_site].reshape(3, 3)[:, 2]
-        on = jnp.zeros((n_objects + 1, 3), force.dtype).at[obj].set(force).at[n_objects].set(-force)
-        torque = jnp.cross(point[None, :] - kin["xipos"][pulled], on)
-        return kin["xfrc_applied"].at[pulled].set(jnp.concatenate([on, torque], axis=1))
-
-    def placed(kin, position, rotation):
-        """One trial's state fields at t = 0: the wrist and its target at the pre-grasp pose, the jaw open."""
-        p0, r0 = wrist_target(config, position, rotation, jnp.float32(0.0))
-        q0 = kr.mat_to_quat(r0)
-        fields = {"qpos": kin["qpos"].at[qa:qa + 3].set(p0).at[qa + 3:qa + 7].set(q0),
-                  "mocap_pos": kin["mocap_pos"].at[layout.mocap].set(p0),
-                  "mocap_quat": kin["mocap_quat"].at[layout.mocap].set(q0)}
-        if not suction:
-            fields["ctrl"] = kin["ctrl"].at[layout.actuator].set(stroke)
-        return fields
-
-    def carry0(kin, stats):
-        collision = stats.gripper_other
-        zero3 = jnp.zeros(3, kin["qpos"].dtype)
-        false = jnp.bool_(False)
-        return {
-            "stopped": collision, "reason": jnp.where(collision, COLLISION, NONE).astype(jnp.int32),
-            "obj": jnp.int32(max(fixed_obj, 0)), "peak": jnp.zeros(n_objects, kin["qpos"].dtype),
-            "object": jnp.where(collision, -1, fixed_obj).astype(jnp.int32),   # the C engine's obj, -1 for None
-            "rel_close": zero3, "rel_drop": zero3, "drop_step": jnp.int32(-1), "final": pose(kin, max(fixed_obj, 0)),
-            "touched": jnp.full(len(pads), -1, jnp.int32), "rel_end": zero3, "lip_touched": false,
-            "sealed": false, "most_contacts": jnp.int32(0), "leak_since": jnp.int32(-1),
-            "sealed_at": jnp.float32(-1.0),                     # the latest seal's time (< 0: none yet)
-            "start": kin["qpos"][obj_qadr[:, None] + jnp.arange(3)], "held_q": kin["qpos"][layout.object_q],
-            "overflow": jnp.int32(0)}
-
-    def controls(c, kin, position, rotation, pull, k, t, closed):
-        """One trial's state fields before step ``k`` (at time ``t``, the gripper commanded closed or
-        not): wrist target, jaw command or vacuum pull, free-floating hold."""
-        p, r = wrist_target(config, position, rotation, t)
-        fields = {"mocap_pos": kin["mocap_pos"].at[layout.mocap].set(p),
-                  "mocap_quat": kin["mocap_quat"].at[layout.mocap].set(kr.mat_to_quat(r))}
-        if config.free_floating:
-            hold = k < end_close
-            fields["qpos"] = kin["qpos"].at[layout.object_q].set(
-                jnp.where(hold, c["held_q"], kin["qpos"][layout.object_q]))
-            fields["qvel"] = kin["qvel"].at[layout.object_v].set(jnp.where(hold, 0.0, kin["qvel"][layout.object_v]))
-        if suction:
-            ramp = jnp.minimum(1.0, (t - c["sealed_at"]) / gripper.evacuation_time)
-            fields["xfrc_applied"] = pull_forces(kin, c["obj"], jnp.where(c["sealed"] & closed, pull * ramp, 0.0))
-        else:
-            fields["ctrl"] = kin["ctrl"].at[layout.actuator].set(jnp.where(closed, 0.0, stroke))
-        return fields
-
-    def update(c, kin, stats, k, closed):
-        """One trial's bookkeeping after step ``k`` (the C engine's loop body)."""
-        live = ~c["stopped"]
-        speed = jnp.max(jnp.linalg.norm(kin["qvel"][layout.object_lin].reshape(-1, 3), axis=1))
-        bad = ~(jnp.all(jnp.isfinite(kin["qpos"])) & jnp.all(jnp.isfinite(kin["qvel"]))) | (speed > MAX_OBJECT_SPEED)
-        unstable = live & bad
-        counts = dict(zip(pads, stats.pad_counts))
-        ok = live & ~bad
-        peak = jnp.where(ok, jnp.maximum(c["peak"], stats.force), c["peak"])
-        step_end = k + 1
-        at_close = ok & (step_end == end_close)
-        after = ok & (step_end > end_close)
-        lip_touched, sealed = c["lip_touched"], c["sealed"]
-        known = (fixed_obj >= 0) | (lip_touched if suction else step_end > end_close)   # the C engine's obj
-        touch_now = jnp.stack([counts[code][c["obj"]] > 0 for code in pads])
-        touched = jnp.where(ok & known & touch_now, step_end, c["touched"]).astype(jnp.int32)
-        leak_since, sealed_at = c["leak_since"], c["sealed_at"]
-        if suction:
-            lip = counts[PAD_LIP] if fixed_obj < 0 else jnp.where(obj_ids == fixed_obj, counts[PAD_LIP], 0)
-            trying = ok & ~sealed & closed & (step_end <= end_close) & jnp.any(lip > 0)
-            obj = jnp.where(trying, jnp.argmax(lip), c["obj"]).astype(jnp.int32)
-            picked = trying
-            g = gaps(kin, obj)
-            seals = trying & jnp.all(jnp.abs(g) <= tol)
-            leaking = ok & sealed & jnp.any(g > tol)
-            leak_since = jnp.where(leaking, jnp.where(leak_since < 0, step_end, leak_since), -1).astype(jnp.int32)
-            broke = leaking & (step_end - leak_since + 1 >= leak_steps)
-            lip_touched = lip_touched | trying
-            sealed = seals | (sealed & ~broke)
-            no_contact = at_close & ~lip_touched
-            sealed_at = jnp.where(seals, step_end.astype(jnp.float32) * jnp.float32(dt), sealed_at)
-            close_failed = at_close & lip_touched & ~sealed                          # unsealed
-            new_drop = broke & (step_end > end_close)
-            drop_step = jnp.where(new_drop, step_end, c["drop_step"])
-        else:
-            close_failed = at_close & still_closing(jnp.sum(kin["qvel"][finger_dofs]), gripper.speed)
-            pad_contacts = counts[PAD_LEFT] + counts[PAD_RIGHT]
-            both = (counts[PAD_LEFT] > 0) & (counts[PAD_RIGHT] > 0)
-            chosen = jnp.where(jnp.any(both), jnp.argmax(both), jnp.argmax(pad_contacts))
-            settled = at_close & ~close_failed
-            obj = jnp.where(settled & (fixed_obj < 0), chosen, c["obj"]).astype(jnp.int32)
-            picked = settled & (fixed_obj < 0) & jnp.any(pad_contacts > 0)
-            touching = pad_contacts[obj] > 0
-            no_contact = settled & ~touching
-            new_drop = after & ~touching & (c["drop_step"] < 0)
-            drop_step = jnp.where(after & touching, -1, jnp.where(new_drop, step_end, c["drop_step"]))
-        rel = _in_frame(kin, layout.tcp, kin["xpos"][obj_body[obj]])
-        reason = jnp.where(unstable, UNSTABLE, jnp.where(close_failed, close_failure,
-                                                         jnp.where(no_contact, NO_CONTACT, c["reason"])))
-        last = ok & (step_end == n_steps)
-        return {**c, "stopped": c["stopped"] | unstable | close_failed | no_contact,
-                "reason": reason.astype(jnp.int32), "obj": obj, "peak": peak,
-                "object": jnp.where(picked, obj, c["object"]).astype(jnp.int32),
-                "rel_close": jnp.where(at_close, rel, c["rel_close"]),
-                "rel_drop": jnp.where(new_drop, rel, c["rel_drop"]), "drop_step": drop_step.astype(jnp.int32),
-                "final": jnp.where(live, pose(kin, obj), c["final"]),     # the C engine's pose at its return
-                "touched": touched, "rel_end": jnp.where(last, rel, c["rel_end"]),
-                "lip_touched": lip_touched, "sealed": sealed,
-                "most_contacts": jnp.maximum(c["most_contacts"], stats.n_active),
-                "leak_since": leak_since, "sealed_at": sealed_at, "overflow": c["overflow"] | kin["overflow"]}
-
-    def result(c, kin, lift_dir):
-        obj = c["obj"]
-        risen = (kin["qpos"][obj_qadr[obj] + jnp.arange(3)] - c["start"][obj]) @ lift_dir
-        return {"reason": c["reason"], "touched": c["touched"], "sealed": c["sealed"], "risen": risen,
-                "drop_step": c["drop_step"], "rel_close": c["rel_close"], "rel_drop": c["rel_drop"],
-                "rel_end": c["rel_end"], "peak": c["peak"][obj], "final": c["final"], "object": c["object"],
-                "most_contacts": c["most_contacts"], "overflow": c["overflow"]}
+    def targets(position, rotation, t):
+        p, r = jax.vmap(lambda pos, rot: wrist_target(config, pos, rot, t))(position, rotation)
+        return p, kr.mat_to_quat(r)
 
     def rollout(m, d0, position, rotation, scale, lift_dir):
         _TRACES[0] += 1
+        b = len(position)
         models, axes = _scaled_models(m, scale, obj_body)
         step = jax.vmap(mjx.step, in_axes=(axes, 0))
-        pull = (gripper.max_pull if suction else 0.0) * scale[:, 2]
-        d = jax.vmap(lambda _: d0)(jnp.arange(len(position)))
-        d = d.replace(**jax.vmap(placed)(_kinematics(d), position, rotation))
-        d = jax.vmap(mjx.forward, in_axes=(axes, 0))(models, d)
-        lanes = jax.vmap(carry0)(_kinematics(d), stats_of(d))
+        max_pull = (gripper.max_pull if layout.suction else 0.0) * scale[:, 2]
+        d = jax.vmap(lambda _: d0)(jnp.arange(b))
+        p0, q0 = targets(position, rotation, jnp.float32(0.0))
+        fields = {"qpos": d.qpos.at[:, qa:qa + 3].set(p0).at[:, qa + 3:qa + 7].set(q0),
+                  "mocap_pos": d.mocap_pos.at[:, layout.mocap].set(p0),
+                  "mocap_quat": d.mocap_quat.at[:, layout.mocap].set(q0)}
+        if not layout.suction:
+            fields["ctrl"] = d.ctrl.at[:, layout.actuator].set(float(gripper.stroke))
+        d = jax.vmap(mjx.forward, in_axes=(axes, 0))(models, d.replace(**fields))
+        obs0 = observe(d)
+        state = initial_state(jnp, schedule, rules, obs0)
+        start, held_q = obs0.object_pose[:, :, :3], d.qpos[:, object_q]
 
         def body(carry, k):
-            d, lanes = carry
+            d, state, overflow = carry
             t = k.astype(jnp.float32) * jnp.float32(dt)
-            closed = gripper_command(config, t) >= 0.5
-            fields = jax.vmap(controls, in_axes=(0, 0, 0, 0, 0, None, None, None))(
-                lanes, _kinematics(d), position, rotation, pull, k, t, closed)
+            p, q = targets(position, rotation, t)
+            fields = {"mocap_pos": d.mocap_pos.at[:, layout.mocap].set(p),
+                      "mocap_quat": d.mocap_quat.at[:, layout.mocap].set(q)}
+            if config.free_floating:                          # objects held in place until closed
+                hold = k < schedule.end_close
+                fields["qpos"] = d.qpos.at[:, object_q].set(jnp.where(hold, held_q, d.qpos[:, object_q]))
+                fields["qvel"] = d.qvel.at[:, object_v].set(jnp.where(hold, 0.0, d.qvel[:, object_v]))
+            kin = (PullKinematics(d.site_xpos[:, layout.lip_site], d.site_xmat[:, layout.lip_site].reshape(b, 3, 3),
+                                  d.xipos[:, pulled]) if rules.needs_kinematics else None)
+            controls = rules.controls(jnp, schedule, state, k, kin, max_pull)
+            if controls.ctrl is not None:
+                fields["ctrl"] = d.ctrl.at[:, layout.actuator].set(controls.ctrl)
+            if controls.xfrc is not None:
+                fields["xfrc_applied"] = d.xfrc_applied.at[:, pulled].set(controls.xfrc)
             d = step(models, d.replace(**fields))
-            lanes = jax.vmap(update, in_axes=(0, 0, 0, None, None))(lanes, _kinematics(d), stats_of(d), k, closed)
-            return (d, lanes), None
+            state = update(jnp, schedule, rules, state, observe(d), k, gaps_of(d))
+            return (d, state, overflow | _overflow(d)), None
 
-        (d, lanes), _ = jax.lax.scan(body, (d, lanes), jnp.arange(n_steps, dtype=jnp.int32))
-        return jax.vmap(result)(lanes, _kinematics(d), lift_dir)
+        carry = (d, state, jnp.zeros(b, jnp.int32))
+        (d, state, overflow), _ = jax.lax.scan(body, carry, jnp.arange(schedule.n_steps, dtype=jnp.int32))
+        moved = d.qpos[:, object_q].reshape(b, -1, 7)[:, :, :3] - start
+        risen = jnp.sum(moved[jnp.arange(b), state.obj] * lift_dir, axis=1)
+        return state, risen, overflow
 
     return jax.jit(full_precision(rollout))
 
@@ -481,9 +322,11 @@ class _Engine:
             efc_address = np.asarray(self._data[0]._impl.contact.efc_address)
         self.m = m
         self.layout = TrialLayout(model, names, len(scene.objects))
-        geometry = scene._geometry
-        self.rollout = _make_rollout(self.layout, config, gripper, object_index, len(scene.objects),
-                                     (geometry.arrays, geometry.geom_object), efc_address)
+        geometry = scene.geometry
+        self.schedule = Schedule.of(config, len(scene.objects), object_index)
+        self.rules = gripper_rules(gripper)
+        self.rollout = _make_rollout(self.layout, self.schedule, gripper, (geometry.arrays, geometry.geom_object),
+                                     efc_address)
 
     def data(self, batch_size: int):
         """The unbatched initial ``mjx.Data`` (Warp's is sized for ``batch_size`` trials)."""
@@ -567,31 +410,21 @@ def run_trials_mjx(scene: Scene, grasps: GraspSet, gripper, config: TrialConfig 
             chunk = [a[start:start + bs] for a in inputs]
             k = len(chunk[0])
             chunk = [np.concatenate([a, np.repeat(a[:1], bs - k, 0)]) for a in chunk]   # pad to the static batch size
-            chunk_out = jax.device_get(engine.rollout(engine.m, d0, *(jnp.asarray(a) for a in chunk)))
-            parts.append({key: np.asarray(v)[:k] for key, v in chunk_out.items()})
+            state, risen, overflow = jax.device_get(engine.rollout(engine.m, d0, *(jnp.asarray(a) for a in chunk)))
+            parts.append((TrialState(*(np.asarray(v)[:k] for v in state)), np.asarray(risen)[:k],
+                          np.asarray(overflow)[:k]))
             bar.update(k)
-    res = {key: np.concatenate([p[key] for p in parts]) for key in parts[0]}
-    full_lists = int(np.count_nonzero(res["most_contacts"] >= MJX_MAX_CONTACTS))
+    state = TrialState(*(np.concatenate(v) for v in zip(*(p[0] for p in parts))))
+    overflow = np.concatenate([p[2] for p in parts])
+    full_lists = int(np.count_nonzero(state.most_contacts >= MJX_MAX_CONTACTS))
     if impl == "jax" and full_lists:
         warnings.warn(f"{full_lists} MJX trials filled the contact list ({MJX_MAX_CONTACTS} contacts, "
                       "trial_model.MJX_MAX_CONTACTS): contacts beyond it were dropped", stacklevel=2)
-    if np.any(res["overflow"] & _WARP_DROPPED):          # Warp's flags: the batch's shared list or a trial's rows
+    if np.any(overflow & _WARP_DROPPED):          # Warp's flags: the batch's shared list or a trial's rows
         warnings.warn("MuJoCo Warp overflowed its contact or constraint capacity in this call "
                       "(rollout_mjx._warp_data_sizes): contacts or constraints beyond it were dropped", stacklevel=2)
-    rea = res["reason"].astype(np.int8)
-    suction = isinstance(gripper, SuctionCup)
-    grip, drop_step = grip_at_end(res["touched"], res["sealed"], suction, res["drop_step"], config)
-    lab = label_from_quantities(rea, grip, res["risen"], config.lift_height)
-    valid = rea == NONE
-    kept = grip | res["sealed"] | (not suction)
-    th = held_time(drop_step, kept, config)
-    rel_end = np.where((drop_step < 0)[:, None], res["rel_end"], res["rel_drop"])
-    fin = res["final"].astype(np.float64)
-    fin = np.where(np.all(np.isfinite(fin), axis=1, keepdims=True), fin, np.nan)
-    out["label"][rows], out["reason"][rows], out["final_pose"][rows] = lab, rea, fin
-    out["object"][rows] = res["object"]
-    out["time_held"][rows] = np.where(valid, th, 0.0)
-    out["slip"][rows] = np.where(valid, np.linalg.norm(rel_end - res["rel_close"], axis=1), 0.0)
-    out["peak_force"][rows] = np.where(valid, res["peak"], 0.0)
+    fields = outcome_fields(engine.schedule, engine.rules, state, np.concatenate([p[1] for p in parts]))
+    for key, value in fields.items():
+        out[key][rows] = value
     return Outcomes(**out, engine=f"mjx-{impl}")
 

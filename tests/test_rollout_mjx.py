@@ -17,14 +17,8 @@ from trial_helpers import grasps as _grasps
 
 import mjxgrasp as mg
 from mjxgrasp.bench.rollout import small_trials
-from mjxgrasp.outcomes import DROPPED, HELD, INVALID, NO_CONTACT, NONE
-from mjxgrasp.rollout_mjx import (
-    available_impls,
-    default_impl,
-    label_from_quantities,
-    run_trials_mjx,
-    trace_count,
-)
+from mjxgrasp.outcomes import DROPPED, HELD, INVALID, NO_CONTACT, NONE, label_from_quantities
+from mjxgrasp.rollout_mjx import available_impls, default_impl, run_trials_mjx, trace_count
 from mjxgrasp.rollout_mujoco import run_jaw_trials, run_trials
 from mjxgrasp.trial import TrialConfig
 

@@ -125,9 +125,9 @@ def test_object_index_and_bad_arguments():
 
 def test_explosion_is_invalid_unstable(monkeypatch):
     """An object faster than the speed limit marks the trial unstable (here: a limit below the lift speed)."""
-    import mjxgrasp.rollout_mujoco as rm
+    import mjxgrasp.trial_rules as rules
 
-    monkeypatch.setattr(rm, "MAX_OBJECT_SPEED", 0.1)
+    monkeypatch.setattr(rules, "MAX_OBJECT_SPEED", 0.1)
     out = run_jaw_trials(_box_scene(1.0), _grasps([0.0, 0.0, HALF[2]]), JAW, CONFIG)
     assert out.names == ["invalid: unstable simulation"]
 
