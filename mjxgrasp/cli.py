@@ -214,8 +214,10 @@ def _cmd_evaluate(args) -> None:
         print(f"packaged food on a {scene.support} (seed {args.seed}): {len(grasps)} suction candidates "
               f"(asked for {args.n}{', pruned by cup diameter' if args.prune else ''})")
     out = _label(scene, grasps, gripper, args)
-    if args.out:
-        _write_json(args.out, out.to_records())
+    if args.out:                                   # the grasps with their labels, readable by labelled.load_labelled
+        from .labelled import write_labelled
+
+        write_labelled(args.out, grasps, out)
     if args.rrd:
         from . import log
 

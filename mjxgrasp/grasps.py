@@ -72,6 +72,11 @@ class GraspSet:
 
     All vectors are in ``frame`` ("world" when the camera has a pose, else "camera").
 
+    Hand-made grasps need only ``position`` and one of ``rotation`` / ``approach``:
+    ``GraspSet(position=p, rotation=r)`` takes the approach from the rotation's z column,
+    ``GraspSet(position=p, approach=a)`` the frames of :func:`frames_from_approach`; the score
+    defaults to 0, ``uv`` to NaN (no pixel) and every row is valid.
+
     Attributes:
       position: (N, 3) metres, tool centre point: for suction the cup centre's contact
         point on the surface, for a jaw the point midway between the pad centres.
@@ -86,11 +91,11 @@ class GraspSet:
     """
 
     position: np.ndarray
-    approach: np.ndarray
-    rotation: np.ndarray
-    score: np.ndarray
-    uv: np.ndarray
-    valid: np.ndarray
+    approach: np.ndarray | None = None
+    rotation: np.ndarray | None = None
+    score: np.ndarray | None = None
+    uv: np.ndarray | None = None
+    valid: np.ndarray | None = None
     frame: str = "world"
 
     def __post_init__(self):
@@ -98,6 +103,24 @@ class GraspSet:
         if pos.ndim != 2 or pos.shape[1] != 3:
             fail("position", "an (N, 3) array of metres", f"shape {pos.shape}")
         n = pos.shape[0]
+        if self.rotation is None and self.approach is None:
+            fail("rotation", "(N, 3, 3) gripper frames, or an approach (N, 3) to derive them from", "neither")
+        if self.rotation is None:
+            approach = float_array("approach", self.approach, (n, 3), np.float64)
+            norm = np.linalg.norm(approach, axis=1)
+            used = np.ones(n, bool) if self.valid is None else np.asarray(self.valid, bool).reshape(-1)[:n]
+            zero = np.flatnonzero(used & (norm < 1e-9))
+            if len(zero):
+                fail("approach", "non-zero vectors on valid rows", f"a zero vector in row {int(zero[0])}")
+            approach = np.where(norm[:, None] < 1e-9, [0.0, 0.0, 1.0], approach / np.maximum(norm, 1e-9)[:, None])
+            object.__setattr__(self, "approach", approach)
+            object.__setattr__(self, "rotation", frames_from_approach(approach))
+        elif self.approach is None:
+            rotation = float_array("rotation", self.rotation, (n, 3, 3), np.float64)
+            object.__setattr__(self, "approach", rotation[:, :, 2])
+        for name, default in (("score", np.zeros(n)), ("uv", np.full((n, 2), np.nan)), ("valid", np.ones(n, bool))):
+            if getattr(self, name) is None:
+                object.__setattr__(self, name, default)
         valid = bool_array("valid", self.valid, (n,))
         object.__setattr__(self, "valid", valid)
         object.__setattr__(self, "position", float_array("position", np.where(valid[:, None], pos, 0), (n, 3)))

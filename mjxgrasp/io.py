@@ -10,7 +10,7 @@ import numpy as np
 from ._checks import fail, positive_number
 from .camera import Camera, DepthFrame
 
-__all__ = ["load_depth", "load_camera", "load_frame"]
+__all__ = ["load_depth", "load_camera", "load_frame", "read_json"]
 
 MILLIMETRE = 0.001
 
@@ -49,16 +49,20 @@ def load_depth(path, depth_scale: float | None = None) -> np.ndarray:
     return (raw.astype(np.float64) * (MILLIMETRE if scale is None else scale)).astype(np.float32)
 
 
-def load_camera(path) -> Camera:
-    """Camera from a JSON file with fx, fy, cx, cy, width, height and optionally a 4x4 ``pose``."""
+def read_json(path, name: str, what: str = "JSON file"):
+    """The JSON value in ``path``; a missing file or invalid JSON is a ValueError naming ``name``."""
     path = Path(path)
     try:
-        data = json.loads(path.read_text())
+        return json.loads(path.read_text())
     except FileNotFoundError:
-        fail("camera", "an existing JSON file", f"{str(path)!r} (no such file)")
+        fail(name, f"an existing {what}", f"{str(path)!r} (no such file)")
     except json.JSONDecodeError as e:
-        fail("camera", "valid JSON", f"{str(path)!r}: {e}")
-    return Camera.from_dict(data)
+        fail(name, "valid JSON", f"{str(path)!r}: {e}")
+
+
+def load_camera(path) -> Camera:
+    """Camera from a JSON file with fx, fy, cx, cy, width, height and optionally a 4x4 ``pose``."""
+    return Camera.from_dict(read_json(path, "camera"))
 
 
 def load_frame(depth_path, camera_path, depth_scale: float | None = None) -> DepthFrame:

@@ -171,6 +171,30 @@ class Outcomes:
         return Outcomes(self.label[rows], self.reason[rows], self.time_held[rows], self.slip[rows],
                         self.peak_force[rows], self.final_pose[rows], self.object[rows], engine=self.engine)
 
+    @classmethod
+    def from_records(cls, records, *, engine: str | None = None) -> "Outcomes":
+        """Outcomes from :meth:`to_records`' dicts (in row order), the inverse of it: label names
+        back to codes, robustness None back to NaN (and robustness only where every record has
+        the key); ``copies`` are not part of the records. A ValueError names a bad record."""
+        records = list(records)
+        label, reason = np.zeros(len(records), np.int8), np.zeros(len(records), np.int8)
+        for i, r in enumerate(records):
+            if not isinstance(r, dict) or not {"label", "object", "time_held", "slip", "peak_force", "final_pose"} <= set(r):
+                fail("records", "dicts of Outcomes.to_records (label, object, time_held, slip, peak_force, final_pose)",
+                     f"record {i}: {str(r)[:80]}")
+            name, _, why = str(r["label"]).partition(": ")
+            if name not in LABELS or why not in REASONS or (why != "") != (name == LABELS[INVALID]):
+                fail("records", f"labels among {LABELS}, 'invalid' with a reason among {REASONS[1:]}",
+                     f"record {i}: {r['label']!r}")
+            label[i], reason[i] = LABELS.index(name), REASONS.index(why)
+        robust = None
+        if records and all("robustness" in r for r in records):
+            robust = np.array([np.nan if r["robustness"] is None else float(r["robustness"]) for r in records])
+        return cls(label, reason, np.array([float(r["time_held"]) for r in records]),
+                   np.array([float(r["slip"]) for r in records]), np.array([float(r["peak_force"]) for r in records]),
+                   np.array([r["final_pose"] for r in records], np.float64).reshape(len(records), 7),
+                   np.array([int(r["object"]) for r in records], np.int16), robustness=robust, engine=engine)
+
     def to_records(self) -> list[dict]:
         """One JSON-ready dict per trial: label name, the trial's object (-1: none), seconds
         held, slip (m), peak force (N), final object pose, and robustness where computed (None on padding rows, which strict

@@ -1,6 +1,6 @@
 """Depth rendering of scenes by ray casting: MuJoCo C rays on CPUs, batched JAX rays anywhere.
 
-Both engines see the geoms of ``scene.RENDER_GROUPS`` (primitives, supports and visual
+Both engines see the geoms of :data:`RENDER_GROUPS` (primitives, supports and visual
 meshes; not the convex collision hulls of meshes) and return depth along the optical axis.
 """
 
@@ -18,8 +18,12 @@ from .camera import Camera
 from .kernels import raycast as kr
 from .kernels.precision import full_precision
 
-__all__ = ["depth_and_geoms", "render_depth_mujoco", "SceneGeometry", "scene_geometry", "place", "render_arrays",
+__all__ = ["RENDER_GROUPS", "depth_and_geoms", "render_depth_mujoco", "SceneGeometry", "scene_geometry", "place", "render_arrays",
            "render_depth_batch"]
+
+#: Geom groups depth cameras see (MuJoCo's ``geomgroup`` flags): 0 primitives and supports, 2 visual meshes
+#: (group 3, the convex collision hulls of meshes, is not rendered).
+RENDER_GROUPS = (1, 0, 1, 0, 0, 0)
 
 SLOW_CPU_TESTS = 2e9    # ray-triangle tests beyond which the JAX engine on a CPU takes minutes
 _MJ_TYPES = {0: "plane", 2: "sphere", 3: "capsule", 4: "ellipsoid", 5: "cylinder", 6: "box", 7: "mesh"}
@@ -133,9 +137,7 @@ def place(arrays, object_poses):
 
 def scene_geometry(scene) -> SceneGeometry:
     """The :class:`SceneGeometry` of a scene's render model."""
-    from .scene import RENDER_GROUPS
-
-    model, data = scene._render_model
+    model, data = scene.render_model
     return SceneGeometry(model, data, RENDER_GROUPS)
 
 
@@ -175,7 +177,7 @@ def render_depth_batch(scene, cameras, object_poses=None):
         fail("cameras", "a non-empty sequence of posed cameras of one image size",
              [(c.width, c.height, c.pose is not None) for c in cameras])
     b = len(cameras)
-    geometry = scene._geometry
+    geometry = scene.geometry
     tests = b * cameras[0].width * cameras[0].height * geometry.n_triangles
     if tests > SLOW_CPU_TESTS and jax.default_backend() == "cpu":
         warnings.warn(f"JAX ray casting on the CPU against {geometry.n_triangles} mesh triangles "
@@ -195,10 +197,8 @@ def render_depth_batch(scene, cameras, object_poses=None):
 
 def depth_and_geoms(scene, camera: Camera, engine: str) -> tuple[np.ndarray, np.ndarray]:
     """Depth and hit geom ids of one view with the named ``engine`` ("mujoco" or "jax")."""
-    from .scene import RENDER_GROUPS
-
     if engine == "mujoco":
-        model, data = scene._render_model
+        model, data = scene.render_model
         return render_depth_mujoco(model, data, camera, RENDER_GROUPS)
     if engine == "jax":
         depth, geom = render_depth_batch(scene, [camera])

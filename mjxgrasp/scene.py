@@ -12,6 +12,7 @@ from ._checks import fail, nonnegative_int
 from .camera import Camera, DepthFrame
 from .collision import prism_hulls
 from .objects import Object
+from .render import depth_and_geoms, scene_geometry
 from .scenes import path as asset_path
 from .synthetic import look_at
 
@@ -26,7 +27,6 @@ PLACEMENT_GAP = 0.005       # m between the bounding rectangles of neighbouring 
 DROP_HEIGHT = 0.002         # m above the support at which objects are released
 DRAWS_PER_OBJECT = 300      # random positions tried for one object in one placement attempt
 YAW_JITTER_DEG = 20.0       # yaw = k * 90 degrees + up to this much
-RENDER_GROUPS = (1, 0, 1, 0, 0, 0)   # geom groups seen by depth cameras: 0 primitives/support, 2 visual meshes
 
 # Packaged food of a meal-preparation line: (product, shape, size in metres, mass in kg, lying).
 # Sizes and masses of common retail products (EU), measured on the packs:
@@ -305,7 +305,9 @@ class Scene:
         return self.cameras(profile)["overhead"]
 
     @cached_property
-    def _render_model(self):
+    def render_model(self):
+        """``(model, data)``: the scene's ``mujoco.MjModel`` and an ``MjData`` at its settled state
+        (forward kinematics done), for rendering and ray casting; made once per Scene."""
         import mujoco
 
         model = self.model()
@@ -314,14 +316,14 @@ class Scene:
         return model, data
 
     @cached_property
-    def _geometry(self):
-        from .render import scene_geometry
-
+    def geometry(self):
+        """The scene's render geoms as arrays (:class:`mjxgrasp.render.SceneGeometry`), for the
+        JAX renderer and the MJX engine's seal rays; made once per Scene."""
         return scene_geometry(self)
 
     def segment_of_geom(self) -> np.ndarray:
         """(ngeom,) int32: object index of every geom, -1 for the support (world body)."""
-        model, _ = self._render_model
+        model, _ = self.render_model
         body_to_object = np.full(model.nbody, -1, np.int32)
         for i in range(len(self.objects)):
             body_to_object[model.body(f"object{i}_{self.objects[i].name}").id] = i
@@ -340,12 +342,10 @@ class Scene:
         Returns:
           :class:`DepthFrame` with ``segmentation``: object index, -1 support, -2 nothing hit.
         """
-        from . import render
-
         camera = camera or self.default_camera()
         if camera.pose is None:
             fail("camera", "a camera with a pose in the scene's world frame", "pose=None")
-        depth, geom = render.depth_and_geoms(self, camera, engine)
+        depth, geom = depth_and_geoms(self, camera, engine)
         seg = np.where(geom >= 0, self.segment_of_geom()[np.maximum(geom, 0)], -2).astype(np.int32)
         if not np.any(depth > 0):
             fail("camera", "a camera that sees the scene", "a view in which no ray hits any geometry")

@@ -14,7 +14,7 @@ mujoco = pytest.importorskip("mujoco")
 
 from mjxgrasp.bench import render as bench  # noqa: E402
 from mjxgrasp.render import render_depth_mujoco  # noqa: E402
-from mjxgrasp.scene import RENDER_GROUPS  # noqa: E402
+from mjxgrasp.render import RENDER_GROUPS  # noqa: E402
 
 
 def _check_rows(rows, width, height):
@@ -68,7 +68,7 @@ def test_jax_and_mujoco_depth_of_benchmark_frames_agree():
     poses = bench.jittered_poses(scene.poses, 2, seed=0)       # the settled frame and a jittered one
     depth, geom = map(np.asarray, bench.render_jax(scene, camera, bench.device_inputs(camera, poses)))
     assert depth.shape == (2, 480, 640) and geom.shape == (2, 480, 640)
-    model, _ = scene._render_model
+    model, _ = scene.render_model
     assert model.nq == poses[0].size
     for i in range(2):
         data = mujoco.MjData(model)

@@ -71,6 +71,10 @@ def test_evaluate_command_labels_candidates_and_writes_outcomes(tmp_path, capsys
     counts = {k: sum(r["label"].startswith(k) for r in records) for k in ("held", "dropped", "invalid")}
     assert f"6 trials: {counts['held']} held, {counts['dropped']} dropped, {counts['invalid']} invalid" in text
     assert rrd.stat().st_size > 0
+    from mjxgrasp.labelled import load_labelled
+
+    grasps, outcomes = load_labelled(out)                   # the grasps and their outcomes, joined row by row
+    assert len(grasps) == 6 and outcomes.names == [r["label"] for r in records] and outcomes.engine == "mujoco"
     assert cli.main(["evaluate", "--n", "0", "--backend", "mujoco"]) == 2
     assert "n: expected an integer >= 1" in capsys.readouterr().err
 

@@ -130,3 +130,27 @@ def test_settling_error_names_the_objects_that_fell():
                                          r"1 'lost' \(z = ") as err:
         mg.Scene(objects, "table", poses).settled()
     assert "'kept'" not in str(err.value)
+
+
+def test_a_grasp_given_in_the_mesh_file_lands_on_the_object_in_the_scene(tmp_path):
+    """A grasp in the file's frame (at the carton's centre, closing across its 40 mm side, approach
+    along its 100 mm axis) maps through ``file_pose`` and the settled body pose onto the carton in
+    the world: at its centre, with the carton 40 mm wide along the closing axis and 100 mm long
+    along the approach."""
+    path = _carton(tmp_path / "carton.stl")
+    carton = mg.Object.from_mesh(path, scale=0.001)
+    scene = mg.Scene.from_objects([carton], support="table", seed=1)
+    grasp_in_file = np.eye(4)
+    grasp_in_file[:3, :3] = ROTATION @ np.diag([1.0, -1.0, -1.0])     # x: the 40 mm side, z: down the 100 mm one
+    grasp_in_file[:3, 3] = OFFSET
+    body_in_world = np.eye(4)
+    rot = np.zeros(9)
+    mujoco.mju_quat2Mat(rot, scene.poses[0, 3:])
+    body_in_world[:3, :3], body_in_world[:3, 3] = rot.reshape(3, 3), scene.poses[0, :3]
+    pose = body_in_world @ np.linalg.inv(carton.mesh.file_pose) @ grasp_in_file
+    grasp = mg.GraspSet.from_poses(pose[None])
+    world_vertices = carton.mesh.vertices @ body_in_world[:3, :3].T + body_in_world[:3, 3]
+    np.testing.assert_allclose(grasp.position[0], world_vertices.mean(axis=0), atol=1e-6)
+    for column, size in ((0, SIZE[0]), (1, SIZE[1]), (2, SIZE[2])):
+        extent = np.ptp(world_vertices @ grasp.rotation[0, :, column].astype(np.float64))
+        assert extent == pytest.approx(size, abs=1e-5)

@@ -37,7 +37,7 @@ def _suction():
 def _render():
     scene = mg.Scene.packaged_food(2, seed=0)
     poses = jnp.asarray(scene.poses[None], jnp.float32)
-    return render.render_arrays.lower(scene._geometry.arrays, poses, jnp.zeros((1, 3)), jnp.eye(3)[None],
+    return render.render_arrays.lower(scene.geometry.arrays, poses, jnp.zeros((1, 3)), jnp.eye(3)[None],
                                       jnp.array([[10.0, 10.0, 4.0, 4.0]]), height=8, width=8)
 
 

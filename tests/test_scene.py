@@ -239,7 +239,7 @@ def test_batched_rendering_follows_object_poses(food):
     for b in range(3):
         data.qpos[:] = poses[b].reshape(-1)
         mujoco.mj_forward(model, data)
-        ref_depth, ref_geom = render.render_depth_mujoco(model, data, cam, mg.scene.RENDER_GROUPS)
+        ref_depth, ref_geom = render.render_depth_mujoco(model, data, cam, render.RENDER_GROUPS)
         np.testing.assert_array_equal(geom[b], ref_geom)
         assert np.abs(depth[b] - ref_depth).max() < 1e-4
 

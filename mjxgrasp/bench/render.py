@@ -29,7 +29,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import render as mr
-from ..scene import RENDER_GROUPS, Scene
+from ..render import RENDER_GROUPS
+from ..scene import Scene
 from . import common
 from .common import Column, cpu_label, cpu_name, device_name, median_seconds, ratio_cell, timed_first_call
 
@@ -97,7 +98,7 @@ def device_inputs(camera, object_poses: np.ndarray):
 
 def render_jax(scene: Scene, camera, inputs):
     """Depth (B, H, W) float32 metres (0 = no hit) and geom ids (B, H, W) int32, as device arrays."""
-    return mr.render_arrays(scene._geometry.arrays, *inputs, height=camera.height, width=camera.width)
+    return mr.render_arrays(scene.geometry.arrays, *inputs, height=camera.height, width=camera.width)
 
 
 COLUMNS = (
@@ -170,7 +171,7 @@ def run(batch_sizes: Sequence[int] | None = None, repeats: int | None = None, qu
     rows = []
 
     # MuJoCo C baseline: one frame at a time, on the CPU.
-    model, data = scene._render_model
+    model, data = scene.render_model
     n_reps = reps("mujoco")
     mj_call = lambda: mr.render_depth_mujoco(model, data, camera, RENDER_GROUPS)  # noqa: E731
     mj_call()                                                    # warm up (first-touch allocations)
