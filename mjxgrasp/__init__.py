@@ -4,18 +4,18 @@
 x right, y down, z forward. rerun is imported only by :mod:`mjxgrasp.log`.
 """
 
-from .box_grasps import BoxHypotheses, box_grasps, box_hypotheses
-from .boxes import BoxSet, decompose_boxes
+from .candidates.box_grasps import BoxHypotheses, box_grasps, box_hypotheses
+from .candidates.boxes import BoxSet, decompose_boxes
 from .camera import Camera, DepthFrame
-from .evaluate import Perturbation, evaluate
+from .trials.evaluate import Perturbation, evaluate
 from .grasps import GraspSet, frames_from_approach
 from .grippers import ParallelJaw, SuctionCup
-from .noise import DepthNoise
-from .objects import Object
+from .world.noise import DepthNoise
+from .world.objects import Object
 from .outcomes import Outcomes
-from .scene import Scene
-from .suction import SuctionDetection, detect_suction, detect_suction_batch, suction_grasps
-from .support import SupportPlane, fit_support_plane, remove_support
+from .world.scene import Scene
+from .candidates.suction import SuctionDetection, detect_suction, detect_suction_batch, suction_grasps
+from .candidates.support import SupportPlane, fit_support_plane, remove_support
 
 __version__ = "0.1.0"
 

@@ -98,7 +98,7 @@ def _finish(frame, det, args, segmentation=None, scene=None, labelled=None) -> N
 def _log_labelled(rec, scene, grasps, outcomes, gripper, n_trials: int) -> None:
     """The labelled grasps (arrows coloured held / dropped / invalid) and ``n_trials`` recorded trials."""
     from . import log
-    from .trace import record_trials
+    from .trials.trace import record_trials
 
     log.log_outcomes(rec, grasps, outcomes)
     rows = [int(i) for i in np.flatnonzero(grasps.valid)[:n_trials]]
@@ -109,7 +109,7 @@ def _log_labelled(rec, scene, grasps, outcomes, gripper, n_trials: int) -> None:
 def _label(scene, grasps, gripper, args):
     """Run the trials of the ``evaluate`` settings in ``args``; prints the table, returns the outcomes."""
     import mjxgrasp as mg
-    from .evaluate import default_backend
+    from .trials.evaluate import default_backend
     from .report import outcome_table
 
     backend = default_backend() if args.backend == "auto" else args.backend
@@ -140,7 +140,9 @@ def _cmd_demo(args) -> None:
     print(grasp_table(det.grasps, frame.segmentation))
     cup = mg.SuctionCup(diameter=args.cup_diameter)
     grasps = det.grasps.compact()
-    print(f"\nsimulated suction trials (MuJoCo C, {mg.trial.SUCTION_CONFIG.duration:.2f} s each):")
+    from .trials.protocol import SUCTION_CONFIG
+
+    print(f"\nsimulated suction trials (MuJoCo C, {SUCTION_CONFIG.duration:.2f} s each):")
     out = _label(scene, grasps, cup, args)
     _finish(frame, det, args, frame.segmentation, scene, labelled=(grasps, out, cup))
 
@@ -168,7 +170,7 @@ def _box_table(scene, boxes, hypotheses) -> str:
 
 def _scene_boxes(scene, gripper, args):
     """Boxes and box-face hypotheses of the scene's overhead view; prints the per-object table."""
-    from .box_grasps import scene_box_grasps
+    from .candidates.box_grasps import scene_box_grasps
 
     boxes, hyp = scene_box_grasps(scene, gripper, seed=args.seed)
     print(_box_table(scene, boxes, hyp))
@@ -198,7 +200,7 @@ def _cmd_boxes(args) -> None:
 
 def _cmd_evaluate(args) -> None:
     import mjxgrasp as mg
-    from .suction import scene_suction_grasps
+    from .candidates.suction import scene_suction_grasps
 
     scene = mg.Scene.packaged_food(n_objects=args.n_objects, seed=args.seed, support=args.support)
     gripper = _gripper(args)

@@ -27,7 +27,7 @@ when they differ from the generated text).
 MJX compatibility: every gripper geom is a box, a capsule or a (convex) mesh, and the
 models load with ``mujoco.mjx.put_model``. MJX's JAX backend has no box-cylinder,
 box-ellipsoid, mesh-cylinder or mesh-ellipsoid collisions; the trial models
-(:func:`mjxgrasp.trial_model.trial_model`) collide cylinders as prism hulls for that reason.
+(:func:`mjxgrasp.trials.model.trial_model`) collide cylinders as prism hulls for that reason.
 """
 
 from __future__ import annotations

@@ -346,7 +346,7 @@ def log_suction(rec, frame: DepthFrame, detection, *, camera_entity: str = CAMER
     _check_rec(rec)
     if not isinstance(frame, DepthFrame):
         fail("frame", "an mjxgrasp.DepthFrame", type(frame).__name__)
-    from .suction import SuctionDetection
+    from .candidates.suction import SuctionDetection
 
     if not isinstance(detection, SuctionDetection):
         fail("detection", "an mjxgrasp.SuctionDetection", type(detection).__name__)
@@ -492,7 +492,7 @@ def object_entity(scene, i: int, entity: str = SCENE) -> str:
 def log_scene(rec, scene, entity: str = SCENE, *, static: bool = True) -> dict[str, list[str]]:
     """Log a scene's geometry as rerun 3-D primitives with their poses.
 
-    The source is the compiled MuJoCo model (``scene.model()`` after ``mujoco.mj_forward``),
+    The source is the compiled MuJoCo model at rest (``scene.render_model``),
     so what is drawn is exactly what is simulated and rendered: every geom of a visible
     group (:data:`VISIBLE_GEOM_GROUPS` = 0 primitives and support, 2 visual meshes; not 3,
     the collision hulls of mesh objects) whose colour is not fully transparent, in its
@@ -531,7 +531,7 @@ def log_scene(rec, scene, entity: str = SCENE, *, static: bool = True) -> dict[s
 
     Args:
       rec: a ``rerun.RecordingStream``.
-      scene: a :class:`mjxgrasp.scene.Scene`.
+      scene: a :class:`mjxgrasp.world.scene.Scene`.
       entity: the scene's root entity (default ``"world/scene"``).
       static: log the geometry (not the transforms) as static data, shown on every
         timeline; pass False to log it at the current time, e.g. to put several scenes
@@ -542,16 +542,12 @@ def log_scene(rec, scene, entity: str = SCENE, *, static: bool = True) -> dict[s
       get their transform and an empty list).
     """
     rr = _check_rec(rec)
-    from .scene import Scene
+    from .world.scene import Scene
 
     if not isinstance(scene, Scene):
-        fail("scene", "an mjxgrasp.scene.Scene", type(scene).__name__)
+        fail("scene", "an mjxgrasp.world.scene.Scene", type(scene).__name__)
     entity = _check_entity("entity", entity)
-    import mujoco
-
-    model = scene.model()
-    data = mujoco.MjData(model)
-    mujoco.mj_forward(model, data)
+    model, data = scene.render_model
     body_object = {model.body(f"object{i}_{o.name}").id: i for i, o in enumerate(scene.objects)}
     per_object: dict[int, list] = {i: [] for i in range(len(scene.objects))}
     support = []
@@ -664,7 +660,7 @@ def _log_gripper_geoms(rr, rec, base: str, model, bodies) -> list[str]:
 
 def log_trials(rec, scene, traces, entity: str = TRIALS, *, gripper=None, every: int = 5,
                force_scale: float = FORCE_SCALE) -> None:
-    """Log recorded trials (:func:`mjxgrasp.trace.record_trials`), each on its own timeline.
+    """Log recorded trials (:func:`mjxgrasp.trials.trace.record_trials`), each on its own timeline.
 
     Trial ``i`` (its GraspSet row, ``TrialTrace.index``) goes on the timeline ``trial_<i>``
     (simulated time: durations in seconds from the trial's start) under ``<entity>/<i>``
@@ -680,7 +676,7 @@ def log_trials(rec, scene, traces, entity: str = TRIALS, *, gripper=None, every:
       logged step (an empty batch where there are none);
     - ``<base>/forces``: ``Arrows3D`` from each contact point, the force the gripper exerts
       on the object there (normal and friction), ``force_scale`` metres per newton;
-    - ``<base>/phase``: ``TextDocument``, the phase name (``trial.Phase.NAMES``) at each
+    - ``<base>/phase``: ``TextDocument``, the phase name (``trials.protocol.Phase.NAMES``) at each
       phase change (not subsampled);
     - ``<base>/label``: ``TextLog``, the final label at the trace's last time; green held,
       orange dropped, grey invalid.
@@ -694,7 +690,7 @@ def log_trials(rec, scene, traces, entity: str = TRIALS, *, gripper=None, every:
     Args:
       rec: a ``rerun.RecordingStream``.
       scene: the :class:`mjxgrasp.Scene` the traces were recorded in.
-      traces: :class:`~mjxgrasp.trace.TrialTrace` of distinct rows.
+      traces: :class:`~mjxgrasp.trials.trace.TrialTrace` of distinct rows.
       entity: root entity of the trials (default ``"world/trials"``, inside the 3-D view
         of :func:`blueprint`).
       gripper: the gripper the traces were recorded with, to draw it; None draws the TCP only.
@@ -702,25 +698,25 @@ def log_trials(rec, scene, traces, entity: str = TRIALS, *, gripper=None, every:
       force_scale: arrow length per newton in metres (> 0).
     """
     rr = _check_rec(rec)
-    from .scene import Scene
-    from .trace import TrialTrace
-    from .trial import Phase
+    from .world.scene import Scene
+    from .trials.trace import TrialTrace
+    from .trials.protocol import Phase
 
     if not isinstance(scene, Scene):
-        fail("scene", "an mjxgrasp.scene.Scene", type(scene).__name__)
+        fail("scene", "an mjxgrasp.world.scene.Scene", type(scene).__name__)
     entity = _check_entity("entity", entity)
     if isinstance(every, bool) or not isinstance(every, (int, np.integer)) or every < 1:
         fail("every", "an integer >= 1", repr(every))
     force_scale = positive_number("force_scale", force_scale)
     traces = list(traces)
     if not all(isinstance(t, TrialTrace) and t.object_poses.shape[1] == len(scene.objects) for t in traces):
-        fail("traces", f"mjxgrasp.trace.TrialTrace objects of a scene with {len(scene.objects)} objects",
+        fail("traces", f"mjxgrasp.trials.trace.TrialTrace objects of a scene with {len(scene.objects)} objects",
              [type(t).__name__ for t in traces])
     rows = [t.index for t in traces]
     if len(set(rows)) != len(rows):
         fail("traces", "traces of distinct rows (one timeline each)", f"rows {rows}")
     if gripper is not None:
-        from .trial_model import trial_model
+        from .trials.model import trial_model
 
         model, names = trial_model(scene, gripper)
         wrist = model.body(names["wrist"]).id
@@ -811,7 +807,7 @@ def log_boxes(rec, boxes, entity: str | None = None, *, camera_entity: str = CAM
       quaternions; metres in the BoxSet's frame), labelled ``"box j"``, colour of box j;
     - ``.../points``: ``Points3D`` of its points, each in the colour of its box.
     """
-    from .boxes import BoxSet
+    from .candidates.boxes import BoxSet
 
     rr = _check_rec(rec)
     if not isinstance(boxes, BoxSet):

@@ -42,7 +42,7 @@ def is_held(touching, risen, lift_height):
 
 
 def grip_at_end(last_touch, sealed, suction: bool, drop_step, config):
-    """The grip rule of every engine at a trial's end (:attr:`~mjxgrasp.trial.TrialConfig.grip_window`).
+    """The grip rule of every engine at a trial's end (:attr:`~mjxgrasp.trials.protocol.TrialConfig.grip_window`).
 
     Args:
       last_touch: (..., P) int, the step (``step_end``) at which each of the gripper's P pads
@@ -64,7 +64,7 @@ def grip_at_end(last_touch, sealed, suction: bool, drop_step, config):
 def label_from_quantities(reason, grip, risen, lift_height):
     """The label rule of every engine: invalid where there is a reason, else held iff the
     gripper holds the object at the end (both pads touch it, or the lip is sealed on it and
-    touches it, within :attr:`~mjxgrasp.trial.TrialConfig.grip_window`) and
+    touches it, within :attr:`~mjxgrasp.trials.protocol.TrialConfig.grip_window`) and
     it rose by ``HELD_RISE_FRACTION`` of the lift (:func:`is_held`), else dropped."""
     held = is_held(grip, risen, lift_height)
     return np.where(reason != NONE, INVALID, np.where(held, HELD, DROPPED)).astype(np.int8)

@@ -9,7 +9,7 @@ from __future__ import annotations
 import pytest
 
 import mjxgrasp as mg
-from mjxgrasp import synthetic as sy
+from mjxgrasp.world import synthetic as sy
 
 TABLE = sy.Primitive("box", (0.0, 0.0, -0.01), (0.4, 0.3, 0.01), support=True)
 CAMERA_HEIGHT = 0.45

@@ -13,8 +13,8 @@ import pytest
 mujoco = pytest.importorskip("mujoco")
 
 from mjxgrasp.bench import render as bench  # noqa: E402
-from mjxgrasp.render import render_depth_mujoco  # noqa: E402
-from mjxgrasp.render import RENDER_GROUPS  # noqa: E402
+from mjxgrasp.world.render import render_depth_mujoco  # noqa: E402
+from mjxgrasp.world.render import RENDER_GROUPS  # noqa: E402
 
 
 def _check_rows(rows, width, height):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from mjxgrasp.bench import rollout
-from mjxgrasp.rollout_mjx import available_impls
+from mjxgrasp.trials.mjx_engine import available_impls
 
 
 def test_quick_rollout_benchmark_rows_and_agreement():

@@ -7,8 +7,8 @@ import pytest
 import trimesh
 
 import mjxgrasp as mg
-from mjxgrasp.box_grasps import FINGER_CLEARANCE, REJECT_REASONS, scene_box_grasps
-from mjxgrasp.support import support_plane_array
+from mjxgrasp.candidates.box_grasps import FINGER_CLEARANCE, REJECT_REASONS, scene_box_grasps
+from mjxgrasp.candidates.support import support_plane_array
 
 N = 2048
 JAW = mg.ParallelJaw()                       # 85 mm stroke, 30 mm pads
@@ -257,7 +257,7 @@ def test_boxes_and_ranked_hypotheses_in_rerun(tmp_path):
 def test_boxes_from_a_depth_frame_segment(box_scene):
     """The conftest box (100 x 80 x 60 mm, top at z = 0.06 m) seen from above: its pixels, filled
     down to the table, give one box of its size; the top-down grasps land on its top."""
-    from mjxgrasp.boxes import extrude_to_support, object_points
+    from mjxgrasp.candidates.boxes import extrude_to_support, object_points
 
     frame, seg = box_scene
     points = object_points(frame, seg, max_points=2048)

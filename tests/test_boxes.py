@@ -9,7 +9,7 @@ import trimesh
 from scipy.spatial import ConvexHull
 
 import mjxgrasp as mg
-from mjxgrasp.boxes import extrude_to_support
+from mjxgrasp.candidates.boxes import extrude_to_support
 from mjxgrasp.kernels import boxes as kb
 
 N = 2048          # points per set: one compiled shape for most tests
@@ -297,7 +297,7 @@ def test_extrusion_fills_the_volume_under_a_seen_top():
 
 
 def test_many_objects_run_in_chunks_like_one_by_one():
-    from mjxgrasp import boxes as mb
+    from mjxgrasp.candidates import boxes as mb
 
     rng = np.random.default_rng(4)
     sets = [rng.uniform(-1, 1, (200, 3)) * rng.uniform(0.01, 0.1, 3) + [0.3 * k, 0, 0] for k in range(mb.OBJECT_CHUNK + 2)]

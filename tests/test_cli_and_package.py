@@ -15,6 +15,7 @@ from PIL import Image
 
 import mjxgrasp as mg
 from mjxgrasp import cli, scenes
+from mjxgrasp.world.scene import PACKAGED_FOOD
 
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -111,7 +112,7 @@ def test_scene_command_writes_mjcf_depth_and_recording(tmp_path, capsys):
     assert rrd.stat().st_size > 0
     printed = capsys.readouterr().out
     names = [line.split()[1] for line in printed.splitlines()[2:6]]
-    assert all(n in dict.fromkeys(p[0] for p in mg.scene.PACKAGED_FOOD) for n in names)
+    assert all(n in dict.fromkeys(p[0] for p in PACKAGED_FOOD) for n in names)
 
 
 @pytest.mark.parametrize("name", ["table.xml", "tray.xml", "bin.xml", "parallel_jaw.xml", "suction_gripper.xml"])
@@ -132,7 +133,8 @@ def test_built_wheel_ships_kernels_and_scenes(tmp_path):
     for required in ("mjxgrasp/__init__.py", "mjxgrasp/kernels/__init__.py", "mjxgrasp/kernels/suction.py",
                      "mjxgrasp/kernels/depth.py", "mjxgrasp/kernels/raycast.py", "mjxgrasp/scenes/table.xml",
                      "mjxgrasp/scenes/tray.xml", "mjxgrasp/scenes/bin.xml",
-                     "mjxgrasp/scenes/packaged_food_depth.json", "mjxgrasp/bench/__init__.py"):
+                     "mjxgrasp/scenes/packaged_food_depth.json", "mjxgrasp/bench/__init__.py",
+                     "mjxgrasp/trials/rules.py", "mjxgrasp/world/scene.py", "mjxgrasp/candidates/suction.py"):
         assert required in names, required
     assert not any(n.startswith(("kernels/", "scenes/", "tests/")) for n in names)
     for xml in ("parallel_jaw.xml", "suction_gripper.xml"):

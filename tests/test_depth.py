@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import mjxgrasp as mg
-from mjxgrasp import synthetic as sy
+from mjxgrasp.world import synthetic as sy
 from mjxgrasp.kernels import depth as kd
 
 from conftest import test_camera

@@ -10,7 +10,7 @@ from trial_helpers import box_scene, grasps
 
 import mjxgrasp as mg
 from mjxgrasp.outcomes import HELD
-from mjxgrasp.trial import TrialConfig
+from mjxgrasp.trials.protocol import TrialConfig
 
 HALF = (0.02, 0.02, 0.02)
 JAW = mg.ParallelJaw.franka(pad_friction=0.3)          # 2 mu F = 42 N
@@ -86,7 +86,7 @@ def test_padding_rows_and_an_empty_set_with_perturbation():
 
 def test_friction_scale_moves_the_friction_limit():
     """2 kg needs 2 x 0.3 x 70 N > 2 kg (g + a): held at mu = 0.3; at half the friction it slips."""
-    from mjxgrasp.rollout_mujoco import run_trials
+    from mjxgrasp.trials.mujoco_engine import run_trials
 
     out = run_trials(box_scene(HALF, 2.0, friction=0.3), grasps([TOP, TOP]), JAW, CONFIG, scales=[[1.0, 1.0, 1.0], [0.5, 1.0, 1.0]])
     assert out.names == ["held", "dropped"]

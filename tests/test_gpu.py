@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 
 import mjxgrasp as mg
-from mjxgrasp import synthetic as sy
+from mjxgrasp.world import synthetic as sy
 from mjxgrasp.bench.rollout import small_trials
 from mjxgrasp.kernels import suction as ks
-from mjxgrasp.rollout_mjx import available_impls, run_trials_mjx
-from mjxgrasp.rollout_mujoco import run_trials
+from mjxgrasp.trials.mjx_engine import available_impls, run_trials_mjx
+from mjxgrasp.trials.mujoco_engine import run_trials
 
 
 def _gpus():

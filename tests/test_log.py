@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import mjxgrasp as mg
-from mjxgrasp import synthetic as sy
+from mjxgrasp.world import synthetic as sy
 
 from mjxgrasp import log as mlog
 
@@ -207,7 +207,7 @@ _NO_RERUN = textwrap.dedent("""
     sys.modules["rerun"] = None  # any `import rerun` now raises ImportError
     import numpy as np
     import mjxgrasp as mg
-    from mjxgrasp import synthetic as sy
+    from mjxgrasp.world import synthetic as sy
     table = sy.Primitive("box", (0.0, 0.0, -0.01), (0.4, 0.3, 0.01), support=True)
     box = sy.Primitive("box", (0.0, 0.0, 0.03), (0.04, 0.03, 0.03))
     frame, seg = sy.render(sy.overhead_camera(0.45, 96, 72, 120.0), [table, box])

@@ -7,8 +7,8 @@ import pytest
 
 import mjxgrasp as mg
 from mjxgrasp import log as mlog
-from mjxgrasp.objects import Object
-from mjxgrasp.scene import Scene
+from mjxgrasp.world.objects import Object
+from mjxgrasp.world.scene import Scene
 
 from rrd_reading import as_array, read_recording
 

@@ -10,8 +10,8 @@ import pytest
 import trimesh
 
 import mjxgrasp as mg
-from mjxgrasp.trial import TrialConfig
-from mjxgrasp.trial_model import prepared_model
+from mjxgrasp.trials.protocol import TrialConfig
+from mjxgrasp.trials.model import prepared_model
 
 SIZE = np.array([0.04, 0.06, 0.10])                    # metres: a 40 x 60 x 100 mm carton
 ROTATION = trimesh.transformations.rotation_matrix(0.7, (1.0, 2.0, 0.5))[:3, :3]

@@ -5,7 +5,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
-from mjxgrasp.mjx_contacts import ContactRows, contact_stats
+from mjxgrasp.trials.mjx_contacts import ContactRows, contact_stats
 
 # geoms: 0 left pad, 1 right pad (gripper), 2 object 0, 3 object 1, 4 the floor
 GRIPPER = np.array([True, True, False, False, False])

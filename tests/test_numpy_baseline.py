@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import mjxgrasp as mg
-from mjxgrasp import synthetic as syn
+from mjxgrasp.world import synthetic as syn
 from mjxgrasp.bench import numpy_suction as ns
 from mjxgrasp.kernels import depth as kd
 from mjxgrasp.kernels import suction as ks

@@ -13,11 +13,12 @@ import numpy as np
 import pytest
 
 import mjxgrasp as mg
-from mjxgrasp import render, support
+from mjxgrasp.candidates import support
+from mjxgrasp.world import render
 from mjxgrasp.kernels import boxes as kb
 from mjxgrasp.kernels import suction as ks
-from mjxgrasp.rollout_mujoco import _trajectory_fn
-from mjxgrasp.trial import SUCTION_CONFIG
+from mjxgrasp.trials.mujoco_engine import _trajectory_fn
+from mjxgrasp.trials.protocol import SUCTION_CONFIG
 
 
 def dot_precisions(lowered) -> list[str]:

@@ -18,9 +18,9 @@ from trial_helpers import grasps as _grasps
 import mjxgrasp as mg
 from mjxgrasp.bench.rollout import small_trials
 from mjxgrasp.outcomes import DROPPED, HELD, INVALID, NO_CONTACT, NONE, label_from_quantities
-from mjxgrasp.rollout_mjx import available_impls, default_impl, run_trials_mjx, trace_count
-from mjxgrasp.rollout_mujoco import run_jaw_trials, run_trials
-from mjxgrasp.trial import TrialConfig
+from mjxgrasp.trials.mjx_engine import available_impls, default_impl, run_trials_mjx, trace_count
+from mjxgrasp.trials.mujoco_engine import run_jaw_trials, run_trials
+from mjxgrasp.trials.protocol import TrialConfig
 
 H = 0.02                                             # 40 mm cube
 JAW = mg.ParallelJaw.franka(pad_friction=0.3)      # 2 mu F = 42 N: 0.5 kg holds, 8 kg slips
@@ -198,7 +198,7 @@ def test_the_engine_keeps_sleeping_on_warp_gpus_only(monkeypatch):
     """MuJoCo Warp's sleeping is 4-36x slower on a CPU, JAX has none (rollout_mjx: "sleeping")."""
     import mujoco
 
-    from mjxgrasp import rollout_mjx
+    from mjxgrasp.trials import mjx_engine as rollout_mjx
 
     scene, cup, _, _, config = small_trials(1)
     for impl in available_impls():
@@ -215,7 +215,7 @@ def test_warp_contact_list_overflow_is_warned(monkeypatch):
     """A shared contact list too small for the batch (2 rows for a box resting on a table with 4
     corner contacts) drops contacts, and the engine says so (its own scene: a cached engine with
     this tiny list is used by no other test)."""
-    from mjxgrasp import rollout_mjx
+    from mjxgrasp.trials import mjx_engine as rollout_mjx
 
     monkeypatch.setattr(rollout_mjx, "_warp_data_sizes", lambda model, batch_size: {"naconmax": 2, "njmax": 64})
     with pytest.warns(UserWarning, match="overflowed its contact or constraint capacity"):

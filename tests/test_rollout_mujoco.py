@@ -9,9 +9,9 @@ from trial_helpers import grasps as _grasps
 import mjxgrasp as mg
 from mjxgrasp.grippers import GRIPPER_OPTION
 from mjxgrasp.outcomes import DROPPED, HELD, INVALID, NO_CONTACT, NONE, STILL_CLOSING
-from mjxgrasp.rollout_mujoco import run_jaw_trials
-from mjxgrasp.trial_model import trial_model
-from mjxgrasp.trial import TrialConfig
+from mjxgrasp.trials.mujoco_engine import run_jaw_trials
+from mjxgrasp.trials.model import trial_model
+from mjxgrasp.trials.protocol import TrialConfig
 
 G = 9.81
 MU, HALF = 0.3, (0.02, 0.02, 0.02)              # a 40 mm cube of low friction
@@ -125,7 +125,7 @@ def test_object_index_and_bad_arguments():
 
 def test_explosion_is_invalid_unstable(monkeypatch):
     """An object faster than the speed limit marks the trial unstable (here: a limit below the lift speed)."""
-    import mjxgrasp.trial_rules as rules
+    import mjxgrasp.trials.rules as rules
 
     monkeypatch.setattr(rules, "MAX_OBJECT_SPEED", 0.1)
     out = run_jaw_trials(_box_scene(1.0), _grasps([0.0, 0.0, HALF[2]]), JAW, CONFIG)

@@ -7,8 +7,8 @@ from trial_helpers import TOP_DOWN, grasps as _grasps
 
 import mjxgrasp as mg
 from mjxgrasp.outcomes import DROPPED, HELD, NONE
-from mjxgrasp.rollout_mujoco import run_suction_trials
-from mjxgrasp.trial import TrialConfig
+from mjxgrasp.trials.mujoco_engine import run_suction_trials
+from mjxgrasp.trials.protocol import TrialConfig
 
 G = 9.81
 CUP = mg.SuctionCup(diameter=0.02, vacuum=20_000.0)   # pull dP A = 6.28 N
@@ -112,7 +112,7 @@ def test_grasps_on_the_surface_need_the_lip_pressed():
 
 def _leaking(monkeypatch, first: int, steps: int):
     """Make rim point 0 leak (gap inf) at steps ``first`` to ``first + steps - 1`` of the C engine's trials."""
-    import mjxgrasp.rollout_mujoco as rm
+    import mjxgrasp.trials.mujoco_engine as rm
 
     rim_gaps = rm._rim_gaps
 

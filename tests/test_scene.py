@@ -9,8 +9,10 @@ import pytest
 import trimesh
 
 import mjxgrasp as mg
-from mjxgrasp import render
-from mjxgrasp.synthetic import look_at
+from mjxgrasp.trials.protocol import DEFAULT_CONFIG
+from mjxgrasp.world import render
+from mjxgrasp.world.scene import camera_profile
+from mjxgrasp.world.synthetic import look_at
 
 
 # ---- objects ---------------------------------------------------------------------------------
@@ -140,11 +142,11 @@ def test_settled_scene_rests_in_the_trial_model():
     """Settled with the trial model's collision shapes, objects stay put there: the lying juice
     bottle (a 20-sided prism hull) rests on a face, not balanced on an edge it would roll off
     (pi r / 20 = 4.7 mm) a few tenths of a second into a trial."""
-    from mjxgrasp.trial_model import TrialLayout, prepared_model
+    from mjxgrasp.trials.model import TrialLayout, prepared_model
 
     scene = mg.Scene.packaged_food(n_objects=6, seed=0)
     assert "juice_bottle" in [o.name for o in scene.objects]
-    model, names = prepared_model(scene, mg.ParallelJaw(), mg.trial.DEFAULT_CONFIG)   # gripper parked above
+    model, names = prepared_model(scene, mg.ParallelJaw(), DEFAULT_CONFIG)   # gripper parked above
     layout = TrialLayout(model, names, len(scene.objects))
     data = mujoco.MjData(model)
     data.mocap_pos[layout.mocap] = data.qpos[layout.wrist_qadr:layout.wrist_qadr + 3]
@@ -195,7 +197,7 @@ def primitives():
 
 
 def _camera_over(x, y, height=0.5, profile="test"):
-    w, h, f = mg.scene.camera_profile(profile)
+    w, h, f = camera_profile(profile)
     return mg.Camera(f, f, (w - 1) / 2, (h - 1) / 2, w, h, look_at((x, y, height), (x, y, 0.0)))
 
 

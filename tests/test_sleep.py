@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from mjxgrasp.bench.rollout import small_trials
-from mjxgrasp.rollout_mujoco import _trajectories, run_trials
-from mjxgrasp.trial_model import TrialLayout, prepared_model
+from mjxgrasp.trials.mujoco_engine import _trajectories, run_trials
+from mjxgrasp.trials.model import TrialLayout, prepared_model
 
 
 @pytest.fixture(scope="module")

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import mjxgrasp as mg
-from mjxgrasp import synthetic as sy
+from mjxgrasp.world import synthetic as sy
 from mjxgrasp.kernels import suction as ks
 
 from conftest import scene

@@ -1,4 +1,4 @@
-"""mjxgrasp.trace.record_trials and mjxgrasp.log.log_trials: per-step records of chosen trials in rerun."""
+"""mjxgrasp.trials.trace.record_trials and mjxgrasp.log.log_trials: per-step records of chosen trials in rerun."""
 
 from __future__ import annotations
 
@@ -7,9 +7,9 @@ import pytest
 from rrd_reading import read_recording
 
 import mjxgrasp as mg
-from mjxgrasp.rollout_mujoco import run_trials
-from mjxgrasp.trace import record_trials
-from mjxgrasp.trial import Phase, TrialConfig
+from mjxgrasp.trials.mujoco_engine import run_trials
+from mjxgrasp.trials.trace import record_trials
+from mjxgrasp.trials.protocol import Phase, TrialConfig
 
 TOP_DOWN = np.diag([1.0, -1.0, -1.0])           # x closing along world x, approach straight down
 HALF, MASS = 0.02, 0.2                          # a 40 mm cube of 200 g

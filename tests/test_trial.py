@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import mjxgrasp as mg
-from mjxgrasp.trial import DEFAULT_CONFIG, Phase, TrialConfig, gripper_command, phase_at, wrist_target
+from mjxgrasp.trials.protocol import DEFAULT_CONFIG, Phase, TrialConfig, gripper_command, phase_at, wrist_target
 
 TOP_DOWN = np.diag([1.0, -1.0, -1.0])           # x closing along world x, approach straight down
 GRASP = np.array([0.1, -0.05, 0.06])
@@ -115,7 +115,7 @@ def test_press_moves_the_target_past_the_grasp_during_close():
 def test_an_unset_press_is_the_grippers():
     """``press=None``: 2 mm for a cup (a config written for a longer hold still seals), 0 for a
     jaw; a set press is kept; the wrist path needs it set."""
-    from mjxgrasp.trial import SUCTION_PRESS
+    from mjxgrasp.trials.protocol import SUCTION_PRESS
 
     c = TrialConfig(hold_time=0.5)
     assert c.press is None
@@ -130,7 +130,7 @@ def test_an_unset_press_is_the_grippers():
 def test_an_unset_close_is_the_grippers():
     """``close_time=None``: a jaw's travel from fully open at its speed plus the settle time, a
     cup's fixed close; a set value is kept; the schedule needs it set."""
-    from mjxgrasp.trial import GRIP_SETTLE_TIME, SUCTION_CLOSE_TIME
+    from mjxgrasp.trials.protocol import GRIP_SETTLE_TIME, SUCTION_CLOSE_TIME
 
     c = TrialConfig(hold_time=0.5)
     assert c.close_time is None and not c.resolved

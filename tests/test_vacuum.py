@@ -6,7 +6,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mjxgrasp import vacuum
+from mjxgrasp.trials import vacuum
 from mjxgrasp.kernels import raycast as kr
 
 CUP_R, TOL = 0.01, 0.003

@@ -4,9 +4,9 @@ The frame is the default scene's: :meth:`mjxgrasp.Scene.packaged_food` (6 object
 its tray, seen by the overhead camera of the rig (640x480, the "d435" profile). Measured, as
 median wall time per frame:
 
-* MuJoCo C rays on the CPU (:func:`mjxgrasp.render.render_depth_mujoco`, ``mj_multiRay``,
+* MuJoCo C rays on the CPU (:func:`mjxgrasp.world.render.render_depth_mujoco`, ``mj_multiRay``,
   one frame at a time, pixel rays built with NumPy in the call): the baseline, ratio 1.0;
-* JAX ray casting (the jitted, vmapped renderer of :func:`mjxgrasp.render.render_depth_batch`)
+* JAX ray casting (the jitted, vmapped renderer of :func:`mjxgrasp.world.render.render_depth_batch`)
   at each batch size: B different scene states, the settled object poses and B - 1 copies
   jittered by up to 3 mm and 3 degrees (seeded), seen by the overhead camera. Compiled before
   timing, inputs already on the device, ``jax.block_until_ready``; the depth and geom-id
@@ -28,9 +28,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .. import render as mr
-from ..render import RENDER_GROUPS
-from ..scene import Scene
+from ..world import render as mr
+from ..world.render import RENDER_GROUPS
+from ..world.scene import Scene
 from . import common
 from .common import Column, cpu_label, cpu_name, device_name, median_seconds, ratio_cell, timed_first_call
 
@@ -86,7 +86,7 @@ def device_inputs(camera, object_poses: np.ndarray):
     """The renderer's inputs for B scene states (B, k, 7) seen by ``camera``, on the default device.
 
     Returns ``(object_poses, origins, rotations, intrinsics)`` as float32 device arrays with a
-    leading batch axis B (the camera repeated), as :func:`mjxgrasp.render.render_depth_batch` builds them.
+    leading batch axis B (the camera repeated), as :func:`mjxgrasp.world.render.render_depth_batch` builds them.
     """
     b = len(object_poses)
     args = (np.asarray(object_poses, np.float32),

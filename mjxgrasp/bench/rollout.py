@@ -4,17 +4,17 @@ The trials are the **standard set** (:func:`standard_trials`): the suction candi
 default scene (:meth:`mjxgrasp.Scene.packaged_food`, 6 objects, seed 0, on its tray) from the
 heuristic on the overhead camera (dense: no pruning), each with its robustness copies
 (:class:`mjxgrasp.Perturbation` defaults, seed 0) so that any number of distinct trials can be
-drawn, in the default suction trial (``trial.SUCTION_CONFIG``, 2.31 s of simulated time,
+drawn, in the default suction trial (``trials.protocol.SUCTION_CONFIG``, 2.31 s of simulated time,
 1,155 steps of 2 ms). The candidates are computed on the CPU whatever the default JAX device:
 drawn on GPUs the set was not the same from one run to the next (MuJoCo C's label counts of the
 first 512 trials differed by 6 no-contact trials between two H100 runs, under contact rules
 that could not change them), so rows could not be rechecked on another machine. Measured:
 
-* MuJoCo C (:func:`mjxgrasp.rollout_mujoco.run_trials`) on ``os.cpu_count()`` worker
+* MuJoCo C (:func:`mjxgrasp.trials.mujoco_engine.run_trials`) on ``os.cpu_count()`` worker
   processes, on the first ``c_trials`` trials (default 32 per core): the baseline, ratio 1.0;
-* MJX (:func:`mjxgrasp.rollout_mjx.run_trials_mjx`) for each implementation (``impls``) and
+* MJX (:func:`mjxgrasp.trials.mjx_engine.run_trials_mjx`) for each implementation (``impls``) and
   trial count B, on the first B trials, in chunks of
-  :func:`~mjxgrasp.rollout_mjx.default_batch_size` (on a GPU B itself up to 4,096 for
+  :func:`~mjxgrasp.trials.mjx_engine.default_batch_size` (on a GPU B itself up to 4,096 for
   ``jax``, larger B as chunks of 4,096 with the same compiled program; up to 16,384 for
   ``warp``): the first call (compilation, when the chunk size is new, and one run) is reported
   apart, the timed one is the second call; trials/s = B / its wall time (and, as speed targets
@@ -63,18 +63,20 @@ def _tiled(scene, cup, base, n: int, config, seed: int):
 def standard_trials(n: int, seed: int = 0):
     """``(scene, cup, grasps, scales, config)`` of the first ``n`` trials of the standard set (module docstring)."""
     import mjxgrasp as mg
-    from ..suction import scene_suction_grasps
+    from ..candidates.suction import scene_suction_grasps
 
     scene = mg.Scene.packaged_food(6, seed=0)
     cup = mg.SuctionCup()
     with jax.default_device(jax.devices("cpu")[0]):          # the same candidates, in the same order, on any machine
         base = scene_suction_grasps(scene, cup, BASE_CANDIDATES, seed=seed, prune=False)
-    return _tiled(scene, cup, base, n, mg.trial.SUCTION_CONFIG, seed)
+    from ..trials.protocol import SUCTION_CONFIG
+
+    return _tiled(scene, cup, base, n, SUCTION_CONFIG, seed)
 
 
 #: The short trial of :func:`small_trials` (0.5 s lift and shake-free: a smoke test, not a label set).
 def _small_config():
-    from ..trial import TrialConfig
+    from ..trials.protocol import TrialConfig
 
     return TrialConfig(shake=(), settle_time=0.01, clearance=0.01, close_time=0.1, lift_height=0.03,
                        lift_speed=0.3, hold_time=0.05, press=0.002)
@@ -134,7 +136,7 @@ def run(batch_sizes: Sequence[int] | None = None, c_trials: int | None = None, a
       agreement_trials: trials compared between the engines (default 512; quick: 4), at most
         the smallest MJX batch and ``c_trials`` (C runs ``max(c_trials, agreement_trials)``).
       quick: the small set of :func:`small_trials` (a smoke run).
-      impls: MJX implementations to measure (default: :func:`~mjxgrasp.rollout_mjx.available_impls`,
+      impls: MJX implementations to measure (default: :func:`~mjxgrasp.trials.mjx_engine.available_impls`,
         ``"jax"`` and, where warp-lang is installed, ``"warp"``).
       out: a ``print``-like function, or None for silence.
 
@@ -148,8 +150,8 @@ def run(batch_sizes: Sequence[int] | None = None, c_trials: int | None = None, a
       ``agreement`` (fraction), ``agreement_trials`` and ``disagreements`` (row, both names);
       the MuJoCo row's note sums them up per implementation.
     """
-    from ..rollout_mjx import available_impls, default_batch_size, run_trials_mjx
-    from ..rollout_mujoco import run_trials
+    from ..trials.mjx_engine import available_impls, default_batch_size, run_trials_mjx
+    from ..trials.mujoco_engine import run_trials
 
     say = out if out is not None else (lambda *_: None)
     on_cpu = jax.default_backend() == "cpu"

@@ -1,6 +1,6 @@
 """Speed of the suction heuristic: JAX kernels against the plain NumPy baseline (``mjxgrasp bench suction``).
 
-Builds a batch of depth images of the packaged-food tray (:func:`mjxgrasp.synthetic.packaged_food_depth_scene`,
+Builds a batch of depth images of the packaged-food tray (:func:`mjxgrasp.world.synthetic.packaged_food_depth_scene`,
 1 mm noise and 1% missing pixels, a different noise seed per image), then measures the median
 wall time per image of
 
@@ -26,7 +26,7 @@ import numpy as np
 
 from ..grippers import SuctionCup
 from ..kernels import suction as ks
-from ..synthetic import add_noise, load_primitives, overhead_camera, render
+from ..world.synthetic import add_noise, load_primitives, overhead_camera, render
 from . import common
 from .common import Column, cpu_label, device_name, median_seconds, ratio_cell
 from .numpy_suction import suction_image_numpy

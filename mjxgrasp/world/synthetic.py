@@ -13,8 +13,8 @@ from importlib import resources
 
 import numpy as np
 
-from ._checks import fail
-from .camera import Camera, DepthFrame
+from .._checks import fail
+from ..camera import Camera, DepthFrame
 
 __all__ = ["Primitive", "render", "add_noise", "overhead_camera", "look_at", "packaged_food_depth_scene",
            "load_primitives"]

@@ -20,9 +20,9 @@ from dataclasses import dataclass
 import jax.numpy as jnp
 import numpy as np
 
-from ._checks import fail, int_at_least
-from .camera import DepthFrame, transform_points
-from .kernels import boxes as kb
+from .._checks import fail, int_at_least
+from ..camera import DepthFrame, transform_points
+from ..kernels import boxes as kb
 from .support import support_plane_array
 
 __all__ = ["BoxSet", "decompose_boxes", "object_points", "extrude_to_support"]
@@ -177,7 +177,7 @@ def decompose_boxes(points, *, mask=None, gain: float = kb.DEFAULT_GAIN, min_poi
     from one side come out as their visible faces (a one-camera view of an L made of 40 mm
     bars gave 2-3 boxes in 10 of 16 views, up to 6 flat strips in the others). For boxes of
     the solid, fill a view down to its support first (:func:`extrude_to_support`, as
-    :func:`mjxgrasp.box_grasps.scene_box_grasps` does).
+    :func:`mjxgrasp.candidates.box_grasps.scene_box_grasps` does).
 
     Args:
       points: one object's (N, 3) points (an array, or a list of N points), O objects'
@@ -278,7 +278,7 @@ def extrude_to_support(points: np.ndarray, support, levels: int = 4) -> np.ndarr
     Args:
       points: (N, 3) metres.
       support: the plane in the points' frame: ``(n, d)`` with ``n . x + d = 0``, ``n``
-        pointing up, or a height (see :func:`mjxgrasp.support.support_plane_array`).
+        pointing up, or a height (see :func:`mjxgrasp.candidates.support.support_plane_array`).
       levels: copies per point (>= 2).
 
     Returns:

@@ -24,7 +24,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .trial_model import classify_contacts
+from .model import classify_contacts
 
 __all__ = ["ContactRows", "ContactStats", "contact_rows", "contact_stats", "is_warp"]
 
@@ -91,9 +91,9 @@ def contact_stats(rows: ContactRows, geom_gripper, geom_pad, geom_object, pads: 
 
     Args:
       rows: :func:`contact_rows` of a batch of ``n_batch`` trials.
-      geom_gripper, geom_pad, geom_object: a :class:`~mjxgrasp.trial_model.TrialLayout`'s
-        per-geom arrays (:func:`~mjxgrasp.trial_model.classify_contacts`).
-      pads: the P pad codes to count (:func:`mjxgrasp.trial_model.pad_codes`).
+      geom_gripper, geom_pad, geom_object: a :class:`~mjxgrasp.trials.model.TrialLayout`'s
+        per-geom arrays (:func:`~mjxgrasp.trials.model.classify_contacts`).
+      pads: the P pad codes to count (:func:`mjxgrasp.trials.model.pad_codes`).
       n_batch, n_objects: B and the scene's object count.
     """
     other, obj, pad = classify_contacts(*(jnp.asarray(a) for a in (geom_gripper, geom_pad, geom_object)), rows.geom,

@@ -29,8 +29,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._checks import fail, flag, positive_number
-from .grippers import ParallelJaw, SuctionCup
+from .._checks import fail, flag, positive_number
+from ..grippers import ParallelJaw, SuctionCup
 
 __all__ = ["ShakeStep", "DEFAULT_SHAKE", "TrialConfig", "DEFAULT_CONFIG", "SUCTION_CONFIG", "SUCTION_PRESS",
            "SUCTION_CLOSE_TIME", "GRIP_SETTLE_TIME", "Phase", "gripper_close_time", "wrist_target", "gripper_command",
@@ -122,7 +122,7 @@ class TrialConfig:
         tolerance: on the first 128 trials of the standard set MuJoCo C gave the same label with
         and without it (``BENCHMARKS.md``). Off in free-floating mode (nothing rests there: the
         objects are held, then fall). The MJX engine keeps it on MuJoCo Warp on a GPU only
-        (:mod:`mjxgrasp.rollout_mjx`, "sleeping").
+        (:mod:`mjxgrasp.trials.mjx_engine`, "sleeping").
     """
 
     timestep: float = 0.002

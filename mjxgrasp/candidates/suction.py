@@ -9,11 +9,11 @@ from typing import Sequence
 import jax.numpy as jnp
 import numpy as np
 
-from ._checks import fail, int_at_least, nonnegative_int, odd_int
-from .camera import DepthFrame, transform_directions, transform_points
-from .grasps import GraspSet, frames_from_approach
-from .grippers import SuctionCup
-from .kernels import suction as ks
+from .._checks import fail, int_at_least, nonnegative_int, odd_int
+from ..camera import DepthFrame, transform_directions, transform_points
+from ..grasps import GraspSet, frames_from_approach
+from ..grippers import SuctionCup
+from ..kernels import suction as ks
 
 __all__ = ["SuctionDetection", "scene_suction_grasps", "detect_suction", "detect_suction_batch", "suction_grasps"]
 
@@ -137,7 +137,7 @@ def scene_suction_grasps(scene, cup: SuctionCup = SuctionCup(), n: int = 32, *, 
     diameter) a scene gives a few per object; without it, up to ``n`` neighbouring local
     maxima (a dense set for labelling datasets).
     """
-    from .noise import DepthNoise
+    from ..world.noise import DepthNoise
 
     int_at_least("n", n, 1)
     frame = scene.render_depth(scene.default_camera(profile), noise=DepthNoise() if noise else None, seed=seed)

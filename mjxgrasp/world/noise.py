@@ -24,8 +24,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._checks import fail, nonnegative_int, positive_number
-from .camera import DepthFrame
+from .._checks import fail, nonnegative_int, positive_number
+from ..camera import DepthFrame
 
 __all__ = ["DepthNoise"]
 

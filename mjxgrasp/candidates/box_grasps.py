@@ -1,6 +1,6 @@
 """Grasp hypotheses from box faces (seed 000, steps C to E), for the jaw and the suction cup.
 
-Every face of every valid box of a :class:`~mjxgrasp.boxes.BoxSet` is a hypothesis
+Every face of every valid box of a :class:`~mjxgrasp.candidates.boxes.BoxSet` is a hypothesis
 source. Faces are numbered ``2 i + s`` for box axis ``i`` (the BoxSet's column order) and
 ``s`` = 0 for the face on the axis' positive side, 1 for the negative one; the outward
 normal is ``n = +-rotation[:, i]`` and the face centre ``f = centre + n h_i``.
@@ -59,11 +59,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._checks import fail, float_array
+from .._checks import fail, float_array
 from .boxes import BoxSet, decompose_boxes, extrude_to_support, object_points
-from .grasps import GraspSet, frames_from_approach
-from .grippers import ParallelJaw, SuctionCup, check_gripper
-from .noise import DepthNoise
+from ..grasps import GraspSet, frames_from_approach
+from ..grippers import ParallelJaw, SuctionCup, check_gripper
+from ..world.noise import DepthNoise
 from .support import fit_support_plane, support_plane_array, world_support
 
 __all__ = ["BoxHypotheses", "REJECT_REASONS", "box_hypotheses", "box_grasps", "scene_box_grasps", "OCCLUSION_TOLERANCE", "SNAP_DEPTH", "SUPPORT_TOLERANCE", "FINGER_CLEARANCE"]
@@ -168,7 +168,7 @@ def box_hypotheses(boxes: BoxSet, gripper, *, viewpoint=None, support=None,
       gripper: :class:`mjxgrasp.ParallelJaw` or :class:`mjxgrasp.SuctionCup`.
       viewpoint: optional (3,) metres, the camera position in the boxes' frame (removes faces
         turned away from it).
-      support: optional support plane (see :func:`mjxgrasp.support.support_plane_array`): removes faces resting
+      support: optional support plane (see :func:`mjxgrasp.candidates.support.support_plane_array`): removes faces resting
         on it and sets "down" for the ranking.
       finger_clearance: optional metres (>= 0, needs ``support``): jaw TCPs are raised
         where needed and hypotheses whose open fingertips still reach lower than this above
@@ -279,7 +279,7 @@ def box_grasps(boxes: BoxSet, gripper, *, viewpoint=None, support=None,
 
     Returns:
       The kept hypotheses as a compact :class:`GraspSet` in the boxes' frame, best first
-      (baseline ranking), ready for :func:`mjxgrasp.evaluate`.
+      (baseline ranking), ready for :func:`mjxgrasp.trials.evaluate`.
     """
     hyp = box_hypotheses(boxes, gripper, viewpoint=viewpoint, support=support, finger_clearance=finger_clearance)
     return hyp.grasps.take(hyp.kept).compact()
@@ -291,14 +291,14 @@ def scene_box_grasps(scene, gripper, *, seed: int = 0, noise: bool = True, profi
 
     The overhead camera's depth is rendered (D435 noise model unless ``noise=False``,
     seeded by ``seed``); each object's pixels (the render's segmentation) are back-projected
-    to world points (:func:`mjxgrasp.boxes.object_points`, at most ``max_points`` each),
-    completed down to the support (:func:`mjxgrasp.boxes.extrude_to_support`; the support is
+    to world points (:func:`mjxgrasp.candidates.boxes.object_points`, at most ``max_points`` each),
+    completed down to the support (:func:`mjxgrasp.candidates.boxes.extrude_to_support`; the support is
     the plane fitted to the depth, :func:`mjxgrasp.fit_support_plane`) and decomposed into
     boxes (``decompose``: keywords of :func:`mjxgrasp.decompose_boxes`). The viewpoint is
     the camera's position; jaw fingertips keep :data:`FINGER_CLEARANCE` above the support.
 
     Returns:
-      ``(boxes, hypotheses)``: the :class:`~mjxgrasp.boxes.BoxSet` (``labels`` = scene object
+      ``(boxes, hypotheses)``: the :class:`~mjxgrasp.candidates.boxes.BoxSet` (``labels`` = scene object
       indices) and every :class:`BoxHypotheses` row; ``hypotheses.grasps.take(hypotheses.kept)``
       are the kept grasps (world frame; ``.compact()`` orders them best first).
     """

@@ -1,7 +1,7 @@
 """``mg.evaluate``: label grasps by simulated trials on either engine, with optional robustness copies.
 
-The trial is :mod:`mjxgrasp.trial`; the engines are :mod:`mjxgrasp.rollout_mjx` (MJX,
-``jax.vmap`` over trials, any JAX device) and :mod:`mjxgrasp.rollout_mujoco` (MuJoCo C on
+The trial is :mod:`mjxgrasp.trials.protocol`; the engines are :mod:`mjxgrasp.trials.mjx_engine` (MJX,
+``jax.vmap`` over trials, any JAX device) and :mod:`mjxgrasp.trials.mujoco_engine` (MuJoCo C on
 CPU cores, the reference). Both take the same inputs and apply the same rules, so they give
 the same labels (up to float32 against float64 at the physical limits).
 
@@ -19,10 +19,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._checks import fail, int_at_least, nonnegative_int
-from .grasps import GraspSet
-from .outcomes import Outcomes
-from .trial import TrialConfig
+from .._checks import fail, int_at_least, nonnegative_int
+from ..grasps import GraspSet
+from ..outcomes import Outcomes
+from .protocol import TrialConfig
 
 __all__ = ["BACKENDS", "Perturbation", "default_backend", "evaluate"]
 
@@ -119,10 +119,10 @@ def evaluate(scene, grasps: GraspSet, gripper, *, backend: str | None = None, pe
         An option of the other backend is a ValueError, not silently ignored.
         ``Outcomes.engine`` says which engine ran.
       impl: MJX implementation, "jax" or "warp" (MuJoCo Warp); default "warp" where warp-lang
-        is installed, else "jax" (:mod:`mjxgrasp.rollout_mjx`).
+        is installed, else "jax" (:mod:`mjxgrasp.trials.mjx_engine`).
       perturb: optional :class:`Perturbation`; its copies run in the same batch.
       seed: seed of the perturbation draws (nothing else is random).
-      config: the trial (:class:`mjxgrasp.trial.TrialConfig`); default: the jaw's or the cup's
+      config: the trial (:class:`mjxgrasp.trials.protocol.TrialConfig`); default: the jaw's or the cup's
         default trial (the cup's presses the lip 2 mm onto the surface); a config whose
         ``press`` is None (the default) gets the gripper's press (``TrialConfig.for_gripper``).
       object_index: the object to grasp; default: the one the gripper touches.
@@ -131,8 +131,8 @@ def evaluate(scene, grasps: GraspSet, gripper, *, backend: str | None = None, pe
       :class:`mjxgrasp.Outcomes` of the N nominal trials; with ``perturb``, ``robustness``
       (N,) and ``copies`` (N * K rows) as well.
     """
-    from .rollout_mjx import run_trials_mjx
-    from .rollout_mujoco import run_trials
+    from .mjx_engine import run_trials_mjx
+    from .mujoco_engine import run_trials
 
     if backend is None:
         backend = default_backend()

@@ -13,10 +13,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._checks import fail
-from .camera import Camera
-from .kernels import raycast as kr
-from .kernels.precision import full_precision
+from .._checks import fail
+from ..camera import Camera
+from ..kernels import raycast as kr
+from ..kernels.precision import full_precision
 
 __all__ = ["RENDER_GROUPS", "depth_and_geoms", "render_depth_mujoco", "SceneGeometry", "scene_geometry", "place", "render_arrays",
            "render_depth_batch"]

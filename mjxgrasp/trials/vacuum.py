@@ -20,7 +20,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from .kernels import raycast as kr
+from ..kernels import raycast as kr
 
 __all__ = ["rim_rays", "seal_gaps", "seals"]
 
@@ -73,10 +73,10 @@ def scene_seal_gaps(arrays, geom_object, object_poses, tcp, approach, radius, li
                     n_rim: int = 16):
     """:func:`seal_gaps` against a scene's render geoms with its objects at ``object_poses`` (n, 7).
 
-    ``arrays`` / ``geom_object`` are a :class:`mjxgrasp.render.SceneGeometry`'s; rays whose
+    ``arrays`` / ``geom_object`` are a :class:`mjxgrasp.world.render.SceneGeometry`'s; rays whose
     first hit is not on object ``target`` give ``inf``. Traceable: both engines call it.
     """
-    from .render import place
+    from ..world.render import place
 
     prims, meshes = place(arrays, object_poses)
     return seal_gaps(tcp, approach, radius, lip_tolerance, prims, meshes, geom_object=geom_object, target=target,

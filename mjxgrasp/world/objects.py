@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ._checks import fail, positive_number
+from .._checks import fail, positive_number
 
 __all__ = ["Object", "MeshGeometry", "PRIMITIVES", "MESH_AXES"]
 

@@ -41,7 +41,7 @@ its lip touches when it tries to seal.
 The vacuum (:class:`CupRules`):
 
 - **seal**: at every step of the close at which the cup is not sealed and its lip touches an
-  object, the rim rays of :func:`mjxgrasp.vacuum.rim_rays` are cast from the lip site's pose
+  object, the rim rays of :func:`mjxgrasp.trials.vacuum.rim_rays` are cast from the lip site's pose
   against the true geometry; the cup seals on that object when every rim point finds it first,
   within the lip tolerance of the lip plane. The seal may form at any step of the press (a
   pressed bellows conforms: a lip meeting a slightly tilted face first touches on one side, and
@@ -76,11 +76,11 @@ from typing import Callable, NamedTuple
 
 import numpy as np
 
-from .grippers import ParallelJaw, SuctionCup
-from .outcomes import (COLLISION, NO_CONTACT, NONE, STILL_CLOSING, UNSEALED, UNSTABLE, grip_at_end, held_time,
+from ..grippers import ParallelJaw, SuctionCup
+from ..outcomes import (COLLISION, NO_CONTACT, NONE, STILL_CLOSING, UNSEALED, UNSTABLE, grip_at_end, held_time,
                        label_from_quantities, still_closing)
-from .trial import TrialConfig, gripper_command
-from .trial_model import PAD_LEFT, PAD_LIP, PAD_RIGHT
+from .protocol import TrialConfig, gripper_command
+from .model import PAD_LEFT, PAD_LIP, PAD_RIGHT
 
 __all__ = ["MAX_OBJECT_SPEED", "Controls", "CupRules", "JawRules", "Observation", "PullKinematics", "Schedule",
            "TrialState", "gripper_rules", "initial_state", "outcome_fields", "update"]
@@ -97,7 +97,7 @@ class Schedule:
       config: the trial (its gripper-dependent settings filled in).
       n_objects: the scene's objects.
       fixed_obj: the object to grasp (``object_index``), -1 for the engine's choice.
-      command: (T,) float32 closure command of every step (:func:`mjxgrasp.trial.gripper_command`).
+      command: (T,) float32 closure command of every step (:func:`mjxgrasp.trials.protocol.gripper_command`).
 
       n_steps: steps of a trial; end_close: ``step_end`` of the close phase's last step.
     """

@@ -2,18 +2,19 @@
 
 from __future__ import annotations
 
+import copy
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
 
-from ._checks import fail, nonnegative_int
-from .camera import Camera, DepthFrame
+from .._checks import fail, nonnegative_int
+from ..camera import Camera, DepthFrame
 from .collision import prism_hulls
 from .objects import Object
 from .render import depth_and_geoms, scene_geometry
-from .scenes import path as asset_path
+from ..scenes import path as asset_path
 from .synthetic import look_at
 
 __all__ = ["Scene", "SUPPORTS", "PACKAGED_FOOD", "camera_profile"]
@@ -234,7 +235,7 @@ class Scene:
 
     def settled(self) -> "Scene":
         """The scene after simulating it (MuJoCo C) until all objects rest (at most 3 s), with the
-        collision shapes of the trial model (cylinders as prism hulls, :mod:`mjxgrasp.collision`)."""
+        collision shapes of the trial model (cylinders as prism hulls, :mod:`mjxgrasp.world.collision`)."""
         import mujoco
 
         root = ET.fromstring(self.to_mjcf())
@@ -257,7 +258,12 @@ class Scene:
 
     # ---- models -------------------------------------------------------------------------
     def to_mjcf(self) -> str:
-        """The scene as an MJCF string; the objects' body poses are the settled ones."""
+        """The scene as an MJCF string; the objects' body poses are the settled ones (made once per
+        Scene: every model of the scene, the trial models included, starts from this string)."""
+        return self._mjcf
+
+    @cached_property
+    def _mjcf(self) -> str:
         root = _support_tree(self.support)
         root.set("model", f"mjxgrasp_{self.support}_scene")
         root.insert(0, ET.Element("compiler", angle="radian", autolimits="true"))
@@ -279,10 +285,9 @@ class Scene:
         return ET.tostring(root, encoding="unicode")
 
     def model(self):
-        """A ``mujoco.MjModel`` of the scene; its initial state (qpos0) is the settled one."""
-        import mujoco
-
-        return mujoco.MjModel.from_xml_string(self.to_mjcf())
+        """A ``mujoco.MjModel`` of the scene (a copy, the caller's to change); its initial state
+        (qpos0) is the settled one. The MJCF is compiled once per Scene (:attr:`render_model`)."""
+        return copy.copy(self.render_model[0])
 
     def object_poses(self) -> np.ndarray:
         """(n, 7) float64: position (m) and quaternion (w, x, y, z) of every object."""
@@ -310,14 +315,14 @@ class Scene:
         (forward kinematics done), for rendering and ray casting; made once per Scene."""
         import mujoco
 
-        model = self.model()
+        model = mujoco.MjModel.from_xml_string(self.to_mjcf())
         data = mujoco.MjData(model)
         mujoco.mj_forward(model, data)
         return model, data
 
     @cached_property
     def geometry(self):
-        """The scene's render geoms as arrays (:class:`mjxgrasp.render.SceneGeometry`), for the
+        """The scene's render geoms as arrays (:class:`mjxgrasp.world.render.SceneGeometry`), for the
         JAX renderer and the MJX engine's seal rays; made once per Scene."""
         return scene_geometry(self)
 
@@ -335,7 +340,7 @@ class Scene:
 
         Args:
           camera: a :class:`Camera` with a pose.
-          noise: optional :class:`mjxgrasp.noise.DepthNoise` sensor model (seeded by ``seed``).
+          noise: optional :class:`mjxgrasp.world.noise.DepthNoise` sensor model (seeded by ``seed``).
           engine: "mujoco" (MuJoCo C rays, ``mj_multiRay``) or "jax" (batched JAX ray casting
             of :mod:`mjxgrasp.kernels.raycast`, the GPU path).
 

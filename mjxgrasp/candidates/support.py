@@ -8,11 +8,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._checks import fail, float_array, positive_number
-from .camera import DepthFrame
-from .kernels import depth as kd
-from .kernels import plane as kp
-from .kernels.precision import full_precision
+from .._checks import fail, float_array, positive_number
+from ..camera import DepthFrame
+from ..kernels import depth as kd
+from ..kernels import plane as kp
+from ..kernels.precision import full_precision
 
 __all__ = ["SupportPlane", "fit_support_plane", "remove_support", "support_plane_array", "world_support"]
 

@@ -1,7 +1,7 @@
 """The trial model both engines run: the scene's MJCF with the gripper (jaw or cup) merged in,
 and the indices into it that the engines' per-step bookkeeping needs.
 
-Collision shapes: cylinders collide as prism hulls (:mod:`mjxgrasp.collision`).
+Collision shapes: cylinders collide as prism hulls (:mod:`mjxgrasp.world.collision`).
 
 Contact pads: every gripper geom that counts as a pad has a code (:data:`PAD_LEFT`,
 :data:`PAD_RIGHT` for the jaw's pads, :data:`PAD_LIP` for the cup's lip; 0 for the rest).
@@ -9,15 +9,17 @@ Contact pads: every gripper geom that counts as a pad has a code (:data:`PAD_LEF
 
 from __future__ import annotations
 
+import copy
 import xml.etree.ElementTree as ET
+from functools import lru_cache
 
 import numpy as np
 
-from ._checks import fail
-from .collision import prism_hulls
-from .grippers import GRIPPER_OPTION, check_gripper
-from .scene import Scene
-from .trial import TrialConfig
+from .._checks import fail
+from ..world.collision import prism_hulls
+from ..grippers import GRIPPER_OPTION, check_gripper
+from ..world.scene import Scene
+from .protocol import TrialConfig
 
 __all__ = ["GRIPPER_NAME", "MJX_MAX_CONTACTS", "PAD_LEFT", "PAD_LIP", "PAD_RIGHT", "TrialLayout",
            "classify_contacts", "gripper_object_contacts", "lift_directions", "pad_codes", "prepared_model", "trial_model"]
@@ -64,14 +66,18 @@ def trial_model(scene: Scene, gripper, *, name: str = GRIPPER_NAME):
     if not isinstance(scene, Scene):
         fail("scene", "an mjxgrasp.Scene", type(scene).__name__)
     check_gripper(gripper)
-    return _merged_model(scene, gripper, name)
+    object_names = tuple(f"object{i}_{o.name}" for i, o in enumerate(scene.objects))
+    model, names = _merged_model(scene.to_mjcf(), gripper, name, object_names)
+    return copy.copy(model), dict(names)
 
 
-def _merged_model(scene: Scene, gripper, name: str):
-    """The merge of :func:`trial_model` (arguments already checked)."""
+@lru_cache(maxsize=16)
+def _merged_model(mjcf: str, gripper, name: str, object_names: tuple):
+    """The merge of :func:`trial_model` (arguments already checked), compiled once per scene MJCF,
+    gripper and name; callers get copies."""
     import mujoco
 
-    root = ET.fromstring(scene.to_mjcf())
+    root = ET.fromstring(mjcf)
     fragment = gripper.mjcf(name, pos=_PARK_POS, quat=(0.0, 1.0, 0.0, 0.0))
     for section, text in fragment.sections().items():
         if not text.strip():
@@ -94,7 +100,7 @@ def _merged_model(scene: Scene, gripper, name: str):
     ET.SubElement(custom, "numeric", name="max_contact_points", data=str(MJX_MAX_CONTACTS))
     model = mujoco.MjModel.from_xml_string(ET.tostring(root, encoding="unicode"))
     names = dict(fragment.names)
-    names["objects"] = tuple(f"object{i}_{o.name}" for i, o in enumerate(scene.objects))
+    names["objects"] = object_names
     return model, names
 
 

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._checks import fail
-from .grasps import GraspSet
-from .grippers import check_gripper
-from .outcomes import INVALID, NO_CONTACT
-from .scene import Scene
-from .trial import TrialConfig
+from .._checks import fail
+from ..grasps import GraspSet
+from ..grippers import check_gripper
+from ..outcomes import INVALID, NO_CONTACT
+from ..world.scene import Scene
+from .protocol import TrialConfig
 
 __all__ = ["check_scales", "check_trial_args", "checked_inputs", "unsimulated"]
 
@@ -23,7 +23,7 @@ def check_trial_args(scene, grasps, config, object_index) -> None:
     if not isinstance(grasps, GraspSet):
         fail("grasps", "an mjxgrasp.GraspSet", type(grasps).__name__)
     if not isinstance(config, TrialConfig):
-        fail("config", "an mjxgrasp.trial.TrialConfig", type(config).__name__)
+        fail("config", "an mjxgrasp.trials.protocol.TrialConfig", type(config).__name__)
     if grasps.frame != "world":
         fail("grasps", 'grasps in the "world" frame', f'frame "{grasps.frame}"')
     if object_index is not None and (isinstance(object_index, bool) or not isinstance(object_index, (int, np.integer))

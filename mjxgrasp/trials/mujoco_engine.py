@@ -1,10 +1,10 @@
 """MuJoCo C engine for grasp trials, jaw and suction (the reference the MJX engine is checked against).
 
-The trial (phases, wrist trajectory, closure command) is :mod:`mjxgrasp.trial`, its per-step
-rules and labels are :mod:`mjxgrasp.trial_rules`; this module only *runs* them on MuJoCo C:
+The trial (phases, wrist trajectory, closure command) is :mod:`mjxgrasp.trials.protocol`, its per-step
+rules and labels are :mod:`mjxgrasp.trials.rules`; this module only *runs* them on MuJoCo C:
 
 - the wrist trajectory of every trial is precomputed once with
-  :func:`mjxgrasp.trial.wrist_target` (vectorised over steps and trials) and written into
+  :func:`mjxgrasp.trials.protocol.wrist_target` (vectorised over steps and trials) and written into
   ``data.mocap_pos`` / ``data.mocap_quat`` step by step;
 - trials run in blocks of about :data:`_BLOCK_TRIALS`, each trial on its own ``MjData`` and its
   own copy of the model (with its friction, mass and vacuum factors), stepped in lockstep with
@@ -22,7 +22,7 @@ n-th trial, so that a run of neighbouring candidates that end early (all in coll
 spreads over the workers. No randomness anywhere: the same inputs give bitwise identical
 :class:`Outcomes`, whatever the number of workers or the block size.
 
-Per-trial physics (the robustness perturbations of :func:`mjxgrasp.evaluate`): ``scales``
+Per-trial physics (the robustness perturbations of :func:`mjxgrasp.trials.evaluate`): ``scales``
 (N, 3) multiplies, for one trial, the sliding friction of every geom (so every contact's
 friction, the gripper's at the pads and the lip, the larger of the two geoms' elsewhere,
 scales by the same factor), the mass and inertia of every object, and the cup's vacuum pull.
@@ -34,8 +34,8 @@ every object is held at its initial pose (``qpos`` reset, ``qvel`` zeroed before
 until the end of the close phase, then released; the lift goes along -approach and "risen"
 is measured along it.
 
-The model (:func:`mjxgrasp.trial_model.prepared_model`) is the one the MJX engine runs too:
-cylinders collide as prism hulls there (:mod:`mjxgrasp.collision`).
+The model (:func:`mjxgrasp.trials.model.prepared_model`) is the one the MJX engine runs too:
+cylinders collide as prism hulls there (:mod:`mjxgrasp.world.collision`).
 """
 
 from __future__ import annotations
@@ -52,20 +52,20 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._checks import fail
-from .grasps import GraspSet
+from .._checks import fail
+from ..grasps import GraspSet
 from . import vacuum
-from .grippers import ParallelJaw, SuctionCup
-from .kernels import raycast as kr
-from .kernels.precision import full_precision
-from .outcomes import Outcomes
-from .progress import progress
-from .render import RENDER_GROUPS
-from .scene import Scene
-from .trial import DEFAULT_CONFIG, SUCTION_CONFIG, TrialConfig, wrist_target
-from .trial_inputs import checked_inputs, unsimulated
-from .trial_model import TrialLayout, classify_contacts, lift_directions, pad_codes, prepared_model
-from .trial_rules import (MAX_OBJECT_SPEED, Observation, PullKinematics, Schedule, gripper_rules, initial_state,
+from ..grippers import ParallelJaw, SuctionCup
+from ..kernels import raycast as kr
+from ..kernels.precision import full_precision
+from ..outcomes import Outcomes
+from ..progress import progress
+from ..world.render import RENDER_GROUPS
+from ..world.scene import Scene
+from .protocol import DEFAULT_CONFIG, SUCTION_CONFIG, TrialConfig, wrist_target
+from .inputs import checked_inputs, unsimulated
+from .model import TrialLayout, classify_contacts, lift_directions, pad_codes, prepared_model
+from .rules import (MAX_OBJECT_SPEED, Observation, PullKinematics, Schedule, gripper_rules, initial_state,
                           outcome_fields, update)
 
 __all__ = ["MAX_OBJECT_SPEED", "run_jaw_trials", "run_suction_trials", "run_trials"]
@@ -104,7 +104,7 @@ def _trajectories(config: TrialConfig, position: np.ndarray, rotation: np.ndarra
 def _rim_gaps(model, data, layout: TrialLayout, obj: int, cup: SuctionCup, rim_local: np.ndarray) -> np.ndarray:
     """Gaps (n_rim,) between the lip plane and object ``obj`` under each rim point, now (MuJoCo rays).
 
-    The rays of :func:`mjxgrasp.vacuum.rim_rays` (``rim_local``: their origins in the lip
+    The rays of :func:`mjxgrasp.trials.vacuum.rim_rays` (``rim_local``: their origins in the lip
     site's frame), cast with ``mj_ray`` past the cup's own geoms; inf where a ray misses the
     object or meets another body first.
     """
@@ -140,7 +140,7 @@ def _rim_local(gripper) -> np.ndarray | None:
 
 class _Shared(NamedTuple):
     """What every block of a call shares: the trial model and its names, the call's
-    :class:`~mjxgrasp.trial_rules.Schedule`, the gripper and the cup's rim-ray origins."""
+    :class:`~mjxgrasp.trials.rules.Schedule`, the gripper and the cup's rim-ray origins."""
 
     model: object
     names: dict
@@ -164,7 +164,7 @@ def _run_worker_block(pos, quat, lift_dirs, scales):
 class _Block:
     """B trials stepped in lockstep, each on its own ``MjData`` and its own (scaled) copy of the
     model. :meth:`observe` copies a trial's raw fields into the block's arrays (plain row copies),
-    :meth:`observation` turns them into the rules' :class:`~mjxgrasp.trial_rules.Observation`
+    :meth:`observation` turns them into the rules' :class:`~mjxgrasp.trials.rules.Observation`
     for the whole block at once."""
 
     def __init__(self, shared: _Shared, scales: np.ndarray):
@@ -239,7 +239,7 @@ class _Block:
 
 
 def _run_block(shared: _Shared, pos, quat, lift_dirs, scales, recorder_factory=None, indices=None):
-    """Trials of one block, in lockstep under the rules of :mod:`mjxgrasp.trial_rules`; returns the
+    """Trials of one block, in lockstep under the rules of :mod:`mjxgrasp.trials.rules`; returns the
     :class:`~mjxgrasp.outcomes.Outcomes` fields of its trials. ``indices``: the block's trials'
     indices among the call's valid trials (what ``recorder_factory`` is given)."""
     import mujoco
@@ -331,7 +331,7 @@ def run_trials(scene: Scene, grasps: GraspSet, gripper, config: TrialConfig | No
     """Run one trial per valid grasp on MuJoCo C and label it (jaw or cup: module docstring).
 
     Each trial starts from the scene's settled state with the wrist (free joint) and its
-    mocap target at the pre-grasp pose (:func:`~mjxgrasp.trial.wrist_target` at t = 0),
+    mocap target at the pre-grasp pose (:func:`~mjxgrasp.trials.protocol.wrist_target` at t = 0),
     gripper open, then follows the trial of ``config``.
 
     Args:
@@ -340,7 +340,7 @@ def run_trials(scene: Scene, grasps: GraspSet, gripper, config: TrialConfig | No
         closing and z approach); invalid (padding) rows get ``invalid: no contact`` without
         simulation.
       gripper: a :class:`mjxgrasp.ParallelJaw` or :class:`mjxgrasp.SuctionCup`.
-      config: the trial; default ``trial.DEFAULT_CONFIG`` for a jaw, ``trial.SUCTION_CONFIG``
+      config: the trial; default ``trials.protocol.DEFAULT_CONFIG`` for a jaw, ``trials.protocol.SUCTION_CONFIG``
         (2 mm press) for a cup.
       object_index: the object to grasp; default: the one the pads touch at the end of the
         close phase (the cup: the one it seals on, else the one its lip last touched).
@@ -349,7 +349,7 @@ def run_trials(scene: Scene, grasps: GraspSet, gripper, config: TrialConfig | No
       workers: processes (None: every core this process may use); the results do not depend on it.
       recorder_factory: for logging: ``recorder_factory(j, model, layout)`` gives the recorder
         of the j-th valid trial, given the trial model and its
-        :class:`~mjxgrasp.trial_model.TrialLayout` (``recorder(data, obj)`` after every step);
+        :class:`~mjxgrasp.trials.model.TrialLayout` (``recorder(data, obj)`` after every step);
         only with ``workers=1``.
 
     Returns:
@@ -412,7 +412,7 @@ def run_jaw_trials(scene: Scene, grasps: GraspSet, gripper: ParallelJaw, config:
 def run_suction_trials(scene: Scene, grasps: GraspSet, cup: SuctionCup, config: TrialConfig = SUCTION_CONFIG, *,
                        object_index: int | None = None, workers: int | None = 1) -> Outcomes:
     """:func:`run_trials` for a :class:`mjxgrasp.SuctionCup` (checked as such); the default config
-    presses the lip 2 mm onto the surface (``trial.SUCTION_CONFIG``), so that grasps placed
+    presses the lip 2 mm onto the surface (``trials.protocol.SUCTION_CONFIG``), so that grasps placed
     exactly on the surface, as the candidate generators place them, touch and seal."""
     if not isinstance(cup, SuctionCup):
         fail("cup", "an mjxgrasp.SuctionCup", type(cup).__name__)

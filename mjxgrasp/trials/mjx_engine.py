@@ -1,14 +1,14 @@
-"""MJX engine for grasp trials, jaw and suction: the rules of :mod:`mjxgrasp.trial_rules` on MJX.
+"""MJX engine for grasp trials, jaw and suction: the rules of :mod:`mjxgrasp.trials.rules` on MJX.
 
-The model is the C engine's (:func:`mjxgrasp.trial_model.prepared_model`, put on the device
+The model is the C engine's (:func:`mjxgrasp.trials.model.prepared_model`, put on the device
 with ``mjx.put_model``). A batch of trials is one ``jax.lax.scan`` over the steps of the trial
-with the batch's states and :class:`~mjxgrasp.trial_rules.TrialState` in its carry. Step ``k``
-sets, per trial, the mocap target from :func:`mjxgrasp.trial.wrist_target` at
+with the batch's states and :class:`~mjxgrasp.trials.rules.TrialState` in its carry. Step ``k``
+sets, per trial, the mocap target from :func:`mjxgrasp.trials.protocol.wrist_target` at
 ``t_k = k * timestep`` (the very function, vmapped, not precomputed arrays) and the gripper's
 controls from its rules, calls the batched ``mjx.step``, reduces the batch's contacts per trial
-(:mod:`mjxgrasp.mjx_contacts`, either data layout) and runs the rules' update on ``jax.numpy``
+(:mod:`mjxgrasp.trials.mjx_contacts`, either data layout) and runs the rules' update on ``jax.numpy``
 over the batch: the same functions the C engine runs on NumPy. The cup's seal rays are cast
-with :func:`mjxgrasp.vacuum.scene_seal_gaps` (JAX rays against the scene's render geoms; the C
+with :func:`mjxgrasp.trials.vacuum.scene_seal_gaps` (JAX rays against the scene's render geoms; the C
 engine uses ``mj_ray``: the same geometry and criterion). A contact is "there" when
 ``dist < includemargin`` (MuJoCo C keeps exactly the contacts with ``dist < margin``; the trial
 models have no ``gap``). Trials of a batch are independent: a trial that blows up leaves the
@@ -40,12 +40,12 @@ bundles; needs NVIDIA Warp, ``warp-lang``: the ``warp`` and ``test`` extras inst
 (:func:`default_impl`). Both run the same model, trial and rules; what differs:
 
 - contacts: the JAX implementation evaluates a fixed list per trial, the
-  :data:`~mjxgrasp.trial_model.MJX_MAX_CONTACTS` closest candidates (a warning tells how many
+  :data:`~mjxgrasp.trials.model.MJX_MAX_CONTACTS` closest candidates (a warning tells how many
   trials' active contacts filled it); MuJoCo Warp one list for the whole batch with room for
   that many contacts per trial on average, and up to that many contacts' constraint rows per
   trial (:func:`_warp_data_sizes`; a warning tells when a call overflowed either, which Warp
   flags per batch, not per trial);
-- sleeping (:attr:`~mjxgrasp.trial.TrialConfig.sleep`, :func:`_sleeps`): MuJoCo Warp on a GPU
+- sleeping (:attr:`~mjxgrasp.trials.protocol.TrialConfig.sleep`, :func:`_sleeps`): MuJoCo Warp on a GPU
   puts resting objects to sleep as MuJoCo C does; MJX's JAX implementation has no sleeping, and
   MuJoCo Warp on a CPU runs without it too (its sleeping path is several times slower there);
   without it resting objects are simulated awake: the same physics up to their creep below the
@@ -53,7 +53,7 @@ bundles; needs NVIDIA Warp, ``warp-lang``: the ``warp`` and ``test`` extras inst
 - determinism: MuJoCo Warp fills its contact list with atomic operations, so the order of a
   trial's contacts, and with it the last bits of its solution, changes from run to run (a few
   labels in ten thousand change between identical runs on a GPU). Both implementations sum the
-  contact forces per trial with scatter-adds (:mod:`mjxgrasp.mjx_contacts`), which GPUs run in
+  contact forces per trial with scatter-adds (:mod:`mjxgrasp.trials.mjx_contacts`), which GPUs run in
   no fixed order, so peak forces may differ in their last bits between runs there.
   Bitwise-repeatable results come from the C engine.
 
@@ -72,19 +72,19 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._checks import fail
-from .grasps import GraspSet
-from .kernels import raycast as kr
-from .kernels.precision import full_precision
+from .._checks import fail
+from ..grasps import GraspSet
+from ..kernels import raycast as kr
+from ..kernels.precision import full_precision
 from . import vacuum
 from .mjx_contacts import contact_rows, contact_stats, is_warp
-from .outcomes import Outcomes
-from .progress import progress
-from .scene import Scene
-from .trial import TrialConfig, wrist_target
-from .trial_inputs import checked_inputs, unsimulated
-from .trial_model import MJX_MAX_CONTACTS, TrialLayout, lift_directions, prepared_model
-from .trial_rules import (Observation, PullKinematics, Schedule, TrialState, gripper_rules, initial_state,
+from ..outcomes import Outcomes
+from ..progress import progress
+from ..world.scene import Scene
+from .protocol import TrialConfig, wrist_target
+from .inputs import checked_inputs, unsimulated
+from .model import MJX_MAX_CONTACTS, TrialLayout, lift_directions, prepared_model
+from .rules import (Observation, PullKinematics, Schedule, TrialState, gripper_rules, initial_state,
                           outcome_fields, update)
 
 __all__ = ["IMPLS", "LS_ITERATIONS", "SOLVERS", "available_impls", "default_batch_size", "default_impl", "run_trials_mjx", "trace_count"]
@@ -185,9 +185,9 @@ def _make_rollout(layout: TrialLayout, schedule: Schedule, gripper, geometry, ef
     """jit of the batched trial for one model / schedule; the mjx model and data are arguments.
 
     The scan runs over the steps of the trial with the whole batch in its carry: the wrist targets
-    of every trial (vmapped :func:`~mjxgrasp.trial.wrist_target`), the gripper's controls and one
+    of every trial (vmapped :func:`~mjxgrasp.trials.protocol.wrist_target`), the gripper's controls and one
     batched ``mjx.step``, then the batch's observation (contacts reduced per trial,
-    :mod:`mjxgrasp.mjx_contacts`) and the rules' update (:mod:`mjxgrasp.trial_rules`, on
+    :mod:`mjxgrasp.trials.mjx_contacts`) and the rules' update (:mod:`mjxgrasp.trials.rules`, on
     ``jax.numpy``), all batched.
     """
     from mujoco import mjx
@@ -369,14 +369,14 @@ def run_trials_mjx(scene: Scene, grasps: GraspSet, gripper, config: TrialConfig 
                    impl: str | None = None) -> Outcomes:
     """Run one trial per valid grasp on MJX (a ``lax.scan`` over the steps of a batch) and label it, jaw or cup.
 
-    Same trial, labels and metrics as :func:`mjxgrasp.rollout_mujoco.run_trials` (see the
+    Same trial, labels and metrics as :func:`mjxgrasp.trials.mujoco_engine.run_trials` (see the
     module docstring for what differs).
 
     Args:
       scene: the scene.
       grasps: N grasps in the world frame; invalid rows get ``invalid: no contact`` without simulation.
       gripper: a :class:`mjxgrasp.ParallelJaw` or :class:`mjxgrasp.SuctionCup`.
-      config: the trial; default as :func:`~mjxgrasp.rollout_mujoco.run_trials`.
+      config: the trial; default as :func:`~mjxgrasp.trials.mujoco_engine.run_trials`.
       object_index: the object to grasp; default: the one the gripper touches (C engine's rule).
       scales: optional (N, 3) per-trial factors on friction, object mass and vacuum.
       batch_size: trials per vmapped call (the last chunk is padded; :func:`default_batch_size`
@@ -419,10 +419,10 @@ def run_trials_mjx(scene: Scene, grasps: GraspSet, gripper, config: TrialConfig 
     full_lists = int(np.count_nonzero(state.most_contacts >= MJX_MAX_CONTACTS))
     if impl == "jax" and full_lists:
         warnings.warn(f"{full_lists} MJX trials filled the contact list ({MJX_MAX_CONTACTS} contacts, "
-                      "trial_model.MJX_MAX_CONTACTS): contacts beyond it were dropped", stacklevel=2)
+                      "trials.model.MJX_MAX_CONTACTS): contacts beyond it were dropped", stacklevel=2)
     if np.any(overflow & _WARP_DROPPED):          # Warp's flags: the batch's shared list or a trial's rows
         warnings.warn("MuJoCo Warp overflowed its contact or constraint capacity in this call "
-                      "(rollout_mjx._warp_data_sizes): contacts or constraints beyond it were dropped", stacklevel=2)
+                      "(trials.mjx_engine._warp_data_sizes): contacts or constraints beyond it were dropped", stacklevel=2)
     fields = outcome_fields(engine.schedule, engine.rules, state, np.concatenate([p[1] for p in parts]))
     for key, value in fields.items():
         out[key][rows] = value

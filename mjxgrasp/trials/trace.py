@@ -1,7 +1,7 @@
 """Step-by-step records of chosen grasp trials (MuJoCo C engine), for logging and inspection.
 
 :func:`record_trials` reruns chosen rows of a :class:`~mjxgrasp.GraspSet` with
-:func:`mjxgrasp.rollout_mujoco.run_trials` (one worker, a recorder per trial) and returns one
+:func:`mjxgrasp.trials.mujoco_engine.run_trials` (one worker, a recorder per trial) and returns one
 :class:`TrialTrace` per row: the gripper's TCP and bodies, the objects, the gripper-object
 contacts with their forces, the phase and the final label. :func:`mjxgrasp.log.log_trials`
 draws them in rerun, each trial on its own timeline.
@@ -21,12 +21,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._checks import fail
-from .grasps import GraspSet
-from .rollout_mujoco import run_trials
-from .trial_inputs import checked_inputs
-from .trial_model import TrialLayout, gripper_object_contacts
-from .trial import TrialConfig, phase_at
+from .._checks import fail
+from ..grasps import GraspSet
+from .mujoco_engine import run_trials
+from .inputs import checked_inputs
+from .model import TrialLayout, gripper_object_contacts
+from .protocol import TrialConfig, phase_at
 
 __all__ = ["TrialTrace", "record_trials"]
 
@@ -40,11 +40,11 @@ class TrialTrace:
       label: the outcome's name (:attr:`mjxgrasp.Outcomes.names`), e.g. ``"held"`` or
         ``"invalid: no contact"``.
       time: (T,) float64 seconds from the trial's start, ``k * timestep``.
-      phase: (T,) int8 :class:`mjxgrasp.trial.Phase` code at each time.
+      phase: (T,) int8 :class:`mjxgrasp.trials.protocol.Phase` code at each time.
       obj: (T,) int32 index of the grasped object as the engine knew it then (-1 unknown:
         a jaw decides at the end of the close phase, a cup at each lip contact until it seals).
       tcp_pose: (T, 7) position (m) and quaternion of the gripper's TCP site, world frame.
-      gripper_body: (B,) int32 ids, in the trial model (:func:`mjxgrasp.trial_model.trial_model`
+      gripper_body: (B,) int32 ids, in the trial model (:func:`mjxgrasp.trials.model.trial_model`
         of the same scene and gripper), of the gripper's bodies that have geoms.
       gripper_poses: (T, B, 7) world pose (position m, quaternion) of each of those bodies.
       object_poses: (T, n_objects, 7) world pose of each object's body.
@@ -152,7 +152,7 @@ def record_trials(scene, grasps: GraspSet, gripper, indices, config: TrialConfig
                   object_index: int | None = None, scales=None) -> list[TrialTrace]:
     """Run the trials of the chosen grasps on MuJoCo C and record every step of each.
 
-    The trials are exactly those of :func:`mjxgrasp.rollout_mujoco.run_trials` on the same
+    The trials are exactly those of :func:`mjxgrasp.trials.mujoco_engine.run_trials` on the same
     arguments (same labels): the chosen rows (and their ``scales`` rows) are run as a GraspSet
     of their own, on one worker.
 
@@ -161,7 +161,7 @@ def record_trials(scene, grasps: GraspSet, gripper, indices, config: TrialConfig
       grasps: grasps in the world frame (a :class:`mjxgrasp.GraspSet`).
       gripper: a :class:`mjxgrasp.ParallelJaw` or :class:`mjxgrasp.SuctionCup`.
       indices: distinct rows of ``grasps`` to record (valid ones), in the order wanted.
-      config: the trial; default as in ``run_trials`` (``trial.SUCTION_CONFIG`` for a cup).
+      config: the trial; default as in ``run_trials`` (``trials.protocol.SUCTION_CONFIG`` for a cup).
       object_index: the object to grasp, as in ``run_trials``.
       scales: optional (N, 3) per-trial friction, mass and vacuum factors for all N rows of
         ``grasps``, as in ``run_trials``.
