@@ -134,7 +134,8 @@ def test_built_wheel_ships_kernels_and_scenes(tmp_path):
                      "mjxgrasp/kernels/depth.py", "mjxgrasp/kernels/raycast.py", "mjxgrasp/scenes/table.xml",
                      "mjxgrasp/scenes/tray.xml", "mjxgrasp/scenes/bin.xml",
                      "mjxgrasp/scenes/packaged_food_depth.json", "mjxgrasp/bench/__init__.py",
-                     "mjxgrasp/trials/rules.py", "mjxgrasp/world/scene.py", "mjxgrasp/candidates/suction.py"):
+                     "mjxgrasp/trials/rules.py", "mjxgrasp/world/scene.py", "mjxgrasp/candidates/suction.py",
+                     "mjxgrasp/log/trials.py"):
         assert required in names, required
     assert not any(n.startswith(("kernels/", "scenes/", "tests/")) for n in names)
     for xml in ("parallel_jaw.xml", "suction_gripper.xml"):
