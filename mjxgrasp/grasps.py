@@ -103,13 +103,16 @@ class GraspSet:
         if pos.ndim != 2 or pos.shape[1] != 3:
             fail("position", "an (N, 3) array of metres", f"shape {pos.shape}")
         n = pos.shape[0]
+        for name, default in (("score", np.zeros(n)), ("uv", np.full((n, 2), np.nan)), ("valid", np.ones(n, bool))):
+            if getattr(self, name) is None:
+                object.__setattr__(self, name, default)
+        valid = bool_array("valid", self.valid, (n,))
         if self.rotation is None and self.approach is None:
             fail("rotation", "(N, 3, 3) gripper frames, or an approach (N, 3) to derive them from", "neither")
         if self.rotation is None:
             approach = float_array("approach", self.approach, (n, 3), np.float64)
             norm = np.linalg.norm(approach, axis=1)
-            used = np.ones(n, bool) if self.valid is None else np.asarray(self.valid, bool).reshape(-1)[:n]
-            zero = np.flatnonzero(used & (norm < 1e-9))
+            zero = np.flatnonzero(valid & (norm < 1e-9))
             if len(zero):
                 fail("approach", "non-zero vectors on valid rows", f"a zero vector in row {int(zero[0])}")
             approach = np.where(norm[:, None] < 1e-9, [0.0, 0.0, 1.0], approach / np.maximum(norm, 1e-9)[:, None])
@@ -118,10 +121,6 @@ class GraspSet:
         elif self.approach is None:
             rotation = float_array("rotation", self.rotation, (n, 3, 3), np.float64)
             object.__setattr__(self, "approach", rotation[:, :, 2])
-        for name, default in (("score", np.zeros(n)), ("uv", np.full((n, 2), np.nan)), ("valid", np.ones(n, bool))):
-            if getattr(self, name) is None:
-                object.__setattr__(self, name, default)
-        valid = bool_array("valid", self.valid, (n,))
         object.__setattr__(self, "valid", valid)
         object.__setattr__(self, "position", float_array("position", np.where(valid[:, None], pos, 0), (n, 3)))
         object.__setattr__(self, "approach", float_array(

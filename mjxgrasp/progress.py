@@ -20,5 +20,5 @@ def progress(total: int, what: str):
     from tqdm import tqdm
 
     off = os.environ.get("MJXGRASP_PROGRESS", "1").strip().lower() in ("0", "false", "no", "off")
-    return tqdm(total=total, unit=what.rstrip("s") if what.endswith("s") else what, desc=what, delay=PROGRESS_DELAY,
+    return tqdm(total=total, unit=what.removesuffix("s"), desc=what, delay=PROGRESS_DELAY,
                 leave=False, disable=off, dynamic_ncols=True)

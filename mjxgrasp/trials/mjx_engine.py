@@ -85,7 +85,7 @@ from .protocol import TrialConfig, wrist_target
 from .inputs import checked_inputs, unsimulated
 from .model import MJX_MAX_CONTACTS, TrialLayout, lift_directions, prepared_model
 from .rules import (Observation, PullKinematics, Schedule, TrialState, gripper_rules, initial_state,
-                          outcome_fields, update)
+                          outcome_fields, risen, update)
 
 __all__ = ["IMPLS", "LS_ITERATIONS", "SOLVERS", "available_impls", "default_batch_size", "default_impl", "run_trials_mjx", "trace_count"]
 
@@ -181,7 +181,7 @@ def _scaled_models(m, scale, obj_body):
     return models, axes
 
 
-def _make_rollout(layout: TrialLayout, schedule: Schedule, gripper, geometry, efc_address):
+def _make_rollout(layout: TrialLayout, schedule: Schedule, rules, geometry, efc_address):
     """jit of the batched trial for one model / schedule; the mjx model and data are arguments.
 
     The scan runs over the steps of the trial with the whole batch in its carry: the wrist targets
@@ -192,8 +192,7 @@ def _make_rollout(layout: TrialLayout, schedule: Schedule, gripper, geometry, ef
     """
     from mujoco import mjx
 
-    config = schedule.config
-    rules = gripper_rules(gripper)
+    config, gripper = schedule.config, rules.gripper
     dt = config.timestep
     qa = layout.wrist_qadr
     obj_body = jnp.asarray(layout.object_body)
@@ -280,9 +279,7 @@ def _make_rollout(layout: TrialLayout, schedule: Schedule, gripper, geometry, ef
 
         carry = (d, state, jnp.zeros(b, jnp.int32))
         (d, state, overflow), _ = jax.lax.scan(body, carry, jnp.arange(schedule.n_steps, dtype=jnp.int32))
-        moved = d.qpos[:, object_q].reshape(b, -1, 7)[:, :, :3] - start
-        risen = jnp.sum(moved[jnp.arange(b), state.obj] * lift_dir, axis=1)
-        return state, risen, overflow
+        return state, risen(jnp, state, start, d.qpos[:, object_q].reshape(b, -1, 7), lift_dir), overflow
 
     return jax.jit(full_precision(rollout))
 
@@ -325,7 +322,7 @@ class _Engine:
         geometry = scene.geometry
         self.schedule = Schedule.of(config, len(scene.objects), object_index)
         self.rules = gripper_rules(gripper)
-        self.rollout = _make_rollout(self.layout, self.schedule, gripper, (geometry.arrays, geometry.geom_object),
+        self.rollout = _make_rollout(self.layout, self.schedule, self.rules, (geometry.arrays, geometry.geom_object),
                                      efc_address)
 
     def data(self, batch_size: int):

@@ -64,9 +64,9 @@ from ..world.render import RENDER_GROUPS
 from ..world.scene import Scene
 from .protocol import DEFAULT_CONFIG, SUCTION_CONFIG, TrialConfig, wrist_target
 from .inputs import checked_inputs, unsimulated
-from .model import TrialLayout, classify_contacts, lift_directions, pad_codes, prepared_model
+from .model import TrialLayout, classify_contacts, lift_directions, prepared_model
 from .rules import (MAX_OBJECT_SPEED, Observation, PullKinematics, Schedule, gripper_rules, initial_state,
-                          outcome_fields, update)
+                          outcome_fields, risen, update)
 
 __all__ = ["MAX_OBJECT_SPEED", "run_jaw_trials", "run_suction_trials", "run_trials"]
 
@@ -140,12 +140,12 @@ def _rim_local(gripper) -> np.ndarray | None:
 
 class _Shared(NamedTuple):
     """What every block of a call shares: the trial model and its names, the call's
-    :class:`~mjxgrasp.trials.rules.Schedule`, the gripper and the cup's rim-ray origins."""
+    :class:`~mjxgrasp.trials.rules.Schedule`, the gripper's rules and the cup's rim-ray origins."""
 
     model: object
     names: dict
     schedule: Schedule
-    gripper: object
+    rules: object
     rim_local: np.ndarray | None
 
 
@@ -181,7 +181,7 @@ class _Block:
             self.models.append(m)
         self.datas = [mujoco.MjData(m) for m in self.models]
         b, n = len(scales), schedule.n_objects
-        self.pads = pad_codes(layout.suction)
+        self.pads = shared.rules.pads
         self.qpos, self.qvel = np.zeros((b, model.nq)), np.zeros((b, model.nv))
         self.xpos, self.xipos = np.zeros((b, model.nbody, 3)), np.zeros((b, model.nbody, 3))
         self.site_xpos, self.site_xmat = np.zeros((b, model.nsite, 3)), np.zeros((b, model.nsite, 9))
@@ -244,9 +244,8 @@ def _run_block(shared: _Shared, pos, quat, lift_dirs, scales, recorder_factory=N
     indices among the call's valid trials (what ``recorder_factory`` is given)."""
     import mujoco
 
-    schedule, gripper = shared.schedule, shared.gripper
-    config = schedule.config
-    rules = gripper_rules(gripper)
+    schedule, rules = shared.schedule, shared.rules
+    gripper, config = rules.gripper, schedule.config
     block = _Block(shared, scales)
     layout, datas, models = block.layout, block.datas, block.models
     b = len(pos)
@@ -297,13 +296,7 @@ def _run_block(shared: _Shared, pos, quat, lift_dirs, scales, recorder_factory=N
             block.observe(i)
         obs = block.observation()
         state = update(np, schedule, rules, state, obs, k, gaps)
-    risen = np.einsum("bi,bi->b", _take_object(obs.object_pose[:, :, :3] - start, state.obj), lift_dirs)
-    return outcome_fields(schedule, rules, state, risen)
-
-
-def _take_object(values: np.ndarray, obj: np.ndarray) -> np.ndarray:
-    """``values[b, obj[b]]`` of (B, n, ...) values."""
-    return values[np.arange(len(obj)), obj]
+    return outcome_fields(schedule, rules, state, risen(np, state, start, obs.object_pose, lift_dirs))
 
 
 def _pool(workers: int, shared: _Shared) -> ProcessPoolExecutor:
@@ -375,7 +368,7 @@ def run_trials(scene: Scene, grasps: GraspSet, gripper, config: TrialConfig | No
         pos, quat = _trajectories(config, grasps.position[rows], grasps.rotation[rows])
         lift = lift_directions(config, grasps.rotation[rows])
         schedule = Schedule.of(config, len(scene.objects), object_index)
-        shared = _Shared(model, names, schedule, gripper, _rim_local(gripper))
+        shared = _Shared(model, names, schedule, gripper_rules(gripper), _rim_local(gripper))
         workers = max(1, min(int(workers), len(rows)))
         # blocks of about _BLOCK_TRIALS trials in lockstep, at least one per worker, taking every
         # n_blocks-th trial: neighbouring candidates tend to end alike (say, all in a collision at

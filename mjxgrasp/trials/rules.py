@@ -83,7 +83,7 @@ from .protocol import TrialConfig, gripper_command
 from .model import PAD_LEFT, PAD_LIP, PAD_RIGHT
 
 __all__ = ["MAX_OBJECT_SPEED", "Controls", "CupRules", "JawRules", "Observation", "PullKinematics", "Schedule",
-           "TrialState", "gripper_rules", "initial_state", "outcome_fields", "update"]
+           "TrialState", "gripper_rules", "initial_state", "outcome_fields", "risen", "update"]
 
 #: An object faster than this (m/s) marks the simulation as unstable.
 MAX_OBJECT_SPEED = 20.0
@@ -191,6 +191,7 @@ class JawRules:
         self.close_failure = STILL_CLOSING
         self.stroke = float(jaw.stroke)
 
+    suction = False
     needs_kinematics = False
 
     def controls(self, xp, schedule: Schedule, state: TrialState, k, kin=None, max_pull=None) -> "Controls":
@@ -235,6 +236,7 @@ class CupRules:
         self.pads = (PAD_LIP,)
         self.close_failure = UNSEALED
 
+    suction = True
     needs_kinematics = True
 
     def controls(self, xp, schedule: Schedule, state: TrialState, k, kin: "PullKinematics", max_pull) -> "Controls":
@@ -361,6 +363,12 @@ def update(xp, schedule: Schedule, rules, state: TrialState, obs: Observation, k
         most_contacts=xp.maximum(state.most_contacts, obs.n_active).astype(np.int32))
 
 
+def risen(xp, state: TrialState, start, object_pose, lift_dir):
+    """(B,) how far each trial's object (``state.obj``) rose along its lift direction ``lift_dir``
+    (B, 3) from its ``start`` position (B, n, 3) to ``object_pose`` (B, n, 7), m."""
+    return xp.einsum("bi,bi->b", _take(xp, object_pose[:, :, :3] - start, state.obj), lift_dir)
+
+
 def outcome_fields(schedule: Schedule, rules, state: TrialState, risen) -> dict:
     """The :class:`~mjxgrasp.outcomes.Outcomes` fields of B finished trials (NumPy): label, reason,
     time held, slip, peak force of the trial's object, final pose (NaN where not finite) and object.
@@ -369,8 +377,7 @@ def outcome_fields(schedule: Schedule, rules, state: TrialState, risen) -> dict:
     s = {name: np.asarray(v) for name, v in state._asdict().items()}
     reason = s["reason"].astype(np.int8)
     config = schedule.config
-    suction = isinstance(rules, CupRules)
-    grip, drop_step = grip_at_end(s["touched"], s["sealed"], suction, s["drop_step"], config)
+    grip, drop_step = grip_at_end(s["touched"], s["sealed"], rules.suction, s["drop_step"], config)
     label = label_from_quantities(reason, grip, np.asarray(risen), config.lift_height)
     valid = reason == NONE
     time_held = held_time(drop_step, rules.kept(s["sealed"], grip), config)
