@@ -40,7 +40,7 @@ def _add_trial_settings(p: argparse.ArgumentParser, backend: str) -> None:
     g.add_argument("--perturb", type=int, default=0, metavar="K",
                    help="K perturbed copies per trial (mg.Perturbation defaults); prints robustness")
     g.add_argument("--log-trials", type=int, default=4, metavar="K",
-                   help="with --rrd: record the first K trials step by step (default 4)")
+                   help="with --rrd: the engine records the first K trials step by step as it labels them (default 4)")
     g.add_argument("--max-rows", type=int, default=20, help="rows of the printed table")
 
 
@@ -92,18 +92,16 @@ def _finish(frame, det, args, segmentation=None, scene=None, labelled=None) -> N
                 log.log_scene(rec, scene)
                 log.log_segmentation(rec, frame, names=[o.name for o in scene.objects])
             if labelled is not None:
-                _log_labelled(rec, scene, *labelled, args.log_trials)
+                _log_labelled(rec, scene, *labelled)
 
 
-def _log_labelled(rec, scene, grasps, outcomes, gripper, n_trials: int) -> None:
-    """The labelled grasps (arrows coloured held / dropped / invalid) and ``n_trials`` recorded trials."""
+def _log_labelled(rec, scene, grasps, outcomes, gripper) -> None:
+    """The labelled grasps (arrows coloured held / dropped / invalid) and the trials the engine recorded."""
     from . import log
-    from .trials.trace import record_trials
 
     log.log_outcomes(rec, grasps, outcomes)
-    rows = [int(i) for i in np.flatnonzero(grasps.valid)[:n_trials]]
-    if rows:
-        log.log_trials(rec, scene, record_trials(scene, grasps, gripper, rows), gripper=gripper)
+    if outcomes.traces:
+        log.log_trials(rec, scene, outcomes.traces, gripper=gripper)
 
 
 def _label(scene, grasps, gripper, args):
@@ -116,7 +114,11 @@ def _label(scene, grasps, gripper, args):
     perturb = mg.Perturbation(n=args.perturb) if args.perturb else None
     t0 = time.perf_counter()
     engine = dict(workers=args.workers) if backend == "mujoco" else dict(batch_size=args.batch_size, impl=args.impl)
-    out = mg.evaluate(scene, grasps, gripper, backend=backend, perturb=perturb, seed=args.seed, **engine)
+    if args.log_trials < 0:
+        raise ValueError(f"--log-trials: expected a number of trials >= 0, got {args.log_trials}")
+    record = np.flatnonzero(grasps.valid)[:args.log_trials] if args.rrd else None    # recorded as they run
+    out = mg.evaluate(scene, grasps, gripper, backend=backend, perturb=perturb, seed=args.seed, record=record,
+                      **engine)
     seconds = time.perf_counter() - t0
     print(outcome_table(grasps, out, max_rows=args.max_rows))
     copies = f" + {len(out.copies)} perturbed copies" if perturb else ""
@@ -142,7 +144,7 @@ def _cmd_demo(args) -> None:
     grasps = det.grasps.compact()
     from .trials.protocol import SUCTION_CONFIG
 
-    print(f"\nsimulated suction trials (MuJoCo C, {SUCTION_CONFIG.duration:.2f} s each):")
+    print(f"\nsimulated suction trials ({SUCTION_CONFIG.duration:.2f} s each):")
     out = _label(scene, grasps, cup, args)
     _finish(frame, det, args, frame.segmentation, scene, labelled=(grasps, out, cup))
 
@@ -225,7 +227,7 @@ def _cmd_evaluate(args) -> None:
 
         with _recording(args.rrd) as rec:
             log.log_scene(rec, scene)
-            _log_labelled(rec, scene, grasps, out, gripper, args.log_trials)
+            _log_labelled(rec, scene, grasps, out, gripper)
 
 
 def _cmd_scene(args) -> None:

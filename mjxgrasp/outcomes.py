@@ -108,6 +108,10 @@ class Outcomes:
         at row i * K + k), or None.
       engine: what ran the trials: "mujoco" (MuJoCo C), "mjx-jax" or "mjx-warp" (MJX's JAX
         implementation or MuJoCo Warp); None where unknown.
+      traces: the step-by-step records of the trials asked for (``record=`` of
+        :func:`mjxgrasp.evaluate` and of both engines), made by the engine that labelled them in the
+        same run: :class:`mjxgrasp.trials.trace.TrialTrace` objects in row order, each naming its
+        row (``index``); empty when none was asked for.
     """
 
     label: np.ndarray
@@ -120,6 +124,7 @@ class Outcomes:
     robustness: np.ndarray | None = None
     copies: "Outcomes | None" = None
     engine: str | None = None
+    traces: tuple = ()
 
     def __post_init__(self):
         n = len(np.asarray(self.label))
@@ -144,6 +149,11 @@ class Outcomes:
                      f"{codes.dtype} values {np.unique(codes)[:5].tolist()}")
         if self.object.size and (not np.issubdtype(self.object.dtype, np.integer) or self.object.min() < -1):
             fail("object", "integer object indices, -1 for none", f"{self.object.dtype} values {np.unique(self.object)[:5].tolist()}")
+        traces = tuple(self.traces)
+        rows = [getattr(t, "index", None) for t in traces]
+        if not all(isinstance(r, int) and 0 <= r < n for r in rows) or len(set(rows)) != len(rows):
+            fail("traces", f"TrialTrace objects of distinct rows from 0 to {n - 1}", f"rows {rows}")
+        object.__setattr__(self, "traces", traces)
         bad = (self.label == INVALID) != (self.reason != NONE)
         if np.any(bad):
             fail("reason", "a reason exactly for the invalid trials", f"{int(bad.sum())} mismatches")
@@ -167,9 +177,15 @@ class Outcomes:
         return replace(self, robustness=np.where(valid, held.sum(axis=1) / max(k, 1), np.nan), copies=copies)
 
     def take(self, rows) -> "Outcomes":
-        """The outcomes of ``rows`` (indices or a bool mask), without robustness or copies (same engine)."""
+        """The outcomes of ``rows`` (indices or a bool mask), without robustness or copies (same
+        engine); the traces of the rows taken come along, renumbered to their new rows."""
+        order = np.arange(len(self))[rows]
+        new_row = {int(old): new for new, old in enumerate(order.tolist())}
+        traces = tuple(sorted((replace(t, index=new_row[t.index]) for t in self.traces if t.index in new_row),
+                              key=lambda t: t.index))
         return Outcomes(self.label[rows], self.reason[rows], self.time_held[rows], self.slip[rows],
-                        self.peak_force[rows], self.final_pose[rows], self.object[rows], engine=self.engine)
+                        self.peak_force[rows], self.final_pose[rows], self.object[rows], engine=self.engine,
+                        traces=traces)
 
     @classmethod
     def from_records(cls, records, *, engine: str | None = None) -> "Outcomes":

@@ -13,7 +13,7 @@ import time
 import numpy as np
 import pytest
 from mjxgrasp.kernels.raycast import mat_to_quat
-from trial_helpers import grasps as _grasps
+from trial_helpers import grasps as _grasps, newton_residual
 
 import mjxgrasp as mg
 from mjxgrasp.bench.rollout import small_trials
@@ -28,6 +28,7 @@ JAW = mg.ParallelJaw.franka(pad_friction=0.3)      # 2 mu F = 42 N: 0.5 kg holds
 # air it is still moving at the end: "still closing"), 3 cm lift
 CONFIG = TrialConfig(shake=(), settle_time=0.01, clearance=0.01, close_time=0.5, lift_acceleration=2.0,
                      lift_speed=0.8, lift_height=0.03, hold_time=0.05)
+RECORDED = [1, 3]          # rows whose trials are recorded (every MJX call here records two: one compile)
 
 
 @pytest.fixture(params=available_impls())
@@ -58,6 +59,28 @@ def _agree(c, x):
     for out in (c, x):
         assert np.all(out.peak_force[held | dropped] >= squeeze), out.peak_force
     np.testing.assert_allclose(x.final_pose[:, :3], c.final_pose[:, :3], atol=1e-3)
+
+
+def _traces_agree(c, x):
+    """The engines' traces of the same trials: same rows, labels and lengths; poses within 1 mm;
+    a held trial's recorded forces move the box as Newton's second law says, in both."""
+    assert [t.index for t in x.traces] == [t.index for t in c.traces] == RECORDED
+    for tc, tx in zip(c.traces, x.traces):
+        assert tx.label == tc.label and tx.engine.startswith("mjx") and len(tx) == len(tc)
+        np.testing.assert_array_equal(tx.obj, tc.obj)
+        np.testing.assert_array_equal(tx.gripper_body, tc.gripper_body)
+        np.testing.assert_allclose(tx.tcp_pose[:, :3], tc.tcp_pose[:, :3], atol=1e-3)
+        np.testing.assert_allclose(tx.object_poses[..., :3], tc.object_poses[..., :3], atol=1e-3)
+        same_rotation = np.abs(np.sum(tx.gripper_poses[..., 3:] * tc.gripper_poses[..., 3:], axis=-1))
+        np.testing.assert_allclose(same_rotation, 1.0, atol=1e-4)
+        if tc.label == "held":
+            # the recorded forces are those that move the box: F + m g = m a over the lift and hold
+            # (float64 C to rounding, float32 MJX to its precision)
+            for t, tol in ((tc, 1e-6), (tx, 0.01)):
+                residual = newton_residual(t, 0.5, CONFIG.timestep, clear_of=H + 0.005)
+                assert len(residual) > 50 and np.abs(residual).max() < tol, np.abs(residual).max()
+        else:
+            assert tx.contact_offsets[-1] == tc.contact_offsets[-1] == 0    # closed on air
 
 
 def test_quaternions_and_label_rule_match_the_c_engine():
@@ -106,19 +129,21 @@ def test_light_box_held_and_beside_still_closing_agree_without_recompiling(impl)
     scene = _scene(0.5)
     grasps = _grasps([[0.0, 0.0, H], [0.1, 0.0, H], [0.0, 0.0, 0.0], [0.0, 0.003, H]],
                      valid=np.array([True, True, False, True]))
-    c = run_jaw_trials(scene, grasps, JAW, CONFIG)
+    c = run_trials(scene, grasps, JAW, CONFIG, record=RECORDED)
     assert c.names == ["held", "invalid: still closing", "invalid: no contact", "held"]    # row 2: padding
     before = trace_count()
     t0 = time.perf_counter()
-    x = run_trials_mjx(scene, grasps, JAW, CONFIG, batch_size=2, impl=impl)       # 3 valid rows: 2 chunks, one padded
+    # 3 valid rows: 2 chunks, one padded; rows 1 and 3 recorded, one in each chunk
+    x = run_trials_mjx(scene, grasps, JAW, CONFIG, batch_size=2, impl=impl, record=RECORDED)
     first = time.perf_counter() - t0
     assert trace_count() == before + 1
     _agree(c, x)
+    _traces_agree(c, x)
     # same shapes, other grasps: the compiled rollout is reused
     moved = _grasps([[0.0, 0.002, H], [0.0, 0.1, H], [0.0, 0.0, 0.0], [0.002, 0.0, H]],
                     valid=np.array([True, True, False, True]))
     t0 = time.perf_counter()
-    again = run_trials_mjx(scene, moved, JAW, CONFIG, batch_size=2, impl=impl)
+    again = run_trials_mjx(scene, moved, JAW, CONFIG, batch_size=2, impl=impl, record=RECORDED)
     second = time.perf_counter() - t0
     assert trace_count() == before + 1, "recompiled"
     _agree(run_jaw_trials(scene, moved, JAW, CONFIG), again)
@@ -136,7 +161,7 @@ def test_heavy_box_dropped_agrees_through_a_mass_scale_without_recompiling(impl)
     c = run_trials(scene, grasps, JAW, CONFIG, scales=scales)
     assert c.names == ["dropped", "invalid: still closing", "invalid: no contact", "held"]
     before = trace_count()
-    x = run_trials_mjx(scene, grasps, JAW, CONFIG, scales=scales, batch_size=2, impl=impl)
+    x = run_trials_mjx(scene, grasps, JAW, CONFIG, scales=scales, batch_size=2, impl=impl, record=[0, 3])
     assert trace_count() == before
     _agree(c, x)
     assert x.slip[0] > 0.02                                     # slid out of the pads during the lift

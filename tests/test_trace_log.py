@@ -1,14 +1,15 @@
-"""mjxgrasp.trials.trace.record_trials and mjxgrasp.log.log_trials: per-step records of chosen trials in rerun."""
+"""Traces the C engine records while it labels (``run_trials(..., record=rows)``, mjxgrasp.trials.trace)
+and mjxgrasp.log.log_trials: per-step records of chosen trials in rerun."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 from rrd_reading import read_recording
+from trial_helpers import newton_residual
 
 import mjxgrasp as mg
 from mjxgrasp.trials.mujoco_engine import run_trials
-from mjxgrasp.trials.trace import record_trials
 from mjxgrasp.trials.protocol import Phase, TrialConfig
 
 TOP_DOWN = np.diag([1.0, -1.0, -1.0])           # x closing along world x, approach straight down
@@ -36,15 +37,33 @@ def grasps():
 
 
 @pytest.fixture(scope="module")
-def traces(scene, grasps):
-    return record_trials(scene, grasps, JAW, CHOSEN, CONFIG)
+def labelled(scene, grasps):
+    """The trials, CHOSEN recorded while they ran (on two workers: traces come back from workers)."""
+    return run_trials(scene, grasps, JAW, CONFIG, record=CHOSEN[::-1], workers=2)
 
 
-def test_labels_are_those_of_run_trials(scene, grasps, traces):
-    names = run_trials(scene, grasps, JAW, CONFIG).names
+@pytest.fixture(scope="module")
+def traces(labelled):
+    return labelled.traces
+
+
+def test_traces_are_of_the_labelled_trials_in_row_order(scene, grasps, labelled, traces):
+    names = labelled.names
     assert [t.index for t in traces] == CHOSEN
     assert [t.label for t in traces] == [names[i] for i in CHOSEN]
     assert [t.label for t in traces] == ["held", "invalid: still closing", "invalid: collision at pre-grasp"]
+    assert {t.engine for t in traces} == {"mujoco"}
+    # recording changes nothing: the same labels and metrics as a run without it
+    plain = run_trials(scene, grasps, JAW, CONFIG)
+    assert plain.traces == ()
+    for field in ("label", "reason", "time_held", "slip", "peak_force", "final_pose", "object"):
+        np.testing.assert_array_equal(getattr(plain, field), getattr(labelled, field))
+
+
+def test_take_keeps_the_traces_of_the_rows_taken(labelled):
+    part = labelled.take(np.array([3, 2, 0]))
+    assert [t.index for t in part.traces] == [0, 2]           # row 3 -> 0, row 0 -> 2; row 2 is padding
+    assert [t.label for t in part.traces] == ["invalid: collision at pre-grasp", "held"]
 
 
 def test_shapes_time_and_phases(traces):
@@ -78,6 +97,9 @@ def test_held_trial_lifts_the_box_and_squeezes_it(traces):
     # held still at the end: the gripper carries the box's weight (its forces on the box point up)
     _, force = held.contacts(len(held) - 1)
     np.testing.assert_allclose(force.sum(axis=0), [0.0, 0.0, MASS * 9.81], atol=0.1)
+    # and all through the lift and hold, the recorded forces are what moves the box: F + m g = m a
+    residual = newton_residual(held, MASS, CONFIG.timestep, clear_of=HALF + 0.005)
+    assert len(residual) > 100 and np.abs(residual).max() < 1e-6
 
 
 def test_no_contact_and_collision_have_no_contacts(traces):
@@ -85,10 +107,12 @@ def test_no_contact_and_collision_have_no_contacts(traces):
         assert t.contact_offsets[-1] == 0 and np.all(t.contact_offsets == 0)
 
 
-def test_bad_indices(scene, grasps):
-    for bad in ([4], [-1], [2], [0, 0], [0.5], 0, [[0]]):
-        with pytest.raises(ValueError, match="indices"):
-            record_trials(scene, grasps, JAW, bad, CONFIG)
+def test_bad_rows_to_record(scene, grasps):
+    for bad in ([4], [-1], [2], [0, 0], [0.5], 0, [[0]], "0"):
+        with pytest.raises(ValueError, match="record"):
+            run_trials(scene, grasps, JAW, CONFIG, record=bad)
+        with pytest.raises(ValueError, match="record"):
+            mg.evaluate(scene, grasps, JAW, config=CONFIG, backend="mujoco", record=bad)
 
 
 # ---- rerun -----------------------------------------------------------------------------------------
@@ -164,13 +188,13 @@ def test_log_trials_rrd(scene, traces, tmp_path):
         mlog.log_trials(memory, scene, traces, gripper=mg.SuctionCup())
 
 
-def test_log_outcomes_colours_arrows_by_label(scene, grasps, tmp_path):
+def test_log_outcomes_colours_arrows_by_label(scene, grasps, labelled, tmp_path):
     pytest.importorskip("rerun.chunk", reason="needs rerun-sdk >= 0.41 (rerun.chunk.RrdReader)")
     from rrd_reading import as_array
 
     from mjxgrasp import log
 
-    out = run_trials(scene, grasps, JAW, CONFIG)
+    out = labelled
     path = tmp_path / "outcomes.rrd"
     rec = log.recording(path=path)
     log.log_outcomes(rec, grasps, out)

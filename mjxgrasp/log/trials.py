@@ -43,7 +43,7 @@ def _log_gripper_geoms(rr, rec, base: str, model, bodies) -> list[str]:
 
 def log_trials(rec, scene, traces, entity: str = TRIALS, *, gripper=None, every: int = 5,
                force_scale: float = FORCE_SCALE) -> None:
-    """Log recorded trials (:func:`mjxgrasp.trials.trace.record_trials`), each on its own timeline.
+    """Log recorded trials (``Outcomes.traces`` of ``record=`` runs, :mod:`mjxgrasp.trials.trace`), each on its own timeline.
 
     Trial ``i`` (its GraspSet row, ``TrialTrace.index``) goes on the timeline ``trial_<i>``
     (simulated time: durations in seconds from the trial's start) under ``<entity>/<i>``

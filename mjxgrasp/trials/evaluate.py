@@ -23,6 +23,7 @@ from .._checks import fail, int_at_least, nonnegative_int
 from ..grasps import GraspSet
 from ..outcomes import Outcomes
 from .protocol import TrialConfig
+from .trace import check_record
 
 __all__ = ["BACKENDS", "Perturbation", "default_backend", "evaluate"]
 
@@ -106,7 +107,8 @@ def _rotation_from_vector(v: np.ndarray) -> np.ndarray:
 
 def evaluate(scene, grasps: GraspSet, gripper, *, backend: str | None = None, perturb: Perturbation | None = None,
              seed: int = 0, config: TrialConfig | None = None, object_index: int | None = None,
-             batch_size: int | None = None, impl: str | None = None, workers: int | None = None) -> Outcomes:
+             batch_size: int | None = None, impl: str | None = None, workers: int | None = None,
+             record=None) -> Outcomes:
     """Label every grasp by a simulated trial (approach, close or seal, lift, shake, hold).
 
     Args:
@@ -126,6 +128,8 @@ def evaluate(scene, grasps: GraspSet, gripper, *, backend: str | None = None, pe
         default trial (the cup's presses the lip 2 mm onto the surface); a config whose
         ``press`` is None (the default) gets the gripper's press (``TrialConfig.for_gripper``).
       object_index: the object to grasp; default: the one the gripper touches.
+      record: optional distinct valid rows of ``grasps`` whose nominal trials the engine records
+        step by step while it labels them (:mod:`mjxgrasp.trials.trace`): ``Outcomes.traces``.
 
     Returns:
       :class:`mjxgrasp.Outcomes` of the N nominal trials; with ``perturb``, ``robustness``
@@ -152,11 +156,11 @@ def evaluate(scene, grasps: GraspSet, gripper, *, backend: str | None = None, pe
         copies, copy_scales = perturb.draw(grasps, seed)
         batch = GraspSet.concatenate([grasps, copies])
         scales = np.concatenate([np.ones((len(grasps), 3)), copy_scales])
+    common = dict(object_index=object_index, scales=scales, record=check_record(record, grasps))
     if backend == "mjx":
-        out = run_trials_mjx(scene, batch, gripper, config, object_index=object_index, scales=scales,
-                             batch_size=batch_size, impl=impl)
+        out = run_trials_mjx(scene, batch, gripper, config, batch_size=batch_size, impl=impl, **common)
     else:
-        out = run_trials(scene, batch, gripper, config, object_index=object_index, scales=scales, workers=workers)
+        out = run_trials(scene, batch, gripper, config, workers=workers, **common)
     if perturb is None:
         return out
     n = len(grasps)

@@ -14,6 +14,8 @@ The two layouts:
 :func:`contact_rows` flattens either into the same :class:`ContactRows`; :func:`contact_stats`
 reduces them per trial and object with one segment sum, so the cost is linear in the rows whatever
 the layout (under ``vmap`` each Warp trial would otherwise scan the whole batch's list).
+:func:`trace_contacts` gathers the gripper-object contacts of a few recorded trials with their
+points and forces (:mod:`mjxgrasp.trials.trace`).
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ import numpy as np
 
 from .model import classify_contacts
 
-__all__ = ["ContactRows", "ContactStats", "contact_rows", "contact_stats", "is_warp"]
+__all__ = ["ContactRows", "ContactStats", "TraceContacts", "contact_rows", "contact_stats", "is_warp", "trace_contacts"]
 
 
 class ContactRows(NamedTuple):
@@ -114,3 +116,63 @@ def contact_stats(rows: ContactRows, geom_gripper, geom_pad, geom_object, pads: 
                         force=sums[:, :-1, 1].reshape(per_object).sum(axis=1),
                         gripper_other=jnp.sum(sums[..., 2], axis=1) > 0,
                         n_active=jnp.sum(count, axis=1).astype(jnp.int32))
+
+
+class TraceContacts(NamedTuple):
+    """The gripper-object contacts of R recorded trials at one step, at most C per trial."""
+
+    count: jax.Array     #: (R,) int32, contacts kept (the first ``count`` of the C slots)
+    pos: jax.Array       #: (R, C, 3) world points (m)
+    force: jax.Array     #: (R, C, 3) newtons, world frame: the gripper's force on the object
+
+
+def _frame_and_force(d, idx, efc_layout):
+    """Contact frames (..., 3, 3) and forces in them (..., 3: normal, two frictions; elliptic
+    cones, as ``mj_contactForce`` reads them) of the contact rows ``idx`` of :func:`contact_rows`."""
+    impl = d._impl
+    if is_warp(d):
+        frame, dim = impl.contact__frame[idx], impl.contact__dim[idx]
+        address = impl.contact__efc_address[idx][..., :3]
+        address = jnp.concatenate([address, jnp.full(address.shape[:-1] + (3 - address.shape[-1],), -1,
+                                                     address.dtype)], axis=-1)
+        world = impl.contact__worldid[idx]
+        force = impl.efc__force[world[..., None], jnp.maximum(address, 0)]
+        pos = impl.contact__pos[idx]
+    else:
+        efc_address, dims = efc_layout
+        n_con = efc_address.shape[0]
+        world, slot = idx // n_con, idx % n_con
+        c = impl.contact
+        frame, pos = c.frame.reshape(-1, n_con, 3, 3)[world, slot], c.pos[world, slot]
+        dim, first = jnp.asarray(dims)[slot], jnp.asarray(efc_address)[slot]
+        address = jnp.where(first[..., None] >= 0, first[..., None] + jnp.arange(3), -1)
+        force = impl.efc_force[world[..., None], jnp.maximum(address, 0)]
+    kept = (address >= 0) & (jnp.arange(3) < dim[..., None])
+    return pos, frame, jnp.where(kept, force, 0.0)
+
+
+def trace_contacts(d, rows: ContactRows, geom_gripper, geom_pad, geom_object, worlds, max_contacts: int,
+                   efc_layout=None) -> TraceContacts:
+    """The gripper-object contacts of the trials ``worlds`` (R,) of the batch ``d``, the first
+    ``max_contacts`` of each (in row order), with their points and world-frame forces.
+
+    Args:
+      d: batched ``mjx.Data`` of either layout; ``rows``: its :func:`contact_rows`.
+      geom_gripper, geom_pad, geom_object: a :class:`~mjxgrasp.trials.model.TrialLayout`'s arrays.
+      worlds: (R,) int32 batch indices of the recorded trials.
+      max_contacts: C, the contacts kept per trial and step.
+      efc_layout: ``jax`` layout only: ``(efc_address, dim)``, (ncon,) each, of an unbatched
+        ``mjx.make_data`` (the fixed contact list's constraint rows and dimensions).
+    """
+    _, obj, _ = classify_contacts(*(jnp.asarray(a) for a in (geom_gripper, geom_pad, geom_object)), rows.geom,
+                                  xp=jnp)
+    touches = rows.active & (obj >= 0)
+    mine = touches[None, :] & (rows.world[None, :] == worlds[:, None])                 # (R, rows)
+    idx = jax.vmap(lambda m: jnp.nonzero(m, size=max_contacts, fill_value=0)[0])(mine)
+    count = jnp.minimum(jnp.sum(mine, axis=1), max_contacts).astype(jnp.int32)
+    pos, frame, force = _frame_and_force(d, idx, efc_layout)
+    on_second = jnp.einsum("...i,...ij->...j", force, frame)          # f in the contact frame -> on geom2
+    gripper_first = jnp.asarray(geom_gripper)[rows.geom[idx, 0]]
+    used = jnp.arange(max_contacts)[None, :] < count[:, None]
+    world_force = jnp.where(gripper_first[..., None], on_second, -on_second)
+    return TraceContacts(count, jnp.where(used[..., None], pos, 0.0), jnp.where(used[..., None], world_force, 0.0))

@@ -77,13 +77,14 @@ from ..grasps import GraspSet
 from ..kernels import raycast as kr
 from ..kernels.precision import full_precision
 from . import vacuum
-from .mjx_contacts import contact_rows, contact_stats, is_warp
+from .mjx_contacts import contact_rows, contact_stats, is_warp, trace_contacts
 from ..outcomes import Outcomes
 from ..progress import progress
 from ..world.scene import Scene
 from .protocol import TrialConfig, wrist_target
 from .inputs import checked_inputs, unsimulated
 from .model import MJX_MAX_CONTACTS, TrialLayout, lift_directions, prepared_model
+from .trace import TraceSteps, check_record, with_traces
 from .rules import (Observation, PullKinematics, Schedule, TrialState, gripper_rules, initial_state,
                           outcome_fields, risen, update)
 
@@ -181,14 +182,15 @@ def _scaled_models(m, scale, obj_body):
     return models, axes
 
 
-def _make_rollout(layout: TrialLayout, schedule: Schedule, rules, geometry, efc_address):
+def _make_rollout(layout: TrialLayout, schedule: Schedule, rules, geometry, efc_layout):
     """jit of the batched trial for one model / schedule; the mjx model and data are arguments.
 
     The scan runs over the steps of the trial with the whole batch in its carry: the wrist targets
     of every trial (vmapped :func:`~mjxgrasp.trials.protocol.wrist_target`), the gripper's controls and one
     batched ``mjx.step``, then the batch's observation (contacts reduced per trial,
     :mod:`mjxgrasp.trials.mjx_contacts`) and the rules' update (:mod:`mjxgrasp.trials.rules`, on
-    ``jax.numpy``), all batched.
+    ``jax.numpy``), all batched. The trials at the batch indices ``record`` (R,) are recorded
+    as they run: the scan's output is their :func:`_snapshot` at every step (R = 0: none).
     """
     from mujoco import mjx
 
@@ -206,6 +208,8 @@ def _make_rollout(layout: TrialLayout, schedule: Schedule, rules, geometry, efc_
         arrays = jax.tree_util.tree_map(jnp.asarray, arrays)
         geom_object = jnp.asarray(geom_object)
         radius, tol = jnp.float32(gripper.radius), jnp.float32(gripper.lip_tolerance)
+
+    efc_address = None if efc_layout is None else efc_layout[0]
 
     def observe(d) -> Observation:
         b = d.qpos.shape[0]
@@ -234,11 +238,24 @@ def _make_rollout(layout: TrialLayout, schedule: Schedule, rules, geometry, efc_
                                  obj)
         return gaps
 
+    def snapshot(d, state, record):
+        """The recorded trials' part of a step (:class:`~mjxgrasp.trials.trace.TraceSteps`, one step):
+        whether each was live, the object it knew, TCP, gripper and object poses, contacts."""
+        contacts = trace_contacts(d, contact_rows(d, efc_address), layout.geom_gripper, layout.geom_pad,
+                                  layout.geom_object, record, MJX_MAX_CONTACTS, efc_layout)
+        tcp = jnp.concatenate([d.site_xpos[record, layout.tcp],
+                               kr.mat_to_quat(d.site_xmat[record, layout.tcp].reshape(-1, 3, 3))], axis=-1)
+        bodies = jnp.asarray(layout.gripper_body)
+        return (~state.stopped[record], state.object[record], tcp,
+                jnp.concatenate([d.xpos[record][:, bodies], d.xquat[record][:, bodies]], axis=-1),
+                jnp.concatenate([d.xpos[record][:, obj_body], d.xquat[record][:, obj_body]], axis=-1),
+                contacts.count, contacts.pos, contacts.force)
+
     def targets(position, rotation, t):
         p, r = jax.vmap(lambda pos, rot: wrist_target(config, pos, rot, t))(position, rotation)
         return p, kr.mat_to_quat(r)
 
-    def rollout(m, d0, position, rotation, scale, lift_dir):
+    def rollout(m, d0, position, rotation, scale, lift_dir, record):
         _TRACES[0] += 1
         b = len(position)
         models, axes = _scaled_models(m, scale, obj_body)
@@ -274,12 +291,13 @@ def _make_rollout(layout: TrialLayout, schedule: Schedule, rules, geometry, efc_
             if controls.xfrc is not None:
                 fields["xfrc_applied"] = d.xfrc_applied.at[:, pulled].set(controls.xfrc)
             d = step(models, d.replace(**fields))
+            recorded = snapshot(d, state, record)
             state = update(jnp, schedule, rules, state, observe(d), k, gaps_of(d))
-            return (d, state, overflow | _overflow(d)), None
+            return (d, state, overflow | _overflow(d)), recorded
 
         carry = (d, state, jnp.zeros(b, jnp.int32))
-        (d, state, overflow), _ = jax.lax.scan(body, carry, jnp.arange(schedule.n_steps, dtype=jnp.int32))
-        return state, risen(jnp, state, start, d.qpos[:, object_q].reshape(b, -1, 7), lift_dir), overflow
+        (d, state, overflow), steps = jax.lax.scan(body, carry, jnp.arange(schedule.n_steps, dtype=jnp.int32))
+        return state, risen(jnp, state, start, d.qpos[:, object_q].reshape(b, -1, 7), lift_dir), overflow, steps
 
     return jax.jit(full_precision(rollout))
 
@@ -313,17 +331,18 @@ class _Engine:
         if impl == "warp":                                     # overflows are read from the data and warned about
             m = m.replace(opt=m.opt.replace(_impl=m.opt._impl.replace(warn_overflow=0,
                                                                         graph_conditional=_solver_loop_conditional())))
-            efc_address = None
+            efc_layout = None
         else:
             self._data[0] = mjx.make_data(m)
-            efc_address = np.asarray(self._data[0]._impl.contact.efc_address)
+            contact = self._data[0]._impl.contact
+            efc_layout = (np.asarray(contact.efc_address), np.asarray(contact.dim))
         self.m = m
         self.layout = TrialLayout(model, names, len(scene.objects))
         geometry = scene.geometry
         self.schedule = Schedule.of(config, len(scene.objects), object_index)
         self.rules = gripper_rules(gripper)
         self.rollout = _make_rollout(self.layout, self.schedule, self.rules, (geometry.arrays, geometry.geom_object),
-                                     efc_address)
+                                     efc_layout)
 
     def data(self, batch_size: int):
         """The unbatched initial ``mjx.Data`` (Warp's is sized for ``batch_size`` trials)."""
@@ -363,7 +382,7 @@ def _check_impl(impl) -> str:
 
 def run_trials_mjx(scene: Scene, grasps: GraspSet, gripper, config: TrialConfig | None = None, *,
                    object_index: int | None = None, scales=None, batch_size: int | None = None,
-                   impl: str | None = None) -> Outcomes:
+                   impl: str | None = None, record=None) -> Outcomes:
     """Run one trial per valid grasp on MJX (a ``lax.scan`` over the steps of a batch) and label it, jaw or cup.
 
     Same trial, labels and metrics as :func:`mjxgrasp.trials.mujoco_engine.run_trials` (see the
@@ -381,11 +400,15 @@ def run_trials_mjx(scene: Scene, grasps: GraspSet, gripper, config: TrialConfig 
         compiled rollout is reused for every chunk and every later call with the same scene,
         gripper, config, object_index, impl and batch size.
       impl: MJX implementation, "jax" or "warp"; None: :func:`default_impl` (module docstring).
+      record: optional distinct valid rows whose trials are recorded step by step as they run
+        (:mod:`mjxgrasp.trials.trace`), into ``Outcomes.traces``; every chunk's program records
+        as many trials as asked (one compile per batch size and number recorded).
 
     Returns:
       :class:`~mjxgrasp.outcomes.Outcomes` of N trials.
     """
     config, scales = checked_inputs(scene, grasps, gripper, config, object_index, scales)
+    recorded = check_record(record, grasps)
     n = len(grasps)
     impl = _check_impl(impl)
     if batch_size is not None and (isinstance(batch_size, bool) or not isinstance(batch_size, (int, np.integer))
@@ -401,15 +424,20 @@ def run_trials_mjx(scene: Scene, grasps: GraspSet, gripper, config: TrialConfig 
     d0 = engine.data(bs)
     inputs = (np.asarray(grasps.position[rows], np.float32), np.asarray(grasps.rotation[rows], np.float32),
               np.asarray(scales[rows], np.float32), lift_directions(config, grasps.rotation[rows]).astype(np.float32))
-    parts = []
+    recorded_at = np.searchsorted(rows, recorded)                   # positions among the valid trials
+    parts, steps = [], {}
     with progress(len(rows), "trials") as bar:
         for start in range(0, len(rows), bs):
             chunk = [a[start:start + bs] for a in inputs]
             k = len(chunk[0])
             chunk = [np.concatenate([a, np.repeat(a[:1], bs - k, 0)]) for a in chunk]   # pad to the static batch size
-            state, risen, overflow = jax.device_get(engine.rollout(engine.m, d0, *(jnp.asarray(a) for a in chunk)))
+            mine = (recorded_at >= start) & (recorded_at < start + k)
+            slots = np.where(mine, recorded_at - start, 0).astype(np.int32)            # others: unused slots
+            state, risen, overflow, snapshots = jax.device_get(
+                engine.rollout(engine.m, d0, *(jnp.asarray(a) for a in chunk), jnp.asarray(slots)))
             parts.append((TrialState(*(np.asarray(v)[:k] for v in state)), np.asarray(risen)[:k],
                           np.asarray(overflow)[:k]))
+            steps.update({int(recorded[r]): _trace_steps(snapshots, r) for r in np.flatnonzero(mine)})
             bar.update(k)
     state = TrialState(*(np.concatenate(v) for v in zip(*(p[0] for p in parts))))
     overflow = np.concatenate([p[2] for p in parts])
@@ -423,5 +451,14 @@ def run_trials_mjx(scene: Scene, grasps: GraspSet, gripper, config: TrialConfig 
     fields = outcome_fields(engine.schedule, engine.rules, state, np.concatenate([p[1] for p in parts]))
     for key, value in fields.items():
         out[key][rows] = value
-    return Outcomes(**out, engine=f"mjx-{impl}")
+    return with_traces(Outcomes(**out, engine=f"mjx-{impl}"), steps, config, engine.layout.gripper_body)
+
+
+def _trace_steps(snapshots, r: int) -> TraceSteps:
+    """The :class:`~mjxgrasp.trials.trace.TraceSteps` of slot ``r`` of a rollout's snapshots
+    (host arrays, leading axes steps and slots): the steps it was live, the contacts it kept."""
+    live, obj, tcp, gripper, objects, count, pos, force = (np.asarray(a)[:, r] for a in snapshots)
+    n = int(np.count_nonzero(live))                   # live from the start until its result was decided
+    used = np.arange(pos.shape[1])[None, :] < count[:n, None]
+    return TraceSteps(obj[:n], tcp[:n], gripper[:n], objects[:n], count[:n], pos[:n][used], force[:n][used])
 

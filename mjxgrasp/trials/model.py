@@ -146,6 +146,7 @@ class TrialLayout:
         self.tcp = model.site(names["tcp"]).id
         wrist = model.body(names["wrist"]).id
         self.geom_gripper = model.body_rootid[model.geom_bodyid] == wrist
+        self.gripper_body = np.unique(model.geom_bodyid[self.geom_gripper]).astype(np.int32)   # bodies with geoms
         self.geom_pad = np.zeros(model.ngeom, np.int8)           # 1 left pad, 2 right pad, 3 the cup's lip
         self.suction = "lip" in names
         if self.suction:

@@ -65,6 +65,7 @@ from ..world.scene import Scene
 from .protocol import DEFAULT_CONFIG, SUCTION_CONFIG, TrialConfig, wrist_target
 from .inputs import checked_inputs, unsimulated
 from .model import TrialLayout, classify_contacts, lift_directions, prepared_model
+from .trace import MujocoRecorder, check_record, with_traces
 from .rules import (MAX_OBJECT_SPEED, Observation, PullKinematics, Schedule, gripper_rules, initial_state,
                           outcome_fields, risen, update)
 
@@ -156,9 +157,9 @@ def _set_worker_shared(shared: _Shared) -> None:
     _WORKER_SHARED[:] = [shared]
 
 
-def _run_worker_block(pos, quat, lift_dirs, scales):
+def _run_worker_block(pos, quat, lift_dirs, scales, record):
     """:func:`_run_block` in a worker process, on the call's :class:`_Shared` given at its start."""
-    return _run_block(_WORKER_SHARED[0], pos, quat, lift_dirs, scales)
+    return _run_block(_WORKER_SHARED[0], pos, quat, lift_dirs, scales, record)
 
 
 class _Block:
@@ -238,10 +239,11 @@ class _Block:
                               self.xipos[:, self.pulled])
 
 
-def _run_block(shared: _Shared, pos, quat, lift_dirs, scales, recorder_factory=None, indices=None):
+def _run_block(shared: _Shared, pos, quat, lift_dirs, scales, record):
     """Trials of one block, in lockstep under the rules of :mod:`mjxgrasp.trials.rules`; returns the
-    :class:`~mjxgrasp.outcomes.Outcomes` fields of its trials. ``indices``: the block's trials'
-    indices among the call's valid trials (what ``recorder_factory`` is given)."""
+    :class:`~mjxgrasp.outcomes.Outcomes` fields of its trials and the
+    :class:`~mjxgrasp.trials.trace.TraceSteps` of those that ``record`` (B,) bool marks, by their
+    position in the block."""
     import mujoco
 
     schedule, rules = shared.schedule, shared.rules
@@ -250,8 +252,7 @@ def _run_block(shared: _Shared, pos, quat, lift_dirs, scales, recorder_factory=N
     layout, datas, models = block.layout, block.datas, block.models
     b = len(pos)
     max_pull = (gripper.max_pull if layout.suction else 0.0) * scales[:, 2]
-    recorders = [recorder_factory(int(indices[j]), models[j], layout) if recorder_factory is not None else None
-                 for j in range(b)]
+    recorders = {int(j): MujocoRecorder(models[j], layout) for j in np.flatnonzero(record)}
     qa = layout.wrist_qadr
     for i, data in enumerate(datas):
         data.qpos[qa:qa + 3], data.qpos[qa + 3:qa + 7] = pos[i, 0], quat[i, 0]
@@ -291,12 +292,13 @@ def _run_block(shared: _Shared, pos, quat, lift_dirs, scales, recorder_factory=N
             if controls.xfrc is not None:
                 data.xfrc_applied[block.pulled] = controls.xfrc[i]
             mujoco.mj_step(models[i], data)
-            if recorders[i] is not None:
-                recorders[i](data, None if state.object[i] < 0 else int(state.object[i]))
+            if i in recorders:
+                recorders[i](data, int(state.object[i]))
             block.observe(i)
         obs = block.observation()
         state = update(np, schedule, rules, state, obs, k, gaps)
-    return outcome_fields(schedule, rules, state, risen(np, state, start, obs.object_pose, lift_dirs))
+    fields = outcome_fields(schedule, rules, state, risen(np, state, start, obs.object_pose, lift_dirs))
+    return fields, {j: r.steps() for j, r in recorders.items()}
 
 
 def _pool(workers: int, shared: _Shared) -> ProcessPoolExecutor:
@@ -319,8 +321,7 @@ def _default_workers() -> int:
 
 
 def run_trials(scene: Scene, grasps: GraspSet, gripper, config: TrialConfig | None = None, *,
-               object_index: int | None = None, scales=None, workers: int | None = 1,
-               recorder_factory=None) -> Outcomes:
+               object_index: int | None = None, scales=None, workers: int | None = 1, record=None) -> Outcomes:
     """Run one trial per valid grasp on MuJoCo C and label it (jaw or cup: module docstring).
 
     Each trial starts from the scene's settled state with the wrist (free joint) and its
@@ -340,10 +341,8 @@ def run_trials(scene: Scene, grasps: GraspSet, gripper, config: TrialConfig | No
       scales: optional (N, 3) per-trial factors on friction, object mass and vacuum (module
         docstring); default all 1.
       workers: processes (None: every core this process may use); the results do not depend on it.
-      recorder_factory: for logging: ``recorder_factory(j, model, layout)`` gives the recorder
-        of the j-th valid trial, given the trial model and its
-        :class:`~mjxgrasp.trials.model.TrialLayout` (``recorder(data, obj)`` after every step);
-        only with ``workers=1``.
+      record: optional distinct valid rows whose trials are recorded step by step as they run
+        (:mod:`mjxgrasp.trials.trace`), into ``Outcomes.traces``.
 
     Returns:
       :class:`~mjxgrasp.outcomes.Outcomes` of N trials: ``time_held`` (s from the lift's
@@ -359,9 +358,9 @@ def run_trials(scene: Scene, grasps: GraspSet, gripper, config: TrialConfig | No
         workers = _default_workers()
     if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
         fail("workers", "None or an integer >= 1", repr(workers))
-    if recorder_factory is not None and workers != 1:
-        fail("workers", "1 when recording trials", repr(workers))
+    recorded = check_record(record, grasps)
     out = unsimulated(scene, n, object_index)
+    steps, gripper_body = {}, None
     rows = np.flatnonzero(grasps.valid)
     if len(rows):
         model, names = prepared_model(scene, gripper, config)
@@ -375,12 +374,12 @@ def run_trials(scene: Scene, grasps: GraspSet, gripper, config: TrialConfig | No
         # the pre-grasp pose), and a block of trials that stop early leaves its worker idle
         n_blocks = max(workers, int(np.ceil(len(rows) / _BLOCK_TRIALS)))
         blocks = [np.arange(j, len(rows), n_blocks) for j in range(n_blocks)]
-        block_args = [(pos[b], quat[b], lift[b], scales[rows][b]) for b in blocks]
+        block_args = [(pos[b], quat[b], lift[b], scales[rows][b], np.isin(rows[b], recorded)) for b in blocks]
         if workers == 1:
             parts = []
             with progress(len(rows), "trials") as bar:
                 for args, b in zip(block_args, blocks):
-                    parts.append(_run_block(shared, *args, recorder_factory=recorder_factory, indices=b))
+                    parts.append(_run_block(shared, *args))
                     bar.update(len(b))
         else:
             with _pool(workers, shared) as pool, progress(len(rows), "trials") as bar:   # forked before the bar's thread
@@ -389,9 +388,11 @@ def run_trials(scene: Scene, grasps: GraspSet, gripper, config: TrialConfig | No
                     bar.update(futures[future])
                 parts = [f.result() for f in futures]
         order = rows[np.concatenate(blocks)]
-        for key in parts[0]:
-            out[key][order] = np.concatenate([p[key] for p in parts])
-    return Outcomes(**out, engine="mujoco")
+        for key in parts[0][0]:
+            out[key][order] = np.concatenate([p[0][key] for p in parts])
+        steps = {int(rows[b[j]]): s for (_, part), b in zip(parts, blocks) for j, s in part.items()}
+        gripper_body = TrialLayout(model, names, len(scene.objects)).gripper_body
+    return with_traces(Outcomes(**out, engine="mujoco"), steps, config, gripper_body)
 
 
 def run_jaw_trials(scene: Scene, grasps: GraspSet, gripper: ParallelJaw, config: TrialConfig = DEFAULT_CONFIG, *,

@@ -1,34 +1,37 @@
-"""Step-by-step records of chosen grasp trials (MuJoCo C engine), for logging and inspection.
+"""Step-by-step records of chosen grasp trials, made by the engine that labels them, in the same run.
 
-:func:`record_trials` reruns chosen rows of a :class:`~mjxgrasp.GraspSet` with
-:func:`mjxgrasp.trials.mujoco_engine.run_trials` (one worker, a recorder per trial) and returns one
-:class:`TrialTrace` per row: the gripper's TCP and bodies, the objects, the gripper-object
-contacts with their forces, the phase and the final label. :func:`mjxgrasp.log.log_trials`
-draws them in rerun, each trial on its own timeline.
+``run_trials(..., record=rows)`` on either engine (and ``mg.evaluate(..., record=rows)``) records
+the chosen rows while it labels them: :attr:`mjxgrasp.Outcomes.traces` holds one
+:class:`TrialTrace` per row, the gripper's TCP and bodies, the objects, the gripper-object
+contacts with their forces, the phase and the final label of that very trial.
+:func:`mjxgrasp.log.log_trials` draws them in rerun, each trial on its own timeline.
 
-Snapshot ``k`` is the state at ``t_k = k * timestep``: the recorder runs after each
-``mj_step``, when the kinematics (``xpos``, ``site_xpos``, ...) and the contacts in ``MjData``
-still belong to the state the step started from, so poses and contacts of a snapshot are
-consistent with each other. A trial that stops early (collision at pre-grasp, no contact,
-unsealed, unstable) has a short trace; one stopped by a collision at pre-grasp has none (T = 0).
+Snapshot ``k`` is the state at ``t_k = k * timestep``, taken after step ``k``, when the
+kinematics (``xpos``, ``site_xpos``, ...) and the contacts of the engine's data still belong to
+the state the step started from (``mj_step`` and ``mjx.step`` both compute them before
+integrating), so poses and contacts of a snapshot are consistent with each other. A trace ends
+where its trial's result was decided (collision at pre-grasp, no contact, unsealed, unstable:
+the C engine stops stepping it; MJX keeps stepping it, unrecorded); one stopped by a collision
+at pre-grasp has no snapshot (T = 0).
 
-Quaternions are (w, x, y, z), as in MuJoCo.
+The engines' recorders: :class:`MujocoRecorder` (MuJoCo C, one ``MjData``) and the MJX engine's
+snapshot of its batch (:func:`mjxgrasp.trials.mjx_contacts.trace_contacts` for the contacts,
+which keeps at most :data:`~mjxgrasp.trials.model.MJX_MAX_CONTACTS` gripper-object contacts of a
+step). Quaternions are (w, x, y, z), as in MuJoCo.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from typing import NamedTuple
 
 import numpy as np
 
 from .._checks import fail
-from ..grasps import GraspSet
-from .mujoco_engine import run_trials
-from .inputs import checked_inputs
 from .model import TrialLayout, gripper_object_contacts
 from .protocol import TrialConfig, phase_at
 
-__all__ = ["TrialTrace", "record_trials"]
+__all__ = ["MujocoRecorder", "TraceSteps", "TrialTrace", "check_record", "make_trace", "with_traces"]
 
 
 @dataclass(frozen=True)
@@ -39,6 +42,7 @@ class TrialTrace:
       index: the trial's row in the GraspSet it was recorded from.
       label: the outcome's name (:attr:`mjxgrasp.Outcomes.names`), e.g. ``"held"`` or
         ``"invalid: no contact"``.
+      engine: the engine that ran (and labelled) the trial (:attr:`mjxgrasp.Outcomes.engine`).
       time: (T,) float64 seconds from the trial's start, ``k * timestep``.
       phase: (T,) int8 :class:`mjxgrasp.trials.protocol.Phase` code at each time.
       obj: (T,) int32 index of the grasped object as the engine knew it then (-1 unknown:
@@ -52,11 +56,12 @@ class TrialTrace:
         ``contact_offsets[k]:contact_offsets[k + 1]`` of the two arrays below.
       contact_pos: (K, 3) world points (m) of the gripper-object contacts.
       contact_force: (K, 3) newtons, world frame: the force the gripper exerts on the
-        object at each contact (normal and friction, ``mujoco.mj_contactForce``).
+        object at each contact (normal and friction, as ``mujoco.mj_contactForce`` gives them).
     """
 
     index: int
     label: str
+    engine: str
     time: np.ndarray
     phase: np.ndarray
     obj: np.ndarray
@@ -77,29 +82,88 @@ class TrialTrace:
         return self.contact_pos[s], self.contact_force[s]
 
 
+class TraceSteps(NamedTuple):
+    """What an engine's recorder hands over for one trial: T snapshots, K contacts in all."""
+
+    obj: np.ndarray             #: (T,) int, the object known at each step (-1 none)
+    tcp_pose: np.ndarray        #: (T, 7) TCP position and quaternion
+    gripper_poses: np.ndarray   #: (T, B, 7) poses of the gripper's bodies with geoms
+    object_poses: np.ndarray    #: (T, n_objects, 7) poses of the objects' bodies
+    contact_count: np.ndarray   #: (T,) int, gripper-object contacts of each step
+    contact_pos: np.ndarray     #: (K, 3) their points, step after step
+    contact_force: np.ndarray   #: (K, 3) the gripper's force on the object at each
+
+
+def make_trace(index: int, label: str, engine: str, config: TrialConfig, gripper_body: np.ndarray,
+               steps: TraceSteps) -> TrialTrace:
+    """The :class:`TrialTrace` of GraspSet row ``index`` from its recorder's ``steps``."""
+    n_steps, n_bodies = len(steps.obj), len(gripper_body)
+    time = np.arange(n_steps) * config.timestep
+    return TrialTrace(
+        index=int(index), label=label, engine=engine, time=time,
+        phase=np.asarray(phase_at(config, time), np.int8), obj=np.asarray(steps.obj, np.int32).reshape(n_steps),
+        tcp_pose=np.asarray(steps.tcp_pose, np.float64).reshape(n_steps, 7),
+        gripper_body=np.asarray(gripper_body, np.int32),
+        gripper_poses=np.asarray(steps.gripper_poses, np.float64).reshape(n_steps, n_bodies, 7),
+        object_poses=np.asarray(steps.object_poses, np.float64),
+        contact_offsets=np.concatenate([[0], np.cumsum(steps.contact_count)]).astype(np.int64),
+        contact_pos=np.asarray(steps.contact_pos, np.float64).reshape(-1, 3),
+        contact_force=np.asarray(steps.contact_force, np.float64).reshape(-1, 3))
+
+
+def with_traces(outcomes, steps: dict, config: TrialConfig, gripper_body):
+    """``outcomes`` (an :class:`mjxgrasp.Outcomes`) with the traces of the recorded ``steps``
+    ({GraspSet row: :class:`TraceSteps`}) attached, labelled by the outcomes' own names."""
+    names = outcomes.names
+    traces = tuple(make_trace(row, names[row], outcomes.engine, config, gripper_body, steps[row])
+                   for row in sorted(steps))
+    return replace(outcomes, traces=traces)
+
+
+def check_record(record, grasps) -> np.ndarray:
+    """``record`` (the rows to record) as a sorted int64 array of distinct, valid rows of ``grasps``;
+    None records nothing."""
+    if record is None:
+        return np.zeros(0, np.int64)
+    n = len(grasps)
+    expected = f"None or distinct integer rows from 0 to {n - 1} of valid (non-padding) grasps"
+    rows = np.asarray(record)
+    if rows.ndim != 1 or (rows.size and rows.dtype.kind not in "iu"):
+        fail("record", expected, repr(record))
+    rows = rows.astype(np.int64)
+    out = rows[(rows < 0) | (rows >= n)]
+    if len(out):
+        fail("record", expected, f"out-of-range rows {out.tolist()}")
+    if len(np.unique(rows)) != len(rows):
+        fail("record", expected, f"repeated rows in {rows.tolist()}")
+    padding = rows[~grasps.valid[rows]]
+    if len(padding):
+        fail("record", expected, f"padding rows {padding.tolist()}")
+    return np.sort(rows)
+
+
 def _pose(pos: np.ndarray, quat: np.ndarray) -> np.ndarray:
     """(..., 7) from positions (..., 3) and quaternions (..., 4)."""
     return np.concatenate([pos, quat], axis=-1)
 
 
-class _Recorder:
-    """The per-step buffers of one trial; ``recorder(data, obj)`` after every ``mj_step``."""
+class MujocoRecorder:
+    """The C engine's recorder of one trial: ``recorder(data, obj)`` after every ``mj_step``."""
 
     def __init__(self, model, layout: TrialLayout):
         self.model, self.layout = model, layout
-        self.bodies = np.unique(model.geom_bodyid[layout.geom_gripper])      # the gripper's bodies with geoms
         self.tcp, self.gripper, self.objects, self.obj, self.points, self.forces = [], [], [], [], [], []
 
-    def __call__(self, data, obj) -> None:
+    def __call__(self, data, obj: int) -> None:
         import mujoco
 
         layout = self.layout
         quat = np.zeros(4)
         mujoco.mju_mat2Quat(quat, data.site_xmat[layout.tcp])
         self.tcp.append(_pose(data.site_xpos[layout.tcp], quat))
-        self.gripper.append(_pose(data.xpos[self.bodies], data.xquat[self.bodies]))
+        self.gripper.append(_pose(data.xpos[layout.gripper_body], data.xquat[layout.gripper_body]))
         self.objects.append(_pose(data.xpos[layout.object_body], data.xquat[layout.object_body]))
-        self.obj.append(-1 if obj is None else obj)
+        self.obj.append(obj)
         idx = gripper_object_contacts(layout, data)[0]
         wrench = np.zeros(6)
         forces = np.zeros((len(idx), 3))
@@ -111,72 +175,12 @@ class _Recorder:
         self.points.append(data.contact.pos[idx].copy())
         self.forces.append(forces)
 
-    def trace(self, index: int, label: str, config: TrialConfig) -> TrialTrace:
-        n_steps = len(self.tcp)
-        time = np.arange(n_steps) * config.timestep
-        counts = [len(p) for p in self.points]
-        return TrialTrace(
-            index=index, label=label, time=time,
-            phase=np.asarray(phase_at(config, time), np.int8),
-            obj=np.asarray(self.obj, np.int32),
-            tcp_pose=np.asarray(self.tcp, np.float64).reshape(n_steps, 7),
-            gripper_body=self.bodies.astype(np.int32),
-            gripper_poses=np.asarray(self.gripper, np.float64).reshape(n_steps, len(self.bodies), 7),
-            object_poses=np.asarray(self.objects, np.float64).reshape(n_steps, len(self.layout.object_body), 7),
-            contact_offsets=np.concatenate([[0], np.cumsum(counts)]).astype(np.int64),
-            contact_pos=np.concatenate([np.zeros((0, 3)), *self.points]),
-            contact_force=np.concatenate([np.zeros((0, 3)), *self.forces]),
-        )
-
-
-def _check_rows(indices, grasps: GraspSet) -> np.ndarray:
-    """``indices`` as an int64 array of distinct, valid rows of ``grasps``."""
-    n = len(grasps)
-    expected = f"distinct integer rows from 0 to {n - 1} of valid (non-padding) grasps"
-    rows = np.asarray(indices)
-    if rows.ndim != 1 or (rows.size and rows.dtype.kind not in "iu"):
-        fail("indices", expected, repr(indices))
-    rows = rows.astype(np.int64)
-    out = rows[(rows < 0) | (rows >= n)]
-    if len(out):
-        fail("indices", expected, f"out-of-range rows {out.tolist()}")
-    if len(np.unique(rows)) != len(rows):
-        fail("indices", expected, f"repeated rows in {rows.tolist()}")
-    padding = rows[~grasps.valid[rows]]
-    if len(padding):
-        fail("indices", expected, f"padding rows {padding.tolist()}")
-    return rows
-
-
-def record_trials(scene, grasps: GraspSet, gripper, indices, config: TrialConfig | None = None, *,
-                  object_index: int | None = None, scales=None) -> list[TrialTrace]:
-    """Run the trials of the chosen grasps on MuJoCo C and record every step of each.
-
-    The trials are exactly those of :func:`mjxgrasp.trials.mujoco_engine.run_trials` on the same
-    arguments (same labels): the chosen rows (and their ``scales`` rows) are run as a GraspSet
-    of their own, on one worker.
-
-    Args:
-      scene: a :class:`mjxgrasp.Scene`.
-      grasps: grasps in the world frame (a :class:`mjxgrasp.GraspSet`).
-      gripper: a :class:`mjxgrasp.ParallelJaw` or :class:`mjxgrasp.SuctionCup`.
-      indices: distinct rows of ``grasps`` to record (valid ones), in the order wanted.
-      config: the trial; default as in ``run_trials`` (``trials.protocol.SUCTION_CONFIG`` for a cup).
-      object_index: the object to grasp, as in ``run_trials``.
-      scales: optional (N, 3) per-trial friction, mass and vacuum factors for all N rows of
-        ``grasps``, as in ``run_trials``.
-
-    Returns:
-      One :class:`TrialTrace` per entry of ``indices``, in that order.
-    """
-    config, scales = checked_inputs(scene, grasps, gripper, config, object_index, scales)
-    rows = _check_rows(indices, grasps)
-    recorders = {}
-
-    def recorder(j, model, layout):
-        recorders[j] = _Recorder(model, layout)
-        return recorders[j]
-
-    outcomes = run_trials(scene, grasps.take(rows), gripper, config, object_index=object_index,
-                          scales=scales[rows], workers=1, recorder_factory=recorder)
-    return [recorders[j].trace(int(row), name, config) for j, (row, name) in enumerate(zip(rows, outcomes.names))]
+    def steps(self) -> TraceSteps:
+        """The steps recorded so far."""
+        n, layout = len(self.tcp), self.layout
+        return TraceSteps(np.asarray(self.obj, np.int32), np.asarray(self.tcp).reshape(n, 7),
+                          np.asarray(self.gripper).reshape(n, len(layout.gripper_body), 7),
+                          np.asarray(self.objects).reshape(n, len(layout.object_body), 7),
+                          np.array([len(p) for p in self.points], np.int64),
+                          np.concatenate([np.zeros((0, 3)), *self.points]),
+                          np.concatenate([np.zeros((0, 3)), *self.forces]))
