@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from contextlib import contextmanager
 
 import numpy as np
+
+from ._checks import fail
+from .files import atomic_path, check_output_path, write_json, write_text
 
 __all__ = ["main"]
 
@@ -55,22 +57,60 @@ def _detect(frame, args):
 
 
 def _write_json(path: str, payload) -> None:
-    with open(path, "w") as f:
-        json.dump(payload, f, indent=1)
+    write_json(path, payload)
     print(f"wrote {path}")
 
 
 @contextmanager
 def _recording(path: str):
-    """A rerun recording to the file ``path``, saved (and announced) when the block ends."""
+    """A rerun recording to the file ``path``: written to a temporary file beside it, which replaces
+    ``path`` (announced) when the block ends without an error (:func:`mjxgrasp.files.atomic_path`)."""
     from . import log
 
-    rec = log.recording(path=path)
-    try:
-        yield rec
-    finally:
-        rec.disconnect()
+    with atomic_path(path) as tmp:
+        rec = log.recording(path=tmp)
+        try:
+            yield rec
+        finally:
+            rec.disconnect()
     print(f"wrote {path} (open with: rerun {path})")
+
+
+#: Options that name an output file, checked before any work (:func:`_check_args`).
+_OUTPUTS = ("out", "rrd", "render", "json")
+
+
+#: The trial options of each backend (``mg.evaluate``'s arguments); the other backend's are errors.
+_ENGINE_OPTIONS = {"mujoco": ("workers",), "mjx": ("batch_size", "impl")}
+
+
+def _backend(args) -> str:
+    """The engine of ``--backend`` ("auto": :func:`mjxgrasp.trials.evaluate.default_backend`)."""
+    from .trials.evaluate import default_backend
+
+    return default_backend() if args.backend == "auto" else args.backend
+
+
+def _check_args(args) -> None:
+    """What the API would reject late, checked before the work starts: every output path can be
+    written; no option of the other trial engine (as ``mg.evaluate`` refuses them); counts >= 0."""
+    for name in _OUTPUTS:
+        path = getattr(args, name, None)
+        if path is not None:
+            check_output_path(f"--{name}", path)
+    if not hasattr(args, "backend"):
+        return
+    backend = _backend(args)
+    here = " (MuJoCo C on this machine)" if args.backend == "auto" and backend == "mujoco" else ""
+    for engine, names in _ENGINE_OPTIONS.items():
+        for name in names if engine != backend else ():
+            flag = "--" + name.replace("_", "-")
+            if getattr(args, name) is not None:
+                fail(flag, f"no {flag} with --backend {args.backend}{here}: it applies to --backend {engine}",
+                     repr(getattr(args, name)))
+    for name in ("perturb", "log_trials"):
+        if getattr(args, name) < 0:
+            fail("--" + name.replace("_", "-"), "a number >= 0", repr(getattr(args, name)))
 
 
 def _finish(frame, det, args, segmentation=None, scene=None, labelled=None) -> None:
@@ -107,15 +147,12 @@ def _log_labelled(rec, scene, grasps, outcomes, gripper) -> None:
 def _label(scene, grasps, gripper, args):
     """Run the trials of the ``evaluate`` settings in ``args``; prints the table, returns the outcomes."""
     import mjxgrasp as mg
-    from .trials.evaluate import default_backend
     from .report import outcome_table
 
-    backend = default_backend() if args.backend == "auto" else args.backend
+    backend = _backend(args)
     perturb = mg.Perturbation(n=args.perturb) if args.perturb else None
     t0 = time.perf_counter()
-    engine = dict(workers=args.workers) if backend == "mujoco" else dict(batch_size=args.batch_size, impl=args.impl)
-    if args.log_trials < 0:
-        raise ValueError(f"--log-trials: expected a number of trials >= 0, got {args.log_trials}")
+    engine = {name: getattr(args, name) for name in _ENGINE_OPTIONS[backend]}
     record = np.flatnonzero(grasps.valid)[:args.log_trials] if args.rrd else None    # recorded as they run
     out = mg.evaluate(scene, grasps, gripper, backend=backend, perturb=perturb, seed=args.seed, record=record,
                       **engine)
@@ -234,8 +271,7 @@ def _cmd_scene(args) -> None:
     import mjxgrasp as mg
 
     scene = mg.Scene.packaged_food(n_objects=args.n_objects, seed=args.seed, support=args.support)
-    with open(args.out, "w") as f:
-        f.write(scene.to_mjcf())
+    write_text(args.out, scene.to_mjcf())
     from .report import table
 
     rows = [[i, o.name, o.shape, f"{1000 * 2 * max(o.half_extents()):.0f}", f"{1000 * o.mass:.0f}",
@@ -246,9 +282,8 @@ def _cmd_scene(args) -> None:
     if args.render or args.rrd:
         frame = scene.render_depth(camera, noise=mg.DepthNoise() if args.noise else None, seed=args.seed)
     if args.render:
-        import numpy as np
-
-        np.save(args.render, frame.depth)
+        with atomic_path(args.render) as tmp, open(tmp, "wb") as f:
+            np.save(f, frame.depth)
         print(f"wrote {args.render} ({camera.width}x{camera.height} depth in metres, 0 = missing)")
     if args.rrd:
         from . import log
@@ -366,6 +401,7 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``mjxgrasp`` command; returns the exit status."""
     args = build_parser().parse_args(argv)
     try:
+        _check_args(args)
         args.func(args)
     except (ValueError, ImportError) as e:
         print(f"mjxgrasp {args.command}: error: {e}", file=sys.stderr)

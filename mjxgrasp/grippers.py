@@ -41,6 +41,7 @@ from typing import Mapping
 import numpy as np
 
 from ._checks import fail, float_array, positive_number
+from .files import write_text
 
 __all__ = ["SuctionCup", "ParallelJaw", "MjcfFragment", "check_gripper", "mjcf_document", "GRIPPER_OPTION",
            "write_standalone_scenes"]
@@ -659,7 +660,7 @@ def write_standalone_scenes(directory=None) -> list:
     for fname, text in (("parallel_jaw.xml", ParallelJaw().standalone_mjcf()),
                         ("suction_gripper.xml", SuctionCup().standalone_mjcf())):
         path = directory / fname
-        path.write_text(text)
+        write_text(path, text)
         out.append(path)
     return out
 

@@ -9,12 +9,10 @@ labelled it. :func:`read_labelled` gives back the GraspSet and the Outcomes, row
 
 from __future__ import annotations
 
-import json
-from pathlib import Path
-
 import numpy as np
 
 from ._checks import fail
+from .files import write_json
 from .grasps import GraspSet
 from .io import read_json
 from .outcomes import Outcomes
@@ -66,12 +64,9 @@ def read_labelled(records) -> tuple[GraspSet, Outcomes]:
 
 
 def write_labelled(path, grasps: GraspSet, outcomes: Outcomes) -> None:
-    """Write :func:`labelled_records` to ``path`` as a JSON list (through a temporary file, so a
-    killed write leaves the previous file intact)."""
-    path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(labelled_records(grasps, outcomes), indent=1))
-    tmp.replace(path)
+    """Write :func:`labelled_records` to ``path`` as a JSON list (strict JSON, through a temporary
+    file: :func:`mjxgrasp.files.write_json`)."""
+    write_json(path, labelled_records(grasps, outcomes))
 
 
 def load_labelled(path) -> tuple[GraspSet, Outcomes]:

@@ -80,11 +80,16 @@ def test_evaluate_command_labels_candidates_and_writes_outcomes(tmp_path, capsys
     assert "n: expected an integer >= 1" in capsys.readouterr().err
 
 
+def _not_json(constant: str):
+    raise ValueError(f"not JSON: {constant}")
+
+
 def test_boxes_command_prints_boxes_per_object_and_writes_a_recording(tmp_path, capsys):
     out, rrd = tmp_path / "boxes.json", tmp_path / "boxes.rrd"
     assert cli.main(["boxes", "--preset", "packaged_food", "--seed", "0", "--out", str(out), "--rrd", str(rrd)]) == 0
     text = capsys.readouterr().out
-    records = json.loads(out.read_text())
+    records = json.loads(out.read_text(), parse_constant=_not_json)       # strict JSON: no NaN
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["boxes.json", "boxes.rrd"]   # no temporary files left
     objects = {r["object"] for r in records["boxes"]}
     assert len(objects) == 6 and all(f" {i}  " in text for i in objects)          # one table row per object
     assert "kept/hypotheses" in text and "hypotheses: kept" in text and rrd.stat().st_size > 0

@@ -311,6 +311,38 @@ def _warp_data_sizes(model, batch_size: int) -> dict:
     return {"naconmax": batch_size * MJX_MAX_CONTACTS, "njmax": int(njmax)}
 
 
+#: A batch's device memory is estimated as this many copies of its trials' ``mjx.Data`` (the scan's
+#: carry, the step's input and output, the solver's temporaries); a batch whose estimate exceeds
+#: the device's memory is refused before anything is allocated (:func:`_check_batch_memory`).
+BATCH_MEMORY_FACTOR = 4
+
+
+def _device_memory() -> int:
+    """Bytes of memory of JAX's default device (a GPU's allocator limit; the host's RAM for a CPU)."""
+    stats = jax.devices()[0].memory_stats() or {}
+    if "bytes_limit" in stats:
+        return int(stats["bytes_limit"])
+    return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+
+
+def _data_bytes(d) -> int:
+    return int(sum(x.nbytes for x in jax.tree_util.tree_leaves(d) if hasattr(x, "nbytes")))
+
+
+def _check_batch_memory(engine: "_Engine", batch_size: int) -> None:
+    """Refuse a ``batch_size`` whose trials cannot fit the device (:data:`BATCH_MEMORY_FACTOR`),
+    before any allocation: the bytes of a trial's data, measured on the unbatched data (MuJoCo
+    Warp's grows with the batch's contact list: measured at two sizes and extrapolated)."""
+    per_trial, shared = engine.trial_bytes()
+    need = BATCH_MEMORY_FACTOR * (shared + per_trial * batch_size)
+    have = _device_memory()
+    if need > have:
+        fits = max(1, int((have / BATCH_MEMORY_FACTOR - shared) // per_trial))
+        fail("batch_size", f"a batch that fits the device's {have / 1e9:.1f} GB: at most about {fits:,} trials "
+             f"({engine.impl}, about {BATCH_MEMORY_FACTOR * per_trial / 1e3:.0f} kB a trial)",
+             f"{batch_size:,} (about {need / 1e9:,.0f} GB)")
+
+
 class _Engine:
     """The trial model on the device, its compiled rollout and its initial data per batch size."""
 
@@ -343,6 +375,16 @@ class _Engine:
         self.rules = gripper_rules(gripper)
         self.rollout = _make_rollout(self.layout, self.schedule, self.rules, (geometry.arrays, geometry.geom_object),
                                      efc_layout)
+
+    def trial_bytes(self) -> tuple[int, int]:
+        """(bytes per trial, bytes shared by the batch) of the initial data (:func:`_check_batch_memory`)."""
+        from mujoco import mjx
+
+        if self.impl != "warp":
+            return _data_bytes(self._data[0]), 0
+        one, two = (_data_bytes(mjx.make_data(self.model, impl="warp", **_warp_data_sizes(self.model, b)))
+                    for b in (1, 2))
+        return two - one, 2 * one - two
 
     def data(self, batch_size: int):
         """The unbatched initial ``mjx.Data`` (Warp's is sized for ``batch_size`` trials)."""
@@ -421,6 +463,7 @@ def run_trials_mjx(scene: Scene, grasps: GraspSet, gripper, config: TrialConfig 
     oi = None if object_index is None else int(object_index)
     engine = _engine(scene.to_mjcf(), gripper, config, oi, impl, _Ref((scene,)))
     bs = int(batch_size or default_batch_size(len(rows), impl))
+    _check_batch_memory(engine, bs)
     d0 = engine.data(bs)
     inputs = (np.asarray(grasps.position[rows], np.float32), np.asarray(grasps.rotation[rows], np.float32),
               np.asarray(scales[rows], np.float32), lift_directions(config, grasps.rotation[rows]).astype(np.float32))

@@ -17,7 +17,7 @@ rules and labels are :mod:`mjxgrasp.trials.rules`; this module only *runs* them 
   state) counts as non-finite: ``invalid: unstable simulation``.
 
 Cores are used by a process pool (``workers``; threads do not help: the per-step Python work
-holds the GIL). The model and the schedule are sent to each worker once; blocks take every
+holds the GIL) whose workers end with their parent, even a killed one (:mod:`mjxgrasp.workers`). The model and the schedule are sent to each worker once; blocks take every
 n-th trial, so that a run of neighbouring candidates that end early (all in collision, say)
 spreads over the workers. No randomness anywhere: the same inputs give bitwise identical
 :class:`Outcomes`, whatever the number of workers or the block size.
@@ -41,10 +41,7 @@ cylinders collide as prism hulls there (:mod:`mjxgrasp.world.collision`).
 from __future__ import annotations
 
 import copy
-import multiprocessing
-import os
-import warnings
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import as_completed
 from functools import lru_cache
 from typing import NamedTuple
 
@@ -61,6 +58,7 @@ from ..kernels.precision import full_precision
 from ..outcomes import Outcomes
 from ..progress import progress
 from ..world.render import RENDER_GROUPS
+from ..workers import default_workers, process_pool
 from ..world.scene import Scene
 from .protocol import DEFAULT_CONFIG, SUCTION_CONFIG, TrialConfig, wrist_target
 from .inputs import checked_inputs, unsimulated
@@ -301,25 +299,6 @@ def _run_block(shared: _Shared, pos, quat, lift_dirs, scales, record):
     return fields, {j: r.steps() for j, r in recorders.items()}
 
 
-def _pool(workers: int, shared: _Shared) -> ProcessPoolExecutor:
-    """A process pool of ``workers`` holding ``shared`` (sent once per worker), forked where the
-    platform can (workers then need no ``__main__`` guard in the caller's script); workers run only
-    MuJoCo C, never JAX, so JAX's warning about forking a multithreaded process does not apply and
-    is silenced."""
-    methods = multiprocessing.get_all_start_methods()
-    context = multiprocessing.get_context("fork" if "fork" in methods else "spawn")
-    pool = ProcessPoolExecutor(workers, mp_context=context, initializer=_set_worker_shared, initargs=(shared,))
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", message=".*fork.*", category=RuntimeWarning)
-        for _ in range(workers):                   # start the workers now, inside the filter
-            pool.submit(int)
-    return pool
-
-
-def _default_workers() -> int:
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-
-
 def run_trials(scene: Scene, grasps: GraspSet, gripper, config: TrialConfig | None = None, *,
                object_index: int | None = None, scales=None, workers: int | None = 1, record=None) -> Outcomes:
     """Run one trial per valid grasp on MuJoCo C and label it (jaw or cup: module docstring).
@@ -355,7 +334,7 @@ def run_trials(scene: Scene, grasps: GraspSet, gripper, config: TrialConfig | No
     config, scales = checked_inputs(scene, grasps, gripper, config, object_index, scales)
     n = len(grasps)
     if workers is None:
-        workers = _default_workers()
+        workers = default_workers()
     if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
         fail("workers", "None or an integer >= 1", repr(workers))
     recorded = check_record(record, grasps)
@@ -382,7 +361,8 @@ def run_trials(scene: Scene, grasps: GraspSet, gripper, config: TrialConfig | No
                     parts.append(_run_block(shared, *args))
                     bar.update(len(b))
         else:
-            with _pool(workers, shared) as pool, progress(len(rows), "trials") as bar:   # forked before the bar's thread
+            with process_pool(workers, _set_worker_shared, (shared,)) as pool, \
+                    progress(len(rows), "trials") as bar:                              # forked before the bar's thread
                 futures = {pool.submit(_run_worker_block, *args): len(b) for args, b in zip(block_args, blocks)}
                 for future in as_completed(futures):
                     bar.update(futures[future])
