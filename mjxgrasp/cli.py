@@ -63,16 +63,12 @@ def _write_json(path: str, payload) -> None:
 
 @contextmanager
 def _recording(path: str):
-    """A rerun recording to the file ``path``: written to a temporary file beside it, which replaces
-    ``path`` (announced) when the block ends without an error (:func:`mjxgrasp.files.atomic_path`)."""
+    """A rerun recording that replaces the file ``path`` when the block ends without an error
+    (:func:`mjxgrasp.log.saved_recording`), announced."""
     from . import log
 
-    with atomic_path(path) as tmp:
-        rec = log.recording(path=tmp)
-        try:
-            yield rec
-        finally:
-            rec.disconnect()
+    with log.saved_recording(path) as rec:
+        yield rec
     print(f"wrote {path} (open with: rerun {path})")
 
 

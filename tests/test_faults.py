@@ -166,3 +166,19 @@ def test_a_batch_that_cannot_fit_is_refused_before_allocating(impl, batch_size):
     scene = box_scene((0.02, 0.02, 0.02), 0.2)
     with pytest.raises(ValueError, match=r"batch_size: expected a batch that fits the device's .* GB: at most about"):
         run_trials_mjx(scene, grasps([0.0, 0.0, 0.02]), mg.ParallelJaw.franka(), batch_size=batch_size, impl=impl)
+
+
+def test_a_failed_recording_keeps_the_previous_rrd(tmp_path):
+    pytest.importorskip("rerun")
+    from mjxgrasp import log
+
+    path = tmp_path / "run.rrd"
+    with log.saved_recording(path) as rec:
+        log.log_scene(rec, box_scene((0.02, 0.02, 0.02), 0.2))
+    good = path.read_bytes()
+    assert len(good) > 0
+    with pytest.raises(RuntimeError):
+        with log.saved_recording(path) as rec:
+            log.log_scene(rec, box_scene((0.03, 0.03, 0.03), 0.2))
+            raise RuntimeError("the run failed")
+    assert path.read_bytes() == good and sorted(p.name for p in tmp_path.iterdir()) == ["run.rrd"]

@@ -47,12 +47,12 @@ high), evaluated with the degree-6 polynomial fit of matplotlib's viridis by Mat
 
 from __future__ import annotations
 
-from .common import SEGMENTATION_OFFSET, VISIBLE_GEOM_GROUPS, blueprint, recording, viridis
+from .common import SEGMENTATION_OFFSET, VISIBLE_GEOM_GROUPS, blueprint, recording, saved_recording, viridis
 from .frames import log_depth_frame, log_grasps, log_quality, log_segmentation, log_suction
 from .scene import log_scene, object_entity
 from .trials import FORCE_SCALE, log_outcomes, log_trials
 from .boxes import log_box_grasps, log_boxes
 
-__all__ = ["viridis", "blueprint", "recording", "log_depth_frame", "log_quality", "log_grasps",
+__all__ = ["viridis", "blueprint", "recording", "saved_recording", "log_depth_frame", "log_quality", "log_grasps",
            "log_suction", "log_scene", "log_segmentation", "log_trials", "log_outcomes", "log_boxes",
            "log_box_grasps", "object_entity", "SEGMENTATION_OFFSET", "VISIBLE_GEOM_GROUPS", "FORCE_SCALE"]

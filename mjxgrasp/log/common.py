@@ -3,9 +3,12 @@ the blueprint and recordings."""
 
 from __future__ import annotations
 
+from contextlib import contextmanager
+
 import numpy as np
 
 from .._checks import fail
+from ..files import atomic_path
 
 
 CAMERA = "world/camera"
@@ -116,9 +119,11 @@ def recording(application_id: str = "mjxgrasp", path=None, *, recording_id: str 
     """A new rerun recording stream with mjxgrasp's layout.
 
     The stream is a fresh ``rerun.RecordingStream`` (never rerun's global one). With a
-    ``path`` it writes to that ``.rrd`` file: ``rec.flush()`` writes what is pending,
+    ``path`` it writes to that ``.rrd`` file as it goes: ``rec.flush()`` writes what is pending,
     ``rec.disconnect()`` (or the end of the process) finishes the file with its footer,
-    which ``rerun.chunk.RrdReader(path).store()`` needs. Without
+    which ``rerun.chunk.RrdReader(path).store()`` needs; a process killed before that leaves a
+    partial file, so to replace a file only once the recording is whole use
+    :func:`saved_recording`. Without
     one it buffers until a sink is attached (``rec.spawn()``, ``rec.connect_grpc()``,
     ``rec.save(...)``); the buffered data is forwarded to the sink.
 
@@ -145,3 +150,17 @@ def recording(application_id: str = "mjxgrasp", path=None, *, recording_id: str 
         rec.send_blueprint(bp)
     rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     return rec
+
+
+@contextmanager
+def saved_recording(path, application_id: str = "mjxgrasp", **options):
+    """``with saved_recording(path) as rec:`` a :func:`recording` that is written to a temporary
+    file beside ``path`` and replaces ``path`` only when the block ends without an error (a killed
+    or failed run leaves the previous file as it was: :func:`mjxgrasp.files.atomic_path`);
+    ``options`` as :func:`recording`'s."""
+    with atomic_path(path) as tmp:
+        rec = recording(application_id, tmp, **options)
+        try:
+            yield rec
+        finally:
+            rec.disconnect()
