@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
-import json
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from ._checks import bool_array, fail, float_array
+from .files import write_json
+from .io import read_json
 
 __all__ = ["GraspSet", "frames_from_approach"]
 
@@ -21,20 +23,75 @@ def frames_from_approach(approach: np.ndarray, reference: np.ndarray | None = No
     closing direction of a suction cup: deterministic for a given approach.
 
     Args:
-      approach: (N, 3) unit vectors.
-      reference: (3,) preferred x direction.
+      approach: (N, 3) direction vectors (normalised here); every row finite and non-zero,
+        else a ValueError names ``approach`` and the rows (a zero vector has no frame).
+      reference: (3,) preferred x direction, finite and non-zero (normalised here).
 
     Returns:
       (N, 3, 3) float32 rotations, columns (x, y, z).
     """
-    z = approach / np.linalg.norm(approach, axis=-1, keepdims=True)
-    ref = np.array([1.0, 0.0, 0.0]) if reference is None else np.asarray(reference, float)
+    approach = _numbers("approach", approach, (3,), "direction vectors")
+    if approach.ndim != 2 or approach.shape[1] != 3:
+        fail("approach", "an (N, 3) array of direction vectors", f"shape {approach.shape}")
+    z = approach / _nonzero_norms("approach", approach)[:, None]
+    ref = np.array([1.0, 0.0, 0.0]) if reference is None else float_array("reference", reference, (3,), np.float64)
+    if not np.linalg.norm(ref) > 1e-9:
+        fail("reference", "a non-zero (3,) direction", ref.tolist())
+    ref = ref / np.linalg.norm(ref)
     alt = np.array([0.0, 1.0, 0.0]) if abs(ref[1]) < 0.9 else np.array([0.0, 0.0, 1.0])
     use = np.where(np.abs(z @ ref)[:, None] > 0.99, alt, ref)
     x = use - np.sum(use * z, axis=-1, keepdims=True) * z
     x /= np.linalg.norm(x, axis=-1, keepdims=True)
     y = np.cross(z, x)
     return np.stack([x, y, z], axis=-1).astype(np.float32)
+
+
+def _nonzero_norms(name: str, vectors: np.ndarray) -> np.ndarray:
+    """(N,) float64 norms of (N, 3) ``vectors``, or a ValueError naming ``name`` and the rows
+    that are zero or not finite."""
+    norm = np.linalg.norm(vectors.astype(np.float64), axis=-1)
+    bad = np.flatnonzero(~(np.isfinite(norm) & (norm > 1e-9)))
+    if len(bad):
+        listed = ", ".join(str(int(i)) for i in bad[:10]) + (f" and {len(bad) - 10} more" if len(bad) > 10 else "")
+        fail(name, "finite non-zero vectors (a zero vector has no direction)",
+             f"zero or non-finite vectors in rows {listed}")
+    return norm
+
+
+def _short(value, limit: int = 80) -> str:
+    """``repr`` of ``value`` (an array as its list), cut to ``limit`` characters."""
+    text = repr(value.tolist() if isinstance(value, np.ndarray) else value)
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
+def _bad_row(value, row_shape: tuple):
+    """``(i, row)``: the first row of ``value`` that is not an array of real numbers of
+    ``row_shape``; None if every row is (or ``value`` has no rows)."""
+    if isinstance(value, (str, bytes)) or not hasattr(value, "__iter__"):
+        return None
+    for i, row in enumerate(value):
+        try:
+            r = np.asarray(row)
+        except ValueError:                                  # rows within the row of different lengths
+            return i, row
+        if r.dtype.kind not in "fiu" or r.shape != row_shape:
+            return i, row
+    return None
+
+
+def _numbers(name: str, value, row_shape: tuple, what: str) -> np.ndarray:
+    """``value`` as an array of real numbers (shape unchecked), or a ValueError naming ``name``
+    and the first row (of ``row_shape``) that holds something else: a string, None (a NaN written
+    to JSON as null), a bool, rows of different lengths."""
+    try:
+        arr = np.asarray(value)
+    except ValueError:                                      # rows of different lengths
+        arr = None
+    if arr is not None and arr.dtype.kind in "fiu":
+        return arr
+    bad = _bad_row(value, row_shape)
+    got = _short(value) if bad is None else f"row {bad[0]}: {_short(bad[1])}"
+    fail(name, f"real numbers ({what})", got)
 
 
 def _tcp_vector(tcp_offset) -> np.ndarray:
@@ -64,6 +121,11 @@ def _rotation_error(rot: np.ndarray) -> np.ndarray:
 
 #: Tolerance of the rotation and approach checks of :class:`GraspSet` (float32 frames).
 FRAME_TOL = 1e-3
+#: Per field of :class:`GraspSet`: the shape of one row and what its numbers are.
+_ROWS = {"position": ((3,), "metres"), "approach": ((3,), "unit vectors"),
+         "rotation": ((3, 3), "rotation matrices"), "score": ((), "scores"), "uv": ((2,), "pixels")}
+#: The keys every record of :meth:`GraspSet.from_records` needs.
+_RECORD_KEYS = ("position", "approach", "rotation")
 
 
 @dataclass(frozen=True)
@@ -75,7 +137,9 @@ class GraspSet:
     Hand-made grasps need only ``position`` and one of ``rotation`` / ``approach``:
     ``GraspSet(position=p, rotation=r)`` takes the approach from the rotation's z column,
     ``GraspSet(position=p, approach=a)`` the frames of :func:`frames_from_approach`; the score
-    defaults to 0, ``uv`` to NaN (no pixel) and every row is valid.
+    defaults to 0, ``uv`` to NaN (no pixel) and every row is valid. Every field must hold real
+    numbers: anything else (strings, None) is a ValueError naming the field and the first row
+    that holds it.
 
     Attributes:
       position: (N, 3) metres, tool centre point: for suction the cup centre's contact
@@ -99,13 +163,16 @@ class GraspSet:
     frame: str = "world"
 
     def __post_init__(self):
-        pos = np.asarray(self.position)
+        pos = _numbers("position", self.position, *_ROWS["position"])
         if pos.ndim != 2 or pos.shape[1] != 3:
             fail("position", "an (N, 3) array of metres", f"shape {pos.shape}")
         n = pos.shape[0]
         for name, default in (("score", np.zeros(n)), ("uv", np.full((n, 2), np.nan)), ("valid", np.ones(n, bool))):
             if getattr(self, name) is None:
                 object.__setattr__(self, name, default)
+        for name in ("approach", "rotation", "score", "uv"):
+            if getattr(self, name) is not None:
+                object.__setattr__(self, name, _numbers(name, getattr(self, name), *_ROWS[name]))
         valid = bool_array("valid", self.valid, (n,))
         if self.rotation is None and self.approach is None:
             fail("rotation", "(N, 3, 3) gripper frames, or an approach (N, 3) to derive them from", "neither")
@@ -164,8 +231,9 @@ class GraspSet:
         Returns:
           A GraspSet with all N rows valid and uv NaN.
         """
-        if np.ndim(poses) == 2:
-            fail("poses", "an (N, 4, 4) stack (pass a single pose as pose[None])", f"shape {np.shape(poses)}")
+        poses = _numbers("poses", poses, (4, 4), "4x4 transforms, metres")
+        if poses.ndim == 2:
+            fail("poses", "an (N, 4, 4) stack (pass a single pose as pose[None])", f"shape {poses.shape}")
         poses = float_array("poses", poses, (None, 4, 4), np.float64)
         _check_worst(np.abs(poses[:, 3] - [0.0, 0.0, 0.0, 1.0]).max(axis=-1), 1e-6,
                      "last row [0, 0, 0, 1]")
@@ -239,7 +307,48 @@ class GraspSet:
                  "approach": c.approach[i].tolist(), "rotation": c.rotation[i].tolist(),
                  "uv": c.uv[i].tolist(), "frame": c.frame} for i in range(len(c))]
 
+    @classmethod
+    def from_records(cls, records) -> GraspSet:
+        """The grasps of :meth:`to_records`' dicts, in record order (all rows valid unless a record says
+        otherwise).
+
+        Every record needs ``position`` (metres), ``approach`` and ``rotation``; optional are
+        ``score`` (default 0; None, a non-finite score written to JSON, is -inf), ``uv`` (default
+        or None entries: NaN), ``valid`` (default True) and ``frame`` (default "world", one for
+        all records); other keys (``rank``, labels) are ignored, so labelled records read too.
+        Non-numbers are a ValueError naming the field and the row (:class:`GraspSet`).
+        """
+        if isinstance(records, (str, bytes, dict)) or not isinstance(records, Sequence):
+            fail("records", "a list of grasp records (dicts)", _short(records))
+        for i, r in enumerate(records):
+            missing = [k for k in _RECORD_KEYS if not isinstance(r, dict) or k not in r]
+            if missing:
+                fail("records", f"dicts with {', '.join(_RECORD_KEYS)}", f"record {i} without {missing}: {_short(r)}")
+        frames = {r.get("frame", "world") for r in records}
+        if len(frames) > 1:
+            fail("records", "records of one frame", sorted(map(repr, frames)))
+        frame = frames.pop() if frames else "world"
+        if not records:
+            return cls(np.zeros((0, 3)), rotation=np.zeros((0, 3, 3)), frame=frame)
+        score = [r.get("score", 0.0) for r in records]
+        return cls(position=[r["position"] for r in records], approach=[r["approach"] for r in records],
+                   rotation=[r["rotation"] for r in records], score=[-np.inf if s is None else s for s in score],
+                   uv=[_uv_or_nan(r.get("uv")) for r in records],
+                   valid=np.array([r.get("valid", True) for r in records]), frame=frame)
+
+    @classmethod
+    def from_json(cls, path) -> GraspSet:
+        """:meth:`from_records` of a JSON file written by :meth:`to_json`."""
+        return cls.from_records(read_json(path, "path", "grasps JSON file (GraspSet.to_json)"))
+
     def to_json(self, path) -> None:
-        """Write :meth:`to_records` to ``path`` as a JSON list."""
-        with open(path, "w") as f:
-            json.dump(self.to_records(), f, indent=1)
+        """Write :meth:`to_records` to ``path`` as a JSON list: strict JSON (NaN as null), through a
+        temporary file renamed over ``path`` (:func:`mjxgrasp.files.write_json`)."""
+        write_json(path, self.to_records())
+
+
+def _uv_or_nan(uv):
+    """A record's ``uv`` with JSON nulls (no pixel) as NaN."""
+    if uv is None:
+        return [np.nan, np.nan]
+    return [np.nan if v is None else v for v in uv] if isinstance(uv, (list, tuple)) else uv

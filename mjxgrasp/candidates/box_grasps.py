@@ -27,7 +27,9 @@ normal is ``n = +-rotation[:, i]`` and the face centre ``f = centre + n h_i``.
 
 1. ``padding``: the box slot is padding;
 2. ``not visible``: ``viewpoint`` given and the face turned away from it,
-   ``(viewpoint - f) . n <= 0``;
+   ``(viewpoint - f) . n <= 0``. A viewpoint inside a box (or on its surface) sees none of
+   its faces, and a camera cannot be there: it is a ValueError naming ``viewpoint`` (most
+   likely a position in another frame than the boxes', or the objects' centre);
 3. ``occluded``: the point ``f + n d`` (``d`` = :data:`OCCLUSION_TOLERANCE`) lies in
    another box of the same object (grown by ``d``): the face touches or is covered by an
    adjacent part;
@@ -153,10 +155,19 @@ def _ranking_terms(boxes: BoxSet, centre, area, approach, down):
 
 
 def _check_args(boxes, gripper, viewpoint):
+    """The checked viewpoint (3,) float64 (None if not given): finite and outside every valid box."""
     if not isinstance(boxes, BoxSet):
         fail("boxes", "an mjxgrasp.BoxSet (from mg.decompose_boxes)", type(boxes).__name__)
     check_gripper(gripper)
-    return None if viewpoint is None else float_array("viewpoint", viewpoint, (3,), np.float64)
+    if viewpoint is None:
+        return None
+    view = float_array("viewpoint", viewpoint, (3,), np.float64)
+    inside = np.argwhere(boxes.contains(view[None])[..., 0])
+    if len(inside):
+        o, b = inside[0]
+        fail("viewpoint", f"a camera position outside every box, in the boxes' frame ({boxes.frame!r}, metres)",
+             f"{view.tolist()} inside box {int(b)} of object {int(boxes.labels[o])}")
+    return view
 
 
 def box_hypotheses(boxes: BoxSet, gripper, *, viewpoint=None, support=None,
@@ -167,7 +178,7 @@ def box_hypotheses(boxes: BoxSet, gripper, *, viewpoint=None, support=None,
       boxes: the boxes (any frame; the grasps come out in it).
       gripper: :class:`mjxgrasp.ParallelJaw` or :class:`mjxgrasp.SuctionCup`.
       viewpoint: optional (3,) metres, the camera position in the boxes' frame (removes faces
-        turned away from it).
+        turned away from it), outside every box.
       support: optional support plane (see :func:`mjxgrasp.candidates.support.support_plane_array`): removes faces resting
         on it and sets "down" for the ranking.
       finger_clearance: optional metres (>= 0, needs ``support``): jaw TCPs are raised

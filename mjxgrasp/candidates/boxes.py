@@ -6,8 +6,10 @@ minimum-volume bounding-box decomposition of seed 000; algorithm and defaults in
 frame (:func:`object_points`: the pixels of each segment, back-projected) or are sampled
 from a mesh surface (``trimesh.sample.sample_surface``).
 
-Degenerate point sets: fewer than 4 finite points, non-finite coordinates or all points
-identical raise a ValueError naming the object; coplanar points give a **flat box** (zero
+Degenerate point sets: fewer than 4 finite points, non-finite coordinates, all points
+identical or a set larger than an object can be (more than
+:data:`mjxgrasp.units.MAX_EXTENT` = 2 m across: points in millimetres) raise a ValueError
+naming the object; coplanar points give a **flat box** (zero
 half-extent along the plane's normal, the plane's minimum-area rectangle) and collinear
 ones a segment (two zero half-extents). Boxes never hold NaN.
 """
@@ -23,6 +25,7 @@ import numpy as np
 from .._checks import fail, int_at_least
 from ..camera import DepthFrame, transform_points
 from ..kernels import boxes as kb
+from ..units import check_extent
 from .support import support_plane_array
 
 __all__ = ["BoxSet", "decompose_boxes", "object_points", "extrude_to_support"]
@@ -160,8 +163,11 @@ def _checked_sets(points, mask) -> list[np.ndarray]:
             fail(name, "finite coordinates (drop missing points first)", f"{bad} points with NaN or inf")
         if len(p) < 4:
             fail(name, "at least 4 points", f"{len(p)} points")
-        if np.all(np.ptp(p, axis=0) == 0):
+        extent = np.ptp(p, axis=0)
+        if np.all(extent == 0):
             fail(name, "points that are not all identical", f"{len(p)} copies of {p[0].tolist()}")
+        check_extent(name, float(extent.max()), "the points of one object", "points in millimetres? multiply by 0.001",
+                     "points ")
         out.append(p.astype(np.float32))
     return out
 

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from .._checks import fail, positive_number
+from ..units import check_extent
 
 __all__ = ["Object", "MeshGeometry", "PRIMITIVES", "MESH_AXES"]
 
@@ -23,7 +24,6 @@ PRIMITIVES = {
 }
 #: Body axes of a mesh object (:meth:`Object.from_mesh`): the file's, or the principal axes of inertia.
 MESH_AXES = ("file", "principal")
-MAX_EXTENT = 2.0          # metres; a larger object is most likely in millimetres
 DEFAULT_DENSITY = 500.0   # kg/m^3, packaged food with air inside (cartons, cups, bottles ~300-1000)
 
 
@@ -103,9 +103,7 @@ class Object:
         if len(size) != n or not all(np.isfinite(s) and s > 0 for s in size):
             names = ", ".join(PRIMITIVES.get(self.shape, ("half_x", "half_y", "half_z")))
             fail("size", f"{n} positive finite numbers ({names}) in metres for {self.name!r}", repr(self.size))
-        if max(size) > MAX_EXTENT / 2:
-            fail("size", f"an object smaller than {MAX_EXTENT} m for {self.name!r} (sizes are metres; "
-                 "millimetres need a scale of 0.001)", f"a largest dimension of {2 * max(size):.3g} m")
+        check_extent("size", 2 * max(size), repr(self.name), "sizes are metres; millimetres need a scale of 0.001")
         object.__setattr__(self, "size", size)
         object.__setattr__(self, "mass", positive_number("mass", self.mass))
         object.__setattr__(self, "friction", positive_number("friction", self.friction))
@@ -157,7 +155,8 @@ class Object:
         """An object from a mesh file (OBJ, STL, PLY, GLB, ... through trimesh).
 
         Units: the file's numbers times ``scale`` are metres (``scale=0.001`` for millimetres);
-        an object larger than 2 m is rejected as most likely in millimetres.
+        an object larger than 2 m is rejected as most likely in millimetres
+        (:data:`mjxgrasp.units.MAX_EXTENT`), a file with non-finite vertex coordinates as broken.
 
         Body frame: its origin is the centre of mass; its axes are the file's (``axes="file"``,
         the default: an object stands in a scene as it stands in its file, "upright" meaning the
@@ -230,24 +229,30 @@ class Object:
 
 
 def _load_mesh(path: Path, label: str, scale: float):
-    """The mesh of ``path`` scaled to metres, checked (readable, triangles, size, volume) and turned
-    outwards; a ValueError names ``path`` or ``scale`` otherwise."""
+    """The mesh of ``path`` scaled to metres, checked (readable, triangles, finite vertices, size,
+    volume) and turned outwards; a ValueError names ``path`` or ``scale`` otherwise.
+
+    The file is read unprocessed so that non-finite vertices are refused (trimesh's processing
+    would drop them and their triangles, leaving a smaller mesh and a wrong mass), then processed
+    (duplicate vertices merged) as trimesh does by default."""
     import trimesh
 
     if not path.is_file():
         fail("path", f"an existing mesh file for {label!r}", f"{str(path)!r} (no such file)")
     try:
-        loaded = trimesh.load(path, force="mesh")
+        loaded = trimesh.load(path, force="mesh", process=False)
     except Exception as e:  # trimesh raises many types for unreadable files
         fail("path", f"a mesh file trimesh can read for {label!r}", f"{str(path)!r}: {type(e).__name__}: {e}")
     if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
         fail("path", f"a mesh with triangles for {label!r}", f"{str(path)!r} with no faces")
-    mesh = loaded.copy()
+    broken = np.flatnonzero(~np.all(np.isfinite(loaded.vertices), axis=1))
+    if len(broken):
+        fail("path", f"a mesh with finite vertex coordinates for {label!r}",
+             f"{str(path)!r} with {len(broken)} vertices of NaN or inf (first: vertex {int(broken[0])})")
+    mesh = loaded.copy().process()
     mesh.apply_scale(positive_number("scale", scale))
-    extent = float(np.max(mesh.extents))
-    if extent > MAX_EXTENT:
-        fail("scale", f"a scale that makes {label!r} smaller than {MAX_EXTENT} m (is the file in "
-             "millimetres? use scale=0.001)", f"{scale} giving a size of {extent:.3g} m")
+    check_extent("scale", float(np.max(mesh.extents)), f"a scale that makes {label!r}",
+                 "is the file in millimetres? use scale=0.001", f"scale={scale} making it ")
     centred = mesh.vertices - mesh.vertices.mean(axis=0)
     thinnest = float(np.linalg.svd(centred, compute_uv=False)[-1]) / np.sqrt(len(centred))
     if thinnest < 1e-6:

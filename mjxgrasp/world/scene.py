@@ -28,6 +28,8 @@ PLACEMENT_GAP = 0.005       # m between the bounding rectangles of neighbouring 
 DROP_HEIGHT = 0.002         # m above the support at which objects are released
 DRAWS_PER_OBJECT = 300      # random positions tried for one object in one placement attempt
 YAW_JITTER_DEG = 20.0       # yaw = k * 90 degrees + up to this much
+PENETRATION_TOL = 0.001     # m: deeper contacts in a scene's start state are interpenetration (settled: ~0.1 mm)
+QUAT_TOL = 0.01             # a pose quaternion whose norm is off 1 by more than this is refused, else normalised
 
 # Packaged food of a meal-preparation line: (product, shape, size in metres, mass in kg, lying).
 # Sizes and masses of common retail products (EU), measured on the packs:
@@ -100,6 +102,45 @@ def _object_xml(obj: Object, index: int, pose: np.ndarray, assets: ET.Element) -
     return body
 
 
+def _object_label(objects, i: int) -> str:
+    """How errors name object ``i``: its index and name."""
+    return f"{i} {objects[i].name!r}"
+
+
+def _checked_poses(poses, objects) -> np.ndarray:
+    """(n, 7) float64 poses of the n ``objects``: finite, quaternions normalised (norms within
+    :data:`QUAT_TOL` of 1, e.g. rounded digits); a ValueError naming ``poses`` and the objects
+    otherwise."""
+    n = len(objects)
+    expected = f"an ({n}, 7) array, per object x, y, z (metres) and a quaternion w, x, y, z"
+    try:
+        arr = np.asarray(poses)
+    except ValueError:                                  # rows of different lengths
+        fail("poses", expected, "rows of different lengths")
+    if arr.dtype.kind not in "fiu" or arr.shape != (n, 7):
+        fail("poses", expected, f"array of shape {arr.shape} and dtype {arr.dtype}")
+    arr = arr.astype(np.float64)
+    broken = np.flatnonzero(~np.all(np.isfinite(arr), axis=1))
+    if len(broken):
+        fail("poses", "finite poses", "NaN or inf in the poses of objects "
+             + ", ".join(_object_label(objects, i) for i in broken))
+    norm = np.linalg.norm(arr[:, 3:], axis=1)
+    off = np.flatnonzero(np.abs(norm - 1.0) > QUAT_TOL)
+    if len(off):
+        fail("poses", f"unit quaternions (w, x, y, z) in columns 3-6 (norm within {QUAT_TOL:g} of 1)",
+             ", ".join(f"norm {norm[i]:.3g} for object {_object_label(objects, i)}" for i in off))
+    arr[:, 3:] /= norm[:, None]
+    return arr
+
+
+def _object_of_geom(model, objects) -> np.ndarray:
+    """(ngeom,) int32: object index of every geom of a scene model, -1 for the support (world body)."""
+    body_to_object = np.full(model.nbody, -1, np.int32)
+    for i, obj in enumerate(objects):
+        body_to_object[model.body(f"object{i}_{obj.name}").id] = i
+    return body_to_object[model.geom_bodyid]
+
+
 def _support_tree(support: str) -> ET.Element:
     if support not in SUPPORTS:
         fail("support", f"one of {SUPPORTS}", repr(support))
@@ -166,10 +207,20 @@ class Scene:
     World frame: z up, metres; the support's top surface (table top, tray or bin floor) is
     z = 0. Object ``i`` is the MJCF body ``object{i}_{name}`` with a free joint.
 
+    A Scene built directly, ``Scene(objects, support, poses)``, starts at ``poses`` as given
+    (call :meth:`settled` to let it come to rest), and they must be a state that can happen: an
+    (n, 7) finite array, unit quaternions (a norm within :data:`QUAT_TOL` = 0.01 of 1 is
+    normalised), and no interpenetration: no two objects, and no object and the support,
+    overlap by more than :data:`PENETRATION_TOL` = 1 mm in the collision model the trials
+    simulate (one ``mj_forward``; a settled scene's resting contacts are ~0.1 mm deep, objects
+    placed exactly touching 0 mm). Else a ValueError names ``poses`` and the objects. An
+    object wholly below the support, not in it, is not interpenetration (:meth:`settled`
+    reports it as fallen through).
+
     Attributes:
       objects: the objects, in segmentation-id order.
       support: "table", "tray" or "bin".
-      poses: (n, 7) settled poses, position (m) and quaternion (w, x, y, z).
+      poses: (n, 7) float64 settled poses, position (m) and unit quaternion (w, x, y, z).
       seed: the placement seed.
     """
 
@@ -177,6 +228,37 @@ class Scene:
     support: str
     poses: np.ndarray
     seed: int = 0
+
+    def __post_init__(self):
+        if not isinstance(self.objects, (list, tuple)):
+            fail("objects", "a sequence of mjxgrasp.Object", type(self.objects).__name__)
+        if not all(isinstance(o, Object) for o in self.objects):
+            fail("objects", "a sequence of mjxgrasp.Object", [type(o).__name__ for o in self.objects])
+        object.__setattr__(self, "objects", tuple(self.objects))
+        object.__setattr__(self, "poses", _checked_poses(self.poses, self.objects))
+        object.__setattr__(self, "seed", nonnegative_int("seed", self.seed))
+        self._check_no_interpenetration()
+
+    def _check_no_interpenetration(self) -> None:
+        """Fail on ``poses`` where contacts at the start (collision model, one ``mj_forward``)
+        are deeper than :data:`PENETRATION_TOL`, naming each pair and its deepest overlap."""
+        import mujoco
+
+        model = self._collision_model
+        data = mujoco.MjData(model)
+        mujoco.mj_forward(model, data)
+        owner = _object_of_geom(model, self.objects)
+        contacts = data.contact
+        depth = {}
+        for k in np.flatnonzero(contacts.dist[:data.ncon] < -PENETRATION_TOL):
+            pair = tuple(sorted((int(o) for o in owner[contacts.geom[k]]), key=lambda o: (o < 0, o)))   # support last
+            depth[pair] = max(depth.get(pair, 0.0), -float(contacts.dist[k]))
+        if depth:
+            name = {-1: f"the {self.support}", **{i: _object_label(self.objects, i) for i in range(len(self.objects))}}
+            fail("poses", f"objects that do not interpenetrate each other or the {self.support} "
+                 f"(by at most {PENETRATION_TOL * 1e3:g} mm)",
+                 ", ".join(f"{name[a]} and {name[b]} overlapping by {d * 1e3:.3g} mm"
+                           for (a, b), d in sorted(depth.items())))
 
     # ---- construction -------------------------------------------------------------------
     @classmethod
@@ -238,9 +320,7 @@ class Scene:
         collision shapes of the trial model (cylinders as prism hulls, :mod:`mjxgrasp.world.collision`)."""
         import mujoco
 
-        root = ET.fromstring(self.to_mjcf())
-        prism_hulls(root)                          # the trial model's collision shapes
-        model = mujoco.MjModel.from_xml_string(ET.tostring(root, encoding="unicode"))
+        model = self._collision_model
         data = mujoco.MjData(model)
         steps = int(SETTLE_SECONDS / model.opt.timestep)
         for step in range(steps):
@@ -250,13 +330,25 @@ class Scene:
         poses = data.qpos.reshape(-1, 7).copy()
         lost = ~np.all(np.isfinite(poses), axis=1) | ~(poses[:, 2] >= -FALLEN_DEPTH)
         if np.any(lost):
-            which = ", ".join(f"{i} {self.objects[i].name!r} (z = {poses[i, 2]:.3g} m)" for i in np.flatnonzero(lost))
+            which = ", ".join(f"{_object_label(self.objects, i)} (z = {poses[i, 2]:.3g} m)"
+                              for i in np.flatnonzero(lost))
             fail("objects", f"objects that rest stably on the {self.support}",
                  f"objects that fell through it or diverged while settling: {which}")
         poses[:, 3:] /= np.linalg.norm(poses[:, 3:], axis=1, keepdims=True)
         return Scene(self.objects, self.support, poses, self.seed)
 
     # ---- models -------------------------------------------------------------------------
+    @cached_property
+    def _collision_model(self):
+        """The scene's ``mujoco.MjModel`` with the collision shapes of the trial model (cylinders as
+        prism hulls, :mod:`mjxgrasp.world.collision`), at the scene's poses; compiled once per Scene,
+        for the start check and :meth:`settled` (which does not change it)."""
+        import mujoco
+
+        root = ET.fromstring(self.to_mjcf())
+        prism_hulls(root)
+        return mujoco.MjModel.from_xml_string(ET.tostring(root, encoding="unicode"))
+
     def to_mjcf(self) -> str:
         """The scene as an MJCF string; the objects' body poses are the settled ones (made once per
         Scene: every model of the scene, the trial models included, starts from this string)."""
@@ -328,11 +420,7 @@ class Scene:
 
     def segment_of_geom(self) -> np.ndarray:
         """(ngeom,) int32: object index of every geom, -1 for the support (world body)."""
-        model, _ = self.render_model
-        body_to_object = np.full(model.nbody, -1, np.int32)
-        for i in range(len(self.objects)):
-            body_to_object[model.body(f"object{i}_{self.objects[i].name}").id] = i
-        return body_to_object[model.geom_bodyid]
+        return _object_of_geom(self.render_model[0], self.objects)
 
     def render_depth(self, camera: Camera | None = None, *, noise=None, seed: int = 0,
                      engine: str = "mujoco") -> DepthFrame:
