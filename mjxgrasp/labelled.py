@@ -47,18 +47,7 @@ def read_labelled(records) -> tuple[GraspSet, Outcomes]:
         missing = [k for k in _GRASP_KEYS if not isinstance(r, dict) or k not in r]
         if missing:
             fail("records", f"labelled records with {', '.join(_GRASP_KEYS)}", f"record {i} without {missing}")
-    frames = {r["frame"] for r in records}
-    if len(frames) > 1:
-        fail("records", "records of one frame", sorted(frames))
-    n = len(records)
-    grasps = GraspSet(position=np.array([r["position"] for r in records], np.float64).reshape(n, 3),
-                      approach=np.array([r["approach"] for r in records], np.float64).reshape(n, 3),
-                      rotation=np.array([r["rotation"] for r in records], np.float64).reshape(n, 3, 3),
-                      score=np.array([-np.inf if r["score"] is None else r["score"] for r in records], np.float64),
-                      uv=np.array([[np.nan, np.nan] if r["uv"] is None else r["uv"] for r in records],
-                                  np.float64).reshape(n, 2),
-                      valid=np.array([bool(r["valid"]) for r in records], bool).reshape(n),
-                      frame=frames.pop() if frames else "world")
+    grasps = GraspSet.from_records(records)            # non-numbers named by field and row there
     engines = {r.get("engine") for r in records}
     return grasps, Outcomes.from_records(records, engine=engines.pop() if len(engines) == 1 else None)
 
