@@ -3,18 +3,75 @@
 from __future__ import annotations
 
 import numbers
+import warnings
+import reprlib
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from ._checks import bool_array, fail, float_array, positive_number
 
-__all__ = ["Camera", "DepthFrame", "transform_points", "transform_directions"]
+__all__ = ["Camera", "DepthFrame", "transform_points", "transform_directions", "MIN_DEPTH", "MAX_DEPTH",
+           "implausible_depth", "unit_hint"]
+
+MIN_DEPTH = 0.05
+"""Smallest plausible median depth of a frame, metres (see :func:`implausible_depth`)."""
+MAX_DEPTH = 20.0
+"""Largest plausible median depth of a frame, metres (see :func:`implausible_depth`)."""
+DEPTH_RANGE = f"a median valid depth within {MIN_DEPTH:g}..{MAX_DEPTH:g} m (what depth cameras see)"
+_UNITS = {1e-6: "micrometres", 1e-3: "millimetres", 1e3: "kilometres"}
+
+
+def implausible_depth(depth: np.ndarray) -> tuple[float, float | None] | None:
+    """Is this depth image in metres at all? The median of its valid pixels against the sensors' range.
+
+    Depth cameras see from a few centimetres to some tens of metres: Intel RealSense D405
+    0.07-0.5 m, D435 about 0.1-10 m, Azure Kinect 0.25-5.5 m, Zivid 2 0.3-1.2 m, Photoneo
+    PhoXi up to 3.8 m, Stereolabs ZED 2 0.3-20 m; industrial lidars reach farther, but no
+    suction cup is grasped at 20 m (a 2 cm cup would cover under 1 px). The median of the
+    valid (finite, > 0) pixels must therefore lie within [``MIN_DEPTH``, ``MAX_DEPTH``] =
+    [0.05, 20] m; the median, not every pixel, so that stray far returns and sensor noise
+    do not matter. Outside that range the image holds other units: millimetres read as
+    metres put a 0.6 m scene at 600 m, a depth scale 1000x too small puts it at 0.6 mm.
+
+    Args:
+      depth: (H, W) float, metres as given; 0, NaN and inf are missing.
+
+    Returns:
+      ``None`` when plausible (or when no pixel is valid: the caller reports that), else
+      ``(median, factor)``: the median valid depth in metres, and the power of 1000 that
+      brings it into range (1e-3 for millimetres read as metres), or ``None`` if none does.
+    """
+    valid = depth[np.isfinite(depth) & (depth > 0)]
+    if valid.size == 0:
+        return None
+    median = float(np.median(valid))
+    if MIN_DEPTH <= median <= MAX_DEPTH:
+        return None
+    fits = [f for f in (1e-3, 1e3, 1e-6, 1e6, 1e-9, 1e9) if MIN_DEPTH <= median * f <= MAX_DEPTH]
+    return median, (fits[0] if fits else None)
+
+
+def unit_hint(median: float, factor: float | None) -> str:
+    """Words for the unit mistake that :func:`implausible_depth` found, e.g. "median 600 m (x0.001 = 0.6 m:
+    millimetres?)"."""
+    if factor is None:
+        return f"median {median:.4g} m (no power of 1000 brings it into range)"
+    unit = _UNITS.get(factor, f"units of {1 / factor:g} m")
+    return f"median {median:.4g} m (x{factor:g} = {median * factor:.3g} m: {unit}?)"
+
+
+def _array(name: str, value) -> np.ndarray:
+    """``np.asarray(value)``; a ragged nested list is a ValueError naming ``name``."""
+    try:
+        return np.asarray(value)
+    except (ValueError, TypeError):
+        fail(name, "a rectangular array (rows of equal length)", reprlib.repr(value))
 
 
 def _rigid_pose(pose) -> np.ndarray:
     """Check a 4x4 homogeneous rigid transform (orthonormal rotation, det +1)."""
-    m = float_array("pose", pose, (4, 4), np.float64)
+    m = float_array("pose", _array("pose", pose), (4, 4), np.float64)
     r = m[:3, :3]
     if not np.allclose(m[3], [0, 0, 0, 1], atol=1e-6) or not np.allclose(r.T @ r, np.eye(3), atol=1e-4) \
             or np.linalg.det(r) < 0:
@@ -30,7 +87,12 @@ class Camera:
     Attributes:
       fx, fy: focal lengths in pixels (> 0).
       cx, cy: principal point in pixels; pixel (u, v) = (column, row) has its centre at
-        integer coordinates.
+        integer coordinates. A calibrated camera's principal point sits within a few percent
+        of its image's centre; a crop moves it, and a crop that leaves out the optical axis puts
+        it off the image (a warning, which also catches intrinsics of another resolution). More
+        than one image size off the image (``-width <= cx <= 2 width``, the same for ``cy``) is
+        an error: no crop of a sensor's image a quarter of its size or more puts it there, and
+        swapped or normalised values and intrinsics of a much larger image do.
       width, height: image size in pixels.
       pose: (4, 4) float64 camera-to-world transform, or ``None`` (grasps then stay in
         the camera frame). Camera frame: x right, y down, z forward (optical axis).
@@ -47,17 +109,23 @@ class Camera:
     def __post_init__(self):
         for name in ("fx", "fy"):
             object.__setattr__(self, name, positive_number(name, getattr(self, name)))
-        for name in ("cx", "cy"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, numbers.Real) or not np.isfinite(value):
-                fail(name, "a finite number (pixels)", repr(value))
-            object.__setattr__(self, name, float(value))
         for name in ("width", "height"):
             value = getattr(self, name)
             integral = isinstance(value, numbers.Integral) or (isinstance(value, float) and value.is_integer())
             if isinstance(value, bool) or not integral or value < 1:
                 fail(name, "a positive integer number of pixels", repr(value))
             object.__setattr__(self, name, int(value))
+        for name, size in (("cx", self.width), ("cy", self.height)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, numbers.Real) or not np.isfinite(value):
+                fail(name, "a finite number (pixels)", repr(value))
+            if not -size <= value <= 2 * size:
+                fail(name, f"a principal point near the image, {-size:g} <= {name} <= {2 * size:g} px (about "
+                     f"{size / 2:g} for a centred lens; intrinsics of another resolution or normalised?)", repr(value))
+            if not -0.5 <= value <= size - 0.5:
+                warnings.warn(f"{name}: the principal point {value:g} px lies off the {size}-pixel image (a crop that "
+                              "leaves out the optical axis? else intrinsics of another resolution)", stacklevel=3)
+            object.__setattr__(self, name, float(value))
         if self.pose is not None:
             object.__setattr__(self, "pose", _rigid_pose(self.pose))
 
@@ -131,7 +199,9 @@ class DepthFrame:
 
     Attributes:
       depth: (H, W) float32 metres along the optical axis; 0, NaN or +inf = missing.
-        Negative depth is rejected. Integer images (e.g. 16-bit millimetres) must be
+        Negative depth is rejected, and so is a median valid depth outside
+        [``MIN_DEPTH``, ``MAX_DEPTH``] = [0.05, 20] m (other units than metres; see
+        :func:`implausible_depth`). Integer images (e.g. 16-bit millimetres) must be
         converted first (``mjxgrasp.io.load_depth`` does this with a depth scale).
       camera: the :class:`Camera` that took it; ``(camera.height, camera.width) == depth.shape``.
       mask: optional (H, W) bool, pixels that may hold grasps (True = allowed).
@@ -160,6 +230,11 @@ class DepthFrame:
                  f"{int(np.sum(d < 0))} negative pixels")
         if not np.any(np.isfinite(d) & (d > 0)):
             fail("depth", "at least one valid (finite, > 0) pixel", "an image with all pixels missing")
+        bad = implausible_depth(d)
+        if bad:
+            fix = "check its units" if bad[1] is None else f"multiply it by {bad[1]:g}"
+            fail("depth", f"metres, {DEPTH_RANGE}", f"{unit_hint(*bad)}; {fix} (files: "
+                 "mjxgrasp.io.load_depth(path, depth_scale=...))")
         object.__setattr__(self, "depth", d)
         if self.mask is not None:
             object.__setattr__(self, "mask", bool_array("mask", self.mask, want))

@@ -164,7 +164,7 @@ def test_a_batch_that_cannot_fit_is_refused_before_allocating(impl, batch_size):
     if impl not in available_impls():
         pytest.skip(f"no {impl}")
     scene = box_scene((0.02, 0.02, 0.02), 0.2)
-    with pytest.raises(ValueError, match=r"batch_size: expected a batch that fits the device's .* GB: at most about"):
+    with pytest.raises(ValueError, match=r"batch_size: expected a batch that fits the .* GB of .*: at most about"):
         run_trials_mjx(scene, grasps([0.0, 0.0, 0.02]), mg.ParallelJaw.franka(), batch_size=batch_size, impl=impl)
 
 

@@ -11,11 +11,27 @@ import numpy as np
 
 from .._checks import fail, int_at_least, nonnegative_int, odd_int
 from ..camera import DepthFrame, transform_directions, transform_points
+from ..devices import device_memory
 from ..grasps import GraspSet, frames_from_approach
 from ..grippers import SuctionCup
 from ..kernels import suction as ks
 
-__all__ = ["SuctionDetection", "scene_suction_grasps", "detect_suction", "detect_suction_batch", "suction_grasps"]
+__all__ = ["SuctionDetection", "scene_suction_grasps", "detect_suction", "detect_suction_batch", "suction_grasps",
+           "MAX_A", "kernel_bytes", "memory_budget"]
+
+MAX_A = 31
+"""Largest neighbourhood side ``A``, a fixed cap on the cost of compiling the kernel:
+:func:`mjxgrasp.kernels.suction.quality_map` unrolls its ``A * A`` window offsets into the
+compiled program, so compile time and host memory grow with ``A**2`` whatever the image size. Measured on a 2-core
+CPU (160x120 image): A = 5 compiled in 15 s, A = 15 in 69 s (1.0 GB resident), A = 31 (961
+offsets) in 6 min (3.1 GB); A = 301 ran for over 400 s and A = 10,001 grew past 12 GB."""
+
+MEMORY_FRACTION = 0.5
+"""Share of the device's memory (the host's RAM on CPU) that one suction call may take."""
+PIXEL_BYTES = 100
+"""Device bytes per pixel of the suction kernel apart from the window terms (see :func:`kernel_bytes`)."""
+PAIR_BYTES = 16
+"""Device bytes per candidate pair of the pruning step (see :func:`kernel_bytes`)."""
 
 
 @dataclass(frozen=True)
@@ -36,7 +52,9 @@ class SuctionDetection:
 def _check_settings(cup, A, c, T, floor, top_k, max_candidates, normal_window):
     if not isinstance(cup, SuctionCup):
         fail("cup", "an mjxgrasp.SuctionCup", type(cup).__name__)
-    odd_int("A", A, 3)
+    if odd_int("A", A, 3) > MAX_A:
+        fail("A", f"an odd integer <= {MAX_A} (the kernel unrolls its A x A window: compile time and memory "
+             f"grow with A^2; A = {MAX_A} already compiles for minutes)", repr(A))
     odd_int("normal_window", normal_window, 3)
     if isinstance(c, bool) or not isinstance(c, numbers.Real) or not 0 < c <= 1:
         fail("c", "a cosine threshold in (0, 1]", repr(c))
@@ -46,6 +64,89 @@ def _check_settings(cup, A, c, T, floor, top_k, max_candidates, normal_window):
     int_at_least("top_k", top_k, 1)
     if nonnegative_int("max_candidates", max_candidates) < top_k:
         fail("max_candidates", f"an integer >= top_k ({top_k})", repr(max_candidates))
+
+
+def _check_windows(shape: tuple[int, int], A: int, normal_window: int) -> None:
+    """The A x A neighbourhood and the normal_window patch must fit in the (H, W) image."""
+    side = min(shape)
+    for name, size in (("A", A), ("normal_window", normal_window)):
+        if size > side:
+            fail(name, f"a window that fits in the {shape[1]}x{shape[0]} image, <= min(H, W) = {side} px "
+                 "(a larger image or a smaller window)", repr(size))
+
+
+def _check_cup_fits(frames: Sequence[DepthFrame], cup: SuctionCup) -> None:
+    """With ray casting, the cup's rim must fit in the image somewhere, else no grasp can ever seal.
+
+    The rim (diameter ``2 r``) seen at depth ``z`` spans ``2 r f / z`` pixels along its widest
+    axis; its smallest possible extent is at the farthest valid depth with ``f = min(fx, fy)``.
+    A rim wider than the image's longer side leaves every rim point of every candidate outside
+    the image, where it cannot seal (``kernels.suction.ray_check``): 0 grasps, whatever the scene.
+    """
+    for b, f in enumerate(frames):
+        z_far = float(f.depth[f.observed].max())
+        span = cup.diameter * min(f.camera.fx, f.camera.fy) / z_far
+        if span > max(f.depth.shape):
+            fail("cup", f"a cup whose rim fits in the {f.depth.shape[1]}x{f.depth.shape[0]} image for ray_check "
+                 f"(its diameter spans {span:.1f} px at the farthest valid depth {z_far:.3g} m of frame {b}, so "
+                 "no grasp can seal: a larger image, a smaller cup or ray_check=False)", f"diameter {cup.diameter:g} m")
+
+
+def kernel_bytes(shape: tuple[int, int], A: int, max_candidates: int) -> dict[str, int]:
+    """Estimated device memory of one frame in :func:`mjxgrasp.kernels.suction.suction_batch`, by cause.
+
+    From the kernel's arrays, calibrated against XLA's memory analysis of the compiled kernel
+    on CPU (arguments, outputs and temporaries: 108 bytes per pixel for A = 5 on 640x480, one
+    more byte per pixel for each window offset, about 6 bytes per candidate pair, and linear in
+    the batch); the constants leave room for backends that keep more intermediates:
+
+    * ``"frames"``: ``PIXEL_BYTES`` per pixel (depth, mask, inpainting pyramid, normals,
+      points, quality / score / density maps, the distance transform's grid);
+    * ``"A"``: per pixel and window offset one consistency flag (1 byte) and its packed
+      copy (1/32 of a uint32), ``A**2 * 9 / 8`` bytes per pixel;
+    * ``"max_candidates"``: the ``K x K`` pruning matrices (distances, their 3-vector
+      differences, blocking mask), ``PAIR_BYTES`` per pair.
+
+    Args:
+      shape: (H, W) image size in pixels.
+      A: neighbourhood side; max_candidates: ``K``.
+
+    Returns:
+      bytes per frame under each argument's name; the batch needs ``B`` times their sum.
+    """
+    pixels = shape[0] * shape[1]
+    return {"frames": PIXEL_BYTES * pixels, "A": (A * A * 9 // 8) * pixels,
+            "max_candidates": PAIR_BYTES * max_candidates ** 2}
+
+
+def _gib(n: float) -> str:
+    """Bytes as GiB text, e.g. "1.5 GiB"."""
+    return f"{n / 2 ** 30:.3g} GiB"
+
+
+def memory_budget() -> tuple[int, str]:
+    """(bytes, description) one suction call may use: ``MEMORY_FRACTION`` of the memory of JAX's
+    default device (its allocator's limit on GPUs), or of the host's RAM where the device reports
+    none (CPU)."""
+    limit, where = device_memory()
+    return int(MEMORY_FRACTION * limit), f"{MEMORY_FRACTION:g} of the {_gib(limit)} of {where}"
+
+
+def _check_memory(n: int, shape: tuple[int, int], A: int, max_candidates: int) -> None:
+    """Refuse a call whose kernel would need more than :func:`memory_budget`, naming the cause."""
+    parts = kernel_bytes(shape, A, max_candidates)
+    per_frame = sum(parts.values())
+    budget, where = memory_budget()
+    if n * per_frame <= budget:
+        return
+    if per_frame <= budget:
+        fail("frames", f"at most {budget // per_frame} frames of {shape[1]}x{shape[0]} per call ({_gib(per_frame)} "
+             f"each; budget {_gib(budget)}, {where}): split the batch", f"{n} frames ({_gib(n * per_frame)})")
+    name = max(parts, key=parts.get)
+    given = {"frames": f"a {shape[1]}x{shape[0]} image", "A": f"A = {A}",
+             "max_candidates": f"max_candidates = {max_candidates}"}
+    fail(name, f"settings whose suction kernel fits in {_gib(budget)} ({where}) per frame",
+         f"{given[name]}: an estimated {_gib(per_frame)} per frame")
 
 
 def _to_grasps(res, frame: DepthFrame, b: int | None) -> GraspSet:
@@ -70,6 +171,11 @@ def detect_suction_batch(frames: Sequence[DepthFrame], cup: SuctionCup = Suction
     and poses) but must share (H, W). Each distinct set of static settings and image
     shape compiles once; ``c``, ``floor`` and the cup's dimensions are traced.
     Without ``with_maps`` the returned maps are empty (0, 0) arrays (less transfer).
+
+    Before anything is compiled or allocated, the call is refused (ValueError naming the
+    argument) when ``A`` or ``normal_window`` exceeds ``min(H, W)``, when ``A > MAX_A``,
+    when with ``ray_check`` the cup's rim cannot fit in the image, or when the estimated
+    device memory (:func:`kernel_bytes`) of the batch exceeds :func:`memory_budget`.
     """
     frames = list(frames)
     if not frames or not all(isinstance(f, DepthFrame) for f in frames):
@@ -78,6 +184,10 @@ def detect_suction_batch(frames: Sequence[DepthFrame], cup: SuctionCup = Suction
     if len(shapes) != 1:
         fail("frames", "frames of one image shape (batch them by shape)", f"shapes {sorted(shapes)}")
     _check_settings(cup, A, c, T, floor, top_k, max_candidates, normal_window)
+    _check_windows(frames[0].depth.shape, A, normal_window)
+    _check_memory(len(frames), frames[0].depth.shape, A, max_candidates)
+    if ray_check:
+        _check_cup_fits(frames, cup)
     params = ks.SuctionParams(c=jnp.float32(c), floor=jnp.float32(floor), cup_radius=jnp.float32(cup.radius),
                               lip_tolerance=jnp.float32(cup.lip_tolerance),
                               column_height=jnp.float32(cup.column_height))
@@ -107,14 +217,16 @@ def suction_grasps(frame: DepthFrame, cup: SuctionCup = SuctionCup(), *, A: int 
       frame: the depth frame; ``frame.mask`` (if any) restricts where grasps may lie
         (see :func:`mjxgrasp.remove_support` to mask out a table).
       cup: the suction cup (diameter, lip tolerance, approach column).
-      A: odd neighbourhood side >= 3 (pixels) of the normal-consistency heuristic.
+      A: odd neighbourhood side (pixels) of the normal-consistency heuristic, 3 <= A <=
+        min(``MAX_A`` = 31, H, W).
       c: cosine threshold in (0, 1] for two normals to count as consistent.
       T: number of refinement iterations >= 0.
       ray_check: reject candidates whose cup would not seal or whose approach is blocked.
       prune: drop candidates closer than one cup diameter to a better one.
       top_k: number of rows of the returned set (padded with invalid rows).
       floor: minimum heuristic quality in [0, 1] of a candidate.
-      normal_window: odd side (pixels) of the local plane fit that gives the normals.
+      normal_window: odd side (pixels) of the local plane fit that gives the normals,
+        3 <= normal_window <= min(H, W).
       max_candidates: local maxima examined before ray casting and pruning (>= top_k).
 
     Returns:

@@ -75,6 +75,7 @@ import numpy as np
 from .._checks import fail
 from ..grasps import GraspSet
 from ..kernels import raycast as kr
+from ..devices import device_memory
 from ..kernels.precision import full_precision
 from . import vacuum
 from .mjx_contacts import contact_rows, contact_stats, is_warp, trace_contacts
@@ -317,14 +318,6 @@ def _warp_data_sizes(model, batch_size: int) -> dict:
 BATCH_MEMORY_FACTOR = 4
 
 
-def _device_memory() -> int:
-    """Bytes of memory of JAX's default device (a GPU's allocator limit; the host's RAM for a CPU)."""
-    stats = jax.devices()[0].memory_stats() or {}
-    if "bytes_limit" in stats:
-        return int(stats["bytes_limit"])
-    return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
-
-
 def _data_bytes(d) -> int:
     return int(sum(x.nbytes for x in jax.tree_util.tree_leaves(d) if hasattr(x, "nbytes")))
 
@@ -335,10 +328,10 @@ def _check_batch_memory(engine: "_Engine", batch_size: int) -> None:
     Warp's grows with the batch's contact list: measured at two sizes and extrapolated)."""
     per_trial, shared = engine.trial_bytes()
     need = BATCH_MEMORY_FACTOR * (shared + per_trial * batch_size)
-    have = _device_memory()
+    have, where = device_memory()
     if need > have:
         fits = max(1, int((have / BATCH_MEMORY_FACTOR - shared) // per_trial))
-        fail("batch_size", f"a batch that fits the device's {have / 1e9:.1f} GB: at most about {fits:,} trials "
+        fail("batch_size", f"a batch that fits the {have / 1e9:.1f} GB of {where}: at most about {fits:,} trials "
              f"({engine.impl}, about {BATCH_MEMORY_FACTOR * per_trial / 1e3:.0f} kB a trial)",
              f"{batch_size:,} (about {need / 1e9:,.0f} GB)")
 
