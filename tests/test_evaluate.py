@@ -143,3 +143,33 @@ def test_grasps_from_4x4_poses_run_like_their_grasp_set():
     np.testing.assert_allclose(from_pose.position[0], TOP, atol=1e-6)
     out = mg.evaluate(box_scene(HALF, 0.3, friction=0.3), from_pose, JAW, backend="mujoco", config=CONFIG, workers=1)
     assert out.names == ["held"]
+
+
+def test_free_floating_release_and_gravity():
+    """release="close_start": the box is free while the jaws close, so an off-centre grasp (the
+    left pad 14 mm from the box's left face, the right pad 26 mm from its right face; a Franka's
+    fingers move together) pushes it until both pads touch; held until closed ("closed"), it
+    cannot move before the lift. Without gravity a box nothing touches floats where it was."""
+    scene = box_scene(HALF, 0.3, friction=0.3)
+    off = grasps([[0.006, 0.0, HALF[2]], [0.2, 0.0, HALF[2]]])           # the second: far beside the box
+    config = replace(CONFIG, free_floating=True, close_time=1.0)
+    labels, moved = {}, {}
+    for release in ("closed", "close_start"):
+        out = mg.evaluate(scene, off, JAW, backend="mujoco", workers=1, record=[0],
+                          config=replace(config, release=release, gravity=False))
+        trace = out.traces[0]
+        close = np.flatnonzero(trace.phase == 2)                         # Phase.CLOSE
+        moved[release] = np.abs(trace.object_poses[close[-1], 0, 0] - trace.object_poses[close[0], 0, 0])
+        labels[release] = out.names
+        np.testing.assert_allclose(out.final_pose[1, :3], scene.poses[0, :3], atol=1e-6)   # floated, untouched
+    assert moved["closed"] < 1e-9 and moved["close_start"] == pytest.approx(0.006, abs=0.002)
+    assert labels["closed"][0] == labels["close_start"][0] == "held"
+    # with gravity the untouched box falls from the close's start until the trial stops at its end
+    fall = mg.evaluate(scene, off.take([1]), JAW, backend="mujoco", workers=1,
+                       config=replace(config, release="close_start"))
+    assert fall.names == ["invalid: no contact"]
+    assert scene.poses[0, 2] - fall.final_pose[0, 2] == pytest.approx(0.5 * 9.81 * config.close_time**2, rel=0.02)
+    with pytest.raises(ValueError, match="^release: expected"):
+        replace(CONFIG, release="close_start")                          # on a support objects rest
+    with pytest.raises(ValueError, match="^gravity: expected"):
+        replace(CONFIG, gravity=False)

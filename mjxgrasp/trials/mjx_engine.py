@@ -280,8 +280,8 @@ def _make_rollout(layout: TrialLayout, schedule: Schedule, rules, geometry, efc_
             p, q = targets(position, rotation, t)
             fields = {"mocap_pos": d.mocap_pos.at[:, layout.mocap].set(p),
                       "mocap_quat": d.mocap_quat.at[:, layout.mocap].set(q)}
-            if config.free_floating:                          # objects held in place until closed
-                hold = k < schedule.end_close
+            if config.free_floating:                          # objects held in place until released
+                hold = k < schedule.release
                 fields["qpos"] = d.qpos.at[:, object_q].set(jnp.where(hold, held_q, d.qpos[:, object_q]))
                 fields["qvel"] = d.qvel.at[:, object_v].set(jnp.where(hold, 0.0, d.qvel[:, object_v]))
             kin = (PullKinematics(d.site_xpos[:, layout.lip_site], d.site_xmat[:, layout.lip_site].reshape(b, 3, 3),

@@ -110,7 +110,7 @@ def prepared_model(scene: Scene, gripper, config: TrialConfig):
     sleeping (``mjSLEEP_AUTO_NEVER``, the policy MuJoCo's compiler gives actuated trees: the cup
     has no actuator, and a wrist waiting at the pre-grasp pose must not fall asleep before its
     target moves); in free-floating mode a support that collides with nothing (the world body's
-    geoms lose contype / conaffinity)."""
+    geoms lose contype / conaffinity), and no gravity where ``config.gravity`` is False."""
     import mujoco
 
     model, names = trial_model(scene, gripper)
@@ -119,6 +119,8 @@ def prepared_model(scene: Scene, gripper, config: TrialConfig):
         static = np.asarray(model.geom_bodyid) == 0
         model.geom_contype[static] = 0
         model.geom_conaffinity[static] = 0
+        if not config.gravity:
+            model.opt.gravity[:] = 0.0
     elif config.sleep:
         model.opt.enableflags |= mujoco.mjtEnableBit.mjENBL_SLEEP
         wrist_tree = model.body_treeid[model.body(names["wrist"]).id]

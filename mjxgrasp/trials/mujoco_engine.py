@@ -31,7 +31,7 @@ engine.
 
 Free-floating trials (``TrialConfig.free_floating``): the support's geoms do not collide,
 every object is held at its initial pose (``qpos`` reset, ``qvel`` zeroed before each step)
-until the end of the close phase, then released; the lift goes along -approach and "risen"
+until ``TrialConfig.release`` (the end of the close phase, or its start), then released; the lift goes along -approach and "risen"
 is measured along it.
 
 The model (:func:`mjxgrasp.trials.model.prepared_model`) is the one the MJX engine runs too:
@@ -245,7 +245,7 @@ def _run_block(shared: _Shared, pos, quat, lift_dirs, scales, record):
     import mujoco
 
     schedule, rules = shared.schedule, shared.rules
-    gripper, config = rules.gripper, schedule.config
+    gripper = rules.gripper
     block = _Block(shared, scales)
     layout, datas, models = block.layout, block.datas, block.models
     b = len(pos)
@@ -264,7 +264,6 @@ def _run_block(shared: _Shared, pos, quat, lift_dirs, scales, record):
     state = initial_state(np, schedule, rules, obs)
     start = obs.object_pose[:, :, :3].copy()
     held_q = np.stack([d.qpos[layout.object_q].copy() for d in datas])
-    end_close = schedule.end_close
 
     def gaps(obj, need):
         g = np.full((b, len(shared.rim_local)), np.inf)
@@ -282,7 +281,7 @@ def _run_block(shared: _Shared, pos, quat, lift_dirs, scales, record):
             data = datas[i]
             data.mocap_pos[layout.mocap] = pos[i, k]
             data.mocap_quat[layout.mocap] = quat[i, k]
-            if config.free_floating and k < end_close:          # objects held in place until closed
+            if k < schedule.release:                            # free-floating objects held until released
                 data.qpos[layout.object_q] = held_q[i]
                 data.qvel[layout.object_v] = 0.0
             if controls.ctrl is not None:

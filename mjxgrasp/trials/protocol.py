@@ -33,8 +33,12 @@ from .._checks import fail, flag, positive_number
 from ..grippers import ParallelJaw, SuctionCup
 
 __all__ = ["ShakeStep", "DEFAULT_SHAKE", "TrialConfig", "DEFAULT_CONFIG", "SUCTION_CONFIG", "SUCTION_PRESS",
-           "SUCTION_CLOSE_TIME", "GRIP_SETTLE_TIME", "Phase", "gripper_close_time", "wrist_target", "gripper_command",
+           "SUCTION_CLOSE_TIME", "GRIP_SETTLE_TIME", "FLEX_LIKE_CONFIG", "RELEASES", "Phase", "gripper_close_time", "wrist_target", "gripper_command",
            "phase_at"]
+
+
+#: When a free-floating trial lets its objects go (:attr:`TrialConfig.release`).
+RELEASES = ("closed", "close_start")
 
 
 class ShakeStep(NamedTuple):
@@ -94,8 +98,15 @@ class TrialConfig:
       lift_speed: top speed of the lift.
       shake: the shake sequence (:class:`ShakeStep`); empty for none.
       hold_time: still time at the end.
-      free_floating: no support; the object is held in place until the gripper has closed
-        and lifted along -approach (as large simulated grasp datasets do).
+      free_floating: no support; the object is held in place until ``release``, and lifted
+        along -approach (as large simulated grasp datasets do).
+      release: free-floating only: when the held objects are let go, ``"closed"`` (the
+        default: at the end of the close phase, so the object cannot move while the jaws close)
+        or ``"close_start"`` (at its start: the object is free while the gripper closes on it,
+        as in FleX, the simulator of ACRONYM's labels, where even its successful grasps moved
+        the object a median 20 mm while closing). :data:`FLEX_LIKE_CONFIG` is the FleX-like trial.
+      gravity: free-floating only: False turns gravity off in the trial (then the lift and the
+        shake, not the object's weight, test the grasp); on a support it is always on.
       press: metres the target moves past the grasp point along the approach at the start
         of the close phase (at ``approach_speed``), >= 0. A suction cup needs its lip pressed
         onto the surface to touch and seal; jaws close at the grasp point. ``None`` (the
@@ -140,12 +151,20 @@ class TrialConfig:
     grip_window: float = 0.02
     leak_window: float = 0.02
     sleep: bool = True
+    release: str = "closed"
+    gravity: bool = True
 
     def __post_init__(self):
-        for name in ("free_floating", "sleep"):
+        for name in ("free_floating", "sleep", "gravity"):
             object.__setattr__(self, name, flag(name, getattr(self, name)))
+        if self.release not in RELEASES:
+            fail("release", f"one of {RELEASES}", repr(self.release))
+        for name, default in (("release", "closed"), ("gravity", True)):
+            if getattr(self, name) != default and not self.free_floating:
+                fail(name, f"{default!r} unless free_floating=True (on a support objects rest and fall)",
+                     repr(getattr(self, name)))
         for f in fields(self):
-            if f.name not in ("shake", "free_floating", "press", "sleep", "close_time"):
+            if f.name not in ("shake", "free_floating", "press", "sleep", "close_time", "release", "gravity"):
                 object.__setattr__(self, f.name, positive_number(f.name, getattr(self, f.name)))
         if self.close_time is not None:
             object.__setattr__(self, "close_time", positive_number("close_time", self.close_time))
@@ -328,3 +347,6 @@ SUCTION_CLOSE_TIME = 0.6
 DEFAULT_CONFIG = TrialConfig().for_gripper(ParallelJaw())
 #: The default trial of a suction cup: the lip is pressed 2 mm onto the surface to seal.
 SUCTION_CONFIG = TrialConfig().for_gripper(SuctionCup())
+#: A FleX-like trial, as ACRONYM's labels were made (Eppner et al., ISRR 2021): a free-floating
+#: object without gravity, free while the jaws close on it, then lifted and shaken.
+FLEX_LIKE_CONFIG = TrialConfig(free_floating=True, release="close_start", gravity=False)

@@ -100,6 +100,8 @@ class Schedule:
       command: (T,) float32 closure command of every step (:func:`mjxgrasp.trials.protocol.gripper_command`).
 
       n_steps: steps of a trial; end_close: ``step_end`` of the close phase's last step.
+      release: free-floating trials: the first step at which the objects are free
+      (:attr:`~mjxgrasp.trials.protocol.TrialConfig.release`); 0 on a support.
     """
 
     config: TrialConfig
@@ -108,6 +110,7 @@ class Schedule:
     command: np.ndarray
     n_steps: int
     end_close: int
+    release: int
 
     @classmethod
     def of(cls, config: TrialConfig, n_objects: int, object_index: int | None) -> "Schedule":
@@ -116,8 +119,10 @@ class Schedule:
         t = np.arange(config.n_steps) * config.timestep
         command = np.asarray(gripper_command(config, jnp.asarray(t, jnp.float32)))
         end_close = int(np.rint(config.boundaries()[3] / config.timestep))
+        start_close = int(np.rint(config.boundaries()[2] / config.timestep))
+        release = 0 if not config.free_floating else end_close if config.release == "closed" else start_close
         return cls(config, n_objects, -1 if object_index is None else int(object_index), command, config.n_steps,
-                   end_close)
+                   end_close, release)
 
 
 class TrialState(NamedTuple):
