@@ -1,4 +1,4 @@
-"""Command line: ``mjxgrasp demo | scene | suction | evaluate | bench``."""
+"""Command line: ``mjxgrasp demo | scene | suction | evaluate | boxes | acronym | bench``."""
 
 from __future__ import annotations
 
@@ -140,8 +140,9 @@ def _log_labelled(rec, scene, grasps, outcomes, gripper) -> None:
         log.log_trials(rec, scene, outcomes.traces, gripper=gripper)
 
 
-def _label(scene, grasps, gripper, args):
-    """Run the trials of the ``evaluate`` settings in ``args``; prints the table, returns the outcomes."""
+def _label(scene, grasps, gripper, args, config=None):
+    """Run the trials of the ``evaluate`` settings in ``args`` (``config``: the trial, default the
+    gripper's); prints the table, returns the outcomes."""
     import mjxgrasp as mg
     from .report import outcome_table
 
@@ -149,9 +150,9 @@ def _label(scene, grasps, gripper, args):
     perturb = mg.Perturbation(n=args.perturb) if args.perturb else None
     t0 = time.perf_counter()
     engine = {name: getattr(args, name) for name in _ENGINE_OPTIONS[backend]}
-    record = np.flatnonzero(grasps.valid)[:args.log_trials] if args.rrd else None    # recorded as they run
+    record = np.flatnonzero(grasps.valid)[:args.log_trials] if getattr(args, "rrd", None) else None   # as they run
     out = mg.evaluate(scene, grasps, gripper, backend=backend, perturb=perturb, seed=args.seed, record=record,
-                      **engine)
+                      config=config, **engine)
     seconds = time.perf_counter() - t0
     print(outcome_table(grasps, out, max_rows=args.max_rows))
     copies = f" + {len(out.copies)} perturbed copies" if perturb else ""
@@ -298,6 +299,32 @@ def _cmd_suction(args) -> None:
     _finish(frame, det, args)
 
 
+def _cmd_acronym(args) -> None:
+    import mjxgrasp as mg
+    from .datasets.acronym import read_acronym, write_acronym
+    from .datasets.agreement import agreement, disagreement_table, pad_spans
+    from .trials.protocol import FLEX_LIKE_CONFIG, TrialConfig
+
+    data = read_acronym(args.path, args.mesh_root, decompose=args.decompose)
+    n = min(args.n, len(data.grasps))
+    rows = np.sort(np.random.default_rng(args.seed).choice(len(data.grasps), n, replace=False))
+    grasps = data.grasps.take(rows)
+    obj = data.scene.objects[0]
+    print(f"{data.path.name}: {obj.name}, {2000 * max(obj.half_extents()):.0f} mm, {1000 * data.mass:.1f} g, "
+          f"friction {data.friction:g}; {n} of {len(data.grasps)} grasps (seed {args.seed}), "
+          f"FleX success {100 * data.success[rows].mean():.0f}%; protocol {args.protocol}")
+    gripper = mg.ParallelJaw.franka()
+    config = FLEX_LIKE_CONFIG if args.protocol == "flex-like" else TrialConfig(free_floating=True)
+    out = _label(data.scene, grasps, gripper, args, config=config)
+    held, success = out.label == 0, data.success[rows]
+    print("\nagainst FleX: " + agreement(held, success).line())
+    spans = pad_spans(obj.mesh.vertices, obj.mesh.faces, data.scene.poses[0], grasps, gripper.stroke)
+    print(disagreement_table(held, success, spans))
+    if args.out:
+        write_acronym(args.out, data, grasps, out)
+        print(f"wrote {args.out} (mjxgrasp labels under grasps/qualities/mjxgrasp)")
+
+
 def _cmd_bench(args) -> None:
     if args.target == "render":
         from .bench import render as bench
@@ -379,6 +406,22 @@ def build_parser() -> argparse.ArgumentParser:
     boxes.add_argument("--out", help="write boxes and ranked grasps as JSON")
     boxes.add_argument("--rrd", help="write a rerun recording: scene, boxes, points by box, ranked hypotheses")
     boxes.set_defaults(func=_cmd_boxes)
+
+    acronym = sub.add_parser("acronym", help="relabel an ACRONYM grasp file (Franka, free-floating) and compare "
+                                             "with its FleX labels")
+    acronym.add_argument("path", help="ACRONYM .h5 grasp file")
+    acronym.add_argument("--mesh-root", default=None,
+                         help="folder the file's object/file is relative to (default: the file's folder's parent)")
+    acronym.add_argument("--n", type=int, default=300, help="grasps drawn at random from the file (default 300)")
+    acronym.add_argument("--seed", type=int, default=0, help="seed of the draw")
+    acronym.add_argument("--protocol", choices=["flex-like", "closed"], default="flex-like",
+                         help="flex-like: released at the close's start, no gravity (FLEX_LIKE_CONFIG); "
+                              "closed: held until closed, with gravity")
+    acronym.add_argument("--no-decompose", dest="decompose", action="store_false",
+                         help="collide the mesh as one convex hull instead of CoACD's pieces")
+    acronym.add_argument("--out", help="write the grasps with mjxgrasp's labels as an ACRONYM .h5 file")
+    _add_trial_settings(acronym, backend="auto")
+    acronym.set_defaults(func=_cmd_acronym)
 
     bench = sub.add_parser("bench", help="speed benchmarks")
     bench.add_argument("target", choices=["suction", "render", "rollout", "boxes"], help="what to measure")

@@ -1,0 +1,135 @@
+"""How far mjxgrasp's labels agree with a peer dataset's, and where they differ.
+
+:func:`agreement` compares two label sets of the same grasps: agreement, precision and recall
+of mjxgrasp's "held" against the peer's success, each with a 95% Wilson score interval
+(:func:`wilson`). :func:`pad_spans` measures each jaw grasp's geometry along its closing line
+(from the pads' open positions, the material the pads would meet and how far the line passes
+from the object's centre of mass), so that :func:`disagreement_table` can break the
+disagreements down by grasp kind: **pinch** (the pads meet a wall, rim or handle thinner than
+:data:`PINCH_WIDTH`), **span** (they close across the body, broken down further by the line's
+offset from the centre of mass) and **miss** (the closing line meets nothing between the pads).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from ..grasps import GraspSet
+from ..report import table
+
+__all__ = ["Agreement", "OFFSET_BINS", "PINCH_WIDTH", "PadSpans", "agreement", "disagreement_table", "grasp_kinds",
+           "pad_spans", "wilson"]
+
+#: Metres: material between the pads thinner than this is a pinch (wall, rim, handle), else a span.
+PINCH_WIDTH = 0.02
+#: Metres: bins of a span's closing-line offset from the centre of mass (the last one open).
+OFFSET_BINS = (0.0, 0.003, 0.006, 0.009, 0.012, 0.02)
+KINDS = ("pinch", "span", "miss")
+
+
+def wilson(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """95% Wilson score interval of a proportion ``successes / n`` (NaN, NaN for n = 0)."""
+    if n == 0:
+        return float("nan"), float("nan")
+    p = successes / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return max(0.0, float(centre - half)), min(1.0, float(centre + half))
+
+
+class Agreement(NamedTuple):
+    """Two label sets of n grasps compared; each rate with its 95% Wilson interval."""
+
+    n: int
+    agreement: float
+    agreement_ci: tuple
+    precision: float            #: of mjxgrasp's held, the fraction the peer calls a success
+    precision_ci: tuple
+    recall: float               #: of the peer's successes, the fraction mjxgrasp holds
+    recall_ci: tuple
+
+    def line(self) -> str:
+        def cell(name, value, ci):
+            return f"{name} {100 * value:.1f}% [{100 * ci[0]:.1f}, {100 * ci[1]:.1f}]"
+        return (f"{self.n} grasps: " + ", ".join(cell(*c) for c in (
+            ("agreement", self.agreement, self.agreement_ci), ("precision", self.precision, self.precision_ci),
+            ("recall", self.recall, self.recall_ci))) + " (95% Wilson intervals)")
+
+
+def agreement(held: np.ndarray, success: np.ndarray) -> Agreement:
+    """Compare mjxgrasp's ``held`` (N,) bool with a peer's ``success`` (N,) bool."""
+    held, success = np.asarray(held, bool), np.asarray(success, bool)
+    same, tp = int(np.sum(held == success)), int(np.sum(held & success))
+    n_held, n_success = int(held.sum()), int(success.sum())
+    return Agreement(len(held), same / max(len(held), 1), wilson(same, len(held)),
+                     tp / max(n_held, 1), wilson(tp, n_held), tp / max(n_success, 1), wilson(tp, n_success))
+
+
+class PadSpans(NamedTuple):
+    """Per grasp: ``width`` (N,) m of material between the pads along the closing line (NaN: none),
+    ``offset`` (N,) m from the closing line to the object's centre of mass."""
+
+    width: np.ndarray
+    offset: np.ndarray
+
+
+def pad_spans(mesh_vertices: np.ndarray, mesh_faces: np.ndarray, body_pose: np.ndarray, grasps: GraspSet,
+              opening: float) -> PadSpans:
+    """What each jaw grasp's pads would close on (module docstring).
+
+    Args:
+      mesh_vertices, mesh_faces: the object's surface in its body frame (origin at the centre of
+        mass; :class:`mjxgrasp.world.objects.MeshGeometry`).
+      body_pose: (7,) the body's world pose (position, quaternion w, x, y, z).
+      grasps: N grasps in the world frame (x closing).
+      opening: the jaw's full opening (m): rays start at the TCP +- opening / 2 along x and run
+        inward; the material between the pads is the opening less both rays' free travel.
+    """
+    import jax
+    import jax.numpy as jnp
+
+    from ..kernels import raycast as kr
+
+    triangles = np.asarray(mesh_vertices, np.float32)[np.asarray(mesh_faces)]
+    meshes = kr.MeshGroup(jnp.asarray(triangles[None]), jnp.ones((1, len(triangles)), bool),
+                          jnp.asarray(body_pose[None, :3], jnp.float32),
+                          kr.quat_to_mat(jnp.asarray(body_pose[None, 3:], jnp.float32)), jnp.zeros(1, jnp.int32))
+    x = grasps.rotation[:, :, 0].astype(np.float64)
+    half = opening / 2.0
+    origins = np.concatenate([grasps.position - half * x, grasps.position + half * x]).astype(np.float32)
+    dirs = np.concatenate([x, -x]).astype(np.float32)
+    first = jax.jit(jax.vmap(lambda o, d: kr.cast(o, d[None], {}, meshes)[0][0]))
+    t = np.asarray(first(jnp.asarray(origins), jnp.asarray(dirs)), np.float64).reshape(2, -1)
+    width = np.where(np.all(t < half * 2, axis=0), opening - t.sum(axis=0), np.nan)
+    to_com = body_pose[:3] - grasps.position
+    along = np.sum(to_com * x, axis=1, keepdims=True)
+    return PadSpans(np.maximum(width, 0.0), np.linalg.norm(to_com - along * x, axis=1))
+
+
+def grasp_kinds(spans: PadSpans) -> np.ndarray:
+    """(N,) kind names (:data:`KINDS`): pinch, span or miss."""
+    return np.where(np.isnan(spans.width), "miss", np.where(spans.width < PINCH_WIDTH, "pinch", "span"))
+
+
+def disagreement_table(held: np.ndarray, success: np.ndarray, spans: PadSpans) -> str:
+    """Agreement and disagreements per grasp kind, and for spans per closing-line offset bin."""
+    held, success = np.asarray(held, bool), np.asarray(success, bool)
+    kinds = grasp_kinds(spans)
+    groups = [(kind, kinds == kind) for kind in KINDS]
+    span = kinds == "span"
+    edges = np.asarray(OFFSET_BINS)
+    for lo, hi in zip(edges[:-1], np.append(edges[1:-1], np.inf)):
+        name = f"span, offset {1000 * lo:.0f}-{1000 * hi:.0f} mm" if np.isfinite(hi) else f"span, offset >{1000 * lo:.0f} mm"
+        groups.append((name, span & (spans.offset >= lo) & (spans.offset < hi)))
+    rows = []
+    for name, mask in groups:
+        n = int(mask.sum())
+        if n == 0:
+            continue
+        rows.append([name, n, f"{100 * np.mean(held[mask] == success[mask]):.0f}%",
+                     f"{100 * np.mean(success[mask]):.0f}%", f"{100 * np.mean(held[mask]):.0f}%",
+                     int(np.sum(held[mask] & ~success[mask])), int(np.sum(~held[mask] & success[mask]))])
+    return table(["grasps", "n", "agree", "peer success", "mjxgrasp held", "held, peer fails",
+                  "dropped, peer holds"], rows)
