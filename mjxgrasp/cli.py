@@ -318,7 +318,8 @@ def _cmd_acronym(args) -> None:
     out = _label(data.scene, grasps, gripper, args, config=config)
     held, success = out.label == 0, data.success[rows]
     print("\nagainst FleX: " + agreement(held, success).line())
-    spans = pad_spans(obj.mesh.vertices, obj.mesh.faces, data.scene.poses[0], grasps, gripper.stroke)
+    spans = pad_spans(obj.mesh.vertices, obj.mesh.faces, data.scene.poses[0], grasps, gripper.stroke,
+                      gripper.pad[:2])
     print(disagreement_table(held, success, spans))
     if args.out:
         write_acronym(args.out, data, grasps, out)

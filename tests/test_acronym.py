@@ -96,6 +96,14 @@ def test_pad_spans_measure_what_the_pads_close_on(data):
     assert spans.offset[0] == pytest.approx(0.0, abs=1e-6)
     text = disagreement_table(np.array([True, True]), data.success, spans)
     assert "span" in text and "miss" in text
+    # 5 mm above the cube's top face the closing line misses it, the pads' lower halves do not
+    above = mg.GraspSet(position=data.grasps.position[:1] + [0.0, 0.0, HALF[2] + 0.005], rotation=DOWN[None])
+    jaw = mg.ParallelJaw.franka()
+    line = pad_spans(data.scene.objects[0].mesh.vertices, data.scene.objects[0].mesh.faces, data.scene.poses[0],
+                     above, jaw.stroke)
+    pads = pad_spans(data.scene.objects[0].mesh.vertices, data.scene.objects[0].mesh.faces, data.scene.poses[0],
+                     above, jaw.stroke, jaw.pad[:2])
+    assert jaw.pad[0] / 2 > 0.005 and np.isnan(line.width[0]) and pads.width[0] == pytest.approx(2 * HALF[0], abs=1e-5)
 
 
 def test_wilson_intervals():

@@ -7,7 +7,7 @@ of mjxgrasp's "held" against the peer's success, each with a 95% Wilson score in
 from the object's centre of mass), so that :func:`disagreement_table` can break the
 disagreements down by grasp kind: **pinch** (the pads meet a wall, rim or handle thinner than
 :data:`PINCH_WIDTH`), **span** (they close across the body, broken down further by the line's
-offset from the centre of mass) and **miss** (the closing line meets nothing between the pads).
+offset from the centre of mass) and **miss** (the pads meet nothing between them).
 """
 
 from __future__ import annotations
@@ -76,16 +76,19 @@ class PadSpans(NamedTuple):
 
 
 def pad_spans(mesh_vertices: np.ndarray, mesh_faces: np.ndarray, body_pose: np.ndarray, grasps: GraspSet,
-              opening: float) -> PadSpans:
+              opening: float, pad: tuple = (0.0, 0.0)) -> PadSpans:
     """What each jaw grasp's pads would close on (module docstring).
 
     Args:
       mesh_vertices, mesh_faces: the object's surface in its body frame (origin at the centre of
         mass; :class:`mjxgrasp.world.objects.MeshGeometry`).
       body_pose: (7,) the body's world pose (position, quaternion w, x, y, z).
-      grasps: N grasps in the world frame (x closing).
-      opening: the jaw's full opening (m): rays start at the TCP +- opening / 2 along x and run
-        inward; the material between the pads is the opening less both rays' free travel.
+      grasps: N grasps in the world frame (x closing, y across the jaw, z approach).
+      opening: the jaw's full opening (m).
+      pad: (length along z, width along y) of a pad (m), centred on the TCP: rays start on a 3 x 3
+        grid over each pad's face at the open position (TCP +- opening / 2 along x) and run
+        inward; each pad travels as far as its nearest ray, and the material between the pads
+        is the opening less both pads' travel. (0, 0): the closing line alone.
     """
     import jax
     import jax.numpy as jnp
@@ -96,13 +99,18 @@ def pad_spans(mesh_vertices: np.ndarray, mesh_faces: np.ndarray, body_pose: np.n
     meshes = kr.MeshGroup(jnp.asarray(triangles[None]), jnp.ones((1, len(triangles)), bool),
                           jnp.asarray(body_pose[None, :3], jnp.float32),
                           kr.quat_to_mat(jnp.asarray(body_pose[None, 3:], jnp.float32)), jnp.zeros(1, jnp.int32))
-    x = grasps.rotation[:, :, 0].astype(np.float64)
+    rot = grasps.rotation.astype(np.float64)
+    x = rot[:, :, 0]
     half = opening / 2.0
-    origins = np.concatenate([grasps.position - half * x, grasps.position + half * x]).astype(np.float32)
-    dirs = np.concatenate([x, -x]).astype(np.float32)
+    grid = np.array([(a, b) for a in (-0.5, 0.0, 0.5) for b in (-0.5, 0.0, 0.5)]) * [pad[1], pad[0]]   # (9, 2): y, z
+    on_pad = grid[:, 0, None, None] * rot[None, :, :, 1] + grid[:, 1, None, None] * rot[None, :, :, 2]  # (9, N, 3)
+    origins = np.stack([grasps.position - half * x + on_pad, grasps.position + half * x + on_pad])       # (2, 9, N, 3)
+    dirs = np.broadcast_to(np.stack([x, -x])[:, None], origins.shape)
     first = jax.jit(jax.vmap(lambda o, d: kr.cast(o, d[None], {}, meshes)[0][0]))
-    t = np.asarray(first(jnp.asarray(origins), jnp.asarray(dirs)), np.float64).reshape(2, -1)
-    width = np.where(np.all(t < half * 2, axis=0), opening - t.sum(axis=0), np.nan)
+    t = np.asarray(first(jnp.asarray(origins.reshape(-1, 3), jnp.float32), jnp.asarray(dirs.reshape(-1, 3),
+                                                                                        jnp.float32)), np.float64)
+    travel = t.reshape(2, 9, -1).min(axis=1)                                                              # (2, N)
+    width = np.where(np.all(travel < opening, axis=0), opening - travel.sum(axis=0), np.nan)
     to_com = body_pose[:3] - grasps.position
     along = np.sum(to_com * x, axis=1, keepdims=True)
     return PadSpans(np.maximum(width, 0.0), np.linalg.norm(to_com - along * x, axis=1))
