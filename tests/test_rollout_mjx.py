@@ -124,7 +124,7 @@ def test_warp_without_warp_lang_is_a_clear_error(monkeypatch):
         run_trials_mjx(_scene(0.5), _grasps([0.0, 0.0, H]), JAW, CONFIG, impl="warp")
 
 
-def test_light_box_held_and_beside_still_closing_agree_without_recompiling(impl):
+def test_light_box_held_and_beside_still_closing_agree_without_recompiling(impl, capsys):
     """Beside the box, the Franka closes on air and is still moving when the 0.5 s close ends."""
     scene = _scene(0.5)
     grasps = _grasps([[0.0, 0.0, H], [0.1, 0.0, H], [0.0, 0.0, 0.0], [0.0, 0.003, H]],
@@ -147,6 +147,7 @@ def test_light_box_held_and_beside_still_closing_agree_without_recompiling(impl)
     second = time.perf_counter() - t0
     assert trace_count() == before + 1, "recompiled"
     _agree(run_jaw_trials(scene, moved, JAW, CONFIG), again)
+    assert "load on device" not in capsys.readouterr().out          # Warp's module messages are off
     print(f"\nMJX CPU: first call (compile + run) {first:.1f} s, second {second:.2f} s "
           f"for {CONFIG.n_steps}-step trials, batch 2")
 

@@ -112,13 +112,16 @@ def _solver_loop_conditional() -> bool:
 
 
 def _quiet_warp() -> None:
-    """NVIDIA Warp's messages off (its ``config.quiet``): without it, every MJX call on MuJoCo Warp
-    printed a line per kernel module loaded (~45 on the first call of a process) to standard
-    output. ``MJXGRASP_WARP_VERBOSE=1`` in the environment keeps them."""
+    """NVIDIA Warp's messages off: without it, every MJX call on MuJoCo Warp printed a line per
+    kernel module loaded (~45 on the first call of a process) to standard output. Warp >= 1.19
+    reads ``config.log_level`` (warnings and errors still show), older ones ``config.quiet``.
+    ``MJXGRASP_WARP_VERBOSE=1`` in the environment keeps them."""
     import warp as wp
 
     if os.environ.get("MJXGRASP_WARP_VERBOSE", "0").strip().lower() in ("0", "", "false", "no", "off"):
         wp.config.quiet = True
+        if hasattr(wp, "LOG_WARNING"):
+            wp.config.log_level = max(wp.config.log_level, wp.LOG_WARNING)
 
 
 def _sleeps(impl: str) -> bool:
