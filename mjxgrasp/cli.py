@@ -305,15 +305,15 @@ def _cmd_acronym(args) -> None:
     from .datasets.agreement import agreement, disagreement_table, pad_spans
     from .trials.protocol import FLEX_LIKE_CONFIG, TrialConfig
 
-    data = read_acronym(args.path, args.mesh_root, decompose=args.decompose)
+    gripper = mg.ParallelJaw.franka_acronym() if args.fingers == "acronym" else mg.ParallelJaw.franka()
+    data = read_acronym(args.path, args.mesh_root, decompose=args.decompose, gripper=gripper)
     n = min(args.n, len(data.grasps))
     rows = np.sort(np.random.default_rng(args.seed).choice(len(data.grasps), n, replace=False))
     grasps = data.grasps.take(rows)
     obj = data.scene.objects[0]
     print(f"{data.path.name}: {obj.name}, {2000 * max(obj.half_extents()):.0f} mm, {1000 * data.mass:.1f} g, "
           f"friction {data.friction:g}; {n} of {len(data.grasps)} grasps (seed {args.seed}), "
-          f"FleX success {100 * data.success[rows].mean():.0f}%; protocol {args.protocol}")
-    gripper = mg.ParallelJaw.franka()
+          f"FleX success {100 * data.success[rows].mean():.0f}%; protocol {args.protocol}, {args.fingers} fingers")
     config = FLEX_LIKE_CONFIG if args.protocol == "flex-like" else TrialConfig(free_floating=True)
     out = _label(data.scene, grasps, gripper, args, config=config)
     held, success = out.label == 0, data.success[rows]
@@ -418,6 +418,9 @@ def build_parser() -> argparse.ArgumentParser:
     acronym.add_argument("--protocol", choices=["flex-like", "closed"], default="flex-like",
                          help="flex-like: released at the close's start, no gravity (FLEX_LIKE_CONFIG); "
                               "closed: held until closed, with gravity")
+    acronym.add_argument("--fingers", choices=["franka", "acronym"], default="franka",
+                         help="franka: the standard 17 mm fingertip pads (ParallelJaw.franka); acronym: the flat "
+                              "fingers of ACRONYM's collision model (ParallelJaw.franka_acronym)")
     acronym.add_argument("--no-decompose", dest="decompose", action="store_false",
                          help="collide the mesh as one convex hull instead of CoACD's pieces")
     acronym.add_argument("--out", help="write the grasps with mjxgrasp's labels as an ACRONYM .h5 file")

@@ -489,6 +489,17 @@ class ParallelJaw:
         return _overrides(cls, preset, overrides)
 
     @classmethod
+    def franka_acronym(cls, **overrides) -> "ParallelJaw":
+        """The Franka Hand with the fingers of ACRONYM's collision model
+        (``data/franka_gripper_collision_mesh.stl`` of ``github.com/NVlabs/acronym``, the gripper
+        its FleX labels were made with): each finger one flat block from the housing (58.5 mm from
+        the flange) to the tip (112.2 mm), 21 mm across and 26.5 mm thick, its whole inner face the
+        contact surface, where the standard fingertips of :meth:`franka` touch with a 17 x 17 mm pad
+        at the tip. Otherwise :meth:`franka`'s (``overrides`` as there)."""
+        fingers = dict(pad=(0.0537, 0.021, 0.008), finger_length=0.0537, finger_thickness=0.0185)
+        return cls.franka(**{**fingers, **overrides})
+
+    @classmethod
     def robotiq_2f85(cls, *, force: float = 235.0, speed: float = 0.15, **overrides) -> "ParallelJaw":
         """The Robotiq 2F-85 adaptive gripper, in its parallel (fingertip) grip.
 
@@ -524,6 +535,14 @@ class ParallelJaw:
             return self.palm
         t = self.pad[2] + self.finger_thickness
         return (self.stroke + 2 * t + 0.02, max(self.pad[1] + 0.02, 0.05), 0.08)
+
+    @property
+    def flange_to_tcp(self) -> float:
+        """Metres from the back of the housing (the flange) to the TCP along the approach: the
+        housing, the finger and back to the pad's centre (the pad sits at the fingertip). The
+        ``tcp_offset`` that places this model's flange at a dataset's hand pose
+        (:meth:`mjxgrasp.GraspSet.from_poses`)."""
+        return self.palm_size[2] + self.finger_length - self.pad[0] / 2
 
     @property
     def kp(self) -> float:

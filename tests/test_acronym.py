@@ -11,7 +11,7 @@ h5py = pytest.importorskip("h5py")
 
 import mjxgrasp as mg  # noqa: E402
 from mjxgrasp import cli  # noqa: E402
-from mjxgrasp.datasets.acronym import ACRONYM_TCP_OFFSET, read_acronym, write_acronym  # noqa: E402
+from mjxgrasp.datasets.acronym import read_acronym, write_acronym  # noqa: E402
 from mjxgrasp.datasets.agreement import agreement, disagreement_table, pad_spans, wilson  # noqa: E402
 from mjxgrasp.trials.protocol import FLEX_LIKE_CONFIG  # noqa: E402
 
@@ -26,7 +26,7 @@ TCPS = np.array([CENTRE * SCALE, CENTRE * SCALE + [0.15, 0.0, 0.0]])
 def _hands(tcps: np.ndarray) -> np.ndarray:
     poses = np.tile(np.eye(4), (len(tcps), 1, 1))
     poses[:, :3, :3] = DOWN
-    poses[:, :3, 3] = tcps - ACRONYM_TCP_OFFSET * DOWN[:, 2]
+    poses[:, :3, 3] = tcps - mg.ParallelJaw.franka().flange_to_tcp * DOWN[:, 2]
     return poses
 
 
@@ -137,3 +137,28 @@ def test_acronym_command_reports_agreement(acronym_file, tmp_path, capsys):
     assert "against FleX: 2 grasps: agreement 100.0%" in text and "FleX success 50%" in text
     assert read_acronym(out, acronym_file.parent.parent, quality="mjxgrasp", decompose=False).success.tolist() == [
         True, False]
+
+
+@pytest.mark.parametrize("jaw", [mg.ParallelJaw.franka(), mg.ParallelJaw.franka_acronym()], ids=["franka", "acronym"])
+def test_flange_to_tcp_is_the_models_and_the_acronym_fingers_sit_where_acronyms_do(jaw):
+    """In the compiled gripper, the housing's back face lies flange_to_tcp behind the TCP; the
+    ACRONYM variant's pads span its collision mesh's fingers (58.5 to 112.2 mm from the flange,
+    inner faces 40 mm from the axis at the full opening)."""
+    import mujoco
+
+    model = mujoco.MjModel.from_xml_string(jaw.standalone_mjcf())
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    palm = model.geom("gripper_palm").id
+    tcp = data.site("gripper_tcp").xpos
+    axis = data.site("gripper_tcp").xmat.reshape(3, 3)[:, 2]                   # approach
+    back = data.geom_xpos[palm] - model.geom_size[palm, 2] * axis
+    assert np.dot(tcp - back, axis) == pytest.approx(jaw.flange_to_tcp, abs=1e-9)
+    if jaw.pad[0] > 0.05:
+        pad = model.geom("gripper_right_pad").id
+        centre = np.dot(data.geom_xpos[pad] - back, axis)
+        assert centre - model.geom_size[pad, 2] == pytest.approx(0.0585, abs=3e-4)
+        assert centre + model.geom_size[pad, 2] == pytest.approx(0.1122, abs=3e-4)
+        closing = data.site("gripper_tcp").xmat.reshape(3, 3)[:, 0]
+        inner = abs(np.dot(data.geom_xpos[pad] - tcp, closing)) - model.geom_size[pad, 0]
+        assert inner == pytest.approx(0.04, abs=1e-4)

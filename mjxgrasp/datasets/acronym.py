@@ -27,16 +27,13 @@ import numpy as np
 from .._checks import fail
 from ..files import atomic_path, check_output_path
 from ..grasps import GraspSet
+from ..grippers import ParallelJaw
 from ..outcomes import HELD, Outcomes
 from ..world.objects import Object
 from ..world.scene import Scene
 
-__all__ = ["ACRONYM_TCP_OFFSET", "AcronymGrasps", "FLOAT_HEIGHT", "QUALITIES", "read_acronym", "write_acronym"]
+__all__ = ["AcronymGrasps", "FLOAT_HEIGHT", "QUALITIES", "read_acronym", "write_acronym"]
 
-#: Metres from the Franka hand's base (ACRONYM's grasp frame) to the centre between its finger
-#: pads along the approach: ACRONYM's gripper model puts the fingertips at 0.1122 m and the pads'
-#: centre 8.8 mm behind them.
-ACRONYM_TCP_OFFSET = 0.1034
 #: Metres between the scene's table and the lowest point of the free-floating object.
 FLOAT_HEIGHT = 0.3
 #: Label sets a file may hold: FleX's (ACRONYM's own) and mjxgrasp's (:func:`write_acronym`).
@@ -52,7 +49,10 @@ class AcronymGrasps:
       mesh_path: the object's mesh file.
       scene: the object alone on a table it never touches (free-floating trials,
         ``TrialConfig(free_floating=True)``, take the table out of the simulation).
-      grasps: (N) the file's grasps in the scene's world frame, TCP at :data:`ACRONYM_TCP_OFFSET`.
+      grasps: (N) the file's grasps in the scene's world frame: the hand poses with ``gripper``'s
+        flange there (``tcp_offset = gripper.flange_to_tcp``).
+      gripper: the jaw the grasps are placed for (:meth:`mjxgrasp.ParallelJaw.franka` or
+        :meth:`~mjxgrasp.ParallelJaw.franka_acronym`).
       success: (N,) bool labels of ``quality`` (1 = object in gripper).
       quality: which labels: "flex" or "mjxgrasp".
       mesh_pose: (4, 4) pose of the scaled mesh's frame (the grasps' frame) in the world.
@@ -69,12 +69,13 @@ class AcronymGrasps:
     scale: float
     mass: float
     friction: float
+    gripper: ParallelJaw
 
     def hand_poses(self, grasps: GraspSet | None = None) -> np.ndarray:
         """(N, 4, 4) hand-base poses of ``grasps`` (world frame; default this file's) in the mesh's
         frame, as ACRONYM stores them."""
         grasps = self.grasps if grasps is None else grasps
-        return np.linalg.inv(self.mesh_pose) @ grasps.to_poses(tcp_offset=ACRONYM_TCP_OFFSET)
+        return np.linalg.inv(self.mesh_pose) @ grasps.to_poses(tcp_offset=self.gripper.flange_to_tcp)
 
 
 def _h5py():
@@ -92,7 +93,8 @@ def _read(f, key: str, path: Path):
     return value.decode("utf-8") if isinstance(value, bytes) else value
 
 
-def read_acronym(path, mesh_root=None, *, quality: str = "flex", decompose: bool = True) -> AcronymGrasps:
+def read_acronym(path, mesh_root=None, *, quality: str = "flex", decompose: bool = True,
+                 gripper: ParallelJaw | None = None) -> AcronymGrasps:
     """Read an ACRONYM grasp file (module docstring).
 
     Args:
@@ -105,8 +107,13 @@ def read_acronym(path, mesh_root=None, *, quality: str = "flex", decompose: bool
         ``coacd``; the default, since ACRONYM's ShapeNet objects are mostly concave: on 100
         grasps of its table example, one convex hull gave 20% agreement with FleX, the pieces
         82%); False: one convex hull.
+      gripper: the jaw to place the hand poses for; default :meth:`mjxgrasp.ParallelJaw.franka`.
     """
     h5py = _h5py()
+    gripper = ParallelJaw.franka() if gripper is None else gripper
+    if not isinstance(gripper, ParallelJaw):
+        fail("gripper", "None or an mjxgrasp.ParallelJaw (ACRONYM's grasps are Franka Hand grasps)",
+             type(gripper).__name__)
     path = Path(path)
     if not path.is_file():
         fail("path", "an ACRONYM grasp file (.h5)", repr(str(path)))
@@ -133,8 +140,8 @@ def read_acronym(path, mesh_root=None, *, quality: str = "flex", decompose: bool
     mesh_pose = np.eye(4)
     mesh_pose[:3, 3] = body[:3]
     mesh_pose = mesh_pose @ np.linalg.inv(obj.mesh.file_pose)
-    grasps = GraspSet.from_poses(mesh_pose @ hands, tcp_offset=ACRONYM_TCP_OFFSET)
-    return AcronymGrasps(path, mesh_path, scene, grasps, success, quality, mesh_pose, scale, mass, friction)
+    grasps = GraspSet.from_poses(mesh_pose @ hands, tcp_offset=gripper.flange_to_tcp)
+    return AcronymGrasps(path, mesh_path, scene, grasps, success, quality, mesh_pose, scale, mass, friction, gripper)
 
 
 def write_acronym(path, source: AcronymGrasps, grasps: GraspSet, outcomes: Outcomes) -> None:
