@@ -87,6 +87,9 @@ def test_convex_decomposition_of_a_concave_mesh(tmp_path):
     trimesh.util.concatenate([floor, *posts]).export(tmp_path / "u.obj")     # a U: the notch is concave
     obj = mg.Object.from_mesh(tmp_path / "u.obj", decompose=True)
     assert len(obj.mesh.hulls) >= 2                            # the notch stays open
+    for bad in (0.0, -0.1, float("nan")):
+        with pytest.raises(ValueError, match="^concavity"):
+            mg.Object.from_mesh(tmp_path / "u.obj", decompose=True, concavity=bad)
 
 
 def test_inside_out_mesh_is_turned_out(tmp_path, box_mesh_file):

@@ -25,6 +25,8 @@ PRIMITIVES = {
 #: Body axes of a mesh object (:meth:`Object.from_mesh`): the file's, or the principal axes of inertia.
 MESH_AXES = ("file", "principal")
 DEFAULT_DENSITY = 500.0   # kg/m^3, packaged food with air inside (cartons, cups, bottles ~300-1000)
+#: CoACD's concavity threshold for ``decompose=True`` (CoACD's own default).
+DEFAULT_CONCAVITY = 0.05
 
 
 def _volume(shape: str, size) -> float:
@@ -151,7 +153,7 @@ class Object:
     @classmethod
     def from_mesh(cls, path, *, name=None, scale: float = 1.0, mass: float | None = None,
                   density: float = DEFAULT_DENSITY, decompose: bool = False, axes: str = "file",
-                  **kw) -> "Object":
+                  concavity: float = DEFAULT_CONCAVITY, **kw) -> "Object":
         """An object from a mesh file (OBJ, STL, PLY, GLB, ... through trimesh).
 
         Units: the file's numbers times ``scale`` are metres (``scale=0.001`` for millimetres);
@@ -171,7 +173,9 @@ class Object:
 
         Collision: MuJoCo collides meshes as convex hulls; one hull of the visual mesh by
         default, or with ``decompose=True`` several convex pieces from CoACD (``pip install
-        coacd``), so that concave shapes (bowls, mugs) are not filled in.
+        coacd``), so that concave shapes (bowls, mugs) are not filled in; ``concavity`` is CoACD's
+        threshold (the largest concavity a piece may keep, relative to the mesh's size): lower
+        gives more, tighter pieces (:data:`DEFAULT_CONCAVITY`).
         """
         import trimesh
 
@@ -199,7 +203,8 @@ class Object:
         to_body = np.linalg.inv(file_pose)
         mesh.apply_transform(to_body)                      # the mesh and the solid are separate copies
         solid.apply_transform(to_body)
-        hulls = _convex_pieces(mesh, label) if decompose else (np.asarray(mesh.convex_hull.vertices, float),)
+        hulls = (_convex_pieces(mesh, label, positive_number("concavity", concavity)) if decompose
+                 else (np.asarray(mesh.convex_hull.vertices, float),))
         inertia = np.asarray(solid.moment_inertia, float) * (float(mass) / float(solid.mass))
         geometry = MeshGeometry(np.asarray(mesh.vertices, float), np.asarray(mesh.faces, np.int32),
                                 tuple(hulls), 0.5 * (inertia + inertia.T), float(solid.volume), file_pose)
@@ -263,11 +268,11 @@ def _load_mesh(path: Path, label: str, scale: float):
     return mesh
 
 
-def _convex_pieces(mesh, label: str) -> list[np.ndarray]:
-    """Convex decomposition with CoACD (optional dependency)."""
+def _convex_pieces(mesh, label: str, concavity: float) -> list[np.ndarray]:
+    """Convex decomposition with CoACD (optional dependency) at the concavity threshold ``concavity``."""
     try:
         import coacd
     except ImportError as e:
         raise ImportError(f"decompose=True for {label!r} needs CoACD: pip install coacd") from e
-    parts = coacd.run_coacd(coacd.Mesh(np.asarray(mesh.vertices), np.asarray(mesh.faces)))
+    parts = coacd.run_coacd(coacd.Mesh(np.asarray(mesh.vertices), np.asarray(mesh.faces)), threshold=concavity)
     return [np.asarray(v, float) for v, _ in parts]
