@@ -269,10 +269,16 @@ def _load_mesh(path: Path, label: str, scale: float):
 
 
 def _convex_pieces(mesh, label: str, concavity: float) -> list[np.ndarray]:
-    """Convex decomposition with CoACD (optional dependency) at the concavity threshold ``concavity``."""
+    """Convex decomposition with CoACD (optional dependency) at the concavity threshold ``concavity``.
+
+    A watertight mesh is decomposed as it is: CoACD's preprocessing (for non-manifold input)
+    remeshes it on a 50-cell grid first, which thickens thin walls: ACRONYM's mug (87.3 cm^3) came
+    out as pieces of 137.7 cm^3 with it, 105.8 cm^3 without (and in 21 s instead of 226 s).
+    """
     try:
         import coacd
     except ImportError as e:
         raise ImportError(f"decompose=True for {label!r} needs CoACD: pip install coacd") from e
-    parts = coacd.run_coacd(coacd.Mesh(np.asarray(mesh.vertices), np.asarray(mesh.faces)), threshold=concavity)
+    parts = coacd.run_coacd(coacd.Mesh(np.asarray(mesh.vertices), np.asarray(mesh.faces)), threshold=concavity,
+                            preprocess_mode="off" if mesh.is_watertight else "auto")
     return [np.asarray(v, float) for v, _ in parts]
