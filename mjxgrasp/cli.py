@@ -98,12 +98,12 @@ def _check_args(args) -> None:
         return
     backend = _backend(args)
     here = " (MuJoCo C on this machine)" if args.backend == "auto" and backend == "mujoco" else ""
-    for engine, names in _ENGINE_OPTIONS.items():
-        for name in names if engine != backend else ():
-            flag = "--" + name.replace("_", "-")
-            if getattr(args, name) is not None:
-                fail(flag, f"no {flag} with --backend {args.backend}{here}: it applies to --backend {engine}",
-                     repr(getattr(args, name)))
+    other = "mjx" if backend == "mujoco" else "mujoco"
+    for name in _ENGINE_OPTIONS[other]:
+        flag = "--" + name.replace("_", "-")
+        if getattr(args, name) is not None:
+            fail(flag, f"no {flag} with --backend {args.backend}{here}: it applies to --backend {other}",
+                 repr(getattr(args, name)))
     for name in ("perturb", "log_trials"):
         if getattr(args, name) < 0:
             fail("--" + name.replace("_", "-"), "a number >= 0", repr(getattr(args, name)))

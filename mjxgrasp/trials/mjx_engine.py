@@ -66,7 +66,7 @@ from __future__ import annotations
 
 import os
 import warnings
-from functools import lru_cache
+from functools import cached_property, lru_cache
 
 import jax
 import jax.numpy as jnp
@@ -329,7 +329,7 @@ def _check_batch_memory(engine: "_Engine", batch_size: int) -> None:
     """Refuse a ``batch_size`` whose trials cannot fit the device (:data:`BATCH_MEMORY_FACTOR`),
     before any allocation: the bytes of a trial's data, measured on the unbatched data (MuJoCo
     Warp's grows with the batch's contact list: measured at two sizes and extrapolated)."""
-    per_trial, shared = engine.trial_bytes()
+    per_trial, shared = engine.trial_bytes
     need = BATCH_MEMORY_FACTOR * (shared + per_trial * batch_size)
     have, where = device_memory()
     if need > have:
@@ -372,8 +372,10 @@ class _Engine:
         self.rollout = _make_rollout(self.layout, self.schedule, self.rules, (geometry.arrays, geometry.geom_object),
                                      efc_layout)
 
+    @cached_property
     def trial_bytes(self) -> tuple[int, int]:
-        """(bytes per trial, bytes shared by the batch) of the initial data (:func:`_check_batch_memory`)."""
+        """(bytes per trial, bytes shared by the batch) of the initial data (:func:`_check_batch_memory`),
+        measured once per engine."""
         from mujoco import mjx
 
         if self.impl != "warp":
