@@ -302,7 +302,8 @@ def _cmd_suction(args) -> None:
 def _cmd_acronym(args) -> None:
     import mjxgrasp as mg
     from .datasets.acronym import read_acronym, write_acronym
-    from .datasets.agreement import agreement, disagreement_table, pad_spans
+    from .datasets.agreement import agreement, disagreement_table, pad_spans, referee_line
+    from .datasets.antipodal import contact_check
     from .trials.protocol import FLEX_LIKE_CONFIG, TrialConfig
 
     gripper = mg.ParallelJaw.franka_acronym() if args.fingers == "acronym" else mg.ParallelJaw.franka()
@@ -321,6 +322,9 @@ def _cmd_acronym(args) -> None:
     spans = pad_spans(obj.mesh.vertices, obj.mesh.faces, data.scene.poses[0], grasps, gripper.stroke,
                       gripper.pad[:2])
     print(disagreement_table(held, success, spans))
+    check = contact_check(obj.mesh.vertices, obj.mesh.faces, data.scene.poses[0], grasps, gripper.stroke,
+                          gripper.pad[:2], data.friction)
+    print(referee_line(held, success, check.holds(data.friction), data.friction))
     if args.out:
         write_acronym(args.out, data, grasps, out)
         print(f"wrote {args.out} (mjxgrasp labels under grasps/qualities/mjxgrasp)")

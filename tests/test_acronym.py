@@ -135,6 +135,8 @@ def test_acronym_command_reports_agreement(acronym_file, tmp_path, capsys):
                      "--out", str(out)]) == 0
     text = capsys.readouterr().out
     assert "against FleX: 2 grasps: agreement 100.0%" in text and "FleX success 50%" in text
+    # the box's square faces hold by Coulomb friction; the grasp beside it closes on air
+    assert "at friction 1: holds 1 of 2; agrees with mjxgrasp on 100.0%, with the peer on 100.0%" in text
     assert read_acronym(out, acronym_file.parent.parent, quality="mjxgrasp", decompose=False).success.tolist() == [
         True, False]
 

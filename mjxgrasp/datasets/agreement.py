@@ -20,7 +20,7 @@ from ..grasps import GraspSet
 from ..report import table
 
 __all__ = ["Agreement", "OFFSET_BINS", "PINCH_WIDTH", "PadSpans", "agreement", "disagreement_table", "grasp_kinds",
-           "pad_spans", "wilson"]
+           "pad_spans", "referee_line", "wilson"]
 
 #: Metres: material between the pads thinner than this is a pinch (wall, rim, handle), else a span.
 PINCH_WIDTH = 0.02
@@ -141,3 +141,16 @@ def disagreement_table(held: np.ndarray, success: np.ndarray, spans: PadSpans) -
                      int(np.sum(held[mask] & ~success[mask])), int(np.sum(~held[mask] & success[mask]))])
     return table(["grasps", "n", "agree", "peer success", "mjxgrasp held", "held, peer fails",
                   "dropped, peer holds"], rows)
+
+
+def referee_line(held: np.ndarray, success: np.ndarray, coulomb: np.ndarray, friction: float) -> str:
+    """Who a third opinion sides with: ``coulomb`` (N,) bool, the grasps whose contacts hold by
+    Coulomb friction at ``friction`` (:func:`mjxgrasp.datasets.antipodal.contact_check`), against
+    mjxgrasp's ``held`` and the peer's ``success``, overall and on the grasps where they differ."""
+    held, success, coulomb = (np.asarray(a, bool) for a in (held, success, coulomb))
+    differ = held != success
+    ours, theirs = int(np.sum(differ & (coulomb == held))), int(np.sum(differ & (coulomb == success)))
+    return (f"Coulomb check of the contacts at friction {friction:g}: holds {int(coulomb.sum())} of {len(coulomb)}; "
+            f"agrees with mjxgrasp on {100 * np.mean(coulomb == held):.1f}%, with the peer on "
+            f"{100 * np.mean(coulomb == success):.1f}%; of the {int(differ.sum())} grasps they label differently, "
+            f"it sides with mjxgrasp on {ours}, with the peer on {theirs}")
