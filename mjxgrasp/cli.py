@@ -1,4 +1,4 @@
-"""Command line: ``mjxgrasp demo | scene | suction | evaluate | boxes | acronym | bench``."""
+"""Command line: ``mjxgrasp demo | scene | suction | evaluate | boxes | acronym | label | bench``."""
 
 from __future__ import annotations
 
@@ -330,6 +330,30 @@ def _cmd_acronym(args) -> None:
         print(f"wrote {args.out} (mjxgrasp labels under grasps/qualities/mjxgrasp)")
 
 
+def _job_presets() -> dict:
+    from .jobs.config import PRESETS
+
+    return PRESETS
+
+
+def _cmd_label(args) -> None:
+    from .jobs.run import label, summary
+
+    if (args.config is None) == (args.preset is None):
+        fail("config", "a TOML file or --preset NAME (one of the two)",
+             f"{args.config!r} and --preset {args.preset!r}")
+    if args.label_workers is not None and args.label_workers < 1:
+        fail("--workers", "a number >= 1", repr(args.label_workers))
+    t0 = time.perf_counter()
+    manifest = label(args.config or args.preset, args.dataset, resume=args.resume, overwrite=args.overwrite,
+                     backend=None if args.label_backend == "auto" else args.label_backend,
+                     workers=args.label_workers)
+    rows = sum(u["rows"] for u in manifest["units"].values())
+    print(summary(args.dataset))
+    print(f"\n{len(manifest['units'])} units, {rows} labelled trials in {time.perf_counter() - t0:.1f} s; "
+          f"dataset in {args.dataset} (shards/, scenes/, manifest.json)")
+
+
 def _cmd_bench(args) -> None:
     if args.target == "render":
         from .bench import render as bench
@@ -430,6 +454,18 @@ def build_parser() -> argparse.ArgumentParser:
     acronym.add_argument("--out", help="write the grasps with mjxgrasp's labels as an ACRONYM .h5 file")
     _add_trial_settings(acronym, backend="auto")
     acronym.set_defaults(func=_cmd_acronym)
+
+    job = sub.add_parser("label", help="a labelling job: scenes x grippers x candidate sources into a dataset folder")
+    job.add_argument("config", nargs="?", help="the job's TOML config (mjxgrasp.jobs.config)")
+    job.add_argument("--preset", choices=sorted(_job_presets()), help="a built-in config instead of a file")
+    job.add_argument("--out", dest="dataset", required=True, help="the dataset folder")
+    job.add_argument("--resume", action="store_true", help="continue the job already in --out (same config)")
+    job.add_argument("--overwrite", action="store_true", help="replace the dataset in --out")
+    job.add_argument("--backend", dest="label_backend", choices=["auto", "mujoco", "mjx"], default="auto",
+                     help="trial engine (auto: MJX where JAX has an accelerator, else MuJoCo C)")
+    job.add_argument("--workers", dest="label_workers", type=int, default=None,
+                     help="MuJoCo C processes (default every core)")
+    job.set_defaults(func=_cmd_label)
 
     bench = sub.add_parser("bench", help="speed benchmarks")
     bench.add_argument("target", choices=["suction", "render", "rollout", "boxes"], help="what to measure")

@@ -1,0 +1,230 @@
+"""A labelling job's configuration: TOML (standard library ``tomllib``), validated before any work.
+
+A config names the scenes, the grippers and the candidate sources; the job labels every
+compatible (scene, gripper, source) combination (:mod:`mjxgrasp.jobs.units`)::
+
+    candidates = 16            # per unit: the best candidates of the source, at most
+    [[scenes]]
+    preset = "packaged_food"   # the built-in procedural scenes (mjxgrasp.Scene.packaged_food)
+    seeds = [0, 2]             # scene seeds start (inclusive) and stop (exclusive)
+    objects = 4
+    support = "tray"           # table | tray | bin
+    [[grippers]]
+    kind = "suction"           # suction: mjxgrasp.SuctionCup(diameter=...)
+    diameter = 0.03
+    [[grippers]]
+    kind = "jaw"               # jaw: mjxgrasp.ParallelJaw.<preset>()
+    preset = "franka"          # default | franka | robotiq_2f85
+    [[sources]]
+    kind = "suction"           # the suction heuristic on the rendered depth (suction grippers only)
+    prune = true
+    [[sources]]
+    kind = "boxes"             # box-face hypotheses of the box decomposition (both grippers)
+
+Every unknown key, wrong type or value out of range is a ``ValueError`` naming the key
+(``scenes[0].seeds``), what was expected and what was given. :data:`PRESETS` holds the built-in
+configs (``demo``: the one README's first command runs).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import tomllib
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+from .._checks import fail
+
+__all__ = ["GripperSpec", "JobConfig", "PRESETS", "SceneSpec", "SourceSpec", "load_config"]
+
+SUPPORTS = ("table", "tray", "bin")
+JAW_PRESETS = ("default", "franka", "robotiq_2f85")
+SOURCES = ("suction", "boxes")
+
+
+@dataclass(frozen=True)
+class SceneSpec:
+    """Scenes of a preset: one per seed in ``range(*seeds)``."""
+
+    preset: str = "packaged_food"
+    seeds: tuple = (0, 1)
+    objects: int = 4
+    support: str = "tray"
+
+
+@dataclass(frozen=True)
+class GripperSpec:
+    """A suction cup (``diameter`` m) or a jaw (``preset``)."""
+
+    kind: str
+    diameter: float = 0.03
+    preset: str = "default"
+
+    def build(self):
+        """The :class:`mjxgrasp.SuctionCup` or :class:`mjxgrasp.ParallelJaw` this spec names."""
+        import mjxgrasp as mg
+
+        if self.kind == "suction":
+            return mg.SuctionCup(diameter=self.diameter)
+        return mg.ParallelJaw() if self.preset == "default" else getattr(mg.ParallelJaw, self.preset)()
+
+    @property
+    def name(self) -> str:
+        return f"cup{1000 * self.diameter:.0f}mm" if self.kind == "suction" else f"jaw-{self.preset}"
+
+
+@dataclass(frozen=True)
+class SourceSpec:
+    """A candidate source: ``suction`` (``prune``: one candidate per cup diameter) or ``boxes``."""
+
+    kind: str
+    prune: bool = True
+
+    def fits(self, gripper: GripperSpec) -> bool:
+        """Whether this source proposes grasps for ``gripper`` (the suction heuristic: cups only)."""
+        return self.kind == "boxes" or gripper.kind == "suction"
+
+
+@dataclass(frozen=True)
+class JobConfig:
+    """A whole job (module docstring); ``hash`` identifies it in a dataset's manifest."""
+
+    scenes: tuple
+    grippers: tuple
+    sources: tuple
+    candidates: int = 16
+    seed: int = 0
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @property
+    def hash(self) -> str:
+        """SHA-256 of the canonical JSON of the config (hex, 16 characters)."""
+        text = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _typed(where: str, value, kind: type, what: str):
+    ok = isinstance(value, kind) and not (kind in (int, float) and isinstance(value, bool))
+    if kind is float and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    if not ok:
+        fail(where, what, repr(value))
+    return value
+
+
+def _fields(where: str, table, allowed: dict) -> dict:
+    """Check ``table``'s keys against ``allowed`` (key -> (type, description)) and their types."""
+    if not isinstance(table, dict):
+        fail(where, "a table", repr(table))
+    for key in table:
+        if key not in allowed:
+            fail(f"{where}.{key}", f"one of the keys {sorted(allowed)}", "an unknown key")
+    return {key: _typed(f"{where}.{key}", value, allowed[key][0], allowed[key][1]) for key, value in table.items()}
+
+
+def _choice(where: str, value: str, choices: tuple) -> str:
+    if value not in choices:
+        fail(where, f"one of {choices}", repr(value))
+    return value
+
+
+def _scene(where: str, table) -> SceneSpec:
+    f = _fields(where, table, {"preset": (str, "a preset name (a string)"),
+                               "seeds": (list, "[start, stop]: two integers, start < stop"),
+                               "objects": (int, "an integer number of objects, 1 to 12"),
+                               "support": (str, f"one of {SUPPORTS}")})
+    _choice(f"{where}.preset", f.get("preset", "packaged_food"), ("packaged_food",))
+    seeds = f.get("seeds", [0, 1])
+    if len(seeds) != 2 or not all(isinstance(s, int) and not isinstance(s, bool) for s in seeds) \
+            or seeds[0] >= seeds[1] or seeds[0] < 0:
+        fail(f"{where}.seeds", "[start, stop]: two integers, 0 <= start < stop", repr(seeds))
+    if not 1 <= f.get("objects", 4) <= 12:
+        fail(f"{where}.objects", "an integer number of objects, 1 to 12", repr(f["objects"]))
+    _choice(f"{where}.support", f.get("support", "tray"), SUPPORTS)
+    return SceneSpec(**{**f, "seeds": tuple(seeds)})
+
+
+def _gripper(where: str, table) -> GripperSpec:
+    f = _fields(where, table, {"kind": (str, "suction or jaw"), "diameter": (float, "a cup diameter in metres"),
+                               "preset": (str, f"one of {JAW_PRESETS}")})
+    if "kind" not in f:
+        fail(f"{where}.kind", "suction or jaw", "nothing")
+    _choice(f"{where}.kind", f["kind"], ("suction", "jaw"))
+    if not 0.005 <= f.get("diameter", 0.03) <= 0.2:
+        fail(f"{where}.diameter", "a cup diameter of 0.005 to 0.2 m", repr(f["diameter"]))
+    _choice(f"{where}.preset", f.get("preset", "default"), JAW_PRESETS)
+    return GripperSpec(**f)
+
+
+def _source(where: str, table) -> SourceSpec:
+    f = _fields(where, table, {"kind": (str, f"one of {SOURCES}"), "prune": (bool, "true or false")})
+    if "kind" not in f:
+        fail(f"{where}.kind", f"one of {SOURCES}", "nothing")
+    _choice(f"{where}.kind", f["kind"], SOURCES)
+    return SourceSpec(**f)
+
+
+def _list(where: str, value, parse) -> tuple:
+    if not isinstance(value, list) or not value:
+        fail(where, "a non-empty array of tables ([[" + where + "]])", repr(value))
+    return tuple(parse(f"{where}[{i}]", item) for i, item in enumerate(value))
+
+
+def config_from_dict(table: dict) -> JobConfig:
+    """The :class:`JobConfig` of a parsed TOML document (module docstring)."""
+    f = _fields("config", table, {"scenes": (list, "an array of [[scenes]] tables"),
+                                  "grippers": (list, "an array of [[grippers]] tables"),
+                                  "sources": (list, "an array of [[sources]] tables"),
+                                  "candidates": (int, "an integer number of candidates per unit, 1 to 1024"),
+                                  "seed": (int, "an integer seed")})
+    for key in ("scenes", "grippers", "sources"):
+        if key not in f:
+            fail(key, f"an array of [[{key}]] tables", "nothing")
+    if not 1 <= f.get("candidates", 16) <= 1024:
+        fail("candidates", "an integer number of candidates per unit, 1 to 1024", repr(f["candidates"]))
+    config = JobConfig(_list("scenes", f["scenes"], _scene), _list("grippers", f["grippers"], _gripper),
+                       _list("sources", f["sources"], _source), f.get("candidates", 16), f.get("seed", 0))
+    if not any(s.fits(g) for s in config.sources for g in config.grippers):
+        fail("sources", "a source that fits one of the grippers (suction: cups only)", repr(config.sources))
+    return config
+
+
+def load_config(config) -> JobConfig:
+    """A :class:`JobConfig` from a TOML file path, a preset name (:data:`PRESETS`), a dict, or itself."""
+    if isinstance(config, JobConfig):
+        return config
+    if isinstance(config, dict):
+        return config_from_dict(config)
+    if isinstance(config, str) and config in PRESETS:
+        return config_from_dict(tomllib.loads(PRESETS[config]))
+    path = Path(config)
+    if not path.is_file():
+        fail("config", f"a TOML file or one of the presets {sorted(PRESETS)}", repr(str(config)))
+    try:
+        table = tomllib.loads(path.read_text())
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+        fail("config", "a TOML file", f"{str(path)!r}: {e}")
+    return config_from_dict(table)
+
+
+#: Built-in configs. ``demo``: two packaged-food scenes, a 30 mm cup and the Franka jaw, both sources.
+PRESETS = {"demo": """
+candidates = 8
+[[scenes]]
+seeds = [0, 2]
+objects = 4
+support = "tray"
+[[grippers]]
+kind = "suction"
+diameter = 0.03
+[[grippers]]
+kind = "jaw"
+preset = "franka"
+[[sources]]
+kind = "suction"
+[[sources]]
+kind = "boxes"
+"""}
