@@ -16,11 +16,13 @@ from .outcomes import Outcomes
 from .world.scene import Scene
 from .candidates.suction import SuctionDetection, detect_suction, detect_suction_batch, suction_grasps
 from .candidates.support import SupportPlane, fit_support_plane, remove_support
+from .jobs.dataset import Dataset
+from .jobs.run import label
 
 __version__ = "0.1.0"
 
 __all__ = [
-    "BoxHypotheses", "BoxSet", "Camera", "DepthFrame", "DepthNoise", "GraspSet", "Object", "Outcomes", "ParallelJaw", "Perturbation", "Scene", "SuctionCup", "SuctionDetection", "SupportPlane",
+    "BoxHypotheses", "BoxSet", "Camera", "Dataset", "DepthFrame", "DepthNoise", "GraspSet", "Object", "Outcomes", "ParallelJaw", "Perturbation", "Scene", "SuctionCup", "SuctionDetection", "SupportPlane",
     "box_grasps", "box_hypotheses", "decompose_boxes", "detect_suction", "detect_suction_batch", "evaluate", "fit_support_plane", "frames_from_approach",
-    "remove_support", "suction_grasps",
+    "label", "remove_support", "suction_grasps",
 ]

@@ -1,4 +1,4 @@
-"""Command line: ``mjxgrasp demo | scene | suction | evaluate | boxes | acronym | label | bench``."""
+"""Command line: ``mjxgrasp demo | scene | suction | evaluate | boxes | acronym | label | dataset | export | bench``."""
 
 from __future__ import annotations
 
@@ -337,7 +337,7 @@ def _job_presets() -> dict:
 
 
 def _cmd_label(args) -> None:
-    from .jobs.run import label, summary
+    from .jobs.run import label
 
     if (args.config is None) == (args.preset is None):
         fail("config", "a TOML file or --preset NAME (one of the two)",
@@ -345,13 +345,32 @@ def _cmd_label(args) -> None:
     if args.label_workers is not None and args.label_workers < 1:
         fail("--workers", "a number >= 1", repr(args.label_workers))
     t0 = time.perf_counter()
-    manifest = label(args.config or args.preset, args.dataset, resume=args.resume, overwrite=args.overwrite,
-                     backend=None if args.label_backend == "auto" else args.label_backend,
-                     workers=args.label_workers)
-    rows = sum(u["rows"] for u in manifest["units"].values())
-    print(summary(args.dataset))
-    print(f"\n{len(manifest['units'])} units, {rows} labelled trials in {time.perf_counter() - t0:.1f} s; "
-          f"dataset in {args.dataset} (shards/, scenes/, manifest.json)")
+    dataset = label(args.config or args.preset, args.dataset, resume=args.resume, overwrite=args.overwrite,
+                    backend=None if args.label_backend == "auto" else args.label_backend,
+                    workers=args.label_workers)
+    print(dataset.summary())
+    recordings = [u["recording"] for u in dataset.manifest["units"].values() if u.get("recording")]
+    print(f"\n{len(dataset.manifest['units'])} units, {len(dataset)} labelled trials in "
+          f"{time.perf_counter() - t0:.1f} s; dataset in {args.dataset} (shards/, scenes/, manifest.json)"
+          + (f"; recordings: {', '.join(recordings)} (open with: rerun {args.dataset}/{recordings[0]})"
+             if recordings else ""))
+
+
+def _cmd_export(args) -> None:
+    from .jobs.dataset import Dataset
+    from .jobs.export import export_acronym
+
+    files = export_acronym(Dataset.open(args.path), args.out_dir)
+    print(f"wrote {len(files)} ACRONYM grasp files under {args.out_dir}/grasps (meshes under {args.out_dir}/meshes)")
+
+
+def _cmd_dataset(args) -> None:
+    from .jobs.dataset import Dataset
+
+    dataset = Dataset.open(args.path)
+    print(f"{args.path}: {len(dataset.manifest['units'])} units, {len(dataset)} trials, config "
+          f"{dataset.manifest['config_hash']}, mjxgrasp {dataset.manifest['versions'].get('mjxgrasp')}")
+    print(dataset.summary())
 
 
 def _cmd_bench(args) -> None:
@@ -466,6 +485,18 @@ def build_parser() -> argparse.ArgumentParser:
     job.add_argument("--workers", dest="label_workers", type=int, default=None,
                      help="MuJoCo C processes (default every core)")
     job.set_defaults(func=_cmd_label)
+
+    data = sub.add_parser("dataset", help="a labelled dataset folder: its summary")
+    data.add_argument("action", choices=["summary"], help="what to show")
+    data.add_argument("path", help="the dataset folder (mjxgrasp label --out)")
+    data.set_defaults(func=_cmd_dataset)
+
+    export = sub.add_parser("export", help="write a labelled dataset's jaw grasps in a peer dataset's layout")
+    export.add_argument("path", help="the dataset folder (mjxgrasp label --out)")
+    export.add_argument("--format", choices=["acronym"], default="acronym",
+                        help="acronym: ACRONYM's per-object HDF5 files and meshes (needs h5py)")
+    export.add_argument("out_dir", help="the folder to write (an ACRONYM root: grasps/, meshes/)")
+    export.set_defaults(func=_cmd_export)
 
     bench = sub.add_parser("bench", help="speed benchmarks")
     bench.add_argument("target", choices=["suction", "render", "rollout", "boxes"], help="what to measure")

@@ -8,19 +8,32 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import pytest
 
 pq = pytest.importorskip("pyarrow.parquet")
 
+import mjxgrasp as mg                                        # noqa: E402
 from mjxgrasp import cli                                     # noqa: E402
 from mjxgrasp.jobs.config import load_config                 # noqa: E402
-from mjxgrasp.jobs.run import label, read_rows               # noqa: E402
-from mjxgrasp.jobs.units import units                        # noqa: E402
+from mjxgrasp.jobs.run import label                          # noqa: E402
+from mjxgrasp.jobs.dataset import Dataset                    # noqa: E402
+from mjxgrasp.jobs.units import run_unit, units              # noqa: E402
 
-# Small: one scene of three objects, the cup with both sources and a jaw with box faces (3 units).
+# Small: one scene of three objects; the cup with the suction heuristic and box faces, the jaw
+# with box faces and the uniform baseline (4 units).
 SMALL = {"candidates": 4, "scenes": [{"seeds": [3, 4], "objects": 3, "support": "table"}],
          "grippers": [{"kind": "suction", "diameter": 0.03}, {"kind": "jaw", "preset": "franka"}],
-         "sources": [{"kind": "suction"}, {"kind": "boxes"}]}
+         "sources": [{"kind": "suction"}, {"kind": "boxes"}, {"kind": "uniform"}]}
+
+
+def _rotation(pose) -> np.ndarray:
+    """(3, 3) rotation of a (7,) pose (position, quaternion w, x, y, z)."""
+    import mujoco
+
+    m = np.zeros(9)
+    mujoco.mju_quat2Mat(m, np.asarray(pose[3:], np.float64))
+    return m.reshape(3, 3)
 
 
 @pytest.fixture(scope="module")
@@ -34,16 +47,16 @@ def test_units_are_every_compatible_combination_in_a_fixed_order():
     config = load_config("demo")
     got = [(u.seed, u.gripper.kind, u.source.kind) for u in units(config)]
     # the suction heuristic proposes for cups only
-    assert got == [(s, g, src) for s in (0, 1) for g, src in
-                   (("suction", "suction"), ("suction", "boxes"), ("jaw", "boxes"))]
-    assert [u.index for u in units(config)] == list(range(6))
+    assert got == [(s, g, src) for s in (0, 1) for g, src in (("suction", "suction"), ("suction", "boxes"),
+                   ("suction", "uniform"), ("jaw", "boxes"), ("jaw", "uniform"))]
+    assert [u.index for u in units(config)] == list(range(10))
 
 
 def test_a_job_writes_shards_a_manifest_and_scenes(uninterrupted):
     manifest = json.loads((uninterrupted / "manifest.json").read_text())
     assert manifest["schema_version"] == 1 and manifest["config_hash"] == load_config(SMALL).hash
-    assert sorted(manifest["units"]) == ["u00000", "u00001", "u00002"] and not manifest["failed"]
-    rows = read_rows(uninterrupted)
+    assert sorted(manifest["units"]) == [f"u0000{i}" for i in range(5)] and not manifest["failed"]
+    rows = Dataset.open(uninterrupted).table()
     assert rows.num_rows == sum(u["rows"] for u in manifest["units"].values()) > 0
     for uid, info in manifest["units"].items():
         shard = pq.read_table(uninterrupted / info["shard"])
@@ -108,7 +121,7 @@ def test_resume_after_sigkill_gives_the_uninterrupted_rows(uninterrupted, tmp_pa
         assert hashlib.sha256((out / info["shard"]).read_bytes()).hexdigest() == info["sha256"]
     resumed = _run_job(out, config_path)
     assert resumed.wait(timeout=600) == 0, resumed.stderr.read().decode()
-    assert read_rows(out).equals(read_rows(uninterrupted))
+    assert Dataset.open(out).table().equals(Dataset.open(uninterrupted).table())
 
 
 @pytest.mark.parametrize("config, match", [
@@ -130,6 +143,121 @@ def test_the_label_command_prints_the_summary(uninterrupted, tmp_path, capsys):
     config_path.write_text(_toml(SMALL))
     assert cli.main(["label", str(config_path), "--out", str(uninterrupted), "--resume", "--backend", "mujoco"]) == 0
     text = capsys.readouterr().out
-    assert "jaw-franka" in text and "3 units" in text          # resumed: nothing left to run
+    assert "jaw-franka" in text and "5 units" in text          # resumed: nothing left to run
     with pytest.raises(SystemExit):
         cli.main(["label", "--preset", "nope", "--out", str(tmp_path / "x")])
+
+
+def test_rows_read_back_as_the_units_grasps_and_outcomes(uninterrupted):
+    """The dataset's rows of a unit are what running that unit again gives (units are deterministic)."""
+    dataset = Dataset.open(uninterrupted)
+    unit_of_row = dataset.table()["unit"].to_numpy()
+    for index in (1, 3):                                            # the cup's box faces, the jaw's box faces
+        rows = np.flatnonzero(unit_of_row == index)
+        again = run_unit(units(dataset.config)[index], dataset.config, backend="mujoco", workers=1)
+        grasps, outcomes = dataset.grasps(rows), dataset.outcomes(rows)
+        np.testing.assert_allclose(grasps.position, again.grasps.position, atol=1e-6)
+        np.testing.assert_allclose(grasps.rotation, again.grasps.rotation, atol=1e-5)
+        assert outcomes.label.tolist() == again.outcomes.label.tolist()
+        assert outcomes.reason.tolist() == again.outcomes.reason.tolist()
+        np.testing.assert_allclose(outcomes.final_pose, again.outcomes.final_pose, atol=1e-6)
+        assert dataset.scene(int(rows[0])).to_mjcf() == again.scene.to_mjcf()
+
+
+def test_the_acronym_export_reads_back_with_the_rows_tcps(uninterrupted, tmp_path):
+    h5py = pytest.importorskip("h5py")
+    from mjxgrasp.datasets.acronym import read_acronym
+    from mjxgrasp.jobs.export import _pose_matrix, export_acronym
+
+    dataset = Dataset.open(uninterrupted)
+    files = export_acronym(dataset, tmp_path)
+    table = dataset.table()
+    jaw = np.flatnonzero((table["gripper_kind"].to_numpy(zero_copy_only=False) == "jaw")
+                         & (table["object"].to_numpy() >= 0))
+    hashes = table["object_hash"].to_numpy(zero_copy_only=False)
+    franka = mg.ParallelJaw.franka()
+    assert len(files) == len(set(hashes[jaw]))
+    for path in files:
+        rows = jaw[hashes[jaw] == path.stem.rsplit("_", 1)[1]]
+        with h5py.File(path) as f:
+            hands = f["grasps/transforms"][()]
+            held = f["grasps/qualities/mjxgrasp/object_in_gripper"][()]
+        scene = dataset.scene(int(rows[0]))
+        body = _pose_matrix(scene.poses[int(table["object"][int(rows[0])].as_py())])
+        # the hand pose's TCP (flange_to_tcp along its z) is the row's TCP in the object's body frame
+        tcp_file = hands[:, :3, 3] + franka.flange_to_tcp * hands[:, :3, 2]
+        tcp_rows = (np.linalg.inv(body) @ np.c_[dataset.grasps(rows).position, np.ones(len(rows))].T).T[:, :3]
+        np.testing.assert_allclose(tcp_file, tcp_rows, atol=1e-5)
+        assert held.tolist() == (dataset.outcomes(rows).label == 0).astype(int).tolist()
+        back = read_acronym(path, tmp_path, quality="mjxgrasp", decompose=False)
+        assert back.success.tolist() == held.astype(bool).tolist()
+        np.testing.assert_allclose(back.hand_poses(), hands, atol=1e-6)
+
+
+def test_uniform_grasps_lie_on_the_surface_and_span_it(tmp_path):
+    from mjxgrasp.candidates.uniform import uniform_grasps
+
+    box = mg.Object.box((0.03, 0.02, 0.05), mass=0.2)              # 6 x 4 x 10 cm
+    scene = mg.Scene.from_objects([box], "table", seed=0)
+    centre = scene.poses[0, :3]
+    cup = uniform_grasps(scene, mg.SuctionCup(diameter=0.02), 64, seed=1)
+    rot = _rotation(scene.poses[0])
+    local = (cup.position - centre) @ rot                              # in the box's frame
+    assert np.all(np.abs(local) <= [0.0301, 0.0201, 0.0501])
+    # a cup approaches along the inward normal of the face its point lies on
+    approach = cup.approach @ rot
+    axis = np.argmax(np.abs(approach), axis=1)
+    rows = np.arange(64)
+    assert np.allclose(np.abs(approach[rows, axis]), 1.0, atol=1e-4)
+    np.testing.assert_allclose(np.abs(local[rows, axis]), np.array([0.03, 0.02, 0.05])[axis], atol=1e-4)
+    assert np.all(np.sign(approach[rows, axis]) == -np.sign(local[rows, axis]))
+    assert len(set(axis.tolist())) == 3                               # every face pair is drawn
+    jaw = uniform_grasps(scene, mg.ParallelJaw.franka(), 32, seed=1)
+    assert jaw.valid.all()
+    x_local = np.abs(jaw.rotation[:, :, 0] @ rot)
+    closing = np.argmax(x_local, axis=1)
+    # the jaw closes across the box, through its middle along the closing axis, across at most the stroke
+    assert np.allclose(x_local.max(axis=1), 1.0, atol=1e-4)
+    tcp_local = (jaw.position - centre) @ rot
+    assert np.allclose(tcp_local[np.arange(32), closing], 0.0, atol=1e-4)
+    assert np.all(np.array([0.06, 0.04, 0.10])[closing] <= 0.08)
+    assert np.all(jaw.approach[:, 2] <= 1e-6)                        # from above the support
+
+
+def test_mesh_folder_scenes_and_a_mesh_that_does_not_load(tmp_path):
+    import trimesh
+
+    folder = tmp_path / "meshes"
+    folder.mkdir()
+    trimesh.creation.box((40.0, 30.0, 60.0)).export(folder / "block.stl")            # millimetres
+    (folder / "broken.obj").write_text("v 0 0 0\nf 1 2 3\n")
+    config = {"candidates": 3, "scenes": [{"meshes": str(folder), "seeds": [0, 6], "objects": 1, "scale": 0.001,
+                                            "mass": 0.1, "support": "table"}],
+              "grippers": [{"kind": "jaw", "preset": "franka"}], "sources": [{"kind": "uniform"}]}
+    dataset = label(config, tmp_path / "out", backend="mujoco", workers=1)
+    manifest = dataset.manifest
+    # seeds draw a file each; the broken one fails its unit with the reason, the job goes on
+    assert len(manifest["units"]) + len(manifest["failed"]) == 6 and manifest["units"] and manifest["failed"]
+    assert all("broken" in reason or "mesh" in reason for reason in manifest["failed"].values())
+    assert set(dataset.table()["object_name"].to_pylist()) <= {"block", ""}
+    assert "units failed" in dataset.summary()
+    with pytest.raises(ValueError, match=r"^scenes\[0\]\.meshes: .*existing folder"):
+        load_config({**config, "scenes": [{"meshes": str(tmp_path / "none")}]})
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(ValueError, match=r"^scenes\[0\]\.meshes: .*without any"):
+        load_config({**config, "scenes": [{"meshes": str(tmp_path / "empty")}]})
+
+
+def test_a_full_disk_is_named_and_lists_no_half_written_shard(tmp_path, monkeypatch):
+    import errno
+
+    import mjxgrasp.jobs.run as run
+
+    def full(path, table):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(run, "write_shard", full)
+    one = {**SMALL, "grippers": [SMALL["grippers"][0]], "sources": [{"kind": "suction"}]}
+    with pytest.raises(ValueError, match=r"^out: .*u00000.parquet.*No space left"):
+        label(one, tmp_path / "out", backend="mujoco", workers=1)
+    assert json.loads((tmp_path / "out" / "manifest.json").read_text())["units"] == {}

@@ -32,7 +32,7 @@ from ..outcomes import HELD, Outcomes
 from ..world.objects import Object
 from ..world.scene import Scene
 
-__all__ = ["AcronymGrasps", "FLOAT_HEIGHT", "QUALITIES", "read_acronym", "write_acronym"]
+__all__ = ["AcronymGrasps", "FLOAT_HEIGHT", "QUALITIES", "read_acronym", "write_acronym", "write_grasp_file"]
 
 #: Metres between the scene's table and the lowest point of the free-floating object.
 FLOAT_HEIGHT = 0.3
@@ -154,7 +154,6 @@ def write_acronym(path, source: AcronymGrasps, grasps: GraspSet, outcomes: Outco
     attribute; ``source``'s FleX labels are kept where the grasps are ``source``'s own (same
     count and TCPs within 1e-6 m). Written through a temporary file (:mod:`mjxgrasp.files`).
     """
-    h5py = _h5py()
     path = check_output_path("path", path)
     if not isinstance(source, AcronymGrasps):
         fail("source", "an AcronymGrasps (read_acronym)", type(source).__name__)
@@ -162,15 +161,27 @@ def write_acronym(path, source: AcronymGrasps, grasps: GraspSet, outcomes: Outco
         fail("outcomes", f"Outcomes of the {len(grasps)} grasps", f"{len(outcomes)} rows")
     hands = source.hand_poses(grasps)
     own = len(grasps) == len(source.grasps) and np.allclose(grasps.position, source.grasps.position, atol=1e-6)
+    root = source.path.parent.parent
+    mesh_file = source.mesh_path.relative_to(root) if source.mesh_path.is_relative_to(root) else source.mesh_path
+    write_grasp_file(path, mesh_file, source.scale, source.mass, source.friction, hands, outcomes,
+                     flex=source.success if own and source.quality == "flex" else None)
+
+
+def write_grasp_file(path, mesh_file, scale: float, mass: float, friction: float, hands: np.ndarray,
+                     outcomes: Outcomes, *, gripper: str = "panda", flex: np.ndarray | None = None) -> None:
+    """Write one ACRONYM grasp file: the object's ``mesh_file`` (relative to the dataset's root),
+    ``scale``, ``mass`` (kg), ``friction``; ``hands`` (N, 4, 4) hand-base poses in the scaled mesh's
+    frame; mjxgrasp's labels from ``outcomes`` (module docstring) and, given, FleX's ``flex``
+    (N,) bool. Through a temporary file (:mod:`mjxgrasp.files`)."""
+    h5py = _h5py()
+    path = check_output_path("path", path)
     with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
-        f["object/file"] = str(source.mesh_path.relative_to(source.path.parent.parent)
-                               if source.mesh_path.is_relative_to(source.path.parent.parent) else source.mesh_path)
-        for key in ("scale", "mass", "friction"):
-            f[f"object/{key}"] = getattr(source, key)
-        f["gripper/type"] = "panda"
-        f["grasps/transforms"] = hands
-        if own and source.quality == "flex":
-            f["grasps/qualities/flex/object_in_gripper"] = source.success.astype(np.int64)
+        f["object/file"] = str(mesh_file)
+        f["object/scale"], f["object/mass"], f["object/friction"] = float(scale), float(mass), float(friction)
+        f["gripper/type"] = gripper
+        f["grasps/transforms"] = np.asarray(hands, np.float64)
+        if flex is not None:
+            f["grasps/qualities/flex/object_in_gripper"] = np.asarray(flex).astype(np.int64)
         labels = f.create_group("grasps/qualities/mjxgrasp")
         labels["object_in_gripper"] = (outcomes.label == HELD).astype(np.int64)
         labels["label"], labels["reason"] = outcomes.label, outcomes.reason

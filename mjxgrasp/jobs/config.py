@@ -4,14 +4,26 @@ A config names the scenes, the grippers and the candidate sources; the job label
 compatible (scene, gripper, source) combination (:mod:`mjxgrasp.jobs.units`)::
 
     candidates = 16            # per unit: the best candidates of the source, at most
+    perturb = 0                # perturbed copies per trial (robustness; 0: none)
+    noise = true               # the D435 depth noise model on the rendered depth
+    recordings = 1             # the first units that also get a rerun recording
+    seed = 0                   # the trials' seed (plus the unit's index)
+    [trial]                    # mjxgrasp.TrialConfig fields (numbers, booleans, strings)
+    hold_time = 0.25
     [[scenes]]
     preset = "packaged_food"   # the built-in procedural scenes (mjxgrasp.Scene.packaged_food)
     seeds = [0, 2]             # scene seeds start (inclusive) and stop (exclusive)
     objects = 4
     support = "tray"           # table | tray | bin
+    [[scenes]]
+    meshes = "scans/"          # or: a folder of OBJ / STL / PLY / GLB files, drawn per seed
+    scale = 0.001              # file units to metres
+    mass = 0.2                 # kg per object (or density = kg/m^3; default water's)
+    decompose = false          # CoACD convex pieces (pip install coacd) instead of one hull
     [[grippers]]
-    kind = "suction"           # suction: mjxgrasp.SuctionCup(diameter=...)
+    kind = "suction"           # suction: mjxgrasp.SuctionCup(diameter=..., vacuum=...)
     diameter = 0.03
+    vacuum = 60000.0           # Pa
     [[grippers]]
     kind = "jaw"               # jaw: mjxgrasp.ParallelJaw.<preset>()
     preset = "franka"          # default | franka | robotiq_2f85
@@ -20,6 +32,8 @@ compatible (scene, gripper, source) combination (:mod:`mjxgrasp.jobs.units`)::
     prune = true
     [[sources]]
     kind = "boxes"             # box-face hypotheses of the box decomposition (both grippers)
+    [[sources]]
+    kind = "uniform"           # uniform random surface points: the baseline (both grippers)
 
 Every unknown key, wrong type or value out of range is a ``ValueError`` naming the key
 (``scenes[0].seeds``), what was expected and what was given. :data:`PRESETS` holds the built-in
@@ -40,25 +54,42 @@ __all__ = ["GripperSpec", "JobConfig", "PRESETS", "SceneSpec", "SourceSpec", "lo
 
 SUPPORTS = ("table", "tray", "bin")
 JAW_PRESETS = ("default", "franka", "robotiq_2f85")
-SOURCES = ("suction", "boxes")
+SOURCES = ("suction", "boxes", "uniform")
+MESH_SUFFIXES = (".obj", ".stl", ".ply", ".glb")
 
 
 @dataclass(frozen=True)
 class SceneSpec:
-    """Scenes of a preset: one per seed in ``range(*seeds)``."""
+    """Scenes of a preset, or of ``objects`` meshes drawn from a folder: one per seed in ``range(*seeds)``.
 
-    preset: str = "packaged_food"
+    ``meshes``: the folder (its files sorted by name), each drawn object loaded with ``scale``,
+    ``mass`` (kg) or else ``density`` (kg/m^3) and ``decompose`` (:meth:`mjxgrasp.Object.from_mesh`).
+    """
+
+    preset: str | None = "packaged_food"
+    meshes: str | None = None
     seeds: tuple = (0, 1)
     objects: int = 4
     support: str = "tray"
+    scale: float = 1.0
+    mass: float | None = None
+    density: float | None = None
+    decompose: bool = False
+
+    def mesh_files(self) -> list[Path]:
+        """The folder's mesh files, sorted by name (empty for a preset)."""
+        if self.meshes is None:
+            return []
+        return sorted(p for p in Path(self.meshes).iterdir() if p.suffix.lower() in MESH_SUFFIXES)
 
 
 @dataclass(frozen=True)
 class GripperSpec:
-    """A suction cup (``diameter`` m) or a jaw (``preset``)."""
+    """A suction cup (``diameter`` m, ``vacuum`` Pa) or a jaw (``preset``)."""
 
     kind: str
     diameter: float = 0.03
+    vacuum: float = 60_000.0
     preset: str = "default"
 
     def build(self):
@@ -66,7 +97,7 @@ class GripperSpec:
         import mjxgrasp as mg
 
         if self.kind == "suction":
-            return mg.SuctionCup(diameter=self.diameter)
+            return mg.SuctionCup(diameter=self.diameter, vacuum=self.vacuum)
         return mg.ParallelJaw() if self.preset == "default" else getattr(mg.ParallelJaw, self.preset)()
 
     @property
@@ -76,14 +107,15 @@ class GripperSpec:
 
 @dataclass(frozen=True)
 class SourceSpec:
-    """A candidate source: ``suction`` (``prune``: one candidate per cup diameter) or ``boxes``."""
+    """A candidate source: ``suction`` (the heuristic; ``prune``: one candidate per cup diameter),
+    ``boxes`` (box-face hypotheses) or ``uniform`` (random surface points, the baseline)."""
 
     kind: str
     prune: bool = True
 
     def fits(self, gripper: GripperSpec) -> bool:
         """Whether this source proposes grasps for ``gripper`` (the suction heuristic: cups only)."""
-        return self.kind == "boxes" or gripper.kind == "suction"
+        return self.kind != "suction" or gripper.kind == "suction"
 
 
 @dataclass(frozen=True)
@@ -95,9 +127,26 @@ class JobConfig:
     sources: tuple
     candidates: int = 16
     seed: int = 0
+    perturb: int = 0
+    noise: bool = True
+    recordings: int = 0
+    trial: tuple = ()           #: (key, value) pairs of TrialConfig fields
+
+    def trial_config(self):
+        """The :class:`mjxgrasp.TrialConfig` of ``trial`` (unset fields: the gripper's defaults)."""
+        from ..trials.protocol import TrialConfig
+
+        return TrialConfig(**dict(self.trial))
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        """The config as the TOML document it parses from (:func:`config_from_dict` gives it back)."""
+        mesh_keys = ("scale", "mass", "density", "decompose")
+        scenes = [{k: (list(v) if k == "seeds" else v) for k, v in asdict(s).items() if v is not None
+                   and (s.meshes is not None or k not in mesh_keys + ("meshes",)) and (s.meshes is None or k != "preset")}
+                  for s in self.scenes]
+        return {"scenes": scenes, "grippers": [asdict(g) for g in self.grippers],
+                "sources": [asdict(s) for s in self.sources], "candidates": self.candidates, "seed": self.seed,
+                "perturb": self.perturb, "noise": self.noise, "recordings": self.recordings, "trial": dict(self.trial)}
 
     @property
     def hash(self) -> str:
@@ -133,28 +182,52 @@ def _choice(where: str, value: str, choices: tuple) -> str:
 
 def _scene(where: str, table) -> SceneSpec:
     f = _fields(where, table, {"preset": (str, "a preset name (a string)"),
+                               "meshes": (str, "a folder of mesh files (a string)"),
                                "seeds": (list, "[start, stop]: two integers, start < stop"),
                                "objects": (int, "an integer number of objects, 1 to 12"),
-                               "support": (str, f"one of {SUPPORTS}")})
-    _choice(f"{where}.preset", f.get("preset", "packaged_food"), ("packaged_food",))
+                               "support": (str, f"one of {SUPPORTS}"),
+                               "scale": (float, "a positive number: file units to metres"),
+                               "mass": (float, "a positive mass in kg"), "density": (float, "a positive density in kg/m^3"),
+                               "decompose": (bool, "true or false")})
+    if ("preset" in f) == ("meshes" in f) and "meshes" in f:
+        fail(f"{where}.meshes", "either preset or meshes, not both", repr(f["meshes"]))
+    if "meshes" in f:
+        f["preset"] = None
+        folder = Path(f["meshes"])
+        if not folder.is_dir():
+            fail(f"{where}.meshes", "an existing folder of mesh files", repr(f["meshes"]))
+        if not SceneSpec(**{**f, "seeds": (0, 1)}).mesh_files():
+            fail(f"{where}.meshes", f"a folder with {'/'.join(MESH_SUFFIXES)} files", f"{f['meshes']!r} without any")
+    else:
+        _choice(f"{where}.preset", f.get("preset", "packaged_food"), ("packaged_food",))
+        for key in ("scale", "mass", "density", "decompose"):
+            if key in f:
+                fail(f"{where}.{key}", "no mesh setting in a preset's scenes (meshes = FOLDER for those)", repr(f[key]))
     seeds = f.get("seeds", [0, 1])
     if len(seeds) != 2 or not all(isinstance(s, int) and not isinstance(s, bool) for s in seeds) \
             or seeds[0] >= seeds[1] or seeds[0] < 0:
         fail(f"{where}.seeds", "[start, stop]: two integers, 0 <= start < stop", repr(seeds))
     if not 1 <= f.get("objects", 4) <= 12:
         fail(f"{where}.objects", "an integer number of objects, 1 to 12", repr(f["objects"]))
+    for key in ("scale", "mass", "density"):
+        if key in f and not f[key] > 0:
+            fail(f"{where}.{key}", "a positive number", repr(f[key]))
+    if "mass" in f and "density" in f:
+        fail(f"{where}.density", "mass or density, not both", repr(f["density"]))
     _choice(f"{where}.support", f.get("support", "tray"), SUPPORTS)
     return SceneSpec(**{**f, "seeds": tuple(seeds)})
 
 
 def _gripper(where: str, table) -> GripperSpec:
     f = _fields(where, table, {"kind": (str, "suction or jaw"), "diameter": (float, "a cup diameter in metres"),
-                               "preset": (str, f"one of {JAW_PRESETS}")})
+                               "vacuum": (float, "a vacuum in Pa"), "preset": (str, f"one of {JAW_PRESETS}")})
     if "kind" not in f:
         fail(f"{where}.kind", "suction or jaw", "nothing")
     _choice(f"{where}.kind", f["kind"], ("suction", "jaw"))
     if not 0.005 <= f.get("diameter", 0.03) <= 0.2:
         fail(f"{where}.diameter", "a cup diameter of 0.005 to 0.2 m", repr(f["diameter"]))
+    if not 1_000.0 <= f.get("vacuum", 60_000.0) <= 100_000.0:
+        fail(f"{where}.vacuum", "a vacuum of 1000 to 100000 Pa", repr(f["vacuum"]))
     _choice(f"{where}.preset", f.get("preset", "default"), JAW_PRESETS)
     return GripperSpec(**f)
 
@@ -165,6 +238,25 @@ def _source(where: str, table) -> SourceSpec:
         fail(f"{where}.kind", f"one of {SOURCES}", "nothing")
     _choice(f"{where}.kind", f["kind"], SOURCES)
     return SourceSpec(**f)
+
+
+def _trial(table: dict) -> tuple:
+    """The [trial] table as sorted (key, value) pairs, checked by building the TrialConfig."""
+    from dataclasses import fields
+
+    from ..trials.protocol import TrialConfig
+
+    settable = {f.name for f in fields(TrialConfig)} - {"shake"}
+    for key, value in table.items():
+        if key not in settable:
+            fail(f"trial.{key}", f"one of the TrialConfig fields {sorted(settable)}", "an unknown key")
+        if not isinstance(value, (int, float, bool, str)):
+            fail(f"trial.{key}", "a number, boolean or string", repr(value))
+    try:
+        TrialConfig(**table)
+    except (TypeError, ValueError) as e:
+        fail("trial", "valid mjxgrasp.TrialConfig fields", str(e))
+    return tuple(sorted(table.items()))
 
 
 def _list(where: str, value, parse) -> tuple:
@@ -179,14 +271,22 @@ def config_from_dict(table: dict) -> JobConfig:
                                   "grippers": (list, "an array of [[grippers]] tables"),
                                   "sources": (list, "an array of [[sources]] tables"),
                                   "candidates": (int, "an integer number of candidates per unit, 1 to 1024"),
-                                  "seed": (int, "an integer seed")})
+                                  "seed": (int, "an integer seed >= 0"),
+                                  "perturb": (int, "an integer number of perturbed copies per trial, 0 to 64"),
+                                  "noise": (bool, "true or false"),
+                                  "recordings": (int, "an integer number of units to record, >= 0"),
+                                  "trial": (dict, "a [trial] table of mjxgrasp.TrialConfig fields")})
     for key in ("scenes", "grippers", "sources"):
         if key not in f:
             fail(key, f"an array of [[{key}]] tables", "nothing")
     if not 1 <= f.get("candidates", 16) <= 1024:
         fail("candidates", "an integer number of candidates per unit, 1 to 1024", repr(f["candidates"]))
+    for key, lo, hi in (("seed", 0, 2**31 - 1), ("perturb", 0, 64), ("recordings", 0, 10**6)):
+        if not lo <= f.get(key, 0) <= hi:
+            fail(key, f"an integer from {lo} to {hi}", repr(f[key]))
     config = JobConfig(_list("scenes", f["scenes"], _scene), _list("grippers", f["grippers"], _gripper),
-                       _list("sources", f["sources"], _source), f.get("candidates", 16), f.get("seed", 0))
+                       _list("sources", f["sources"], _source), f.get("candidates", 16), f.get("seed", 0),
+                       f.get("perturb", 0), f.get("noise", True), f.get("recordings", 0), _trial(f.get("trial", {})))
     if not any(s.fits(g) for s in config.sources for g in config.grippers):
         fail("sources", "a source that fits one of the grippers (suction: cups only)", repr(config.sources))
     return config
@@ -210,9 +310,11 @@ def load_config(config) -> JobConfig:
     return config_from_dict(table)
 
 
-#: Built-in configs. ``demo``: two packaged-food scenes, a 30 mm cup and the Franka jaw, both sources.
+#: Built-in configs. ``demo``: two packaged-food scenes, a 30 mm cup and the Franka jaw, the suction
+#: heuristic, box faces and the uniform baseline; the first unit recorded.
 PRESETS = {"demo": """
 candidates = 8
+recordings = 1
 [[scenes]]
 seeds = [0, 2]
 objects = 4
@@ -227,4 +329,6 @@ preset = "franka"
 kind = "suction"
 [[sources]]
 kind = "boxes"
+[[sources]]
+kind = "uniform"
 """}

@@ -4,6 +4,8 @@ Layout of ``out``:
 
 - ``shards/<unit id>.parquet``: the unit's rows (:mod:`mjxgrasp.jobs.shards`);
 - ``scenes/<scene id>.xml``: the MJCF that rebuilds the scene exactly (``Scene.to_mjcf``);
+- ``recordings/<unit id>.rrd``: rerun recordings of the first ``recordings`` units
+  (:mod:`mjxgrasp.jobs.recordings`);
 - ``manifest.json``: schema version, the config and its hash, package versions, the machine,
   and per completed unit its shard, row count and SHA-256; failed units with their reason.
 
@@ -26,12 +28,12 @@ from .._checks import fail
 from ..files import check_output_path, write_json, write_text
 from ..progress import progress
 from .config import JobConfig, load_config
+from .dataset import MANIFEST, Dataset
 from .shards import SCHEMA_VERSION, unit_table, write_shard
+from .recordings import TRIALS, record_unit
 from .units import run_unit, units
 
-__all__ = ["MANIFEST", "label", "read_rows", "summary"]
-
-MANIFEST = "manifest.json"
+__all__ = ["label"]
 
 
 def _versions() -> dict:
@@ -64,7 +66,7 @@ def _prepare(out: Path, config: JobConfig, resume: bool, overwrite: bool) -> dic
         return manifest
     if out.is_dir() and any(out.iterdir()) and not overwrite:
         fail("out", "a new or empty folder (or overwrite)", f"{str(out)!r}, which holds other files")
-    for sub in ("shards", "scenes"):
+    for sub in ("shards", "scenes", "recordings"):
         shutil.rmtree(out / sub, ignore_errors=True)
     manifest_path.unlink(missing_ok=True)
     return {"schema_version": SCHEMA_VERSION, "config": config.to_dict(), "config_hash": config.hash,
@@ -73,7 +75,7 @@ def _prepare(out: Path, config: JobConfig, resume: bool, overwrite: bool) -> dic
 
 
 def label(config, out, *, resume: bool = False, overwrite: bool = False, backend: str | None = None,
-          workers: int | None = None) -> dict:
+          workers: int | None = None) -> Dataset:
     """Label every unit of ``config`` into the dataset folder ``out`` (module docstring).
 
     Args:
@@ -84,7 +86,7 @@ def label(config, out, *, resume: bool = False, overwrite: bool = False, backend
       backend, workers: as :func:`mjxgrasp.evaluate`'s.
 
     Returns:
-      The manifest (a dict, as written to ``out/manifest.json``).
+      The :class:`~mjxgrasp.jobs.dataset.Dataset` in ``out``.
     """
     config = load_config(config)
     try:
@@ -98,70 +100,40 @@ def label(config, out, *, resume: bool = False, overwrite: bool = False, backend
     todo = [u for u in units(config) if u.id not in manifest["units"]]
     manifest["failed"] = {}
     write_json(out / MANIFEST, manifest)
+    started, trials = time.perf_counter(), 0
     with progress(len(todo), "units") as bar:
         for unit in todo:
             t0 = time.perf_counter()
+            recorded = unit.index < config.recordings
             try:
-                result = run_unit(unit, config, backend=backend, workers=workers)
+                result = run_unit(unit, config, backend=backend, workers=workers, record=TRIALS if recorded else 0)
             except (ValueError, OSError, RuntimeError) as e:        # a scene or source that cannot be built
                 manifest["failed"][unit.id] = f"{type(e).__name__}: {e}"
                 write_json(out / MANIFEST, manifest)
                 bar.update(1)
                 continue
             scene_file = out / "scenes" / f"{unit.scene_id}.xml"
-            if not scene_file.is_file():
-                write_text(scene_file, result.scene.to_mjcf())
             shard = out / "shards" / f"{unit.id}.parquet"
             table = unit_table(result)
-            write_shard(shard, table)
+            try:
+                if not scene_file.is_file():
+                    write_text(scene_file, result.scene.to_mjcf())
+                if recorded:
+                    (out / "recordings").mkdir(exist_ok=True)
+                    record_unit(out / "recordings" / f"{unit.id}.rrd", result, config.noise)
+                write_shard(shard, table)
+            except OSError as e:                                  # a full disk, a folder made read-only
+                fail("out", "a dataset folder that can take the shards",
+                     f"{str(shard)!r}: {e.strerror or e} (units done so far are kept; resume once fixed)")
             manifest["units"][unit.id] = {
                 "shard": str(shard.relative_to(out)), "rows": table.num_rows, "sha256": _sha256(shard),
                 "scene": str(scene_file.relative_to(out)), "gripper": unit.gripper.name, "source": unit.source.kind,
                 "engine": result.outcomes.engine if result.outcomes is not None else None,
+                "recording": f"recordings/{unit.id}.rrd" if recorded else None,
                 "seconds": round(time.perf_counter() - t0, 3)}
             write_json(out / MANIFEST, manifest)
+            trials += table.num_rows
+            bar.set_postfix(trials=trials, per_s=f"{trials / (time.perf_counter() - started):.1f}")
             bar.update(1)
-    return manifest
+    return Dataset.open(out)
 
-
-def read_rows(out):
-    """Every row of the dataset in ``out`` as one pyarrow Table, in unit order (completed units only)."""
-    import pyarrow as pa
-    import pyarrow.parquet as pq
-
-    from .shards import schema
-
-    out = Path(out)
-    if not (out / MANIFEST).is_file():
-        fail("out", "a dataset folder (with manifest.json)", repr(str(out)))
-    manifest = json.loads((out / MANIFEST).read_text())
-    tables = [pq.read_table(out / manifest["units"][uid]["shard"]) for uid in sorted(manifest["units"])]
-    return pa.concat_tables(tables) if tables else schema().empty_table()
-
-
-def summary(out) -> str:
-    """Per source x gripper: units, trials, held, dropped, invalid (by reason), seconds of the units."""
-    from ..report import table
-
-    out = Path(out)
-    rows = read_rows(out).to_pydict()
-    manifest = json.loads((out / MANIFEST).read_text())
-    groups: dict = {}
-    for info in manifest["units"].values():
-        g = groups.setdefault((info["source"], info["gripper"]), {"units": 0, "seconds": 0.0})
-        g["units"] += 1
-        g["seconds"] += info["seconds"]
-    lines = []
-    for (source, gripper), g in sorted(groups.items()):
-        mine = [i for i, (s, gr) in enumerate(zip(rows["source"], rows["gripper"])) if s == source and gr == gripper]
-        labels = [rows["label"][i] for i in mine]
-        reasons: dict = {}
-        for i in mine:
-            if rows["label"][i] == "invalid":
-                reasons[rows["reason"][i]] = reasons.get(rows["reason"][i], 0) + 1
-        lines.append([source, gripper, g["units"], len(mine), labels.count("held"), labels.count("dropped"),
-                      ", ".join(f"{r}: {k}" for r, k in sorted(reasons.items())) or "0", f"{g['seconds']:.1f}"])
-    failed = manifest.get("failed", {})
-    text = table(["source", "gripper", "units", "trials", "held", "dropped", "invalid", "unit s"], lines)
-    return text + (f"\n{len(failed)} units failed: " + "; ".join(f"{k}: {v}" for k, v in failed.items())
-                   if failed else "")

@@ -8,6 +8,9 @@ fit the gripper), so that a unit's index names the same work in every run of the
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
 
 from .config import GripperSpec, JobConfig, SceneSpec, SourceSpec
 
@@ -31,13 +34,25 @@ class Unit:
     @property
     def scene_id(self) -> str:
         s = self.scene
-        return f"{s.preset}-{s.support}-{s.objects}-s{self.seed}"
+        kind = s.preset if s.meshes is None else "meshes-" + Path(s.meshes).name
+        return f"{kind}-{s.support}-{s.objects}-s{self.seed}"
 
     def build_scene(self):
-        """The unit's :class:`mjxgrasp.Scene` (rebuilt identically from the spec and seed)."""
+        """The unit's :class:`mjxgrasp.Scene`, rebuilt identically from the spec and seed: the
+        preset's, or ``objects`` files drawn (seeded, without repeats while the folder lasts) from
+        the mesh folder, placed and settled on the support."""
         import mjxgrasp as mg
 
-        return mg.Scene.packaged_food(n_objects=self.scene.objects, seed=self.seed, support=self.scene.support)
+        s = self.scene
+        if s.meshes is None:
+            return mg.Scene.packaged_food(n_objects=s.objects, seed=self.seed, support=s.support)
+        files = s.mesh_files()
+        rng = np.random.default_rng(self.seed)
+        drawn = [files[i] for i in (rng.permutation(len(files)).tolist() * s.objects)[:s.objects]]
+        weight = {"mass": s.mass} if s.mass is not None else ({"density": s.density} if s.density else {})
+        objects = [mg.Object.from_mesh(f, name=f.stem[:24], scale=s.scale, decompose=s.decompose, **weight)
+                   for f in drawn]
+        return mg.Scene.from_objects(objects, s.support, self.seed)
 
 
 @dataclass(frozen=True)
@@ -62,24 +77,35 @@ def units(config: JobConfig) -> list[Unit]:
     return out
 
 
-def _candidates(unit: Unit, scene, gripper, n: int):
+def _candidates(unit: Unit, scene, gripper, config: JobConfig):
+    """The unit's candidates, best first, at most ``config.candidates``."""
+    n = config.candidates
     if unit.source.kind == "suction":
         from ..candidates.suction import scene_suction_grasps
 
-        return scene_suction_grasps(scene, gripper, n, seed=unit.seed, prune=unit.source.prune)
+        return scene_suction_grasps(scene, gripper, n, seed=unit.seed, prune=unit.source.prune, noise=config.noise)
+    if unit.source.kind == "uniform":
+        from ..candidates.uniform import uniform_grasps
+
+        return uniform_grasps(scene, gripper, n, seed=unit.seed).compact()
     from ..candidates.box_grasps import scene_box_grasps
 
-    hypotheses = scene_box_grasps(scene, gripper, seed=unit.seed)[1]
+    hypotheses = scene_box_grasps(scene, gripper, seed=unit.seed, noise=config.noise)[1]
     return hypotheses.grasps.take(hypotheses.kept).top(n)
 
 
-def run_unit(unit: Unit, config: JobConfig, *, backend: str | None = None, workers: int | None = None) -> UnitResult:
-    """Build, propose and label one unit; the trials' seed is ``config.seed`` plus the unit's index."""
+def run_unit(unit: Unit, config: JobConfig, *, backend: str | None = None, workers: int | None = None,
+             record: int = 0) -> UnitResult:
+    """Build, propose and label one unit: the config's trial, ``config.perturb`` perturbed copies
+    per trial, the trials' seed ``config.seed`` plus the unit's index; ``record``: how many of the
+    best candidates' trials to trace (``Outcomes.traces``)."""
     import mjxgrasp as mg
 
     scene = unit.build_scene()
     gripper = unit.gripper.build()
-    grasps = _candidates(unit, scene, gripper, config.candidates)
+    grasps = _candidates(unit, scene, gripper, config)
+    perturb = mg.Perturbation(n=config.perturb) if config.perturb else None
     outcomes = mg.evaluate(scene, grasps, gripper, backend=backend, seed=config.seed + unit.index,
-                           workers=workers) if len(grasps) else None
+                           workers=workers, perturb=perturb, config=config.trial_config(),
+                           record=np.flatnonzero(grasps.valid)[:record] if record else None) if len(grasps) else None
     return UnitResult(unit, scene, grasps, outcomes)
