@@ -9,6 +9,10 @@ import nbformat
 import pytest
 
 NOTEBOOKS = sorted((Path(__file__).resolve().parents[1] / "notebooks").glob("*.ipynb"))
+#: What each notebook's last cells write (a notebook missing here fails: say what it makes).
+WRITES = {"01_python_api.ipynb": ("suction.rrd",),
+          "02_batch_labelling.ipynb": ("dataset/manifest.json", "dataset/recordings/u00000.rrd", "label_mix.png",
+                                       "replay.rrd")}
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.name for p in NOTEBOOKS])
@@ -16,4 +20,5 @@ def test_notebook_executes(path, tmp_path):
     nb = nbformat.read(path, as_version=4)
     nbclient.NotebookClient(nb, timeout=600, kernel_name="python3",
                             resources={"metadata": {"path": str(tmp_path)}}).execute()   # raises on errors
-    assert (tmp_path / "suction.rrd").stat().st_size > 0          # the last cell wrote the recording
+    for name in WRITES[path.name]:
+        assert (tmp_path / name).stat().st_size > 0
