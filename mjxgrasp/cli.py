@@ -347,7 +347,7 @@ def _cmd_label(args) -> None:
     t0 = time.perf_counter()
     dataset = label(args.config or args.preset, args.dataset, resume=args.resume, overwrite=args.overwrite,
                     backend=None if args.label_backend == "auto" else args.label_backend,
-                    workers=args.label_workers)
+                    workers=args.label_workers, executor=args.executor)
     print(dataset.summary())
     recordings = [u["recording"] for u in dataset.manifest["units"].values() if u.get("recording")]
     print(f"\n{len(dataset.manifest['units'])} units, {len(dataset)} labelled trials in "
@@ -483,7 +483,10 @@ def build_parser() -> argparse.ArgumentParser:
     job.add_argument("--backend", dest="label_backend", choices=["auto", "mujoco", "mjx"], default="auto",
                      help="trial engine (auto: MJX where JAX has an accelerator, else MuJoCo C)")
     job.add_argument("--workers", dest="label_workers", type=int, default=None,
-                     help="MuJoCo C processes (default every core)")
+                     help="MuJoCo C processes per unit (default every core; 1 per Ray task)")
+    job.add_argument("--executor", choices=["local", "ray"], default="local",
+                     help="local: every JAX device of this machine; ray: one Ray task per unit on the cluster "
+                          "of RAY_ADDRESS, else a local Ray instance (pip install mjxgrasp[ray])")
     job.set_defaults(func=_cmd_label)
 
     data = sub.add_parser("dataset", help="a labelled dataset folder: its summary")

@@ -261,3 +261,42 @@ def test_a_full_disk_is_named_and_lists_no_half_written_shard(tmp_path, monkeypa
     with pytest.raises(ValueError, match=r"^out: .*u00000.parquet.*No space left"):
         label(one, tmp_path / "out", backend="mujoco", workers=1)
     assert json.loads((tmp_path / "out" / "manifest.json").read_text())["units"] == {}
+
+
+def test_units_spread_over_four_jax_devices_give_the_same_rows(uninterrupted, tmp_path):
+    """Four CPU devices stand in for the GPUs of a machine: one worker thread per device."""
+    out = tmp_path / "devices"
+    code = "import json, sys; import mjxgrasp as mg; mg.label(json.loads(sys.argv[2]), sys.argv[1], backend='mujoco', workers=1)"
+    env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=4", "MJXGRASP_PROGRESS": "0"}
+    done = subprocess.run([sys.executable, "-c", code, str(out), json.dumps(SMALL)], env=env, capture_output=True,
+                          text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-2000:]
+    devices = {u["device"] for u in json.loads((out / "manifest.json").read_text())["units"].values()}
+    assert len(devices) >= 2 and all(d.startswith("TFRT_CPU_") or "cpu" in d.lower() for d in devices)
+    assert Dataset.open(out).table().equals(Dataset.open(uninterrupted).table())
+
+
+def test_a_ray_job_survives_a_killed_worker_and_equals_the_local_one(uninterrupted, tmp_path):
+    ray = pytest.importorskip("ray")
+    from mjxgrasp.jobs.executors import RayExecutor, work
+
+    markers = tmp_path / "markers"
+    markers.mkdir()
+
+    def crash_once(unit, config, out, backend, workers, device=""):
+        """The worker running unit 1 dies the first time (as a killed or preempted node would)."""
+        marker = markers / unit.id
+        if unit.index == 1 and not marker.exists():
+            marker.write_text("crashed")
+            os._exit(1)
+        return work(unit, config, out, backend, workers, device)
+
+    ray.cloudpickle.register_pickle_by_value(sys.modules[__name__])
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        dataset = label(SMALL, tmp_path / "ray", backend="mujoco", workers=1,
+                        executor=RayExecutor(task=crash_once, max_retries=2))
+    finally:
+        ray.shutdown()
+    assert (markers / "u00001").read_text() == "crashed"               # the worker did die once
+    assert dataset.table().equals(Dataset.open(uninterrupted).table())

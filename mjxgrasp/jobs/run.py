@@ -9,7 +9,8 @@ Layout of ``out``:
 - ``manifest.json``: schema version, the config and its hash, package versions, the machine,
   and per completed unit its shard, row count and SHA-256; failed units with their reason.
 
-Nothing is lost: a shard is written to a temporary name, flushed and renamed before the manifest,
+Units run on an executor (:mod:`mjxgrasp.jobs.executors`: every local JAX device, or a Ray
+cluster); each is committed here as it completes. Nothing is lost: a shard is written to a temporary name, flushed and renamed before the manifest,
 itself replaced atomically, lists it, so a unit is either complete in the manifest or absent, and
 a run killed at any point resumes (``resume=True``) with the units the manifest lacks. Units are
 deterministic, so a resumed job's rows equal an uninterrupted one's.
@@ -29,9 +30,9 @@ from ..files import check_output_path, write_json, write_text
 from ..progress import progress
 from .config import JobConfig, load_config
 from .dataset import MANIFEST, Dataset
-from .shards import SCHEMA_VERSION, unit_table, write_shard
-from .recordings import TRIALS, record_unit
-from .units import run_unit, units
+from .shards import SCHEMA_VERSION, write_shard
+from .executors import UnitOutput, make_executor
+from .units import units
 
 __all__ = ["label"]
 
@@ -74,8 +75,33 @@ def _prepare(out: Path, config: JobConfig, resume: bool, overwrite: bool) -> dic
             "units": {}, "failed": {}}
 
 
+def _commit(out: Path, manifest: dict, done: UnitOutput) -> None:
+    """Write a finished unit's scene and shard, then list it in the manifest (replaced atomically);
+    a failed unit is listed with its reason."""
+    unit = done.unit
+    if done.error is not None:
+        manifest["failed"][unit.id] = done.error
+        write_json(out / MANIFEST, manifest)
+        return
+    scene_file = out / "scenes" / f"{unit.scene_id}.xml"
+    shard = out / "shards" / f"{unit.id}.parquet"
+    try:
+        if not scene_file.is_file():
+            write_text(scene_file, done.mjcf)
+        write_shard(shard, done.table)
+    except OSError as e:                                          # a full disk, a folder made read-only
+        fail("out", "a dataset folder that can take the shards",
+             f"{str(shard)!r}: {e.strerror or e} (units done so far are kept; resume once fixed)")
+    manifest["units"][unit.id] = {
+        "shard": str(shard.relative_to(out)), "rows": done.table.num_rows, "sha256": _sha256(shard),
+        "scene": str(scene_file.relative_to(out)), "gripper": unit.gripper.name, "source": unit.source.kind,
+        "engine": done.engine, "device": done.device,
+        "recording": f"recordings/{unit.id}.rrd" if done.recorded else None, "seconds": round(done.seconds, 3)}
+    write_json(out / MANIFEST, manifest)
+
+
 def label(config, out, *, resume: bool = False, overwrite: bool = False, backend: str | None = None,
-          workers: int | None = None) -> Dataset:
+          workers: int | None = None, executor="local") -> Dataset:
     """Label every unit of ``config`` into the dataset folder ``out`` (module docstring).
 
     Args:
@@ -84,6 +110,8 @@ def label(config, out, *, resume: bool = False, overwrite: bool = False, backend
       resume: continue the job already in ``out`` (same config hash), skipping its units.
       overwrite: replace whatever dataset ``out`` holds.
       backend, workers: as :func:`mjxgrasp.evaluate`'s.
+      executor: "local" (every local JAX device), "ray" (a Ray cluster) or an executor
+        (:mod:`mjxgrasp.jobs.executors`).
 
     Returns:
       The :class:`~mjxgrasp.jobs.dataset.Dataset` in ``out``.
@@ -100,39 +128,12 @@ def label(config, out, *, resume: bool = False, overwrite: bool = False, backend
     todo = [u for u in units(config) if u.id not in manifest["units"]]
     manifest["failed"] = {}
     write_json(out / MANIFEST, manifest)
+    executor = make_executor(executor) if isinstance(executor, str) else executor
     started, trials = time.perf_counter(), 0
     with progress(len(todo), "units") as bar:
-        for unit in todo:
-            t0 = time.perf_counter()
-            recorded = unit.index < config.recordings
-            try:
-                result = run_unit(unit, config, backend=backend, workers=workers, record=TRIALS if recorded else 0)
-            except (ValueError, OSError, RuntimeError) as e:        # a scene or source that cannot be built
-                manifest["failed"][unit.id] = f"{type(e).__name__}: {e}"
-                write_json(out / MANIFEST, manifest)
-                bar.update(1)
-                continue
-            scene_file = out / "scenes" / f"{unit.scene_id}.xml"
-            shard = out / "shards" / f"{unit.id}.parquet"
-            table = unit_table(result)
-            try:
-                if not scene_file.is_file():
-                    write_text(scene_file, result.scene.to_mjcf())
-                if recorded:
-                    (out / "recordings").mkdir(exist_ok=True)
-                    record_unit(out / "recordings" / f"{unit.id}.rrd", result, config.noise)
-                write_shard(shard, table)
-            except OSError as e:                                  # a full disk, a folder made read-only
-                fail("out", "a dataset folder that can take the shards",
-                     f"{str(shard)!r}: {e.strerror or e} (units done so far are kept; resume once fixed)")
-            manifest["units"][unit.id] = {
-                "shard": str(shard.relative_to(out)), "rows": table.num_rows, "sha256": _sha256(shard),
-                "scene": str(scene_file.relative_to(out)), "gripper": unit.gripper.name, "source": unit.source.kind,
-                "engine": result.outcomes.engine if result.outcomes is not None else None,
-                "recording": f"recordings/{unit.id}.rrd" if recorded else None,
-                "seconds": round(time.perf_counter() - t0, 3)}
-            write_json(out / MANIFEST, manifest)
-            trials += table.num_rows
+        for done in executor.map(todo, config, out, backend, workers):
+            _commit(out, manifest, done)
+            trials += 0 if done.table is None else done.table.num_rows
             bar.set_postfix(trials=trials, per_s=f"{trials / (time.perf_counter() - started):.1f}")
             bar.update(1)
     return Dataset.open(out)

@@ -1,0 +1,146 @@
+"""Where a job's units run: this process over every local JAX device, or a Ray cluster.
+
+An executor maps :func:`work` over units and yields each :class:`UnitOutput` as it completes (in
+any order); the job (:mod:`mjxgrasp.jobs.run`) commits each to the dataset folder at once, so the
+folder's writing overlaps the next units' work and a kill loses only units in flight.
+
+- :class:`LocalExecutor`: one worker thread per local JAX device (every GPU of a machine; CPU
+  devices with ``XLA_FLAGS=--xla_force_host_platform_device_count=N``), each running its units with
+  that device as JAX's default (rendering, candidate kernels, MJX rollouts); one device: in order.
+- :class:`RayExecutor` (``pip install mjxgrasp[ray]``): one Ray task per unit, with a GPU where the
+  cluster has them, retried on worker failure (``max_retries``); the driver writes the folder, the
+  workers write their recordings to it (a shared directory on a multi-node cluster).
+"""
+
+from __future__ import annotations
+
+import queue
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from .config import JobConfig
+from .units import Unit
+
+__all__ = ["EXECUTORS", "LocalExecutor", "RayExecutor", "UnitOutput", "make_executor", "work"]
+
+@dataclass
+class UnitOutput:
+    """What one unit gives the job: its rows (pyarrow Table), its scene's MJCF, whether it was
+    recorded, seconds, the device it ran on; or ``error`` (the unit failed; nothing else set)."""
+
+    unit: Unit
+    table: object = None
+    mjcf: str | None = None
+    recorded: bool = False
+    seconds: float = 0.0
+    device: str = ""
+    engine: str | None = None
+    error: str | None = None
+
+
+def work(unit: Unit, config: JobConfig, out: Path, backend: str | None, workers: int | None,
+         device: str = "") -> UnitOutput:
+    """Run one unit (:func:`mjxgrasp.jobs.units.run_unit`) into a :class:`UnitOutput`; a unit whose
+    scene or candidates cannot be built (a mesh that does not load) gives its ``error``. ``device``:
+    the JAX device it runs on, for the manifest (default: JAX's first)."""
+    import jax
+
+    from .recordings import TRIALS, record_unit
+    from .shards import unit_table
+    from .units import run_unit
+
+    t0 = time.perf_counter()
+    device = device or str(jax.devices()[0])
+    recorded = unit.index < config.recordings
+    try:
+        result = run_unit(unit, config, backend=backend, workers=workers, record=TRIALS if recorded else 0)
+    except (ValueError, OSError, RuntimeError) as e:
+        return UnitOutput(unit, error=f"{type(e).__name__}: {e}", device=device)
+    if recorded:
+        (out / "recordings").mkdir(exist_ok=True)
+        record_unit(out / "recordings" / f"{unit.id}.rrd", result, config.noise)
+    return UnitOutput(unit, unit_table(result), result.scene.to_mjcf(), recorded, time.perf_counter() - t0, device,
+                      result.outcomes.engine if result.outcomes is not None else None)
+
+
+class LocalExecutor:
+    """Units over the local JAX devices, one thread each (module docstring)."""
+
+    def __init__(self, devices=None):
+        import jax
+
+        self.devices = list(jax.local_devices() if devices is None else devices)
+
+    def map(self, units, config: JobConfig, out: Path, backend, workers):
+        if len(self.devices) <= 1:
+            for unit in units:
+                yield work(unit, config, out, backend, workers)
+            return
+        import jax
+
+        todo: queue.Queue = queue.Queue()
+        for unit in units:
+            todo.put(unit)
+        done: queue.Queue = queue.Queue()
+
+        def worker(device):
+            with jax.default_device(device):
+                while True:
+                    try:
+                        unit = todo.get_nowait()
+                    except queue.Empty:
+                        return
+                    try:
+                        done.put(work(unit, config, out, backend, workers, str(device)))
+                    except BaseException as e:                      # surfaces in the job, not lost in a thread
+                        done.put(e)
+
+        threads = [threading.Thread(target=worker, args=(d,), daemon=True) for d in self.devices]
+        for t in threads:
+            t.start()
+        for _ in range(len(units)):
+            item = done.get()
+            if isinstance(item, BaseException):
+                raise item
+            yield item
+
+
+class RayExecutor:
+    """One Ray task per unit (module docstring). ``address``: a running cluster's (default: the
+    ``RAY_ADDRESS`` environment variable, else a local Ray instance on this machine); ``task``:
+    what a task runs, :func:`work`'s signature (a wrapper for fault injection)."""
+
+    def __init__(self, address: str | None = None, max_retries: int = 3, task=None):
+        try:
+            import ray
+        except ImportError as e:
+            raise ImportError("the ray executor needs ray: pip install mjxgrasp[ray]") from e
+        self.ray, self.max_retries, self.task = ray, max_retries, task or work
+        if not ray.is_initialized():
+            ray.init(address=address, include_dashboard=False, log_to_driver=False)
+
+    def map(self, units, config: JobConfig, out: Path, backend, workers):
+        ray = self.ray
+        gpus = 1 if ray.cluster_resources().get("GPU", 0) >= 1 else 0
+        task = ray.remote(num_gpus=gpus, max_retries=self.max_retries, retry_exceptions=False)(self.task)
+        pending = [task.remote(unit, config, out, backend, workers if workers is not None else 1) for unit in units]
+        while pending:
+            ready, pending = ray.wait(pending, num_returns=1)
+            yield ray.get(ready[0])
+
+
+#: Executor names of ``mjxgrasp label --executor``.
+EXECUTORS = ("local", "ray")
+
+
+def make_executor(name: str, **options):
+    """The executor called ``name`` (:data:`EXECUTORS`)."""
+    if name == "local":
+        return LocalExecutor(**options)
+    if name == "ray":
+        return RayExecutor(**options)
+    from .._checks import fail
+
+    fail("executor", f"one of {EXECUTORS}", repr(name))
