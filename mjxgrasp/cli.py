@@ -380,9 +380,13 @@ def _cmd_bench(args) -> None:
         from .bench import rollout as bench
     elif args.target == "boxes":
         from .bench import boxes as bench
+    elif args.target == "label":
+        from .bench import label as bench
     else:
         from .bench import suction as bench
 
+    if args.target == "label" and args.batch_sizes is not None:
+        fail("--batch-sizes", "no batch sizes for 'bench label' (it runs whole jobs)", repr(args.batch_sizes))
     sizes = {} if args.batch_sizes is None else {"batch_sizes": tuple(args.batch_sizes)}
     if args.impls is not None:
         if args.target != "rollout":
@@ -502,7 +506,7 @@ def build_parser() -> argparse.ArgumentParser:
     export.set_defaults(func=_cmd_export)
 
     bench = sub.add_parser("bench", help="speed benchmarks")
-    bench.add_argument("target", choices=["suction", "render", "rollout", "boxes"], help="what to measure")
+    bench.add_argument("target", choices=["suction", "render", "rollout", "boxes", "label"], help="what to measure")
     bench.add_argument("--batch-sizes", type=int, nargs="+", default=None,
                        help="JAX batch sizes (default: suction 1 64; render 1 256, the 256 capped at 16 on a "
                             "CPU-only JAX; quick render 1 4; rollout: MJX trial counts; boxes: objects per batch, default 64)")

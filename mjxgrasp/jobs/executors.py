@@ -28,7 +28,8 @@ __all__ = ["EXECUTORS", "LocalExecutor", "RayExecutor", "UnitOutput", "make_exec
 @dataclass
 class UnitOutput:
     """What one unit gives the job: its rows (pyarrow Table), its scene's MJCF, whether it was
-    recorded, seconds, the device it ran on; or ``error`` (the unit failed; nothing else set)."""
+    recorded, seconds in all and per stage (scene, candidates, rollouts, recording), the device it
+    ran on; or ``error`` (the unit failed; nothing else set)."""
 
     unit: Unit
     table: object = None
@@ -37,6 +38,7 @@ class UnitOutput:
     seconds: float = 0.0
     device: str = ""
     engine: str | None = None
+    stages: dict | None = None
     error: str | None = None
 
 
@@ -58,11 +60,13 @@ def work(unit: Unit, config: JobConfig, out: Path, backend: str | None, workers:
         result = run_unit(unit, config, backend=backend, workers=workers, record=TRIALS if recorded else 0)
     except (ValueError, OSError, RuntimeError) as e:
         return UnitOutput(unit, error=f"{type(e).__name__}: {e}", device=device)
+    t_record = time.perf_counter()
     if recorded:
         (out / "recordings").mkdir(exist_ok=True)
         record_unit(out / "recordings" / f"{unit.id}.rrd", result, config.noise)
+    stages = {**result.stages, "recording": time.perf_counter() - t_record}
     return UnitOutput(unit, unit_table(result), result.scene.to_mjcf(), recorded, time.perf_counter() - t0, device,
-                      result.outcomes.engine if result.outcomes is not None else None)
+                      result.outcomes.engine if result.outcomes is not None else None, stages)
 
 
 class LocalExecutor:

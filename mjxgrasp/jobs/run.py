@@ -85,6 +85,7 @@ def _commit(out: Path, manifest: dict, done: UnitOutput) -> None:
         return
     scene_file = out / "scenes" / f"{unit.scene_id}.xml"
     shard = out / "shards" / f"{unit.id}.parquet"
+    t0 = time.perf_counter()
     try:
         if not scene_file.is_file():
             write_text(scene_file, done.mjcf)
@@ -96,7 +97,8 @@ def _commit(out: Path, manifest: dict, done: UnitOutput) -> None:
         "shard": str(shard.relative_to(out)), "rows": done.table.num_rows, "sha256": _sha256(shard),
         "scene": str(scene_file.relative_to(out)), "gripper": unit.gripper.name, "source": unit.source.kind,
         "engine": done.engine, "device": done.device,
-        "recording": f"recordings/{unit.id}.rrd" if done.recorded else None, "seconds": round(done.seconds, 3)}
+        "recording": f"recordings/{unit.id}.rrd" if done.recorded else None, "seconds": round(done.seconds, 3),
+        "stages": {k: round(v, 4) for k, v in {**done.stages, "writing": time.perf_counter() - t0}.items()}}
     write_json(out / MANIFEST, manifest)
 
 

@@ -7,6 +7,7 @@ fit the gripper), so that a unit's index names the same work in every run of the
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -57,12 +58,14 @@ class Unit:
 
 @dataclass(frozen=True)
 class UnitResult:
-    """What a unit produced: its scene, candidates (best first) and their outcomes (None: no candidates)."""
+    """What a unit produced: its scene, candidates (best first) and their outcomes (None: no
+    candidates); ``stages``: seconds of each stage (scene, candidates: render and kernels, rollouts)."""
 
     unit: Unit
     scene: object
     grasps: object
     outcomes: object
+    stages: dict
 
 
 def units(config: JobConfig) -> list[Unit]:
@@ -101,11 +104,15 @@ def run_unit(unit: Unit, config: JobConfig, *, backend: str | None = None, worke
     best candidates' trials to trace (``Outcomes.traces``)."""
     import mjxgrasp as mg
 
+    t0 = time.perf_counter()
     scene = unit.build_scene()
+    t1 = time.perf_counter()
     gripper = unit.gripper.build()
     grasps = _candidates(unit, scene, gripper, config)
+    t2 = time.perf_counter()
     perturb = mg.Perturbation(n=config.perturb) if config.perturb else None
     outcomes = mg.evaluate(scene, grasps, gripper, backend=backend, seed=config.seed + unit.index,
                            workers=workers, perturb=perturb, config=config.trial_config(),
                            record=np.flatnonzero(grasps.valid)[:record] if record else None) if len(grasps) else None
-    return UnitResult(unit, scene, grasps, outcomes)
+    stages = {"scene": t1 - t0, "candidates": t2 - t1, "rollouts": time.perf_counter() - t2}
+    return UnitResult(unit, scene, grasps, outcomes, stages)
