@@ -42,35 +42,61 @@ class UnitOutput:
     error: str | None = None
 
 
-def work(unit: Unit, config: JobConfig, out: Path, backend: str | None, workers: int | None,
-         device: str = "") -> UnitOutput:
-    """Run one unit (:func:`mjxgrasp.jobs.units.run_unit`) into a :class:`UnitOutput`; a unit whose
-    scene or candidates cannot be built (a mesh that does not load) gives its ``error``. ``device``:
-    the JAX device it runs on, for the manifest (default: JAX's first)."""
-    import jax
+_UNIT_ERRORS = (ValueError, OSError, RuntimeError)      # a scene, source or trial that cannot be built
 
+
+def _failed(unit: Unit, e: Exception, device: str) -> UnitOutput:
+    return UnitOutput(unit, error=f"{type(e).__name__}: {e}", device=device)
+
+
+def prepare(unit: Unit, config: JobConfig, device: str = ""):
+    """:func:`mjxgrasp.jobs.units.prepare_unit`, or the unit's failure as a :class:`UnitOutput`."""
+    from .units import prepare_unit
+
+    try:
+        return prepare_unit(unit, config)
+    except _UNIT_ERRORS as e:
+        return _failed(unit, e, device)
+
+
+def finish(prepared, config: JobConfig, out: Path, backend: str | None, workers: int | None,
+           device: str = "") -> UnitOutput:
+    """Label a prepared unit, record it where the config asks, and make its :class:`UnitOutput`."""
     from .recordings import TRIALS, record_unit
     from .shards import unit_table
-    from .units import run_unit
+    from .units import label_unit
 
-    t0 = time.perf_counter()
-    device = device or str(jax.devices()[0])
+    if isinstance(prepared, UnitOutput):                    # it failed while being prepared
+        return prepared
+    unit = prepared.unit
     recorded = unit.index < config.recordings
     try:
-        result = run_unit(unit, config, backend=backend, workers=workers, record=TRIALS if recorded else 0)
-    except (ValueError, OSError, RuntimeError) as e:
-        return UnitOutput(unit, error=f"{type(e).__name__}: {e}", device=device)
+        result = label_unit(prepared, config, backend=backend, workers=workers, record=TRIALS if recorded else 0)
+    except _UNIT_ERRORS as e:
+        return _failed(unit, e, device)
     t_record = time.perf_counter()
     if recorded:
         (out / "recordings").mkdir(exist_ok=True)
         record_unit(out / "recordings" / f"{unit.id}.rrd", result, config.noise)
     stages = {**result.stages, "recording": time.perf_counter() - t_record}
-    return UnitOutput(unit, unit_table(result), result.scene.to_mjcf(), recorded, time.perf_counter() - t0, device,
+    return UnitOutput(unit, unit_table(result), result.scene.to_mjcf(), recorded, sum(stages.values()), device,
                       result.outcomes.engine if result.outcomes is not None else None, stages)
 
 
+def work(unit: Unit, config: JobConfig, out: Path, backend: str | None, workers: int | None,
+         device: str = "") -> UnitOutput:
+    """One unit from start to end (:func:`prepare` then :func:`finish`); ``device``: the JAX device it
+    runs on, for the manifest (default: JAX's first)."""
+    import jax
+
+    device = device or str(jax.devices()[0])
+    return finish(prepare(unit, config, device), config, out, backend, workers, device)
+
+
 class LocalExecutor:
-    """Units over the local JAX devices, one thread each (module docstring)."""
+    """Units over the local JAX devices (module docstring). Per device a pipeline of two threads:
+    one prepares the next unit (scene, render, candidate kernels) while the other runs the current
+    one's rollouts, so host work overlaps the device's; the job writes each result meanwhile."""
 
     def __init__(self, devices=None):
         import jax
@@ -78,10 +104,6 @@ class LocalExecutor:
         self.devices = list(jax.local_devices() if devices is None else devices)
 
     def map(self, units, config: JobConfig, out: Path, backend, workers):
-        if len(self.devices) <= 1:
-            for unit in units:
-                yield work(unit, config, out, backend, workers)
-            return
         import jax
 
         todo: queue.Queue = queue.Queue()
@@ -89,21 +111,35 @@ class LocalExecutor:
             todo.put(unit)
         done: queue.Queue = queue.Queue()
 
-        def worker(device):
+        def guarded(fn):
+            def run(*args):
+                try:
+                    fn(*args)
+                except BaseException as e:                          # surfaces in the job, not lost in a thread
+                    done.put(e)
+            return run
+
+        @guarded
+        def preparer(device, ready):
             with jax.default_device(device):
                 while True:
                     try:
                         unit = todo.get_nowait()
                     except queue.Empty:
+                        ready.put(None)
                         return
-                    try:
-                        done.put(work(unit, config, out, backend, workers, str(device)))
-                    except BaseException as e:                      # surfaces in the job, not lost in a thread
-                        done.put(e)
+                    ready.put(prepare(unit, config, str(device)))
 
-        threads = [threading.Thread(target=worker, args=(d,), daemon=True) for d in self.devices]
-        for t in threads:
-            t.start()
+        @guarded
+        def runner(device, ready):
+            with jax.default_device(device):
+                while (prepared := ready.get()) is not None:
+                    done.put(finish(prepared, config, out, backend, workers, str(device)))
+
+        for device in self.devices:
+            ready: queue.Queue = queue.Queue(maxsize=1)             # one unit prepared ahead per device
+            for target in (preparer, runner):
+                threading.Thread(target=target, args=(device, ready), daemon=True).start()
         for _ in range(len(units)):
             item = done.get()
             if isinstance(item, BaseException):

@@ -2,7 +2,8 @@
 
 :func:`units` enumerates them in a fixed order (scene specs, their seeds, grippers, sources that
 fit the gripper), so that a unit's index names the same work in every run of the same config;
-:func:`run_unit` builds the unit's scene, proposes its candidates and labels them.
+:func:`prepare_unit` builds the unit's scene and proposes its candidates (host work and JAX kernels),
+:func:`label_unit` labels them (the rollouts); :func:`run_unit` does both.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ import numpy as np
 
 from .config import GripperSpec, JobConfig, SceneSpec, SourceSpec
 
-__all__ = ["Unit", "UnitResult", "run_unit", "units"]
+__all__ = ["Prepared", "Unit", "UnitResult", "label_unit", "prepare_unit", "run_unit", "units"]
 
 
 @dataclass(frozen=True)
@@ -97,22 +98,48 @@ def _candidates(unit: Unit, scene, gripper, config: JobConfig):
     return hypotheses.grasps.take(hypotheses.kept).top(n)
 
 
-def run_unit(unit: Unit, config: JobConfig, *, backend: str | None = None, workers: int | None = None,
-             record: int = 0) -> UnitResult:
-    """Build, propose and label one unit: the config's trial, ``config.perturb`` perturbed copies
-    per trial, the trials' seed ``config.seed`` plus the unit's index; ``record``: how many of the
-    best candidates' trials to trace (``Outcomes.traces``)."""
-    import mjxgrasp as mg
+@dataclass(frozen=True)
+class Prepared:
+    """A unit's host work done (:func:`prepare_unit`): its scene, gripper, candidates (best first),
+    and the seconds of the ``scene`` and ``candidates`` stages."""
 
+    unit: Unit
+    scene: object
+    gripper: object
+    grasps: object
+    stages: dict
+
+
+def prepare_unit(unit: Unit, config: JobConfig) -> Prepared:
+    """Build the unit's scene and propose its candidates (rendering and the candidate kernels run on
+    JAX's default device)."""
     t0 = time.perf_counter()
     scene = unit.build_scene()
     t1 = time.perf_counter()
     gripper = unit.gripper.build()
     grasps = _candidates(unit, scene, gripper, config)
-    t2 = time.perf_counter()
+    return Prepared(unit, scene, gripper, grasps, {"scene": t1 - t0, "candidates": time.perf_counter() - t1})
+
+
+def label_unit(prepared: Prepared, config: JobConfig, *, backend: str | None = None, workers: int | None = None,
+               record: int = 0) -> UnitResult:
+    """Label a prepared unit's candidates: the config's trial, ``config.perturb`` perturbed copies per
+    trial, the trials' seed ``config.seed`` plus the unit's index; ``record``: how many of the best
+    candidates' trials to trace (``Outcomes.traces``)."""
+    import mjxgrasp as mg
+
+    t0 = time.perf_counter()
+    grasps = prepared.grasps
     perturb = mg.Perturbation(n=config.perturb) if config.perturb else None
-    outcomes = mg.evaluate(scene, grasps, gripper, backend=backend, seed=config.seed + unit.index,
-                           workers=workers, perturb=perturb, config=config.trial_config(),
+    outcomes = mg.evaluate(prepared.scene, grasps, prepared.gripper, backend=backend,
+                           seed=config.seed + prepared.unit.index, workers=workers, perturb=perturb,
+                           config=config.trial_config(),
                            record=np.flatnonzero(grasps.valid)[:record] if record else None) if len(grasps) else None
-    stages = {"scene": t1 - t0, "candidates": t2 - t1, "rollouts": time.perf_counter() - t2}
-    return UnitResult(unit, scene, grasps, outcomes, stages)
+    return UnitResult(prepared.unit, prepared.scene, grasps, outcomes,
+                      {**prepared.stages, "rollouts": time.perf_counter() - t0})
+
+
+def run_unit(unit: Unit, config: JobConfig, *, backend: str | None = None, workers: int | None = None,
+             record: int = 0) -> UnitResult:
+    """:func:`prepare_unit` then :func:`label_unit`."""
+    return label_unit(prepare_unit(unit, config), config, backend=backend, workers=workers, record=record)
