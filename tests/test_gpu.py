@@ -56,3 +56,16 @@ def test_warp_with_sleeping_gives_the_c_labels():
     x = run_trials_mjx(scene, grasps, cup, config, scales=scales, impl="warp")
     assert x.names == c.names
     np.testing.assert_allclose(x.time_held, c.time_held, atol=5 * config.timestep)
+
+
+def test_a_labelling_job_on_mjx_agrees_with_the_c_engine(tmp_path):
+    """The job's MJX path (one batch size for every unit) labels as MuJoCo C does (>= 90% of rows)."""
+    pytest.importorskip("pyarrow")
+    config = {"candidates": 8, "scenes": [{"seeds": [0, 1], "objects": 3, "support": "tray"}],
+              "grippers": [{"kind": "suction", "diameter": 0.03}, {"kind": "jaw", "preset": "franka"}],
+              "sources": [{"kind": "boxes"}]}
+    mjx = mg.label(config, tmp_path / "mjx", backend="mjx").table()
+    c = mg.label(config, tmp_path / "c", backend="mujoco").table()
+    assert mjx.num_rows == c.num_rows > 0
+    same = np.mean(np.array(mjx["label"].to_pylist()) == np.array(c["label"].to_pylist()))
+    assert same >= 0.9, same

@@ -125,16 +125,22 @@ def label_unit(prepared: Prepared, config: JobConfig, *, backend: str | None = N
                record: int = 0) -> UnitResult:
     """Label a prepared unit's candidates: the config's trial, ``config.perturb`` perturbed copies per
     trial, the trials' seed ``config.seed`` plus the unit's index; ``record``: how many of the best
-    candidates' trials to trace (``Outcomes.traces``)."""
+    candidates' trials to trace (``Outcomes.traces``). On MJX every unit's trials run padded to one
+    batch size (:func:`~mjxgrasp.trials.mjx_engine.default_batch_size` of the config's most trials
+    per unit), so units of one scene structure share a compiled program whatever their count."""
     import mjxgrasp as mg
+    from ..trials.evaluate import default_backend
+    from ..trials.mjx_engine import default_batch_size
 
     t0 = time.perf_counter()
     grasps = prepared.grasps
     perturb = mg.Perturbation(n=config.perturb) if config.perturb else None
+    engine = {"workers": workers} if (backend or default_backend()) == "mujoco" else {
+        "batch_size": default_batch_size(config.candidates * (1 + config.perturb))}
     outcomes = mg.evaluate(prepared.scene, grasps, prepared.gripper, backend=backend,
-                           seed=config.seed + prepared.unit.index, workers=workers, perturb=perturb,
-                           config=config.trial_config(),
-                           record=np.flatnonzero(grasps.valid)[:record] if record else None) if len(grasps) else None
+                           seed=config.seed + prepared.unit.index, perturb=perturb, config=config.trial_config(),
+                           record=np.flatnonzero(grasps.valid)[:record] if record else None,
+                           **engine) if len(grasps) else None
     return UnitResult(prepared.unit, prepared.scene, grasps, outcomes,
                       {**prepared.stages, "rollouts": time.perf_counter() - t0})
 
