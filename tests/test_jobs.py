@@ -55,6 +55,7 @@ def test_units_are_every_compatible_combination_in_a_fixed_order():
 def test_a_job_writes_shards_a_manifest_and_scenes(uninterrupted):
     manifest = json.loads((uninterrupted / "manifest.json").read_text())
     assert manifest["schema_version"] == 1 and manifest["config_hash"] == load_config(SMALL).hash
+    assert manifest["devices"] and manifest["versions"]["mujoco"]
     assert sorted(manifest["units"]) == [f"u0000{i}" for i in range(5)] and not manifest["failed"]
     rows = Dataset.open(uninterrupted).table()
     assert rows.num_rows == sum(u["rows"] for u in manifest["units"].values()) > 0
@@ -75,6 +76,8 @@ def test_a_folder_of_another_job_is_refused_and_overwrite_replaces_it(uninterrup
     other = {**SMALL, "candidates": 3}
     with pytest.raises(ValueError, match="^config: .*hash"):
         label(other, uninterrupted, resume=True, backend="mujoco")
+    with pytest.raises(ValueError, match="^out: "):
+        label(SMALL, "/proc/mjxgrasp-dataset", backend="mujoco")          # a folder that cannot be made
     (tmp_path / "notes.txt").write_text("mine")
     with pytest.raises(ValueError, match="^out: .*other files"):
         label(SMALL, tmp_path, backend="mujoco")

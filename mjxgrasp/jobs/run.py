@@ -6,8 +6,9 @@ Layout of ``out``:
 - ``scenes/<scene id>.xml``: the MJCF that rebuilds the scene exactly (``Scene.to_mjcf``);
 - ``recordings/<unit id>.rrd``: rerun recordings of the first ``recordings`` units
   (:mod:`mjxgrasp.jobs.recordings`);
-- ``manifest.json``: schema version, the config and its hash, package versions, the machine,
-  and per completed unit its shard, row count and SHA-256; failed units with their reason.
+- ``manifest.json``: schema version, the config and its hash, package versions, the machine and
+  its JAX devices (the card), and per completed unit its shard, row count, SHA-256, device and
+  stage seconds; failed units with their reason.
 
 Units run on an executor (:mod:`mjxgrasp.jobs.executors`: every local JAX device, or a Ray
 cluster); each is committed here as it completes. Nothing is lost: a shard is written to a temporary name, flushed and renamed before the manifest,
@@ -49,6 +50,13 @@ def _versions() -> dict:
     return out
 
 
+def _devices() -> list[str]:
+    """The local JAX devices' kinds ("NVIDIA H100 80GB HBM3", "cpu", ...)."""
+    import jax
+
+    return [str(getattr(d, "device_kind", "") or d.platform) for d in jax.local_devices()]
+
+
 def _sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
@@ -72,6 +80,7 @@ def _prepare(out: Path, config: JobConfig, resume: bool, overwrite: bool) -> dic
     manifest_path.unlink(missing_ok=True)
     return {"schema_version": SCHEMA_VERSION, "config": config.to_dict(), "config_hash": config.hash,
             "versions": _versions(), "machine": f"{platform.node()} {platform.machine()} {platform.processor()}".strip(),
+            "devices": _devices(),
             "units": {}, "failed": {}}
 
 

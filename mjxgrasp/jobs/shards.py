@@ -3,7 +3,7 @@
 Columns (:func:`schema`): ``unit``, ``unit_id``, ``scene_id``, ``scene_seed``; ``object`` (index into
 the scene's objects, -1 none), ``object_name`` and ``object_hash`` (:func:`object_hash`, "" for
 none); ``gripper`` (name), ``gripper_kind`` (suction
-| jaw), ``cup_diameter`` (m, null for jaws), ``jaw_preset``; ``source`` and ``rank`` (0 = best)
+| jaw), ``cup_diameter`` (m) and ``cup_vacuum`` (Pa), null for jaws, ``jaw_preset``; ``source`` and ``rank`` (0 = best)
 and ``score``; the TCP's ``tcp_x/y/z`` (m, world) and ``tcp_qw/qx/qy/qz``, the ``approach_x/y/z``
 unit vector; ``label`` (held | dropped | invalid), ``reason`` (why invalid, "" otherwise),
 ``time_held`` (s), ``slip`` (m), ``peak_force`` (N), the object's ``final_x/y/z`` (m) and
@@ -28,7 +28,7 @@ SCHEMA_VERSION = 1
 
 _COLUMNS = [("unit", "int32"), ("unit_id", "string"), ("scene_id", "string"), ("scene_seed", "int32"),
             ("object", "int16"), ("object_name", "string"), ("object_hash", "string"), ("gripper", "string"), ("gripper_kind", "string"),
-            ("cup_diameter", "float32"), ("jaw_preset", "string"), ("source", "string"), ("rank", "int32"),
+            ("cup_diameter", "float32"), ("cup_vacuum", "float32"), ("jaw_preset", "string"), ("source", "string"), ("rank", "int32"),
             ("score", "float32")] + [(f"tcp_{a}", "float32") for a in ("x", "y", "z", "qw", "qx", "qy", "qz")] + [
             (f"approach_{a}", "float32") for a in "xyz"] + [
             ("label", "string"), ("reason", "string"), ("time_held", "float32"), ("slip", "float32"),
@@ -108,6 +108,7 @@ def unit_table(result):
         "object_hash": [hashes[i] if i >= 0 else "" for i in obj], "gripper": [g.name] * n,
         "gripper_kind": [g.kind] * n,
         "cup_diameter": pa.array([g.diameter if g.kind == "suction" else None] * n, pa.float32()),
+        "cup_vacuum": pa.array([g.vacuum if g.kind == "suction" else None] * n, pa.float32()),
         "jaw_preset": [g.preset if g.kind == "jaw" else ""] * n, "source": [unit.source.kind] * n,
         "rank": np.arange(n, dtype=np.int32), "score": grasps.score[:n].astype(np.float32),
         **{f"tcp_{a}": grasps.position[:n, k].astype(np.float32) for k, a in enumerate("xyz")},
