@@ -133,6 +133,11 @@ def test_resume_after_sigkill_gives_the_uninterrupted_rows(uninterrupted, tmp_pa
     ({**SMALL, "scenes": [{"seeds": [2, 1]}]}, r"^scenes\[0\]\.seeds: "),
     ({**SMALL, "scenes": [{"support": "shelf"}]}, r"^scenes\[0\]\.support: "),
     ({**SMALL, "grippers": [{"kind": "magnet"}]}, r"^grippers\[0\]\.kind: "),
+    ({**SMALL, "sources": [{"kind": "suction", "A": 4}]}, r"^sources\[0\]\.A: .*odd"),
+    ({**SMALL, "sources": [{"kind": "suction", "c": 1.5}]}, r"^sources\[0\]\.c: "),
+    ({**SMALL, "sources": [{"kind": "boxes", "A": 5}]}, r"^sources\[0\]\.A: .*suction"),
+    ({**SMALL, "trial": {"hold_tme": 0.2}}, r"^trial\.hold_tme: .*unknown key"),
+    ({**SMALL, "perturb": -1}, r"^perturb: "),
     ({**SMALL, "grippers": [{"kind": "jaw"}], "sources": [{"kind": "suction"}]}, r"^sources: .*fits"),
     ({k: v for k, v in SMALL.items() if k != "sources"}, r"^sources: "),
 ])

@@ -239,7 +239,7 @@ def suction_grasps(frame: DepthFrame, cup: SuctionCup = SuctionCup(), *, A: int 
 
 
 def scene_suction_grasps(scene, cup: SuctionCup = SuctionCup(), n: int = 32, *, seed: int = 0, prune: bool = True,
-                         noise: bool = True, profile: str = "d435") -> GraspSet:
+                         noise: bool = True, profile: str = "d435", **heuristic) -> GraspSet:
     """Suction candidates on a simulated scene: the heuristic on its overhead camera's depth.
 
     The depth is rendered (with the D435 noise model of :class:`mjxgrasp.DepthNoise`, seeded
@@ -247,11 +247,12 @@ def scene_suction_grasps(scene, cup: SuctionCup = SuctionCup(), n: int = 32, *, 
     segmentation, and the ``n`` best candidates are returned in the world frame, compacted
     (no padding), best first. With ``prune`` (the seed's rule: one candidate per cup
     diameter) a scene gives a few per object; without it, up to ``n`` neighbouring local
-    maxima (a dense set for labelling datasets).
+    maxima (a dense set for labelling datasets). ``heuristic``: :func:`suction_grasps`' other
+    settings (``A``, ``c``, ``T``, ``ray_check``, ...).
     """
     from ..world.noise import DepthNoise
 
     int_at_least("n", n, 1)
     frame = scene.render_depth(scene.default_camera(profile), noise=DepthNoise() if noise else None, seed=seed)
     frame = frame.with_mask(frame.segmentation >= 0)
-    return suction_grasps(frame, cup, top_k=n, prune=prune, max_candidates=max(256, 2 * n)).compact()
+    return suction_grasps(frame, cup, top_k=n, prune=prune, max_candidates=max(256, 2 * n), **heuristic).compact()

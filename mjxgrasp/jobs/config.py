@@ -29,7 +29,10 @@ compatible (scene, gripper, source) combination (:mod:`mjxgrasp.jobs.units`)::
     preset = "franka"          # default | franka | robotiq_2f85
     [[sources]]
     kind = "suction"           # the suction heuristic on the rendered depth (suction grippers only)
-    prune = true
+    prune = true               # and its settings: A (odd, 3 to 31), c (0 to 1), T (>= 1), ray_check
+    A = 5
+    c = 0.9
+    T = 5
     [[sources]]
     kind = "boxes"             # box-face hypotheses of the box decomposition (both grippers)
     [[sources]]
@@ -107,11 +110,20 @@ class GripperSpec:
 
 @dataclass(frozen=True)
 class SourceSpec:
-    """A candidate source: ``suction`` (the heuristic; ``prune``: one candidate per cup diameter),
+    """A candidate source: ``suction`` (the heuristic: neighbourhood ``A``, threshold ``c``, ``T``
+    iterations, ``ray_check`` against the cup, ``prune``: one candidate per cup diameter),
     ``boxes`` (box-face hypotheses) or ``uniform`` (random surface points, the baseline)."""
 
     kind: str
     prune: bool = True
+    A: int = 5
+    c: float = 0.9
+    T: int = 5
+    ray_check: bool = True
+
+    def heuristic(self) -> dict:
+        """The suction heuristic's settings (:func:`mjxgrasp.suction_grasps`)."""
+        return {"A": self.A, "c": self.c, "T": self.T, "ray_check": self.ray_check}
 
     def fits(self, gripper: GripperSpec) -> bool:
         """Whether this source proposes grasps for ``gripper`` (the suction heuristic: cups only)."""
@@ -145,7 +157,7 @@ class JobConfig:
                    and (s.meshes is not None or k not in mesh_keys + ("meshes",)) and (s.meshes is None or k != "preset")}
                   for s in self.scenes]
         return {"scenes": scenes, "grippers": [asdict(g) for g in self.grippers],
-                "sources": [asdict(s) for s in self.sources], "candidates": self.candidates, "seed": self.seed,
+                "sources": [asdict(s) if s.kind == "suction" else {"kind": s.kind} for s in self.sources], "candidates": self.candidates, "seed": self.seed,
                 "perturb": self.perturb, "noise": self.noise, "recordings": self.recordings, "trial": dict(self.trial)}
 
     @property
@@ -233,10 +245,21 @@ def _gripper(where: str, table) -> GripperSpec:
 
 
 def _source(where: str, table) -> SourceSpec:
-    f = _fields(where, table, {"kind": (str, f"one of {SOURCES}"), "prune": (bool, "true or false")})
+    f = _fields(where, table, {"kind": (str, f"one of {SOURCES}"), "prune": (bool, "true or false"),
+                               "A": (int, "an odd neighbourhood size, 3 to 31"), "c": (float, "a threshold in (0, 1)"),
+                               "T": (int, "an integer number of iterations >= 1"), "ray_check": (bool, "true or false")})
     if "kind" not in f:
         fail(f"{where}.kind", f"one of {SOURCES}", "nothing")
     _choice(f"{where}.kind", f["kind"], SOURCES)
+    if f["kind"] != "suction" and set(f) - {"kind"}:
+        fail(f"{where}.{sorted(set(f) - {'kind'})[0]}", "no heuristic setting but for kind = \"suction\"", "one")
+    a, c, t = f.get("A", 5), f.get("c", 0.9), f.get("T", 5)
+    if not (3 <= a <= 31 and a % 2):
+        fail(f"{where}.A", "an odd neighbourhood size, 3 to 31", repr(a))
+    if not 0 < c < 1:
+        fail(f"{where}.c", "a threshold in (0, 1)", repr(c))
+    if t < 1:
+        fail(f"{where}.T", "an integer number of iterations >= 1", repr(t))
     return SourceSpec(**f)
 
 
