@@ -1,4 +1,4 @@
-"""Command line: ``mjxgrasp demo | scene | suction | evaluate | boxes | acronym | label | dataset | export | bench``."""
+"""Command line: ``mjxgrasp demo | scene | suction | evaluate | boxes | acronym | label | dataset | review | replay | export | bench``."""
 
 from __future__ import annotations
 
@@ -356,6 +356,54 @@ def _cmd_label(args) -> None:
              if recordings else ""))
 
 
+def _cmd_review(args) -> None:
+    import subprocess
+    from pathlib import Path
+
+    path = Path(args.path)
+    if path.suffix == ".rrd":
+        if not path.is_file():
+            fail("path", "a dataset folder or an existing .rrd recording", repr(args.path))
+        if args.review_save or args.summary:
+            fail("--save", "no --save / --summary for a single recording (they need a dataset folder)",
+                 repr(args.review_save or "--summary"))
+        subprocess.run(["rerun", str(path)], check=False)
+        return
+    from .jobs.dataset import Dataset
+    from .review.recording import write_review
+
+    if args.units < 1:
+        fail("--units", "a number >= 1", repr(args.units))
+    dataset = Dataset.open(path)
+    if args.summary:
+        print(dataset.summary())
+    out = Path(args.review_save) if args.review_save else path / "review.rrd"
+    check_output_path("--save", out)
+    plots = write_review(dataset, out, units=args.units)
+    print(f"wrote {out} and the plots {', '.join(str(p) for _, p in plots.values())}")
+    if not args.review_save:
+        print(f"opening the rerun viewer (without a display: mjxgrasp review {args.path} --save OUT.rrd)")
+        subprocess.run(["rerun", str(out)], check=False)
+
+
+def _cmd_replay(args) -> None:
+    from .jobs.dataset import Dataset
+    from .review.replay import replay_row
+
+    dataset = Dataset.open(args.path)
+    r = replay_row(dataset, args.row, backend=args.engine)
+    trace = r.outcome.traces[0]
+    print(f"row {args.row} ({dataset.unit(args.row).id}): replayed on {r.outcome.engine}: {r.outcome.names[0]}; "
+          f"stored ({r.stored.engine}): {r.stored.names[0]} -> {'the same label' if r.same else 'A DIFFERENT LABEL'}; "
+          + (f"{len(trace)} steps over {trace.time[-1]:.2f} s" if len(trace) else "no steps (stopped at the start)"))
+    if args.rrd:
+        from . import log
+
+        with _recording(args.rrd) as rec:
+            log.log_scene(rec, r.scene)
+            log.log_trials(rec, r.scene, r.outcome.traces, gripper=r.gripper)
+
+
 def _cmd_export(args) -> None:
     from .jobs.dataset import Dataset
     from .jobs.export import export_acronym
@@ -497,6 +545,21 @@ def build_parser() -> argparse.ArgumentParser:
     data.add_argument("action", choices=["summary"], help="what to show")
     data.add_argument("path", help="the dataset folder (mjxgrasp label --out)")
     data.set_defaults(func=_cmd_dataset)
+
+    review = sub.add_parser("review", help="review a labelled dataset (or one recording) in the rerun viewer")
+    review.add_argument("path", help="a dataset folder (mjxgrasp label --out) or a .rrd recording")
+    review.add_argument("--save", dest="review_save", help="write the review recording here instead of opening a viewer")
+    review.add_argument("--summary", action="store_true", help="print the dataset's summary table")
+    review.add_argument("--units", type=int, default=4, help="units that get their own tab (default 4)")
+    review.set_defaults(func=_cmd_review)
+
+    replay = sub.add_parser("replay", help="re-run one row's trial of a labelled dataset and log it step by step")
+    replay.add_argument("path", help="the dataset folder")
+    replay.add_argument("--row", type=int, required=True, help="the row (0-based, in the dataset's table)")
+    replay.add_argument("--engine", choices=["mujoco", "mjx"], default=None,
+                        help="the trial engine (default: the one that labelled the row)")
+    replay.add_argument("--rrd", help="write the replayed trial to this recording")
+    replay.set_defaults(func=_cmd_replay)
 
     export = sub.add_parser("export", help="write a labelled dataset's jaw grasps in a peer dataset's layout")
     export.add_argument("path", help="the dataset folder (mjxgrasp label --out)")

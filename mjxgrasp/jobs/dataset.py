@@ -75,8 +75,14 @@ class Dataset:
         return self._table.to_pandas()
 
     def _rows(self, rows) -> np.ndarray:
-        idx = np.arange(len(self))[rows] if rows is not None else np.arange(len(self))
-        return np.atleast_1d(idx)
+        n = len(self)
+        if rows is None:
+            return np.arange(n)
+        if isinstance(rows, (int, np.integer)) or (np.ndim(rows) and np.asarray(rows).dtype.kind in "iu"):
+            bad = [int(r) for r in np.atleast_1d(rows) if not 0 <= int(r) < n]
+            if bad:
+                fail("row", f"row indices 0 to {n - 1} (the dataset has {n} rows)", repr(bad[0]))
+        return np.atleast_1d(np.arange(n)[rows])
 
     def _columns(self, names, rows) -> list[np.ndarray]:
         idx = self._rows(rows)

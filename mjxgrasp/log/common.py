@@ -115,7 +115,7 @@ def blueprint(camera_entity: str = CAMERA):
 
 
 def recording(application_id: str = "mjxgrasp", path=None, *, recording_id: str | None = None,
-              camera_entity: str = CAMERA):
+              camera_entity: str = CAMERA, layout=None):
     """A new rerun recording stream with mjxgrasp's layout.
 
     The stream is a fresh ``rerun.RecordingStream`` (never rerun's global one). With a
@@ -135,6 +135,7 @@ def recording(application_id: str = "mjxgrasp", path=None, *, recording_id: str 
       path: optional ``.rrd`` output path (str or ``os.PathLike``).
       recording_id: optional recording id (shared ids merge recordings in the viewer).
       camera_entity: the camera entity the layout's 2-D views follow.
+      layout: another ``rerun.blueprint.Blueprint`` to send instead of :func:`blueprint`'s.
 
     Returns:
       ``rerun.RecordingStream``.
@@ -143,7 +144,7 @@ def recording(application_id: str = "mjxgrasp", path=None, *, recording_id: str 
     if not isinstance(application_id, str) or not application_id:
         fail("application_id", "a non-empty string", repr(application_id))
     rec = rr.RecordingStream(application_id, recording_id=recording_id)
-    bp = blueprint(camera_entity)
+    bp = blueprint(camera_entity) if layout is None else layout
     if path is not None:
         rec.save(path, default_blueprint=bp)
     else:

@@ -1,0 +1,111 @@
+"""Reviewing a labelled dataset (mjxgrasp.review): the plots' numbers, the review recording, replay."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pyarrow")
+pytest.importorskip("matplotlib")
+
+from mjxgrasp import cli                                          # noqa: E402
+from mjxgrasp.jobs.dataset import Dataset                         # noqa: E402
+from mjxgrasp.jobs.run import label                               # noqa: E402
+from mjxgrasp.log.review import LABEL_ORDER, OUTCOME_COLORS      # noqa: E402
+from mjxgrasp.review import plots                                 # noqa: E402
+from mjxgrasp.review.replay import replay_row                     # noqa: E402
+from rrd_reading import as_array, read_recording                  # noqa: E402
+
+JOB = {"candidates": 4, "scenes": [{"seeds": [5, 6], "objects": 3, "support": "tray"}],
+       "grippers": [{"kind": "suction", "diameter": 0.03}, {"kind": "jaw", "preset": "franka"}],
+       "sources": [{"kind": "boxes"}, {"kind": "uniform"}]}
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+    return label(JOB, tmp_path_factory.mktemp("review") / "job", backend="mujoco", workers=1)
+
+
+@pytest.fixture(scope="module")
+def review(dataset, tmp_path_factory):
+    path = tmp_path_factory.mktemp("rrd") / "review.rrd"
+    assert cli.main(["review", str(dataset.path), "--save", str(path)]) == 0
+    return path
+
+
+def _rows(dataset):
+    t = dataset.table().to_pydict()
+    return [dict(zip(t, values)) for values in zip(*t.values())]
+
+
+def test_the_plots_numbers_are_the_tables(dataset):
+    rows, table = _rows(dataset), dataset.table()
+    mix = plots.label_mix_numbers(table)
+    for (source, gripper), counts in mix.items():
+        mine = [r for r in rows if r["source"] == source and r["gripper"] == gripper]
+        assert sum(counts.values()) == len(mine)
+        assert counts.get("held", 0) == sum(r["label"] == "held" for r in mine)
+    for name, (n, rate) in plots.held_by_object_numbers(table).items():
+        mine = [r["label"] == "held" for r in rows if r["object_name"] == name]
+        assert n == len(mine) and rate == pytest.approx(np.mean(mine))
+    for source, d in plots.held_by_score_numbers(table).items():
+        mine = [r for r in rows if r["source"] == source]
+        assert d["n"].sum() == len(mine)
+        top = int(np.flatnonzero(d["n"])[-1])                          # the highest bin with trials
+        best = [r["label"] == "held" for r in mine if r["score"] >= d["edges"][top]]
+        assert d["n"][top] == len(best) and d["held"][top] == pytest.approx(np.mean(best))
+    assert plots.robustness_numbers(table)["counts"].sum() == 0                      # the job did not perturb
+
+
+def test_the_review_recording_has_its_layout_colours_and_the_tables_counts(dataset, review):
+    data, views = read_recording(review, with_types=False)
+    names = {v["display_name"] for v in views.values()}
+    assert {"label_mix", "held_by_object", "held_by_score", "robustness", "u00000"} <= names
+    rows = _rows(dataset)
+    for uid in sorted({r["unit_id"] for r in rows})[:4]:
+        entity = f"/world/units/{uid}/candidates"
+        mine = [r for r in rows if r["unit_id"] == uid]
+        ids = data[entity]["Arrows3D:class_ids"].values.to_numpy()
+        expected = [LABEL_ORDER.index(plots.outcome_name(r["label"], r["reason"])) for r in mine]
+        assert ids.tolist() == expected                                    # each candidate's class is its outcome
+        (context,) = data[entity]["AnnotationContext:context"].as_py()
+        colours = {c["class_id"]: c["class_description"]["info"]["color"] for c in context}
+        for i, name in enumerate(LABEL_ORDER):                              # and the legend gives it its colour
+            r, g, b = OUTCOME_COLORS[name]
+            assert colours[i] == (r << 24) | (g << 16) | (b << 8) | 255
+        labels = data[entity]["Arrows3D:labels"].as_py()
+        assert all(f"({uid}," in text for text in labels)
+    mix = plots.label_mix_numbers(dataset.table())
+    groups = sorted(mix)
+    import rerun as rr
+
+    present = sorted({name for counts in mix.values() for name, k in counts.items() if k})
+    assert len(present) >= 2
+    for name in present:
+        (tensor,) = data[f"/overview/label_mix/{rr.escape_entity_path_part(name)}"]["BarChart:values"].as_py()
+        assert tensor["buffer"] == [mix[g].get(name, 0) for g in groups]       # the bars are the table's counts
+    assert (dataset.path / "plots" / "label_mix.png").stat().st_size > 0
+
+
+def test_replay_gives_the_stored_labels(dataset):
+    n = len(dataset)
+    for row in np.linspace(0, n - 1, 6).astype(int):
+        r = replay_row(dataset, int(row))
+        assert r.same, (row, r.outcome.names, r.stored.names)
+        trace = r.outcome.traces[0]
+        assert trace.label == r.stored.names[0]
+        assert len(trace) > 1 or trace.label == "invalid: collision at pre-grasp"   # stopped before it moved
+
+
+def test_review_and_replay_name_bad_input(dataset, tmp_path, capsys):
+    assert cli.main(["replay", str(dataset.path), "--row", str(len(dataset))]) == 2
+    assert "error: row: expected row indices 0 to" in capsys.readouterr().err
+    assert cli.main(["review", str(tmp_path), "--save", str(tmp_path / "r.rrd")]) == 2
+    assert "error: path: expected a dataset folder" in capsys.readouterr().err
+    (tmp_path / "notes.txt").write_text("not a recording")
+    assert cli.main(["review", str(tmp_path / "notes.txt")]) == 2
+    assert "error: path: expected a dataset folder" in capsys.readouterr().err
+    assert cli.main(["review", str(tmp_path / "missing.rrd")]) == 2
+    assert "error: path: expected a dataset folder or an existing .rrd" in capsys.readouterr().err
