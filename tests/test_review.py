@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 
 import numpy as np
 import pytest
@@ -11,12 +10,11 @@ pytest.importorskip("pyarrow")
 pytest.importorskip("matplotlib")
 
 from mjxgrasp import cli                                          # noqa: E402
-from mjxgrasp.jobs.dataset import Dataset                         # noqa: E402
 from mjxgrasp.jobs.run import label                               # noqa: E402
 from mjxgrasp.log.review import LABEL_ORDER, OUTCOME_COLORS      # noqa: E402
 from mjxgrasp.review import plots                                 # noqa: E402
 from mjxgrasp.review.replay import replay_row                     # noqa: E402
-from rrd_reading import as_array, read_recording                  # noqa: E402
+from rrd_reading import read_recording                  # noqa: E402
 
 JOB = {"candidates": 4, "scenes": [{"seeds": [5, 6], "objects": 3, "support": "tray"}],
        "grippers": [{"kind": "suction", "diameter": 0.03}, {"kind": "jaw", "preset": "franka"}],

@@ -1,6 +1,6 @@
 """End-to-end speed of a labelling job (``mjxgrasp bench label``): labelled trials per hour, and where the time goes.
 
-For each config (the ``demo`` preset, and a larger one: eight scenes of six objects, 32
+For each config (the ``demo`` preset, and a larger one: four scenes of six objects, 32
 candidates per unit; ``quick``: the demo's first scene alone with 4 candidates) a job runs into a temporary
 folder on the default backend and executor; measured:
 
@@ -28,8 +28,8 @@ __all__ = ["CONFIGS", "run"]
 
 STAGES = ("scene", "candidates", "rollouts", "recording", "writing")
 
-#: The larger config: eight scenes of six objects, both grippers, every source, 32 candidates.
-LARGE = {"candidates": 32, "scenes": [{"seeds": [0, 8], "objects": 6, "support": "tray"}],
+#: The larger config: four scenes of six objects, both grippers, every source, 32 candidates.
+LARGE = {"candidates": 32, "scenes": [{"seeds": [0, 4], "objects": 6, "support": "tray"}],
          "grippers": [{"kind": "suction", "diameter": 0.03}, {"kind": "jaw", "preset": "franka"}],
          "sources": [{"kind": "suction"}, {"kind": "boxes"}, {"kind": "uniform"}]}
 CONFIGS = {"demo": "demo", "large": LARGE}
