@@ -173,6 +173,12 @@ def test_log_trials_rrd(scene, traces, tmp_path):
     np.testing.assert_allclose(moves[-1][0], held.object_poses[-1, 0, :3], atol=1e-6)
     _, vectors = _series(chunks, "/world/trials/0/forces", "Arrows3D:vectors", "trial_0")
     np.testing.assert_allclose(vectors[-1], mlog.FORCE_SCALE * held.contacts(len(held) - 1)[1], atol=1e-6)
+    # the time series: the lifted box rises by the lift height, the pads press it with the grip force
+    _, height = _series(chunks, "/world/trials/0/plots/object_height", "Scalars:scalars", "trial_0")
+    np.testing.assert_allclose(height[-1][0], held.object_poses[-1, 0, 2], atol=1e-6)
+    assert height[-1][0] - height[0][0] == pytest.approx(CONFIG.lift_height, abs=0.01)
+    _, force = _series(chunks, "/world/trials/0/plots/grip_force", "Scalars:scalars", "trial_0")
+    np.testing.assert_allclose(force[-1][0], np.linalg.norm(held.contacts(len(held) - 1)[1], axis=1).sum(), rtol=1e-5)
     _, points = _series(chunks, "/world/trials/1/contacts", "Points3D:positions", "trial_1")
     assert len(points) == len(np.r_[np.arange(0, len(beside), 5), len(beside) - 1]) and not any(points)
 

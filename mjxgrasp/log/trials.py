@@ -59,6 +59,10 @@ def log_trials(rec, scene, traces, entity: str = TRIALS, *, gripper=None, every:
       logged step (an empty batch where there are none);
     - ``<base>/forces``: ``Arrows3D`` from each contact point, the force the gripper exerts
       on the object there (normal and friction), ``force_scale`` metres per newton;
+    - ``<base>/plots/object_height``: ``Scalars``, the grasped object's height (world z, m) per
+      logged step (the object the engine decided on, else object 0), and
+      ``<base>/plots/grip_force``: ``Scalars``, the summed magnitude of the gripper's contact
+      forces on the objects (N): the trial's time series, for a TimeSeriesView;
     - ``<base>/phase``: ``TextDocument``, the phase name (``trials.protocol.Phase.NAMES``) at each
       phase change (not subsampled);
     - ``<base>/label``: ``TextLog``, the final label at the trace's last time; green held,
@@ -138,6 +142,13 @@ def log_trials(rec, scene, traces, entity: str = TRIALS, *, gripper=None, every:
         rec.send_columns(f"{base}/forces", indexes=[at], columns=rr.Arrows3D.columns(
             origins=points, vectors=(force_scale * trace.contact_force[contact]).astype(np.float32),
             colors=np.tile(_FORCE_COLOR, (len(points), 1))).partition(counts))
+        known = trace.obj[trace.obj >= 0]
+        grasped = int(known[-1]) if len(known) else 0
+        magnitude = np.linalg.norm(trace.contact_force, axis=1)
+        force = np.array([magnitude[offsets[k]:offsets[k + 1]].sum() for k in steps])
+        rec.send_columns(f"{base}/plots/object_height", indexes=[at],
+                         columns=rr.Scalars.columns(scalars=trace.object_poses[steps, grasped, 2]))
+        rec.send_columns(f"{base}/plots/grip_force", indexes=[at], columns=rr.Scalars.columns(scalars=force))
         change = np.flatnonzero(np.diff(trace.phase, prepend=-1))
         rec.send_columns(f"{base}/phase", indexes=[rr.TimeColumn(timeline, duration=trace.time[change])],
                          columns=rr.TextDocument.columns(text=[Phase.NAMES[p] for p in trace.phase[change]]))
