@@ -356,6 +356,19 @@ def _cmd_label(args) -> None:
              if recordings else ""))
 
 
+def _check_mjxgrasp_recording(path) -> None:
+    """A ValueError naming ``path`` unless it is a readable recording that mjxgrasp wrote."""
+    from rerun.chunk import RrdReader
+
+    try:
+        apps = {r.application_id for r in RrdReader(path).recordings()}
+    except Exception as e:                       # rerun's reader raises its own error types on a bad file
+        fail("path", "a readable .rrd recording", f"{str(path)!r}: {e}")
+    if not apps or not all(a.startswith("mjxgrasp") for a in apps):
+        fail("path", "a recording mjxgrasp wrote (application id mjxgrasp...)",
+             f"{str(path)!r} of {sorted(apps) or 'no recording'}")
+
+
 def _cmd_review(args) -> None:
     import subprocess
     from pathlib import Path
@@ -367,6 +380,7 @@ def _cmd_review(args) -> None:
         if args.review_save or args.summary:
             fail("--save", "no --save / --summary for a single recording (they need a dataset folder)",
                  repr(args.review_save or "--summary"))
+        _check_mjxgrasp_recording(path)
         subprocess.run(["rerun", str(path)], check=False)
         return
     from .jobs.dataset import Dataset

@@ -107,3 +107,14 @@ def test_review_and_replay_name_bad_input(dataset, tmp_path, capsys):
     assert "error: path: expected a dataset folder" in capsys.readouterr().err
     assert cli.main(["review", str(tmp_path / "missing.rrd")]) == 2
     assert "error: path: expected a dataset folder or an existing .rrd" in capsys.readouterr().err
+    (tmp_path / "broken.rrd").write_bytes(b"not a recording")
+    assert cli.main(["review", str(tmp_path / "broken.rrd")]) == 2
+    assert "error: path: expected a readable .rrd recording" in capsys.readouterr().err
+    import rerun as rr
+
+    other = rr.RecordingStream("someone-elses-app")
+    other.save(tmp_path / "other.rrd")
+    other.log("points", rr.Points3D([[0.0, 0.0, 0.0]]))
+    other.disconnect()
+    assert cli.main(["review", str(tmp_path / "other.rrd")]) == 2
+    assert "error: path: expected a recording mjxgrasp wrote" in capsys.readouterr().err
