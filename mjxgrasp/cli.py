@@ -393,7 +393,8 @@ def _cmd_review(args) -> None:
         print(dataset.summary())
     out = Path(args.review_save) if args.review_save else path / "review.rrd"
     check_output_path("--save", out)
-    plots = write_review(dataset, out, units=args.units)
+    against = Dataset.open(args.against) if args.against else None
+    plots = write_review(dataset, out, units=args.units, against=against)
     print(f"wrote {out} and the plots {', '.join(str(p) for _, p in plots.values())}")
     if not args.review_save:
         print(f"opening the rerun viewer (without a display: mjxgrasp review {args.path} --save OUT.rrd)")
@@ -565,6 +566,8 @@ def build_parser() -> argparse.ArgumentParser:
     review.add_argument("--save", dest="review_save", help="write the review recording here instead of opening a viewer")
     review.add_argument("--summary", action="store_true", help="print the dataset's summary table")
     review.add_argument("--units", type=int, default=4, help="units that get their own tab (default 4)")
+    review.add_argument("--against", help="another dataset of the same config (e.g. run on the other engine): "
+                                          "adds the engines' agreement per source x gripper")
     review.set_defaults(func=_cmd_review)
 
     replay = sub.add_parser("replay", help="re-run one row's trial of a labelled dataset and log it step by step")

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-pytest.importorskip("pyarrow")
+pa = pytest.importorskip("pyarrow")
 pytest.importorskip("matplotlib")
 
 from mjxgrasp import cli                                          # noqa: E402
@@ -85,6 +85,24 @@ def test_the_review_recording_has_its_layout_colours_and_the_tables_counts(datas
         (tensor,) = data[f"/overview/label_mix/{rr.escape_entity_path_part(name)}"]["BarChart:values"].as_py()
         assert tensor["buffer"] == [mix[g].get(name, 0) for g in groups]       # the bars are the table's counts
     assert (dataset.path / "plots" / "label_mix.png").stat().st_size > 0
+
+
+def test_engine_agreement_matches_rows_by_unit_and_rank(dataset, tmp_path):
+    # a second run of the same config on the same engine: every row the same
+    again = label(JOB, tmp_path / "again", backend="mujoco", workers=1)
+    agreement = plots.engine_agreement_numbers(dataset.table(), again.table())
+    assert sum(n for n, _ in agreement.values()) == len(dataset) and all(same == 1.0 for _, same in agreement.values())
+    # one outcome changed: its group's agreement drops by one row
+    table = again.table()
+    labels = table.column("label").to_pylist()
+    flipped = table.set_column(table.schema.get_field_index("label"), "label",
+                               pa.array(["dropped" if labels[0] != "dropped" else "held"] + labels[1:]))
+    key = (table.column("source")[0].as_py(), table.column("gripper")[0].as_py())
+    n, same = plots.engine_agreement_numbers(dataset.table(), flipped)[key]
+    assert same == pytest.approx((n - 1) / n)
+    with pytest.raises(ValueError, match="^against: .*same config"):
+        plots.write_plots(dataset, tmp_path / "p", against=label({**JOB, "candidates": 3}, tmp_path / "other",
+                                                                 backend="mujoco", workers=1))
 
 
 def test_replay_gives_the_stored_labels(dataset):

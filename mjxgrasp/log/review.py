@@ -80,13 +80,17 @@ def log_overview(rec, numbers: dict, entity: str = "overview") -> None:
         edges = d["edges"]
         bars(f"held_by_score/{source}", np.nan_to_num(d["held"]),
              [f"{source} score {a:.3g}-{b:.3g}: {n} trials" for a, b, n in zip(edges[:-1], edges[1:], d["n"])])
+    if "engine_agreement" in numbers:
+        groups = sorted(numbers["engine_agreement"])
+        bars("engine_agreement/same", [numbers["engine_agreement"][g][1] for g in groups],
+             [f"{s} x {g}: {numbers['engine_agreement'][(s, g)][0]} trials" for s, g in groups])
     edges = numbers["robustness"]["edges"]
     bars("robustness/trials", numbers["robustness"]["counts"], [f"{a:.1f}-{b:.1f}" for a, b in zip(edges[:-1], edges[1:])])
 
 
-def review_blueprint(unit_ids, entity: str = "overview"):
+def review_blueprint(unit_ids, entity: str = "overview", *, agreement: bool = False):
     """Tabs: the overview (label mix, held rate per object and per score bin, robustness: each a bar
-    chart beside its PNG plot and its categories) and one per reviewed unit (its scene and
+    chart beside its PNG plot and its categories; ``agreement``: also the engines' agreement) and one per reviewed unit (its scene and
     candidates in 3-D; its trials are in the unit's own recording)."""
     import rerun.blueprint as rrb
 
@@ -97,7 +101,7 @@ def review_blueprint(unit_ids, entity: str = "overview"):
                               rrb.TextDocumentView(name=f"{name}: categories", origin=f"/{entity}/{name}/categories"),
                               column_shares=[2, 2, 1])
 
-    overview = rrb.Vertical(*(plot(n) for n in ("label_mix", "held_by_object", "held_by_score", "robustness")),
-                            name="overview")
+    names = ("label_mix", "held_by_object", "held_by_score", "robustness") + (("engine_agreement",) if agreement else ())
+    overview = rrb.Vertical(*(plot(n) for n in names), name="overview")
     units = [rrb.Spatial3DView(name=u, origin="/world", contents=[f"+ /world/units/{u}/**"]) for u in unit_ids]
     return rrb.Blueprint(rrb.Tabs(overview, *units), collapse_panels=False)

@@ -9,7 +9,10 @@ recording also logs (:mod:`mjxgrasp.review.recording`):
   trials per bin (does the ranking mean anything?);
 - ``held_by_object``: trials and held rate per object name;
 - ``robustness``: the histogram of robustness (jobs with ``perturb``; empty otherwise);
-- ``label_mix``: trials per label (held, dropped, invalid by reason) per source x gripper.
+- ``label_mix``: trials per label (held, dropped, invalid by reason) per source x gripper;
+- ``engine_agreement`` (given a second dataset of the same config, e.g. the job run on MJX and on
+  MuJoCo C): per source x gripper, the fraction of rows (matched by unit and rank) with the same
+  outcome, and the trials compared.
 """
 
 from __future__ import annotations
@@ -20,7 +23,7 @@ import numpy as np
 
 from ..log.review import LABEL_ORDER, OUTCOME_COLORS
 
-__all__ = ["held_by_object_numbers", "held_by_score_numbers", "label_mix_numbers", "outcome_name",
+__all__ = ["engine_agreement_numbers", "held_by_object_numbers", "held_by_score_numbers", "label_mix_numbers", "outcome_name",
            "robustness_numbers", "write_plots"]
 
 SCORE_BINS = 5
@@ -73,9 +76,28 @@ def label_mix_numbers(table) -> dict:
     return out
 
 
-def write_plots(dataset, folder=None) -> dict:
-    """Draw the four plots of ``dataset`` (:class:`mjxgrasp.Dataset`) as PNG files in ``folder``
-    (default ``<dataset>/plots``); returns {plot name: (numbers, path)}."""
+def engine_agreement_numbers(table, other) -> dict:
+    """{(source, gripper): (rows compared, fraction with the same outcome)} of two tables of one
+    config, rows matched by unit and rank (a unit whose candidate counts differ compares the rows
+    both have)."""
+    def outcomes(t):
+        cols = [t.column(c).to_pylist() for c in ("unit", "rank", "source", "gripper", "label", "reason")]
+        return {(u, r): (s, g, outcome_name(lab, why)) for u, r, s, g, lab, why in zip(*cols)}
+
+    mine, theirs = outcomes(table), outcomes(other)
+    groups: dict = {}
+    for key in sorted(set(mine) & set(theirs)):
+        s, g, name = mine[key]
+        same = groups.setdefault((s, g), [0, 0])
+        same[0] += 1
+        same[1] += name == theirs[key][2]
+    return {k: (n, k_same / n) for k, (n, k_same) in groups.items()}
+
+
+def write_plots(dataset, folder=None, *, against=None) -> dict:
+    """Draw the plots of ``dataset`` (:class:`mjxgrasp.Dataset`) as PNG files in ``folder`` (default
+    ``<dataset>/plots``), with ``engine_agreement`` where ``against`` is another dataset of the same
+    config; returns {plot name: (numbers, path)}."""
     try:
         import matplotlib
     except ImportError as e:
@@ -90,6 +112,13 @@ def write_plots(dataset, folder=None) -> dict:
     table = dataset.table()
     numbers = {"held_by_score": held_by_score_numbers(table), "held_by_object": held_by_object_numbers(table),
                "robustness": robustness_numbers(table), "label_mix": label_mix_numbers(table)}
+    if against is not None:
+        if against.manifest["config_hash"] != dataset.manifest["config_hash"]:
+            from .._checks import fail
+
+            fail("against", f"a dataset of the same config (hash {dataset.manifest['config_hash']})",
+                 f"{str(against.path)!r} of hash {against.manifest['config_hash']}")
+        numbers["engine_agreement"] = engine_agreement_numbers(table, against.table())
     out = {}
     for name, data in numbers.items():
         fig, ax = plt.subplots(figsize=(7.5 if name == "label_mix" else 6, 3.5))
@@ -152,5 +181,17 @@ def _draw_label_mix(ax, data):
     ax.set_title("label mix per source and gripper")
 
 
+def _draw_engine_agreement(ax, data):
+    groups = sorted(data)
+    ax.bar([f"{s}\n{g}" for s, g in groups], [data[k][1] for k in groups], color="tab:purple")
+    for i, k in enumerate(groups):
+        ax.annotate(str(data[k][0]), (i, data[k][1]), textcoords="offset points", xytext=(0, 3), fontsize=7,
+                    ha="center")
+    ax.set_ylim(0, 1.1)
+    ax.set_ylabel("same outcome (numbers: trials)")
+    ax.tick_params(axis="x", labelsize=7)
+    ax.set_title("agreement between the two datasets' engines")
+
+
 _DRAW = {"held_by_score": _draw_held_by_score, "held_by_object": _draw_held_by_object,
-         "robustness": _draw_robustness, "label_mix": _draw_label_mix}
+         "robustness": _draw_robustness, "label_mix": _draw_label_mix, "engine_agreement": _draw_engine_agreement}

@@ -30,20 +30,21 @@ def row_text(table, i: int) -> str:
             f"{robust}, held {r['time_held']:.2f} s, object {r['object_name'] or '-'}")
 
 
-def write_review(dataset, path, *, units: int = REVIEWED_UNITS) -> dict:
-    """Write ``dataset``'s review recording to ``path`` (module docstring); returns the plots'
+def write_review(dataset, path, *, units: int = REVIEWED_UNITS, against=None) -> dict:
+    """Write ``dataset``'s review recording to ``path`` (module docstring); ``against``: another
+    dataset of the same config (another engine's) to compare outcomes with; returns the plots'
     {name: (numbers, png path)}."""
     from .. import log
     from ..log.review import log_overview, log_reviewed_candidates, review_blueprint
     from .plots import outcome_name, write_plots
 
-    plots = write_plots(dataset)
+    plots = write_plots(dataset, against=against)
     table = dataset.table()
     unit_of_row = table.column("unit").to_numpy()
     reviewed = sorted(set(unit_of_row.tolist()))[:units]
     ids = [f"u{u:05d}" for u in reviewed]
     rr = log.common._rerun()
-    with log.saved_recording(Path(path), application_id="mjxgrasp-review", layout=review_blueprint(ids)) as rec:
+    with log.saved_recording(Path(path), application_id="mjxgrasp-review", layout=review_blueprint(ids, agreement=against is not None)) as rec:
         log_overview(rec, {name: numbers for name, (numbers, _) in plots.items()})
         for name, (_, png) in plots.items():
             rec.log(f"overview/{name}/png", rr.EncodedImage(path=png), static=True)
