@@ -1,6 +1,7 @@
 """Logging to rerun, by subject: depth frames, quality maps, candidates and segmentation
 (:mod:`.frames`), scenes (:mod:`.scene`, their MuJoCo geoms in :mod:`.geoms`), trials and their
-outcomes (:mod:`.trials`), boxes (:mod:`.boxes`); the blueprint and recordings in :mod:`.common`.
+outcomes (:mod:`.trials`), boxes (:mod:`.boxes`), a dataset's review (:mod:`.review`); the
+blueprint and recordings in :mod:`.common`.
 
 This is the only package of mjxgrasp that talks to rerun. ``rerun`` is imported inside
 the functions that need it, so ``import mjxgrasp`` and the GPU paths work where the
@@ -27,7 +28,11 @@ Entity layout (``camera`` = ``"world/camera"`` by default)::
     world/scene/support      the same archetypes: the support's geoms (table, tray, bin), world frame
     world/trials/<i>/...     trial i (GraspSet row) of log_trials, on its own timeline trial_<i>:
                              objects/<j>_<name>, support (as world/scene), gripper/<body>, tcp,
-                             contacts, forces, phase, label (see log_trials)
+                             contacts, forces, plots/object_height, plots/grip_force, phase, label
+                             (see log_trials)
+    world/units/<unit id>/...  a dataset's review recording: each unit's scene and candidates
+                             coloured by outcome (mjxgrasp.log.review)
+    overview/<plot>/...      its overview bar charts, their categories and PNGs
 
 The pinhole sits on its own child entity ``<camera>/image`` because rerun treats the
 pinhole entity and everything below it as 2-D image space: 3-D data (the point cloud,
