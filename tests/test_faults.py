@@ -182,3 +182,36 @@ def test_a_failed_recording_keeps_the_previous_rrd(tmp_path):
             log.log_scene(rec, box_scene((0.03, 0.03, 0.03), 0.2))
             raise RuntimeError("the run failed")
     assert path.read_bytes() == good and sorted(p.name for p in tmp_path.iterdir()) == ["run.rrd"]
+
+
+def test_the_fork_guard_keeps_forks_out_of_sections():
+    """A fork waits for the sections under way (a BLAS call must not see one), then runs alone."""
+    import threading
+
+    from mjxgrasp.workers import ForkGuard
+
+    guard, order = ForkGuard(), []
+    inside, release = threading.Event(), threading.Event()
+
+    def section():
+        with guard.section():
+            order.append("section in")
+            inside.set()
+            release.wait(10)
+            order.append("section out")
+
+    def fork():
+        with guard.forking():
+            order.append("fork")
+
+    worker = threading.Thread(target=section)
+    worker.start()
+    assert inside.wait(10)
+    forker = threading.Thread(target=fork)
+    forker.start()
+    forker.join(0.3)
+    assert forker.is_alive() and order == ["section in"]          # the fork is waiting
+    release.set()
+    worker.join(10)
+    forker.join(10)
+    assert order == ["section in", "section out", "fork"]

@@ -20,6 +20,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from ..workers import FORK_GUARD
 from .config import JobConfig
 from .units import Unit
 
@@ -75,11 +76,13 @@ def finish(prepared, config: JobConfig, out: Path, backend: str | None, workers:
     except _UNIT_ERRORS as e:
         return _failed(unit, e, device)
     t_record = time.perf_counter()
-    if recorded:
-        (out / "recordings").mkdir(exist_ok=True)
-        record_unit(out / "recordings" / f"{unit.id}.rrd", result, config.noise)
+    with FORK_GUARD.section():                                  # another device's runner may fork a pool
+        if recorded:
+            (out / "recordings").mkdir(exist_ok=True)
+            record_unit(out / "recordings" / f"{unit.id}.rrd", result, config.noise)
+        table, mjcf = unit_table(result), result.scene.to_mjcf()
     stages = {**result.stages, "recording": time.perf_counter() - t_record}
-    return UnitOutput(unit, unit_table(result), result.scene.to_mjcf(), recorded, sum(stages.values()), device,
+    return UnitOutput(unit, table, mjcf, recorded, sum(stages.values()), device,
                       result.outcomes.engine if result.outcomes is not None else None, stages)
 
 
@@ -96,7 +99,9 @@ def work(unit: Unit, config: JobConfig, out: Path, backend: str | None, workers:
 class LocalExecutor:
     """Units over the local JAX devices (module docstring). Per device a pipeline of two threads:
     one prepares the next unit (scene, render, candidate kernels) while the other runs the current
-    one's rollouts, so host work overlaps the device's; the job writes each result meanwhile."""
+    one's rollouts, so host work overlaps the device's; the job writes each result meanwhile. The
+    preparing runs inside :data:`mjxgrasp.workers.FORK_GUARD` sections: the C engine's pools are
+    forked between them (a fork during a BLAS call of the other thread can deadlock it)."""
 
     def __init__(self, devices=None):
         import jax
@@ -128,7 +133,9 @@ class LocalExecutor:
                     except queue.Empty:
                         ready.put(None)
                         return
-                    ready.put(prepare(unit, config, str(device)))
+                    with FORK_GUARD.section():                    # no fork of a C-engine pool meanwhile
+                        prepared = prepare(unit, config, str(device))
+                    ready.put(prepared)
 
         @guarded
         def runner(device, ready):
