@@ -19,21 +19,13 @@ from mjxgrasp.jobs.config import load_config                 # noqa: E402
 from mjxgrasp.jobs.run import label                          # noqa: E402
 from mjxgrasp.jobs.dataset import Dataset                    # noqa: E402
 from mjxgrasp.jobs.units import run_unit, units              # noqa: E402
+from mjxgrasp.rotations import pose_matrix, quat_to_matrix   # noqa: E402
 
 # Small: one scene of three objects; the cup with the suction heuristic and box faces, the jaw
 # with box faces and the uniform baseline (4 units).
 SMALL = {"candidates": 4, "scenes": [{"seeds": [3, 4], "objects": 3, "support": "table"}],
          "grippers": [{"kind": "suction", "diameter": 0.03}, {"kind": "jaw", "preset": "franka"}],
          "sources": [{"kind": "suction"}, {"kind": "boxes"}, {"kind": "uniform"}]}
-
-
-def _rotation(pose) -> np.ndarray:
-    """(3, 3) rotation of a (7,) pose (position, quaternion w, x, y, z)."""
-    import mujoco
-
-    m = np.zeros(9)
-    mujoco.mju_quat2Mat(m, np.asarray(pose[3:], np.float64))
-    return m.reshape(3, 3)
 
 
 @pytest.fixture(scope="module")
@@ -175,7 +167,7 @@ def test_rows_read_back_as_the_units_grasps_and_outcomes(uninterrupted):
 def test_the_acronym_export_reads_back_with_the_rows_tcps(uninterrupted, tmp_path):
     h5py = pytest.importorskip("h5py")
     from mjxgrasp.datasets.acronym import read_acronym
-    from mjxgrasp.jobs.export import _pose_matrix, export_acronym
+    from mjxgrasp.jobs.export import export_acronym
 
     dataset = Dataset.open(uninterrupted)
     files = export_acronym(dataset, tmp_path)
@@ -191,7 +183,7 @@ def test_the_acronym_export_reads_back_with_the_rows_tcps(uninterrupted, tmp_pat
             hands = f["grasps/transforms"][()]
             held = f["grasps/qualities/mjxgrasp/object_in_gripper"][()]
         scene = dataset.scene(int(rows[0]))
-        body = _pose_matrix(scene.poses[int(table["object"][int(rows[0])].as_py())])
+        body = pose_matrix(scene.poses[int(table["object"][int(rows[0])].as_py())])
         # the hand pose's TCP (flange_to_tcp along its z) is the row's TCP in the object's body frame
         tcp_file = hands[:, :3, 3] + franka.flange_to_tcp * hands[:, :3, 2]
         tcp_rows = (np.linalg.inv(body) @ np.c_[dataset.grasps(rows).position, np.ones(len(rows))].T).T[:, :3]
@@ -209,7 +201,7 @@ def test_uniform_grasps_lie_on_the_surface_and_span_it(tmp_path):
     scene = mg.Scene.from_objects([box], "table", seed=0)
     centre = scene.poses[0, :3]
     cup = uniform_grasps(scene, mg.SuctionCup(diameter=0.02), 64, seed=1)
-    rot = _rotation(scene.poses[0])
+    rot = quat_to_matrix(scene.poses[0, 3:])
     local = (cup.position - centre) @ rot                              # in the box's frame
     assert np.all(np.abs(local) <= [0.0301, 0.0201, 0.0501])
     # a cup approaches along the inward normal of the face its point lies on

@@ -34,6 +34,7 @@ import numpy as np
 
 from .._checks import fail
 from ..grasps import GraspSet
+from ..rotations import quat_to_matrix
 
 __all__ = ["ContactCheck", "contact_check"]
 
@@ -145,8 +146,6 @@ def contact_check(mesh_vertices: np.ndarray, mesh_faces: np.ndarray, body_pose: 
       patch_points: the most points of a patch used.
       seed: the surface sampling's seed.
     """
-    import mujoco
-
     for name, value in (("opening", opening), ("friction", friction), ("depth", depth), ("spacing", spacing),
                         ("step", step)):
         if not np.isfinite(value) or value <= 0:
@@ -154,10 +153,9 @@ def contact_check(mesh_vertices: np.ndarray, mesh_faces: np.ndarray, body_pose: 
     if len(pad) < 2 or min(pad[:2]) <= 0:
         fail("pad", "(length, width) in metres, both positive", repr(pad))
     body_pose = np.asarray(body_pose, np.float64)
-    rot = np.zeros(9)
-    mujoco.mju_quat2Mat(rot, body_pose[3:] / np.linalg.norm(body_pose[3:]))
+    rot = quat_to_matrix(body_pose[3:])
     points, normals = _surface(mesh_vertices, mesh_faces, spacing, seed)
-    points, normals = points @ rot.reshape(3, 3).T + body_pose[:3], normals @ rot.reshape(3, 3).T
+    points, normals = points @ rot.T + body_pose[:3], normals @ rot.T
     half = np.array([opening / 2.0, pad[1] / 2.0, pad[0] / 2.0])
     reach = 2.0 * np.linalg.norm(half[1:])                    # the farthest a slide can go and still touch a pad
     needed, shift = np.full(len(grasps), np.nan), np.zeros(len(grasps))

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from .._checks import fail
+from ..rotations import quat_to_matrix
 from .config import JobConfig, config_from_dict
 from .shards import schema
 from .units import Unit, units
@@ -24,21 +25,12 @@ __all__ = ["Dataset"]
 MANIFEST = "manifest.json"
 
 
-def _quat_to_mat(q: np.ndarray) -> np.ndarray:
-    """(N, 3, 3) rotations of (N, 4) unit quaternions (w, x, y, z)."""
-    import mujoco
-
-    out = np.zeros((len(q), 9))
-    for m, qi in zip(out, np.asarray(q, np.float64)):
-        mujoco.mju_quat2Mat(m, qi / np.linalg.norm(qi))
-    return out.reshape(-1, 3, 3)
-
-
 class Dataset:
     """A dataset folder written by :func:`mjxgrasp.label` (completed units only)."""
 
     def __init__(self, path: Path, manifest: dict):
         self.path, self.manifest = path, manifest
+        self._scenes: dict = {}                   # unit index -> its rebuilt Scene
 
     @classmethod
     def open(cls, path) -> "Dataset":
@@ -94,7 +86,7 @@ class Dataset:
 
         cols = self._columns([f"tcp_{a}" for a in ("x", "y", "z", "qw", "qx", "qy", "qz")] +
                              [f"approach_{a}" for a in "xyz"] + ["score"], rows)
-        rotation = _quat_to_mat(np.stack(cols[3:7], axis=1))
+        rotation = quat_to_matrix(np.stack(cols[3:7], axis=1))
         return GraspSet(np.stack(cols[:3], axis=1), np.stack(cols[7:10], axis=1), rotation.astype(np.float32),
                         cols[10])
 
@@ -112,13 +104,21 @@ class Dataset:
                         held, slip, force, final, obj, robustness=None if np.isnan(robust).all() else robust,
                         engine=engine[0] if len(engine) else None)
 
+    @cached_property
+    def _units(self) -> list:
+        return units(self.config)
+
     def unit(self, row: int) -> Unit:
         """The work unit row ``row`` came from."""
-        return units(self.config)[int(self._columns(["unit"], row)[0][0])]
+        return self._units[int(self._columns(["unit"], row)[0][0])]
 
     def scene(self, row: int):
-        """The :class:`mjxgrasp.Scene` of row ``row``, rebuilt from the config (as the job built it)."""
-        return self.unit(row).build_scene()
+        """The :class:`mjxgrasp.Scene` of row ``row``, rebuilt from the config (as the job built it)
+        once per unit and kept."""
+        unit = self.unit(row)
+        if unit.index not in self._scenes:
+            self._scenes[unit.index] = unit.build_scene()
+        return self._scenes[unit.index]
 
     def summary(self) -> str:
         """Per source x gripper: units, trials, held, dropped, invalid by reason, mean robustness, unit seconds."""

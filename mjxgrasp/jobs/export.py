@@ -17,18 +17,9 @@ import numpy as np
 
 from .._checks import fail
 from ..files import atomic_path
+from ..rotations import pose_matrix
 
 __all__ = ["export_acronym"]
-
-
-def _pose_matrix(pose: np.ndarray) -> np.ndarray:
-    import mujoco
-
-    m = np.eye(4)
-    rot = np.zeros(9)
-    mujoco.mju_quat2Mat(rot, np.asarray(pose[3:], np.float64))
-    m[:3, :3], m[:3, 3] = rot.reshape(3, 3), pose[:3]
-    return m
 
 
 def export_acronym(dataset, out_dir) -> list[Path]:
@@ -47,28 +38,25 @@ def export_acronym(dataset, out_dir) -> list[Path]:
              f"{str(dataset.path)!r} without any")
     (out_dir / "grasps").mkdir(parents=True, exist_ok=True)
     (out_dir / "meshes").mkdir(exist_ok=True)
-    scenes: dict = {}
     written = []
     for h in sorted(set(obj_hash[jaw])):
         rows = jaw[obj_hash[jaw] == h]
-        hands = []
-        for r in rows:
-            if unit[r] not in scenes:
-                scenes[unit[r]] = dataset.scene(int(r))
-            scene, i = scenes[unit[r]], int(obj_index[r])
-            gripper = dataset.unit(int(r)).gripper.build()
-            world_hand = dataset.grasps(int(r)).to_poses(tcp_offset=gripper.flange_to_tcp)[0]
-            hands.append(np.linalg.inv(_pose_matrix(scene.poses[i])) @ world_hand)
-        first = scenes[unit[rows[0]]]
-        i = int(obj_index[rows[0]])
-        obj, body = first.objects[i], _pose_matrix(first.poses[i])
-        mesh = object_surfaces(first)[i].apply_transform(np.linalg.inv(body))
+        hands = np.empty((len(rows), 4, 4))
+        for u, i in sorted(set(zip(unit[rows].tolist(), obj_index[rows].tolist()))):   # one scene pose each
+            mine = (unit[rows] == u) & (obj_index[rows] == i)
+            row = int(rows[mine][0])
+            flange = dataset.unit(row).gripper.build().flange_to_tcp
+            body = pose_matrix(dataset.scene(row).poses[i])
+            hands[mine] = np.linalg.inv(body) @ dataset.grasps(rows[mine]).to_poses(tcp_offset=flange)
+        scene, i = dataset.scene(int(rows[0])), int(obj_index[rows[0]])
+        obj, body = scene.objects[i], pose_matrix(scene.poses[i])
+        mesh = object_surfaces(scene)[i].apply_transform(np.linalg.inv(body))
         mesh_file = Path("meshes") / f"{h}.obj"
         with atomic_path(out_dir / mesh_file) as tmp:
             mesh.export(tmp, file_type="obj")
         preset = dataset.unit(int(rows[0])).gripper.preset
         path = out_dir / "grasps" / f"{obj.name}_{h}.h5"
-        write_grasp_file(path, mesh_file, 1.0, obj.mass, obj.friction, np.array(hands), dataset.outcomes(rows),
+        write_grasp_file(path, mesh_file, 1.0, obj.mass, obj.friction, hands, dataset.outcomes(rows),
                          gripper="panda" if preset == "franka" else preset)
         written.append(path)
     return written

@@ -20,6 +20,7 @@ import numpy as np
 
 from ..files import atomic_path
 from ..outcomes import HELD, LABELS, REASONS
+from ..rotations import matrix_to_quat
 
 __all__ = ["SCHEMA_VERSION", "object_hash", "schema", "unit_table", "write_shard"]
 
@@ -51,16 +52,6 @@ def object_hash(obj) -> str:
         h.update(np.ascontiguousarray(obj.mesh.vertices, np.float64).tobytes())
         h.update(np.ascontiguousarray(obj.mesh.faces, np.int64).tobytes())
     return h.hexdigest()[:16]
-
-
-def _quaternions(rotation: np.ndarray) -> np.ndarray:
-    """(N, 4) w, x, y, z of (N, 3, 3) rotation matrices."""
-    import mujoco
-
-    out = np.zeros((len(rotation), 4))
-    for q, r in zip(out, np.asarray(rotation, np.float64)):
-        mujoco.mju_mat2Quat(q, r.reshape(-1))
-    return out
 
 
 def _outcome_columns(out, n: int) -> dict:
@@ -99,7 +90,7 @@ def unit_table(result):
     objects = result.scene.objects
     obj = np.full(n, -1, np.int16) if out is None else out.object.astype(np.int16)
     hashes = [object_hash(o) for o in objects]
-    quat = _quaternions(grasps.rotation[:n]) if n else np.zeros((0, 4))
+    quat = matrix_to_quat(grasps.rotation[:n]) if n else np.zeros((0, 4))
     g = unit.gripper
     columns = {
         "unit": np.full(n, unit.index, np.int32), "unit_id": [unit.id] * n, "scene_id": [unit.scene_id] * n,

@@ -9,7 +9,8 @@ from .._checks import fail, positive_number
 from ..grasps import GraspSet
 
 from .common import CAMERA, _check_entity, _check_rec, viridis
-from .geoms import _quat_wxyz, _xyzw
+from ..rotations import matrix_to_quat
+from .geoms import _xyzw
 
 
 def _box_colors(n: int) -> np.ndarray:
@@ -48,7 +49,7 @@ def log_boxes(rec, boxes, entity: str | None = None, *, camera_entity: str = CAM
     for o in range(boxes.n_objects):
         path = f"{base}/object_{boxes.labels[o]}"
         rows = np.flatnonzero(boxes.valid[o])
-        quats = np.concatenate([_xyzw(_quat_wxyz(boxes.rotations[o, b])) for b in rows]) if len(rows) else np.zeros((0, 4))
+        quats = np.concatenate([_xyzw(matrix_to_quat(boxes.rotations[o, b])) for b in rows]) if len(rows) else np.zeros((0, 4))
         rec.log(f"{path}/boxes", rr.Boxes3D(centers=boxes.centres[o, rows], half_sizes=boxes.half_extents[o, rows],
                                             quaternions=quats, colors=colors[rows], labels=[f"box {b}" for b in rows]))
         member = boxes.membership[o]

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..rotations import quat_to_matrix
+
 
 _DEFAULT_GEOM_RGBA = np.array([0.5, 0.5, 0.5, 1.0], np.float32)   # MuJoCo's default: a material's colour shows
 PLANE_HALF_SIZE = 1.0    # m: half extent drawn for an infinite MuJoCo plane (size 0)
@@ -16,22 +18,6 @@ def _geom_rgba(model, g: int) -> np.ndarray:
     if mat >= 0 and np.array_equal(rgba, _DEFAULT_GEOM_RGBA):
         rgba = np.asarray(model.mat_rgba[mat], np.float32)
     return rgba
-
-
-def _quat_wxyz(rotation: np.ndarray) -> np.ndarray:
-    import mujoco
-
-    q = np.zeros(4)
-    mujoco.mju_mat2Quat(q, np.asarray(rotation, np.float64).reshape(-1))
-    return q
-
-
-def _quat_matrix(q_wxyz) -> np.ndarray:
-    import mujoco
-
-    m = np.zeros(9)
-    mujoco.mju_quat2Mat(m, np.asarray(q_wxyz, np.float64))
-    return m.reshape(3, 3)
 
 
 def _xyzw(q_wxyz) -> np.ndarray:
@@ -74,14 +60,14 @@ def _log_geoms(rr, rec, path: str, model, geoms, static: bool) -> list[str]:
         elif kind == T.mjGEOM_CAPSULE:
             key, size = "capsule", size[:2]
             # rerun's capsule starts at its origin and runs along +z: move it back by half its length.
-            pos = pos - _quat_matrix(quat)[:, 2] * size[1]
+            pos = pos - quat_to_matrix(quat)[:, 2] * size[1]
         elif kind == T.mjGEOM_MESH:
             mid = int(model.geom_dataid[g])
             va, vn = int(model.mesh_vertadr[mid]), int(model.mesh_vertnum[mid])
             fa, fn = int(model.mesh_faceadr[mid]), int(model.mesh_facenum[mid])
             local = np.asarray(model.mesh_vert[va:va + vn], np.float64)
             faces = np.asarray(model.mesh_face[fa:fa + fn], np.int64)
-            verts = local @ _quat_matrix(quat).T + pos
+            verts = local @ quat_to_matrix(quat).T + pos
             mesh_v.append(verts)
             mesh_f.append(faces + n_vert)
             mesh_n.append(_mesh_normals(verts, faces))

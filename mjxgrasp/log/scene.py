@@ -7,7 +7,8 @@ import numpy as np
 from .._checks import fail
 
 from .common import SCENE, VISIBLE_GEOM_GROUPS, _check_entity, _check_rec, _rerun
-from .geoms import _geom_rgba, _log_geoms, _quat_wxyz, _xyzw
+from ..rotations import matrix_to_quat
+from .geoms import _geom_rgba, _log_geoms, _xyzw
 
 
 def object_entity(scene, i: int, entity: str = SCENE) -> str:
@@ -88,7 +89,7 @@ def log_scene(rec, scene, entity: str = SCENE, *, static: bool = True) -> dict[s
             per_object[body_object[body]].append((g, np.asarray(model.geom_pos[g], np.float64),
                                                   np.asarray(model.geom_quat[g], np.float64)))
         else:                     # world frame
-            support.append((g, np.asarray(data.geom_xpos[g], np.float64), _quat_wxyz(data.geom_xmat[g])))
+            support.append((g, np.asarray(data.geom_xpos[g], np.float64), matrix_to_quat(data.geom_xmat[g])))
     out = {}
     for body, i in body_object.items():
         path = object_entity(scene, i, entity)

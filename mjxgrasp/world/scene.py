@@ -10,6 +10,7 @@ from functools import cached_property
 import numpy as np
 
 from .._checks import fail, nonnegative_int
+from ..rotations import matrix_to_quat
 from ..camera import Camera, DepthFrame
 from .collision import prism_hulls
 from .objects import Object
@@ -55,15 +56,6 @@ def camera_profile(profile: str) -> tuple[int, int, float]:
     if profile not in profiles:
         fail("profile", f"one of {sorted(profiles)}", repr(profile))
     return profiles[profile]
-
-
-def _quat_from_matrix(r: np.ndarray) -> np.ndarray:
-    """(w, x, y, z) unit quaternion of a rotation matrix."""
-    import mujoco
-
-    q = np.zeros(4)
-    mujoco.mju_mat2Quat(q, np.asarray(r, float).reshape(-1))
-    return q
 
 
 def _rotation_z(yaw: float) -> np.ndarray:
@@ -181,7 +173,7 @@ def _try_place(objects, lying, area_centre, area_half, rng) -> np.ndarray | None
         else:
             return None
         rects.append((xy, half_xy))
-        poses[i] = np.concatenate([[*xy, area_centre[2] + half_z + DROP_HEIGHT], _quat_from_matrix(rotation)])
+        poses[i] = np.concatenate([[*xy, area_centre[2] + half_z + DROP_HEIGHT], matrix_to_quat(rotation)])
     return np.array(poses).reshape(-1, 7)
 
 
