@@ -69,6 +69,9 @@ def _traces_agree(c, x):
         assert tx.label == tc.label and tx.engine.startswith("mjx") and len(tx) == len(tc)
         np.testing.assert_array_equal(tx.obj, tc.obj)
         np.testing.assert_array_equal(tx.gripper_body, tc.gripper_body)
+        assert tx.qpos.shape == tc.qpos.shape
+        np.testing.assert_allclose(tx.qpos, tc.qpos, atol=2e-3)
+        assert not (tx.sealed.any() or tc.sealed.any()) and np.isnan(tx.seal_gap).all() and np.isnan(tc.seal_gap).all()
         np.testing.assert_allclose(tx.tcp_pose[:, :3], tc.tcp_pose[:, :3], atol=1e-3)
         np.testing.assert_allclose(tx.object_poses[..., :3], tc.object_poses[..., :3], atol=1e-3)
         same_rotation = np.abs(np.sum(tx.gripper_poses[..., 3:] * tc.gripper_poses[..., 3:], axis=-1))
@@ -186,10 +189,21 @@ def test_suction_labels_agree_with_the_c_engine_and_a_blow_up_stays_in_its_lane(
     the physics' ones. Then one trial's object gets a 1e-9 mass factor (a 0.2 ug box under an
     18.8 N pull): that trial is invalid: unstable, and the other trials' results do not change."""
     scene, cup, g, scales, config, expected = _suction_set()
-    c = run_trials(scene, g, cup, config, scales=scales)
+    c = run_trials(scene, g, cup, config, scales=scales, record=[0, 6])
     assert c.names == expected
-    x = run_trials_mjx(scene, g, cup, config, scales=scales, batch_size=8, impl=impl)
+    x = run_trials_mjx(scene, g, cup, config, scales=scales, batch_size=8, impl=impl, record=[0, 6])
     assert x.names == expected
+    for tc, tx in zip(c.traces, x.traces):             # the seal and its gap, step by step (held; on the edge)
+        assert len(tx) == len(tc) and abs(int(tx.sealed.sum()) - int(tc.sealed.sum())) <= 2
+        np.testing.assert_array_equal(np.isnan(tx.seal_gap), np.isnan(tc.seal_gap))
+        finite = np.isfinite(tc.seal_gap)
+        np.testing.assert_array_equal(np.isfinite(tx.seal_gap), finite)
+        # within the lip tolerance at the same steps; the gaps themselves agree but where the pull
+        # starts: the C engine's lip rebounds there by up to 2.3 mm for a few steps, MJX's hardly
+        tol = cup.lip_tolerance
+        np.testing.assert_array_equal(tx.seal_gap[finite] <= tol, tc.seal_gap[finite] <= tol)
+        close = np.abs(tx.seal_gap[finite] - tc.seal_gap[finite]) <= 5e-4
+        assert close.mean() >= 0.9, close.mean()
     held = c.label == HELD
     np.testing.assert_allclose(x.time_held[held], c.time_held[held], atol=2 * config.timestep + 1e-6)
     np.testing.assert_allclose(x.final_pose[held, :3], c.final_pose[held, :3], atol=2e-3)
@@ -199,7 +213,7 @@ def test_suction_labels_agree_with_the_c_engine_and_a_blow_up_stays_in_its_lane(
         assert np.all((out.time_held[4:6] > 0) & (out.time_held[4:6] < config.lift_time)), out.time_held
     blown = scales.copy()
     blown[2, 1] = 1e-9
-    y = run_trials_mjx(scene, g, cup, config, scales=blown, batch_size=8, impl=impl)
+    y = run_trials_mjx(scene, g, cup, config, scales=blown, batch_size=8, impl=impl, record=[0, 6])
     assert y.names[2] == "invalid: unstable simulation", y.names
     others = np.arange(8) != 2
     for field in ("label", "reason", "time_held", "slip", "peak_force", "final_pose"):

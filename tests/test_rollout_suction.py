@@ -153,3 +153,29 @@ def test_a_seal_broken_during_the_press_forms_again_and_the_lift_needs_one(monke
     assert run_suction_trials(box, _grasps(TOP_CENTRE), CUP, CONFIG).names == ["held"]
     _leaking(monkeypatch, first, int(np.rint(lift_start / dt)) - first + 1)   # leaking up to the lift
     assert run_suction_trials(box, _grasps(TOP_CENTRE), CUP, CONFIG).names == ["invalid: unsealed"]
+
+
+def test_the_trace_records_the_seal_and_its_gap():
+    """Traces of the small suction set (C engine): the cup centred on the box's flat top seals at its
+    first lip contact and stays sealed with the rim within a fraction of a millimetre; a tenth of
+    the vacuum seals, then the lip peels off (gap beyond the tolerance) and the seal breaks; a cup
+    on the box's edge never seals: the rim rays beyond the edge miss the box (an infinite gap)."""
+    from test_rollout_mjx import _suction_set
+
+    from mjxgrasp.trials.mujoco_engine import run_trials
+    from mjxgrasp.trials.protocol import Phase
+
+    scene, cup, g, scales, config, expected = _suction_set()
+    out = run_trials(scene, g, cup, config, scales=scales, record=[0, 4, 6])
+    assert out.names == expected
+    flat, weak, edge = out.traces
+    tol = cup.lip_tolerance
+    for t in (flat, weak, edge):
+        checked = ~np.isnan(t.seal_gap)
+        first = int(np.argmax(checked))
+        assert t.phase[first] == Phase.CLOSE and not checked[:first].any()     # from the first lip contact
+    assert flat.sealed[np.argmax(~np.isnan(flat.seal_gap)):].all()
+    assert np.median(flat.seal_gap[flat.sealed]) < 0.1 * tol
+    assert weak.sealed.any() and not weak.sealed[-1] and weak.seal_gap[np.flatnonzero(weak.sealed)[-1] + 1] > tol
+    checked = ~np.isnan(edge.seal_gap)
+    assert not edge.sealed.any() and np.isinf(edge.seal_gap[checked]).all()

@@ -242,9 +242,10 @@ def _make_rollout(layout: TrialLayout, schedule: Schedule, rules, geometry, efc_
                                  obj)
         return gaps
 
-    def snapshot(d, state, record):
+    def snapshot(d, state, after, record):
         """The recorded trials' part of a step (:class:`~mjxgrasp.trials.trace.TraceSteps`, one step):
-        whether each was live, the object it knew, TCP, gripper and object poses, contacts."""
+        whether each was live, the object it knew, TCP, gripper and object poses, contacts (``state``:
+        the rules' state the step began with), the seal and seal gap (``after``: its update)."""
         contacts = trace_contacts(d, contact_rows(d, efc_address), layout.geom_gripper, layout.geom_pad,
                                   layout.geom_object, record, MJX_MAX_CONTACTS, efc_layout)
         tcp = jnp.concatenate([d.site_xpos[record, layout.tcp],
@@ -253,7 +254,8 @@ def _make_rollout(layout: TrialLayout, schedule: Schedule, rules, geometry, efc_
         return (~state.stopped[record], state.object[record], tcp,
                 jnp.concatenate([d.xpos[record][:, bodies], d.xquat[record][:, bodies]], axis=-1),
                 jnp.concatenate([d.xpos[record][:, obj_body], d.xquat[record][:, obj_body]], axis=-1),
-                contacts.count, contacts.pos, contacts.force)
+                contacts.count, contacts.pos, contacts.force, d.qpos[record], after.sealed[record],
+                after.seal_gap[record])
 
     def targets(position, rotation, t):
         p, r = jax.vmap(lambda pos, rot: wrist_target(config, pos, rot, t))(position, rotation)
@@ -295,9 +297,8 @@ def _make_rollout(layout: TrialLayout, schedule: Schedule, rules, geometry, efc_
             if controls.xfrc is not None:
                 fields["xfrc_applied"] = d.xfrc_applied.at[:, pulled].set(controls.xfrc)
             d = step(models, d.replace(**fields))
-            recorded = snapshot(d, state, record)
-            state = update(jnp, schedule, rules, state, observe(d), k, gaps_of(d))
-            return (d, state, overflow | _overflow(d)), recorded
+            after = update(jnp, schedule, rules, state, observe(d), k, gaps_of(d))
+            return (d, after, overflow | _overflow(d)), snapshot(d, state, after, record)
 
         carry = (d, state, jnp.zeros(b, jnp.int32))
         (d, state, overflow), steps = jax.lax.scan(body, carry, jnp.arange(schedule.n_steps, dtype=jnp.int32))
@@ -498,8 +499,9 @@ def run_trials_mjx(scene: Scene, grasps: GraspSet, gripper, config: TrialConfig 
 def _trace_steps(snapshots, r: int) -> TraceSteps:
     """The :class:`~mjxgrasp.trials.trace.TraceSteps` of slot ``r`` of a rollout's snapshots
     (host arrays, leading axes steps and slots): the steps it was live, the contacts it kept."""
-    live, obj, tcp, gripper, objects, count, pos, force = (np.asarray(a)[:, r] for a in snapshots)
+    live, obj, tcp, gripper, objects, count, pos, force, qpos, sealed, gap = (np.asarray(a)[:, r] for a in snapshots)
     n = int(np.count_nonzero(live))                   # live from the start until its result was decided
     used = np.arange(pos.shape[1])[None, :] < count[:n, None]
-    return TraceSteps(obj[:n], tcp[:n], gripper[:n], objects[:n], count[:n], pos[:n][used], force[:n][used])
+    return TraceSteps(obj[:n], tcp[:n], gripper[:n], objects[:n], count[:n], pos[:n][used], force[:n][used],
+                      qpos[:n], sealed[:n], gap[:n])
 

@@ -294,6 +294,9 @@ def _run_block(shared: _Shared, pos, quat, lift_dirs, scales, record):
             block.observe(i)
         obs = block.observation()
         state = update(np, schedule, rules, state, obs, k, gaps)
+        for i in live.tolist():
+            if i in recorders:
+                recorders[i].seal(state.sealed[i], state.seal_gap[i])
     fields = outcome_fields(schedule, rules, state, risen(np, state, start, obs.object_pose, lift_dirs))
     return fields, {j: r.steps() for j, r in recorders.items()}
 

@@ -143,6 +143,7 @@ class TrialState(NamedTuple):
     sealed: object         #: (B,) bool, a cup is sealed
     sealed_at: object      #: (B,) float, time the latest seal formed, s (-1 none)
     leak_since: object     #: (B,) int32 ``step_end`` at which the current leak began, -1 none
+    seal_gap: object       #: (B,) float, a cup's largest rim gap |g| of this step's seal check, m (NaN unchecked)
     most_contacts: object  #: (B,) int32 most active contacts at one step
 
 
@@ -295,8 +296,10 @@ class CupRules:
         failed = at_close & lip_touched & ~sealed
         new_drop = broke & (step_end > schedule.end_close)
         drop_step = xp.where(new_drop, step_end, state.drop_step).astype(np.int32)
+        checked = trying | (ok & state.sealed)
+        seal_gap = xp.where(checked, xp.max(xp.abs(xp.where(checked[:, None], g, 0.0)), axis=1), xp.nan)
         new = state._replace(obj=obj, drop_step=drop_step, lip_touched=lip_touched, sealed=sealed,
-                             sealed_at=sealed_at, leak_since=leak_since)
+                             sealed_at=sealed_at, leak_since=leak_since, seal_gap=seal_gap.astype(dtype))
         return new, trying, failed, no_contact, new_drop
 
     def kept(self, sealed, grip):
@@ -324,7 +327,7 @@ def initial_state(xp, schedule: Schedule, rules, obs: Observation) -> TrialState
         touched=xp.full((b, len(rules.pads)), -1, np.int32), drop_step=xp.full(b, -1, np.int32),
         rel_close=zero3, rel_drop=zero3, rel_end=zero3, final=_take(xp, obs.object_pose, obj),
         lip_touched=xp.zeros(b, bool), sealed=xp.zeros(b, bool), sealed_at=xp.full(b, -1.0, dtype),
-        leak_since=xp.full(b, -1, np.int32), most_contacts=xp.zeros(b, np.int32))
+        leak_since=xp.full(b, -1, np.int32), seal_gap=xp.full(b, np.nan, dtype), most_contacts=xp.zeros(b, np.int32))
 
 
 def update(xp, schedule: Schedule, rules, state: TrialState, obs: Observation, k,

@@ -57,6 +57,14 @@ class TrialTrace:
       contact_pos: (K, 3) world points (m) of the gripper-object contacts.
       contact_force: (K, 3) newtons, world frame: the force the gripper exerts on the
         object at each contact (normal and friction, as ``mujoco.mj_contactForce`` gives them).
+      qpos: (T, nq) the trial model's joint positions (objects' free joints, the gripper's
+        joints) after step ``k``, i.e. integrated to ``t_k + timestep``, one timestep ahead of
+        the snapshot's poses: to replay the trial in MuJoCo's viewer (:mod:`mjxgrasp.review.viewer`).
+      sealed: (T,) bool, a cup is sealed after the step's seal check (False for a jaw).
+      seal_gap: (T,) float64 metres, a cup's largest rim gap ``|g|`` measured by the step's seal
+        check (:mod:`mjxgrasp.trials.vacuum`; ``inf`` where a rim ray found no surface); NaN at
+        steps without a check (not touching, or a jaw). The seal holds while it stays within
+        the cup's ``lip_tolerance``.
     """
 
     index: int
@@ -72,6 +80,9 @@ class TrialTrace:
     contact_offsets: np.ndarray
     contact_pos: np.ndarray
     contact_force: np.ndarray
+    qpos: np.ndarray
+    sealed: np.ndarray
+    seal_gap: np.ndarray
 
     def __len__(self) -> int:
         return int(self.time.shape[0])
@@ -92,6 +103,9 @@ class TraceSteps(NamedTuple):
     contact_count: np.ndarray   #: (T,) int, gripper-object contacts of each step
     contact_pos: np.ndarray     #: (K, 3) their points, step after step
     contact_force: np.ndarray   #: (K, 3) the gripper's force on the object at each
+    qpos: np.ndarray            #: (T, nq) the trial model's joint positions
+    sealed: np.ndarray          #: (T,) bool, the rules' seal after each step's update
+    seal_gap: np.ndarray        #: (T,) float, the rules' ``seal_gap`` after each step's update
 
 
 def make_trace(index: int, label: str, engine: str, config: TrialConfig, gripper_body: np.ndarray,
@@ -108,7 +122,10 @@ def make_trace(index: int, label: str, engine: str, config: TrialConfig, gripper
         object_poses=np.asarray(steps.object_poses, np.float64),
         contact_offsets=np.concatenate([[0], np.cumsum(steps.contact_count)]).astype(np.int64),
         contact_pos=np.asarray(steps.contact_pos, np.float64).reshape(-1, 3),
-        contact_force=np.asarray(steps.contact_force, np.float64).reshape(-1, 3))
+        contact_force=np.asarray(steps.contact_force, np.float64).reshape(-1, 3),
+        qpos=np.asarray(steps.qpos, np.float64).reshape(n_steps, np.shape(steps.qpos)[-1]),
+        sealed=np.asarray(steps.sealed, bool).reshape(n_steps),
+        seal_gap=np.asarray(steps.seal_gap, np.float64).reshape(n_steps))
 
 
 def with_traces(outcomes, steps: dict, config: TrialConfig, gripper_body):
@@ -148,11 +165,18 @@ def _pose(pos: np.ndarray, quat: np.ndarray) -> np.ndarray:
 
 
 class MujocoRecorder:
-    """The C engine's recorder of one trial: ``recorder(data, obj)`` after every ``mj_step``."""
+    """The C engine's recorder of one trial: ``recorder(data, obj)`` after every ``mj_step``, then
+    ``recorder.seal(sealed, gap)`` after the rules' update of that step."""
 
     def __init__(self, model, layout: TrialLayout):
         self.model, self.layout = model, layout
         self.tcp, self.gripper, self.objects, self.obj, self.points, self.forces = [], [], [], [], [], []
+        self.sealed, self.gap, self.qpos = [], [], []
+
+    def seal(self, sealed: bool, gap: float) -> None:
+        """The rules' seal and seal gap after the update of the step recorded last."""
+        self.sealed.append(bool(sealed))
+        self.gap.append(float(gap))
 
     def __call__(self, data, obj: int) -> None:
         import mujoco
@@ -174,6 +198,7 @@ class MujocoRecorder:
             forces[n] = on_geom2 if layout.geom_gripper[data.contact.geom[i, 0]] else -on_geom2
         self.points.append(data.contact.pos[idx].copy())
         self.forces.append(forces)
+        self.qpos.append(data.qpos.copy())
 
     def steps(self) -> TraceSteps:
         """The steps recorded so far."""
@@ -183,4 +208,6 @@ class MujocoRecorder:
                           np.asarray(self.objects).reshape(n, len(layout.object_body), 7),
                           np.array([len(p) for p in self.points], np.int64),
                           np.concatenate([np.zeros((0, 3)), *self.points]),
-                          np.concatenate([np.zeros((0, 3)), *self.forces]))
+                          np.concatenate([np.zeros((0, 3)), *self.forces]),
+                          np.asarray(self.qpos).reshape(n, self.model.nq),
+                          np.asarray(self.sealed, bool), np.asarray(self.gap, np.float64))
