@@ -62,12 +62,12 @@ def _write_json(path: str, payload) -> None:
 
 
 @contextmanager
-def _recording(path: str):
+def _recording(path: str, **options):
     """A rerun recording that replaces the file ``path`` when the block ends without an error
-    (:func:`mjxgrasp.log.saved_recording`), announced."""
+    (:func:`mjxgrasp.log.saved_recording`, with its ``options``), announced."""
     from . import log
 
-    with log.saved_recording(path) as rec:
+    with log.saved_recording(path, **options) as rec:
         yield rec
     print(f"wrote {path} (open with: rerun {path})")
 
@@ -122,7 +122,7 @@ def _finish(frame, det, args, segmentation=None, scene=None, labelled=None) -> N
     if args.rrd:
         from . import log
 
-        with _recording(args.rrd) as rec:
+        with _recording(args.rrd, layout=_layout(*labelled[1:]) if labelled else None) as rec:
             log.log_suction(rec, frame, det)
             if scene is not None:
                 log.log_scene(rec, scene)
@@ -138,6 +138,15 @@ def _log_labelled(rec, scene, grasps, outcomes, gripper) -> None:
     log.log_outcomes(rec, grasps, outcomes)
     if outcomes.traces:
         log.log_trials(rec, scene, outcomes.traces, gripper=gripper)
+
+
+def _layout(outcomes, gripper):
+    """The recording layout for labelled grasps: a tab per recorded trial where there are any."""
+    from . import log
+    from .grippers import SuctionCup
+
+    return (log.trials_blueprint([t.index for t in outcomes.traces], suction=isinstance(gripper, SuctionCup))
+            if outcomes.traces else None)
 
 
 def _label(scene, grasps, gripper, args, config=None):
@@ -259,7 +268,7 @@ def _cmd_evaluate(args) -> None:
     if args.rrd:
         from . import log
 
-        with _recording(args.rrd) as rec:
+        with _recording(args.rrd, layout=_layout(out, gripper)) as rec:
             log.log_scene(rec, scene)
             _log_labelled(rec, scene, grasps, out, gripper)
 
@@ -370,7 +379,6 @@ def _check_mjxgrasp_recording(path) -> None:
 
 
 def _cmd_review(args) -> None:
-    import subprocess
     from pathlib import Path
 
     path = Path(args.path)
@@ -381,7 +389,7 @@ def _cmd_review(args) -> None:
             fail("--save", "no --save / --summary for a single recording (they need a dataset folder)",
                  repr(args.review_save or "--summary"))
         _check_mjxgrasp_recording(path)
-        subprocess.run(["rerun", str(path)], check=False)
+        _show(path, args)
         return
     from .jobs.dataset import Dataset
     from .review.recording import write_review
@@ -396,15 +404,44 @@ def _cmd_review(args) -> None:
     against = Dataset.open(args.against) if args.against else None
     plots = write_review(dataset, out, units=args.units, against=against)
     print(f"wrote {out} and the plots {', '.join(str(p) for _, p in plots.values())}")
-    if not args.review_save:
-        print(f"opening the rerun viewer (without a display: mjxgrasp review {args.path} --save OUT.rrd)")
-        subprocess.run(["rerun", str(out)], check=False)
+    if args.web or not args.review_save:
+        _show(out, args)
+
+
+def _show(path, args) -> None:
+    """Open the recording ``path``: served to web viewers with ``--web`` (until interrupted), else
+    in the native viewer."""
+    import socket
+
+    from .review import viewer
+
+    if not args.web:
+        print(f"opening the rerun viewer (without a display: mjxgrasp review {args.path} --save OUT.rrd, or --web)")
+        viewer.open_viewer(path)
+        return
+    server = viewer.serve_web(path, web_port=args.web_port, grpc_port=args.grpc_port)
+    try:
+        viewer.wait_for_port(args.web_port, process=server)
+        print(f"serving {path} to web viewers: open {viewer.web_url(socket.getfqdn(), args.web_port, args.grpc_port)}\n"
+              f"  (through ssh -L {args.web_port}:localhost:{args.web_port} -L {args.grpc_port}:localhost:"
+              f"{args.grpc_port}: {viewer.web_url('localhost', args.web_port, args.grpc_port)}); Ctrl-C stops",
+              flush=True)
+        server.wait()
+    except KeyboardInterrupt:
+        pass
+    finally:
+        server.terminate()
+        server.wait()
 
 
 def _cmd_replay(args) -> None:
     from .jobs.dataset import Dataset
+    from .review import viewer
     from .review.replay import replay_row
 
+    if args.viewer and not viewer.has_display():
+        fail("--viewer", "a display for MuJoCo's viewer (DISPLAY or WAYLAND_DISPLAY set)",
+             "none here (write the trial to rerun with --rrd instead)")
     dataset = Dataset.open(args.path)
     r = replay_row(dataset, args.row, backend=args.engine)
     trace = r.outcome.traces[0]
@@ -414,9 +451,12 @@ def _cmd_replay(args) -> None:
     if args.rrd:
         from . import log
 
-        with _recording(args.rrd) as rec:
+        with _recording(args.rrd, layout=_layout(r.outcome, r.gripper)) as rec:
             log.log_scene(rec, r.scene)
             log.log_trials(rec, r.scene, r.outcome.traces, gripper=r.gripper)
+    if args.viewer:
+        print("playing the trial in MuJoCo's viewer (close the window to finish)", flush=True)
+        viewer.play_trial(r.scene, r.gripper, trace, speed=args.speed)
 
 
 def _cmd_export(args) -> None:
@@ -565,6 +605,11 @@ def build_parser() -> argparse.ArgumentParser:
     review.add_argument("path", help="a dataset folder (mjxgrasp label --out) or a .rrd recording")
     review.add_argument("--save", dest="review_save", help="write the review recording here instead of opening a viewer")
     review.add_argument("--summary", action="store_true", help="print the dataset's summary table")
+    review.add_argument("--web", action="store_true",
+                        help="serve the recording to a browser (rerun's web viewer) instead of opening a viewer")
+    review.add_argument("--web-port", type=int, default=9090, help="the web viewer's HTTP port (default 9090)")
+    review.add_argument("--grpc-port", type=int, default=9876,
+                        help="the port that streams the recording to the web viewer (default 9876)")
     review.add_argument("--units", type=int, default=4, help="units that get their own tab (default 4)")
     review.add_argument("--against", help="another dataset of the same config (e.g. run on the other engine): "
                                           "adds the engines' agreement per source x gripper")
@@ -576,6 +621,8 @@ def build_parser() -> argparse.ArgumentParser:
     replay.add_argument("--engine", choices=["mujoco", "mjx"], default=None,
                         help="the trial engine (default: the one that labelled the row)")
     replay.add_argument("--rrd", help="write the replayed trial to this recording")
+    replay.add_argument("--viewer", action="store_true", help="play the replayed trial in MuJoCo's viewer (needs a display)")
+    replay.add_argument("--speed", type=float, default=1.0, help="--viewer playback speed, times real time (default 1)")
     replay.set_defaults(func=_cmd_replay)
 
     export = sub.add_parser("export", help="write a labelled dataset's jaw grasps in a peer dataset's layout")

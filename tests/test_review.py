@@ -2,9 +2,16 @@
 
 from __future__ import annotations
 
+import os
+import shutil
+import subprocess
+import sys
+import time
 
 import numpy as np
 import pytest
+
+import mjxgrasp as mg
 
 pa = pytest.importorskip("pyarrow")
 pytest.importorskip("matplotlib")
@@ -60,7 +67,9 @@ def test_the_plots_numbers_are_the_tables(dataset):
 def test_the_review_recording_has_its_layout_colours_and_the_tables_counts(dataset, review):
     data, views = read_recording(review, with_types=False)
     names = {v["display_name"] for v in views.values()}
-    assert {"label_mix", "held_by_object", "held_by_score", "robustness", "u00000"} <= names
+    assert {"label_mix: held", "held_by_object: held_rate", "held_by_object: trials", "robustness: trials",
+            "label_mix (plot)", "u00000"} <= names
+    assert {f"held_by_score: {s}" for s in ("boxes", "uniform")} <= names          # one chart per series
     rows = _rows(dataset)
     for uid in sorted({r["unit_id"] for r in rows})[:4]:
         entity = f"/world/units/{uid}/candidates"
@@ -136,3 +145,75 @@ def test_review_and_replay_name_bad_input(dataset, tmp_path, capsys):
     other.disconnect()
     assert cli.main(["review", str(tmp_path / "other.rrd")]) == 2
     assert "error: path: expected a recording mjxgrasp wrote" in capsys.readouterr().err
+
+
+class _Window:
+    """A stand-in for MuJoCo's passive viewer: keeps the joint positions shown at each sync and
+    closes after ``close_after`` syncs."""
+
+    def __init__(self, data, close_after=None):
+        self.data, self.close_after, self.shown, self.closed = data, close_after, [], False
+
+    def sync(self):
+        self.shown.append(self.data.qpos.copy())
+
+    def is_running(self):
+        return self.close_after is None or len(self.shown) < self.close_after
+
+    def close(self):
+        self.closed = True
+
+
+def test_replay_plays_the_trial_in_mujocos_viewer(dataset, monkeypatch, capsys):
+    from mjxgrasp.review.viewer import play_trial
+
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    assert cli.main(["replay", str(dataset.path), "--row", "0", "--viewer"]) == 2
+    assert "error: --viewer: expected a display for MuJoCo's viewer" in capsys.readouterr().err
+    row = dataset.table().column("label").to_pylist().index("held")
+    r = replay_row(dataset, row)
+    trace = r.outcome.traces[0]
+    windows = []
+
+    def launch(model, data, close_after=None):
+        windows.append(_Window(data, close_after))
+        return windows[-1]
+
+    assert play_trial(r.scene, r.gripper, trace, speed=1e6, launch=launch, keep_open=False) == len(trace)
+    np.testing.assert_array_equal(np.array(windows[-1].shown), trace.qpos)       # every snapshot, in order
+    assert windows[-1].closed
+    shown = play_trial(r.scene, r.gripper, trace, speed=1e6, launch=lambda m, d: launch(m, d, close_after=5))
+    assert shown == 5 and windows[-1].closed                                     # the window was closed early
+    with pytest.raises(ValueError, match="^speed: expected a finite number > 0"):
+        play_trial(r.scene, r.gripper, trace, speed=0.0, launch=launch)
+    other = next(g for g in (mg.SuctionCup(), mg.ParallelJaw.franka()) if type(g) is not type(r.gripper))
+    with pytest.raises(ValueError, match="^trace: expected a trace of this scene and gripper"):
+        play_trial(r.scene, other, trace, launch=launch)
+
+
+@pytest.mark.skipif(shutil.which("Xvfb") is None, reason="needs Xvfb (Debian's xvfb) for a display")
+def test_the_mujoco_viewer_opens_on_a_virtual_display(dataset):
+    """``replay --viewer`` on a display (Xvfb), in a process of its own: MuJoCo's viewer keeps its
+    GLFW connection until the process ends. The window opens, the trial plays; with the window
+    closed by the display going away, the command ends."""
+    display = next(n for n in range(90, 200) if not os.path.exists(f"/tmp/.X11-unix/X{n}"))
+    server = subprocess.Popen(["Xvfb", f":{display}", "-screen", "0", "1024x768x24"],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 30
+        while not os.path.exists(f"/tmp/.X11-unix/X{display}") and time.monotonic() < deadline:
+            time.sleep(0.1)
+        row = dataset.table().column("label").to_pylist().index("held")
+        code = ("import sys; from mjxgrasp.jobs.dataset import Dataset; from mjxgrasp.review.replay import replay_row; "
+                "from mjxgrasp.review.viewer import play_trial; "
+                f"r = replay_row(Dataset.open(sys.argv[1]), {row}); t = r.outcome.traces[0]; "
+                "print('shown', play_trial(r.scene, r.gripper, t, speed=20.0, keep_open=False), 'of', len(t))")
+        run = subprocess.run([sys.executable, "-c", code, str(dataset.path)], capture_output=True, text=True,
+                             timeout=300, env={**os.environ, "DISPLAY": f":{display}"})
+        assert run.returncode == 0, run.stderr[-2000:]
+        shown, total = run.stdout.split()[-3], run.stdout.split()[-1]
+        assert shown == total and int(total) > 1
+    finally:
+        server.terminate()
+        server.wait()

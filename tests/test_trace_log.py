@@ -84,6 +84,23 @@ def test_shapes_time_and_phases(traces):
     assert np.all(held.obj[:end_close] == -1) and np.all(held.obj[end_close:] == 0)
 
 
+def test_joint_positions_are_one_step_ahead_of_the_poses_and_a_jaw_never_seals(scene, traces):
+    import mujoco
+
+    from mjxgrasp.trials.model import trial_model
+
+    model, _ = trial_model(scene, JAW)
+    data = mujoco.MjData(model)
+    held = traces[0]
+    assert held.qpos.shape == (len(held), model.nq)
+    for k in (0, len(held) // 2, len(held) - 2):
+        data.qpos[:] = held.qpos[k]
+        mujoco.mj_kinematics(model, data)
+        np.testing.assert_allclose(data.xpos[model.body("object0_box").id], held.object_poses[k + 1, 0, :3], atol=1e-9)
+    for t in traces:
+        assert not t.sealed.any() and np.isnan(t.seal_gap).all() and t.seal_gap.shape == t.sealed.shape == (len(t),)
+
+
 def test_held_trial_lifts_the_box_and_squeezes_it(traces):
     held = traces[0]
     close = np.flatnonzero(held.phase == Phase.CLOSE)
@@ -192,6 +209,48 @@ def test_log_trials_rrd(scene, traces, tmp_path):
         mlog.log_trials(memory, scene, traces[:1] * 2)
     with pytest.raises(ValueError, match="gripper"):
         mlog.log_trials(memory, scene, traces, gripper=mg.SuctionCup())
+
+
+def test_cup_trials_log_their_seal_gap_and_lay_out_their_time_series(tmp_path):
+    """A cup sealed on a box's top and one on its edge (rim rays beyond the edge miss: drawn at the
+    cap), logged with the layout of trials_blueprint: a tab per trial with its time series."""
+    pytest.importorskip("rerun.chunk", reason="needs rerun-sdk >= 0.41 (rerun.chunk.RrdReader)")
+    from test_rollout_mjx import _suction_set
+
+    from mjxgrasp import log as mlog
+    from mjxgrasp.log.trials import SEAL_GAP_CAP
+
+    scene, cup, g, scales, config, _ = _suction_set()
+    out = run_trials(scene, g, cup, config, scales=scales, record=[0, 6])
+    path = tmp_path / "cup.rrd"
+    rec = mlog.recording("mjxgrasp_test_cup", path, layout=mlog.trials_blueprint([0, 6], suction=True))
+    mlog.log_trials(rec, scene, out.traces, gripper=cup)
+    rec.disconnect()
+    chunks = _chunks(path)
+    for t in out.traces:
+        checked = ~np.isnan(t.seal_gap)
+        times, gaps = _series(chunks, f"/world/trials/{t.index}/plots/seal_gap", "Scalars:scalars", f"trial_{t.index}")
+        np.testing.assert_allclose(times, t.time[checked], atol=1e-9)
+        np.testing.assert_allclose([v[0] for v in gaps], np.minimum(t.seal_gap[checked], SEAL_GAP_CAP * cup.lip_tolerance))
+        _, tolerance = _series(chunks, f"/world/trials/{t.index}/plots/lip_tolerance", "Scalars:scalars",
+                               f"trial_{t.index}")
+        assert [v[0] for v in tolerance] == [cup.lip_tolerance] * 2
+        times, phases = _series(chunks, f"/world/trials/{t.index}/plots/phase", "Scalars:scalars", f"trial_{t.index}")
+        change = np.flatnonzero(np.diff(t.phase, prepend=-1))
+        assert [v[0] for v in phases] == t.phase[change].tolist()
+    _, edge = _series(chunks, "/world/trials/6/plots/seal_gap", "Scalars:scalars", "trial_6")
+    assert all(v[0] == SEAL_GAP_CAP * cup.lip_tolerance for v in edge)
+    _, views = read_recording(path, with_types=False)
+    origins = {(v["display_name"], v["space_origin"]) for v in views.values()}
+    for row in (0, 6):
+        assert {(name, f"/world/trials/{row}/plots") for name in
+                ("object height (m)", "grip force (N)", "seal gap (m)", "phase")} <= origins
+        assert (f"trial {row}", "/world") in origins
+    rec = mlog.recording("mjxgrasp_test_jaw", tmp_path / "jaw.rrd", layout=mlog.trials_blueprint([0]))
+    rec.disconnect()
+    _, views = read_recording(tmp_path / "jaw.rrd", with_types=False)
+    names = {v["display_name"] for v in views.values()}
+    assert "grip force (N)" in names and "seal gap (m)" not in names       # a jaw: no seal gap view
 
 
 def test_log_outcomes_colours_arrows_by_label(scene, grasps, labelled, tmp_path):

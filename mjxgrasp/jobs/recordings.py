@@ -2,7 +2,8 @@
 
 ``recordings/<unit id>.rrd`` per recorded unit: the scene, its overhead depth as the candidate
 source saw it, the candidates as arrows coloured by label, and :data:`TRIALS` trials step by step
-on their own timelines (traced by the engine that labelled them). Imports rerun only here, so
+on their own timelines (traced by the engine that labelled them), laid out by
+:func:`mjxgrasp.log.trials_blueprint` (a tab per trial with its time series). Imports rerun only here, so
 jobs without recordings run where rerun is not installed.
 """
 
@@ -19,14 +20,18 @@ TRIALS = 3
 def record_unit(path: Path, result, noise: bool) -> None:
     """Write ``result``'s (:class:`mjxgrasp.jobs.units.UnitResult`) recording to ``path`` (atomically)."""
     from .. import log
+    from ..grippers import SuctionCup
     from ..world.noise import DepthNoise
 
     scene, unit = result.scene, result.unit
     frame = scene.render_depth(scene.default_camera(), noise=DepthNoise() if noise else None, seed=unit.seed)
-    with log.saved_recording(path, application_id=f"mjxgrasp-{unit.id}") as rec:
+    traces = result.outcomes.traces if result.outcomes is not None else ()
+    gripper = unit.gripper.build()
+    layout = log.trials_blueprint([t.index for t in traces], suction=isinstance(gripper, SuctionCup))
+    with log.saved_recording(path, application_id=f"mjxgrasp-{unit.id}", layout=layout) as rec:
         log.log_scene(rec, scene)
         log.log_depth_frame(rec, frame)
         if result.outcomes is not None:
             log.log_outcomes(rec, result.grasps, result.outcomes)
-            if result.outcomes.traces:
-                log.log_trials(rec, scene, result.outcomes.traces, gripper=unit.gripper.build())
+            if traces:
+                log.log_trials(rec, scene, traces, gripper=gripper)

@@ -28,8 +28,9 @@ Entity layout (``camera`` = ``"world/camera"`` by default)::
     world/scene/support      the same archetypes: the support's geoms (table, tray, bin), world frame
     world/trials/<i>/...     trial i (GraspSet row) of log_trials, on its own timeline trial_<i>:
                              objects/<j>_<name>, support (as world/scene), gripper/<body>, tcp,
-                             contacts, forces, plots/object_height, plots/grip_force, phase, label
-                             (see log_trials)
+                             contacts, forces, plots/object_height, plots/grip_force,
+                             plots/seal_gap + plots/lip_tolerance (cups), plots/phase, phase, label
+                             (see log_trials; trials_blueprint lays them out)
     world/units/<unit id>/...  a dataset's review recording: each unit's scene and candidates
                              coloured by outcome (mjxgrasp.log.review)
     overview/<plot>/...      its overview bar charts, their categories and PNGs
@@ -52,12 +53,12 @@ high), evaluated with the degree-6 polynomial fit of matplotlib's viridis by Mat
 
 from __future__ import annotations
 
-from .common import SEGMENTATION_OFFSET, VISIBLE_GEOM_GROUPS, blueprint, recording, saved_recording, viridis
+from .common import SEGMENTATION_OFFSET, VISIBLE_GEOM_GROUPS, blueprint, recording, saved_recording, scene_views, viridis
 from .frames import log_depth_frame, log_grasps, log_quality, log_segmentation, log_suction
 from .scene import log_scene, object_entity
-from .trials import FORCE_SCALE, log_outcomes, log_trials
+from .trials import FORCE_SCALE, log_outcomes, log_trials, trials_blueprint
 from .boxes import log_box_grasps, log_boxes
 
-__all__ = ["viridis", "blueprint", "recording", "saved_recording", "log_depth_frame", "log_quality", "log_grasps",
+__all__ = ["viridis", "blueprint", "scene_views", "trials_blueprint", "recording", "saved_recording", "log_depth_frame", "log_quality", "log_grasps",
            "log_suction", "log_scene", "log_segmentation", "log_trials", "log_outcomes", "log_boxes",
            "log_box_grasps", "object_entity", "SEGMENTATION_OFFSET", "VISIBLE_GEOM_GROUPS", "FORCE_SCALE"]

@@ -95,22 +95,27 @@ def blueprint(camera_entity: str = CAMERA):
     _rerun()
     import rerun.blueprint as rrb
 
+    return rrb.Blueprint(scene_views(camera_entity), collapse_panels=False)
+
+
+def scene_views(camera_entity: str = CAMERA):
+    """The container of :func:`blueprint`'s views (to place among other views or tabs)."""
+    import rerun.blueprint as rrb
+
     cam = _check_entity("camera_entity", camera_entity)
-    return rrb.Blueprint(
-        rrb.Horizontal(
-            rrb.Spatial3DView(name="3D", origin="/world", contents=["+ /world/**", f"- /{cam}/image/depth",
-                                                                      f"- /{cam}/image/segmentation"]),
-            rrb.Vertical(
-                rrb.Spatial2DView(name="depth", origin=f"/{cam}/image",
-                                  contents=["+ $origin/depth", "+ $origin/grasps"]),
-                rrb.Spatial2DView(name="quality", origin=f"/{cam}/image",
-                                  contents=["+ $origin/quality", "+ $origin/grasps"]),
-                rrb.Spatial2DView(name="segmentation", origin=f"/{cam}/image",
-                                  contents=["+ $origin/segmentation", "+ $origin/grasps"]),
-            ),
-            column_shares=[2, 1],
+    return rrb.Horizontal(
+        rrb.Spatial3DView(name="3D", origin="/world", contents=["+ /world/**", f"- /{cam}/image/depth",
+                                                                  f"- /{cam}/image/segmentation"]),
+        rrb.Vertical(
+            rrb.Spatial2DView(name="depth", origin=f"/{cam}/image",
+                              contents=["+ $origin/depth", "+ $origin/grasps"]),
+            rrb.Spatial2DView(name="quality", origin=f"/{cam}/image",
+                              contents=["+ $origin/quality", "+ $origin/grasps"]),
+            rrb.Spatial2DView(name="segmentation", origin=f"/{cam}/image",
+                              contents=["+ $origin/segmentation", "+ $origin/grasps"]),
         ),
-        collapse_panels=False,
+        column_shares=[2, 1],
+        name="scene",
     )
 
 

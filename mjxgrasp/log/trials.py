@@ -8,7 +8,7 @@ from .._checks import fail, positive_number
 
 from ..grasps import GraspSet
 from ..outcomes import LABELS
-from .common import VISIBLE_GEOM_GROUPS, _check_entity, _check_rec
+from .common import CAMERA, VISIBLE_GEOM_GROUPS, _check_entity, _check_rec, _rerun, scene_views
 from .geoms import _geom_rgba, _log_geoms, _xyzw
 from .scene import log_scene, object_entity
 
@@ -16,6 +16,7 @@ from .scene import log_scene, object_entity
 TRIALS = "world/trials"
 FORCE_SCALE = 0.001      # m of arrow per N of contact force drawn by log_trials (the Franka's 70 N: 7 cm)
 TCP_AXIS_LENGTH = 0.03   # m: the TCP's axes drawn by log_trials
+SEAL_GAP_CAP = 5.0       # an unbounded seal gap (a rim ray that hit nothing) is drawn at this many lip tolerances
 _LABEL_COLORS = {"held": (40, 170, 70), "dropped": (255, 140, 0), "invalid": (150, 150, 150)}
 _CONTACT_COLOR = np.array([255, 220, 0], np.uint8)
 _FORCE_COLOR = np.array([230, 40, 40], np.uint8)
@@ -62,7 +63,14 @@ def log_trials(rec, scene, traces, entity: str = TRIALS, *, gripper=None, every:
     - ``<base>/plots/object_height``: ``Scalars``, the grasped object's height (world z, m) per
       logged step (the object the engine decided on, else object 0), and
       ``<base>/plots/grip_force``: ``Scalars``, the summed magnitude of the gripper's contact
-      forces on the objects (N): the trial's time series, for a TimeSeriesView;
+      forces on the objects (N), and for a cup ``<base>/plots/seal_gap``: ``Scalars``, the largest
+      rim gap of the step's seal check (m; steps without a check are left out, a rim ray that
+      found no surface is drawn at :data:`SEAL_GAP_CAP` times the lip tolerance, or left out
+      without ``gripper``) beside
+      ``<base>/plots/lip_tolerance`` (the gap at which the seal leaks, with ``gripper``):
+      the trial's time series, for a TimeSeriesView (:func:`trial_views`);
+    - ``<base>/plots/phase``: ``Scalars``, the phase code (``trials.protocol.Phase``) at each
+      phase change, drawn as a staircase: the phase boundaries on the same time axis;
     - ``<base>/phase``: ``TextDocument``, the phase name (``trials.protocol.Phase.NAMES``) at each
       phase change (not subsampled);
     - ``<base>/label``: ``TextLog``, the final label at the trace's last time; green held,
@@ -149,9 +157,59 @@ def log_trials(rec, scene, traces, entity: str = TRIALS, *, gripper=None, every:
         rec.send_columns(f"{base}/plots/object_height", indexes=[at],
                          columns=rr.Scalars.columns(scalars=trace.object_poses[steps, grasped, 2]))
         rec.send_columns(f"{base}/plots/grip_force", indexes=[at], columns=rr.Scalars.columns(scalars=force))
+        _send_seal_gap(rr, rec, f"{base}/plots", timeline, trace, gripper)
         change = np.flatnonzero(np.diff(trace.phase, prepend=-1))
-        rec.send_columns(f"{base}/phase", indexes=[rr.TimeColumn(timeline, duration=trace.time[change])],
+        changed_at = [rr.TimeColumn(timeline, duration=trace.time[change])]
+        rec.send_columns(f"{base}/phase", indexes=changed_at,
                          columns=rr.TextDocument.columns(text=[Phase.NAMES[p] for p in trace.phase[change]]))
+        rec.log(f"{base}/plots/phase", rr.SeriesLines(names="phase (" + ", ".join(
+            f"{i} {name}" for i, name in enumerate(Phase.NAMES)) + ")", interpolation_mode="StepAfter"), static=True)
+        rec.send_columns(f"{base}/plots/phase", indexes=changed_at,
+                         columns=rr.Scalars.columns(scalars=trace.phase[change].astype(np.float64)))
+
+
+def _send_seal_gap(rr, rec, plots: str, timeline: str, trace, gripper) -> None:
+    """A cup trial's seal gap at each checked step (as :func:`log_trials` says), and the
+    gripper's lip tolerance over the trial where the gripper is given."""
+    tolerance = getattr(gripper, "lip_tolerance", None)
+    gap = np.minimum(trace.seal_gap, np.inf if tolerance is None else SEAL_GAP_CAP * tolerance)
+    checked = np.flatnonzero(np.isfinite(gap))
+    if len(checked) == 0:
+        return
+    rec.send_columns(f"{plots}/seal_gap", indexes=[rr.TimeColumn(timeline, duration=trace.time[checked])],
+                     columns=rr.Scalars.columns(scalars=gap[checked]))
+    if tolerance is not None:
+        rec.send_columns(f"{plots}/lip_tolerance", indexes=[rr.TimeColumn(timeline, duration=trace.time[[0, -1]])],
+                         columns=rr.Scalars.columns(scalars=[tolerance, tolerance]))
+
+
+def trials_blueprint(rows, camera_entity: str = CAMERA, entity: str = TRIALS, *, suction: bool = False):
+    """A layout for a recording with trials (:func:`log_trials`): a tab with :func:`blueprint`'s
+    views, then one tab per trial row in ``rows``: the trial in 3-D beside its time series
+    (object height; grip force; with ``suction`` the seal gap against the lip tolerance; the
+    phase staircase). A trial's data lie on its own timeline ``trial_<row>``, which the time panel
+    starts on for the first row (pick another there)."""
+    _rerun()
+    import rerun.blueprint as rrb
+
+    entity = _check_entity("entity", entity)
+    rows = [int(r) for r in rows]
+    tabs = [scene_views(camera_entity)]
+    for row in rows:
+        plots = f"/{entity}/{row}/plots"
+        tabs.append(rrb.Horizontal(
+            rrb.Spatial3DView(name=f"trial {row}", origin="/world", contents=[f"+ /{entity}/{row}/**",
+                                                                                f"- {plots}/**"]),
+            rrb.Vertical(
+                rrb.TimeSeriesView(name="object height (m)", origin=plots, contents=["+ $origin/object_height"]),
+                rrb.TimeSeriesView(name="grip force (N)", origin=plots, contents=["+ $origin/grip_force"]),
+                *([rrb.TimeSeriesView(name="seal gap (m)", origin=plots,
+                                      contents=["+ $origin/seal_gap", "+ $origin/lip_tolerance"])] if suction else []),
+                rrb.TimeSeriesView(name="phase", origin=plots, contents=["+ $origin/phase"]),
+            ),
+            column_shares=[3, 2], name=f"trial {row}"))
+    time_panel = rrb.TimePanel(timeline=f"trial_{rows[0]}") if rows else None
+    return rrb.Blueprint(rrb.Tabs(*tabs), *([time_panel] if time_panel else []), collapse_panels=False)
 
 
 def log_outcomes(rec, grasps: GraspSet, outcomes, entity: str = "world/outcomes", *, length: float = 0.05) -> None:

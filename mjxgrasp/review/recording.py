@@ -44,8 +44,9 @@ def write_review(dataset, path, *, units: int = REVIEWED_UNITS, against=None) ->
     reviewed = sorted(set(unit_of_row.tolist()))[:units]
     ids = [f"u{u:05d}" for u in reviewed]
     rr = log.common._rerun()
-    with log.saved_recording(Path(path), application_id="mjxgrasp-review", layout=review_blueprint(ids, agreement=against is not None)) as rec:
-        log_overview(rec, {name: numbers for name, (numbers, _) in plots.items()})
+    numbers = {name: numbers for name, (numbers, _) in plots.items()}
+    with log.saved_recording(Path(path), application_id="mjxgrasp-review", layout=review_blueprint(ids, numbers)) as rec:
+        log_overview(rec, numbers)
         for name, (_, png) in plots.items():
             rec.log(f"overview/{name}/png", rr.EncodedImage(path=png), static=True)
         for u, uid in zip(reviewed, ids):
