@@ -203,7 +203,7 @@ def test_suction_labels_agree_with_the_c_engine_and_a_blow_up_stays_in_its_lane(
         tol = cup.lip_tolerance
         np.testing.assert_array_equal(tx.seal_gap[finite] <= tol, tc.seal_gap[finite] <= tol)
         close = np.abs(tx.seal_gap[finite] - tc.seal_gap[finite]) <= 5e-4
-        assert close.mean() >= 0.9, close.mean()
+        assert not finite.any() or close.mean() >= 0.9, close.mean()           # (on the edge: none finite)
     held = c.label == HELD
     np.testing.assert_allclose(x.time_held[held], c.time_held[held], atol=2 * config.timestep + 1e-6)
     np.testing.assert_allclose(x.final_pose[held, :3], c.final_pose[held, :3], atol=2e-3)
