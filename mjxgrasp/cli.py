@@ -485,6 +485,8 @@ def _cmd_bench(args) -> None:
         from .bench import boxes as bench
     elif args.target == "label":
         from .bench import label as bench
+    elif args.target == "templates":
+        from .bench import templates as bench
     else:
         from .bench import suction as bench
 
@@ -633,7 +635,8 @@ def build_parser() -> argparse.ArgumentParser:
     export.set_defaults(func=_cmd_export)
 
     bench = sub.add_parser("bench", help="speed benchmarks")
-    bench.add_argument("target", choices=["suction", "render", "rollout", "boxes", "label"], help="what to measure")
+    bench.add_argument("target", choices=["suction", "render", "rollout", "boxes", "label", "templates"],
+                       help="what to measure")
     bench.add_argument("--batch-sizes", type=int, nargs="+", default=None,
                        help="JAX batch sizes (default: suction 1 64; render 1 256, the 256 capped at 16 on a "
                             "CPU-only JAX; quick render 1 4; rollout: MJX trial counts; boxes: objects per batch, default 64)")
