@@ -1,4 +1,4 @@
-"""Command line: ``mjxgrasp demo | scene | suction | evaluate | boxes | acronym | label | dataset | review | replay | export | bench``."""
+"""Command line: ``mjxgrasp demo | scene | suction | evaluate | boxes | acronym | label | dataset | review | replay | export | train-ranker | bench``."""
 
 from __future__ import annotations
 
@@ -467,6 +467,19 @@ def _cmd_export(args) -> None:
     print(f"wrote {len(files)} ACRONYM grasp files under {args.out_dir}/grasps (meshes under {args.out_dir}/meshes)")
 
 
+def _cmd_train_ranker(args) -> None:
+    from .jobs.dataset import Dataset
+    from .rankers.train import format_report, train_ranker
+
+    check_output_path("--out", args.out)
+    dataset = Dataset.open(args.path)
+    ranker, report = train_ranker(dataset, args.kind, gripper=args.gripper, validation=args.validation,
+                                  seed=args.seed)
+    print(format_report(report))
+    ranker.save(args.out)
+    print(f"wrote {args.out} (load with mjxgrasp.Ranker.load)")
+
+
 def _cmd_dataset(args) -> None:
     from .jobs.dataset import Dataset
 
@@ -633,6 +646,17 @@ def build_parser() -> argparse.ArgumentParser:
                         help="acronym: ACRONYM's per-object HDF5 files and meshes (needs h5py)")
     export.add_argument("out_dir", help="the folder to write (an ACRONYM root: grasps/, meshes/)")
     export.set_defaults(func=_cmd_export)
+
+    train = sub.add_parser("train-ranker", help="fit a ranker on a labelled dataset, judged on held-out objects")
+    train.add_argument("path", help="the dataset folder (mjxgrasp label --out)")
+    train.add_argument("--kind", choices=["templates"], default="templates",
+                       help="templates: the template library of seed 001")
+    train.add_argument("--out", required=True, help="the model file to write (.npz)")
+    train.add_argument("--gripper", help="the dataset's gripper to fit for (its name, e.g. cup30mm; needed where "
+                                         "the dataset has several)")
+    train.add_argument("--validation", type=float, default=0.25, help="fraction of the objects held out (default 0.25)")
+    train.add_argument("--seed", type=int, default=0, help="seed of the split by object")
+    train.set_defaults(func=_cmd_train_ranker)
 
     bench = sub.add_parser("bench", help="speed benchmarks")
     bench.add_argument("target", choices=["suction", "render", "rollout", "boxes", "label", "templates"],

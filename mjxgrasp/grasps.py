@@ -279,6 +279,12 @@ class GraspSet:
         """The grasps of ``rows`` (indices or a bool mask), in that order, padding rows included."""
         return GraspSet(*(getattr(self, f)[rows] for f in self._FIELDS), frame=self.frame)
 
+    def masked(self, keep) -> GraspSet:
+        """The same rows, valid only where ``keep`` (N,) bool is True too (the others become padding)."""
+        keep = bool_array("keep", keep, (len(self),))
+        return GraspSet(self.position, self.approach, self.rotation, self.score, self.uv, self.valid & keep,
+                        self.frame)
+
     @classmethod
     def concatenate(cls, sets) -> GraspSet:
         """The rows of several GraspSets of one frame, one after the other."""

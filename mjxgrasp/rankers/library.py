@@ -187,16 +187,18 @@ class TemplateLibrary:
         return GraspSet(position=position[order], rotation=rotation[order], score=score[best][order],
                         frame=grasps.frame)
 
-    def save(self, path) -> None:
-        """Write the library to ``path`` (.npz, with its spec and gripper), through a temporary file."""
+    def save(self, path, *, provenance: dict | None = None) -> None:
+        """Write the library to ``path`` (.npz, with its spec, gripper and ``provenance``: where it was
+        learnt from), through a temporary file."""
         import json
 
         from ..files import atomic_path
 
+        meta = {"kind": "mjxgrasp-template-library", "version": 1, "spec": self.spec.to_dict(),
+                "gripper": self.gripper, "scale": self.scale, "provenance": provenance or {}}
         with atomic_path(path) as tmp, open(tmp, "wb") as f:
             np.savez(f, heights=self.heights, types=self.types, held=self.held, pose=self.pose,
-                     meta=json.dumps({"kind": "mjxgrasp-template-library", "version": 1, "spec": self.spec.to_dict(),
-                                      "gripper": self.gripper, "scale": self.scale}))
+                     meta=json.dumps(meta, default=float))
 
     @classmethod
     def load(cls, path) -> "TemplateLibrary":

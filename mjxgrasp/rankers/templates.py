@@ -23,7 +23,8 @@ from .._checks import bool_array, fail, positive_number
 from ..camera import Camera, DepthFrame, transform_points
 from ..grasps import GraspSet
 
-__all__ = ["TemplateSpec", "Templates", "extract_templates", "extract_from_points", "hull_face_grasps", "splat_depth"]
+__all__ = ["TemplateSpec", "Templates", "extract_templates", "extract_from_points", "hull_face_grasps", "pixel_segments",
+           "splat_depth", "templates_by_object"]
 
 
 @dataclass(frozen=True)
@@ -94,6 +95,18 @@ class Templates:
         return Templates(self.heights[rows], self.types[rows], self.origin[rows], self.rotation[rows],
                          self.grasp[rows], self.spec)
 
+    @classmethod
+    def concatenate(cls, parts, spec: TemplateSpec) -> "Templates":
+        """The templates of ``parts`` (of one spec) in grasp order (stable)."""
+        parts = list(parts)
+        if not parts:
+            n = spec.n
+            return cls(np.zeros((0, n, n), np.float32), np.zeros((0, n, n), np.int8), np.zeros((0, 3)),
+                       np.zeros((0, 3, 3)), np.zeros(0, np.int64), spec)
+        joined = cls(*(np.concatenate([getattr(p, f) for p in parts]) for f in
+                       ("heights", "types", "origin", "rotation", "grasp")), spec)
+        return joined.take(np.argsort(joined.grasp, kind="stable"))
+
 
 def _bucket(n: int, minimum: int) -> int:
     return max(minimum, 1 << max(0, int(np.ceil(np.log2(max(n, 1))))))
@@ -119,8 +132,23 @@ def _kernel(spec: TemplateSpec):
 BATCH = 64
 
 
-def _extract(points, is_object, camera: Camera, depth, grasps: GraspSet, spec: TemplateSpec) -> Templates:
-    """The templates of the valid rows of ``grasps`` from world ``points`` (P, 3) seen by ``camera``."""
+def _near_any(points: np.ndarray, centres: np.ndarray, spec: TemplateSpec) -> np.ndarray:
+    """(P,) bool: the points within a template's reach of any of the grasp points ``centres`` (the
+    raster's half diagonal and the reach), the only ones a template can see."""
+    radius = spec.n * spec.cell / np.sqrt(2) + spec.reach
+    near = np.zeros(len(points), bool)
+    block = max(1024, (1 << 22) // max(1, len(centres)))             # about 100 MB of differences at a time
+    for start in range(0, len(points), block):
+        chunk = np.asarray(points[start:start + block], np.float64)
+        d2 = np.min(np.sum((chunk[:, None, :] - centres[None, :, :]) ** 2, axis=-1), axis=1, initial=np.inf)
+        near[start:start + block] = d2 <= radius ** 2
+    return near
+
+
+def _extract(points, is_object, camera: Camera, depth, grasps: GraspSet, spec: TemplateSpec,
+             rotations: bool = True) -> Templates:
+    """The templates of the valid rows of ``grasps`` from world ``points`` (P, 3) seen by ``camera``
+    (at ``spec.angles`` angles each, or at angle 0 only without ``rotations``)."""
     import jax.numpy as jnp
 
     from ..kernels import templates as kt
@@ -129,9 +157,11 @@ def _extract(points, is_object, camera: Camera, depth, grasps: GraspSet, spec: T
     origin, rotation = kt.template_frames(jnp.asarray(grasps.position[rows], jnp.float32),
                                           jnp.asarray(grasps.approach[rows], jnp.float32),
                                           jnp.asarray(grasps.rotation[rows, :, 0], jnp.float32),
-                                          jnp.asarray(spec.angle_values(), jnp.float32))
+                                          jnp.asarray(spec.angle_values() if rotations else [0.0], jnp.float32))
     t = len(origin)
-    padded = -(-max(t, 1) // BATCH) * BATCH
+    padded = _bucket(t, 8) if t <= BATCH else -(-t // BATCH) * BATCH
+    near = _near_any(points, grasps.position[rows], spec)
+    points, is_object = np.asarray(points)[near], np.asarray(is_object)[near]
     p = _bucket(len(points), 1024)
     world_to_camera = np.linalg.inv(camera.pose) if camera.pose is not None else np.eye(4)
     frames = np.tile(np.eye(3, dtype=np.float32), (padded, 1, 1))           # padding: identity frames
@@ -142,13 +172,16 @@ def _extract(points, is_object, camera: Camera, depth, grasps: GraspSet, spec: T
         jnp.asarray(frames), jnp.asarray(camera.intrinsics, jnp.float32), jnp.asarray(world_to_camera, jnp.float32),
         jnp.asarray(np.nan_to_num(depth, nan=0.0, posinf=0.0), jnp.float32))
     return Templates(np.asarray(heights)[:t], np.asarray(types)[:t], np.asarray(origin, np.float64),
-                     np.asarray(rotation, np.float64), np.repeat(rows, spec.angles), spec)
+                     np.asarray(rotation, np.float64), np.repeat(rows, spec.angles if rotations else 1), spec)
 
 
-def extract_templates(frame: DepthFrame, grasps: GraspSet, object_mask, spec: TemplateSpec | None = None) -> Templates:
+def extract_templates(frame: DepthFrame, grasps: GraspSet, object_mask, spec: TemplateSpec | None = None,
+                      *, rotations: bool = True) -> Templates:
     """Templates of ``grasps``' valid rows from ``frame``: its observed pixels are the points, those of
     ``object_mask`` ((H, W) bool, e.g. ``frame.segmentation == i``) the object's. The grasps are in
-    the frame's ``world`` (camera with a pose) or camera frame, as the candidate generators give them."""
+    the frame's ``world`` (camera with a pose) or camera frame, as the candidate generators give them.
+    ``rotations``: ``spec.angles`` templates per grasp (candidates); False: one, at the grasp's own
+    closing axis (a library entry: the executed grasp)."""
     spec = spec or TemplateSpec()
     if not isinstance(frame, DepthFrame):
         fail("frame", "an mjxgrasp.DepthFrame", type(frame).__name__)
@@ -157,7 +190,38 @@ def extract_templates(frame: DepthFrame, grasps: GraspSet, object_mask, spec: Te
     mask = bool_array("object_mask", object_mask, frame.depth.shape)
     observed = frame.observed
     points = transform_points(frame.camera.pose, frame.points())
-    return _extract(points, mask[observed], frame.camera, frame.depth, grasps, spec)
+    return _extract(points, mask[observed], frame.camera, frame.depth, grasps, spec, rotations)
+
+
+def templates_by_object(frame: DepthFrame, grasps: GraspSet, objects, spec: TemplateSpec | None = None,
+                        *, rotations: bool = True) -> Templates:
+    """Templates of ``grasps``' valid rows, each typed against its own object: ``objects`` (N,) int, the
+    segment of ``frame.segmentation`` the grasp is on, or -1 where unknown (then the object is what
+    ``frame.mask`` allows, the points left by support removal, or every observed point)."""
+    spec = spec or TemplateSpec()
+    objects = np.asarray(objects, np.int64)
+    if objects.shape != (len(grasps),):
+        fail("objects", f"one segment per grasp ({len(grasps)},)", f"shape {objects.shape}")
+    if frame.segmentation is None and np.any(objects >= 0):
+        fail("objects", "-1 everywhere for a frame without a segmentation", f"segments {np.unique(objects).tolist()}")
+    parts = []
+    for segment in np.unique(objects[grasps.valid]):
+        mask = frame.segmentation == segment if segment >= 0 else frame.allowed & frame.observed
+        parts.append(extract_templates(frame, grasps.masked(objects == segment), mask, spec, rotations=rotations))
+    return Templates.concatenate(parts, spec)
+
+
+def pixel_segments(frame: DepthFrame, grasps: GraspSet) -> np.ndarray:
+    """(N,) the segment of ``frame.segmentation`` under each grasp's pixel (``uv``), -1 where the frame
+    has none, the grasp has no pixel, or the pixel shows the support."""
+    out = np.full(len(grasps), -1, np.int64)
+    if frame.segmentation is None:
+        return out
+    uv = np.round(np.nan_to_num(grasps.uv, nan=-1.0)).astype(np.int64)
+    h, w = frame.segmentation.shape
+    inside = (uv[:, 0] >= 0) & (uv[:, 0] < w) & (uv[:, 1] >= 0) & (uv[:, 1] < h) & grasps.valid
+    out[inside] = np.maximum(frame.segmentation[uv[inside, 1], uv[inside, 0]], -1)
+    return out
 
 
 def _look_at(viewpoint: np.ndarray, target: np.ndarray) -> np.ndarray:
@@ -188,12 +252,13 @@ def splat_depth(points: np.ndarray, camera: Camera) -> np.ndarray:
 
 
 def extract_from_points(points, is_object, viewpoint, grasps: GraspSet, spec: TemplateSpec | None = None,
-                        *, pixels: int = 256) -> Templates:
+                        *, pixels: int = 256, rotations: bool = True) -> Templates:
     """Templates of ``grasps`` from a world point cloud ``points`` (P, 3) m, ``is_object`` (P,) bool,
     seen from ``viewpoint`` (3,) m: the cloud splatted into a ``pixels`` x ``pixels`` virtual camera
     at the viewpoint, looking at the cloud's centre and just wide enough to hold it, gives the
     depth of the empty / occluded test. Splatting leaves holes where the cloud is sparser than the
-    virtual pixels; cells behind a hole count as occluded (unknown), never as empty."""
+    virtual pixels; cells behind a hole count as occluded (unknown), never as empty. ``rotations``
+    as :func:`extract_templates`'."""
     spec = spec or TemplateSpec()
     points = np.asarray(points, np.float64)
     if points.ndim != 2 or points.shape[1] != 3 or len(points) == 0 or not np.all(np.isfinite(points)):
@@ -210,7 +275,7 @@ def extract_from_points(points, is_object, viewpoint, grasps: GraspSet, spec: Te
     half = np.max(np.abs(local[:, :2] / local[:, 2:3])) * 1.05
     f = (pixels / 2) / half
     camera = Camera(f, f, (pixels - 1) / 2, (pixels - 1) / 2, pixels, pixels, pose=pose)
-    return _extract(points, is_object, camera, splat_depth(points, camera), grasps, spec)
+    return _extract(points, is_object, camera, splat_depth(points, camera), grasps, spec, rotations)
 
 
 def hull_face_grasps(points) -> GraspSet:
