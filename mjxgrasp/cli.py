@@ -649,8 +649,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     train = sub.add_parser("train-ranker", help="fit a ranker on a labelled dataset, judged on held-out objects")
     train.add_argument("path", help="the dataset folder (mjxgrasp label --out)")
-    train.add_argument("--kind", choices=["templates"], default="templates",
-                       help="templates: the template library of seed 001")
+    train.add_argument("--kind", choices=["templates", "network"], default="templates",
+                       help="templates: the template library of seed 001; network: the learned stability "
+                            "ranker of seed 000 (P(held) from template, geometry, score and gripper features)")
     train.add_argument("--out", required=True, help="the model file to write (.npz)")
     train.add_argument("--gripper", help="the dataset's gripper to fit for (its name, e.g. cup30mm; needed where "
                                          "the dataset has several)")

@@ -11,7 +11,7 @@ pytest.importorskip("pyarrow")
 import mjxgrasp as mg                                             # noqa: E402
 from mjxgrasp import cli                                          # noqa: E402
 from mjxgrasp.rankers import metrics                              # noqa: E402
-from mjxgrasp.rankers.fit import dataset_templates, library_from_dataset, split_by_object   # noqa: E402
+from mjxgrasp.rankers.fit import dataset_templates, library_from_dataset, row_objects, split_by_object  # noqa: E402
 from mjxgrasp.rankers.ranker import TemplateRanker                # noqa: E402
 
 JOB = {"candidates": 6, "scenes": [{"seeds": [0, 3], "objects": 4, "support": "tray"}],
@@ -49,7 +49,10 @@ def test_the_library_of_a_dataset_holds_its_rows_and_recognises_them(dataset):
 
 def test_the_split_is_by_object_and_deterministic(dataset):
     train, validation = split_by_object(dataset, 0.3, seed=1)
-    objects = _column(dataset, "object_hash")
+    objects = row_objects(dataset)
+    known = _column(dataset, "object_hash") != ""
+    np.testing.assert_array_equal(objects[known], _column(dataset, "object_hash")[known])
+    assert np.all(objects != "")                              # rows without an object go to the nearest one
     assert not set(objects[train]) & set(objects[validation])
     assert sorted(np.concatenate([train, validation]).tolist()) == list(range(len(dataset)))
     again = split_by_object(dataset, 0.3, seed=1)
@@ -111,3 +114,84 @@ def test_metrics_on_known_cases():
     assert metrics.top_k(score, ok, groups, 1)[:2] == (1, 2) and metrics.top_k(score, ok, groups, 3)[:2] == (2, 2)
     with pytest.raises(ValueError, match="^probability: expected probabilities in"):
         metrics.calibration([1.5], [True])
+
+
+def _synthetic(n, seed):
+    """Features of n rows in 6 groups ("objects"); held where x0 - 0.5 x3 > 0.2: a known rule."""
+    rng = np.random.default_rng(seed)
+    x = rng.normal(size=(n, 10)).astype(np.float32)
+    return x, x[:, 0] - 0.5 * x[:, 3] > 0.2, np.arange(n) % 6
+
+
+def test_the_network_learns_a_synthetic_rule_and_training_is_deterministic():
+    from mjxgrasp.rankers.features import FeatureSpec
+    from mjxgrasp.rankers.network import NetworkConfig, NetworkRanker, fit_network, predict
+
+    x, y, group = _synthetic(1800, 0)
+    fit, stop, test = group < 4, group == 4, group == 5
+    config = NetworkConfig(hidden=(16,), epochs=200, patience=20, seed=3)
+    params, mean, std, history = fit_network(x[fit], y[fit], x[stop], y[stop], config)
+    p = predict(params, mean, std, x[test])
+    assert np.mean((p > 0.5) == y[test]) >= 0.97 and metrics.roc_auc(p, y[test]) >= 0.995
+    assert 0 < history["best_epoch"] < history["epochs"] <= config.epochs
+    again = fit_network(x[fit], y[fit], x[stop], y[stop], config)[0]
+    assert all(np.array_equal(a, b) for pair in zip(params, again) for a, b in zip(*pair))   # same seed, same model
+    other = fit_network(x[fit], y[fit], x[stop], y[stop], NetworkConfig(hidden=(16,), epochs=5, seed=4))[0]
+    assert not np.array_equal(other[0][0], params[0][0])
+    with pytest.raises(ValueError, match="^spec: expected a feature spec of the model's 10 inputs"):
+        NetworkRanker(params, mean, std, FeatureSpec(), mg.SuctionCup())
+    with pytest.raises(ValueError, match="^x: expected an \\(N, 10\\) array"):
+        predict(params, mean, std, x[:, :4])
+
+
+def test_a_network_model_round_trips_and_names_bad_files(dataset, tmp_path):
+    from mjxgrasp.rankers.network import NetworkConfig, NetworkRanker
+    from mjxgrasp.rankers.train import train_ranker
+
+    ranker, report = train_ranker(dataset, "network", network=NetworkConfig(hidden=(8,), epochs=30, seed=0))
+    assert 0.0 <= report["calibration"]["ece"] <= 1.0 and sum(report["calibration"]["count"]) == report["validation_rows"]
+    path = tmp_path / "network.npz"
+    ranker.save(path)
+    loaded = mg.Ranker.load(path)
+    assert isinstance(loaded, NetworkRanker) and loaded.provenance["validation"]["kind"] == "network"
+    frame = dataset.scene(0).render_depth()
+    candidates = mg.suction_grasps(frame, mg.SuctionCup(diameter=0.03), top_k=8)
+    a, b = ranker.rank(candidates, frame, source="suction"), loaded.rank(candidates, frame, source="suction")
+    np.testing.assert_array_equal(a.score, b.score)
+    assert np.all(np.diff(a.score) <= 0) and np.all((a.score >= 0) & (a.score <= 1))
+    with pytest.raises(ValueError, match="^gripper: expected the model's gripper"):
+        ranker.rank(candidates, frame, gripper=mg.ParallelJaw.franka())
+    import json
+
+    with np.load(path) as z:
+        arrays = {k: z[k] for k in z.files}
+    meta = json.loads(str(arrays["meta"]))
+    meta["features"]["names_sha"] = "0" * 16                              # a model of other features
+    arrays["meta"] = json.dumps(meta)
+    np.savez(tmp_path / "other_features.npz", **arrays)
+    with pytest.raises(ValueError, match="^feature_spec: expected the features of this version"):
+        mg.Ranker.load(tmp_path / "other_features.npz")
+
+
+@pytest.fixture(scope="module")
+def uniform_dataset(tmp_path_factory):
+    """256 cup trials of uniform surface candidates on 16 trays: the candidates' own score is 0
+    throughout, so the plain ranking is chance (AUC 0.5)."""
+    job = {"candidates": 16, "scenes": [{"seeds": [0, 16], "objects": 4, "support": "tray"}],
+           "grippers": [{"kind": "suction", "diameter": 0.03}], "sources": [{"kind": "uniform"}]}
+    return mg.label(job, tmp_path_factory.mktemp("uniform") / "job", backend="mujoco", workers=2)
+
+
+def test_the_network_ranks_held_out_objects_above_the_plain_score(uniform_dataset):
+    """On two splits by object (measured on a 2-core CPU, 2026-12-18: AUC 0.556 and 0.645 against
+    the plain score's 0.5), the network's mean AUC on the held-out objects is above the plain
+    ranking's."""
+    from mjxgrasp.rankers.train import train_ranker
+
+    auc, plain = [], []
+    for seed in (0, 1):
+        _, report = train_ranker(uniform_dataset, "network", seed=seed)
+        auc.append(report["ranker"]["auc"])
+        plain.append(report["plain_score"]["auc"])
+    assert plain == [0.5, 0.5]
+    assert np.mean(auc) > np.mean(plain), auc

@@ -156,3 +156,30 @@ def test_bad_input_is_named(box, tmp_path):
     (tmp_path / "bad.npz").write_bytes(b"not a library")
     with pytest.raises(ValueError, match="^path: expected a template library"):
         TemplateLibrary.load(tmp_path / "bad.npz")
+
+
+def test_templates_are_logged_as_images_beside_their_candidates(box, tmp_path):
+    pytest.importorskip("rerun.chunk", reason="needs rerun-sdk >= 0.41 (rerun.chunk.RrdReader)")
+    from rrd_reading import read_recording
+
+    from mjxgrasp import log
+    from mjxgrasp.log.templates import template_image
+
+    _, frame, grasps, _ = box
+    t = extract_templates(frame, grasps, frame.segmentation == 0, TemplateSpec(angles=2))
+    path = tmp_path / "templates.rrd"
+    rec = log.recording("mjxgrasp_test_templates", path, layout=log.templates_blueprint(t))
+    log.log_templates(rec, t, scores=np.arange(len(t), dtype=float))
+    rec.disconnect()
+    data, views = read_recording(path, with_types=False)
+    assert {f"/templates/{r}_{k}" for r in (0, 1) for k in (0, 1)} <= set(data)
+    image = np.asarray(data["/templates/0_0"]["Image:buffer"].as_py(), np.uint8).reshape(SPEC.n, SPEC.n, 3)
+    np.testing.assert_array_equal(image, template_image(t.heights[0], t.types[0], SPEC.reach))
+    surface = t.types[0] == kt.SURFACE
+    assert np.all(image[surface][:, 1] > image[surface][:, 0])              # surface cells are green
+    background = image[t.types[0] == kt.BACKGROUND].astype(int)
+    assert np.all((background[:, 0] > background[:, 1]) & (background[:, 0] > background[:, 2]))   # red
+    labels = data["/world/templates"]["Boxes3D:labels"].as_py()
+    assert labels == [f"template {r}_{k}: score {2 * r + k:.3f}" for r in (0, 1) for k in (0, 1)]
+    origins = {v["space_origin"] for v in views.values()}
+    assert {f"/templates/{r}_{k}" for r in (0, 1) for k in (0, 1)} <= origins

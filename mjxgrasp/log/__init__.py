@@ -1,7 +1,7 @@
 """Logging to rerun, by subject: depth frames, quality maps, candidates and segmentation
 (:mod:`.frames`), scenes (:mod:`.scene`, their MuJoCo geoms in :mod:`.geoms`), trials and their
-outcomes (:mod:`.trials`), boxes (:mod:`.boxes`), a dataset's review (:mod:`.review`); the
-blueprint and recordings in :mod:`.common`.
+outcomes (:mod:`.trials`), boxes (:mod:`.boxes`), a dataset's review (:mod:`.review`), shape
+templates of the rankers (:mod:`.templates`); the blueprint and recordings in :mod:`.common`.
 
 This is the only package of mjxgrasp that talks to rerun. ``rerun`` is imported inside
 the functions that need it, so ``import mjxgrasp`` and the GPU paths work where the
@@ -34,6 +34,8 @@ Entity layout (``camera`` = ``"world/camera"`` by default)::
     world/units/<unit id>/...  a dataset's review recording: each unit's scene and candidates
                              coloured by outcome (mjxgrasp.log.review)
     overview/<plot>/...      its overview bar charts, their categories and PNGs
+    templates/<row>_<k>      Image: a candidate's shape template k (mjxgrasp.log.templates)
+    world/templates          Boxes3D: the templates' raster squares at their frames
 
 The pinhole sits on its own child entity ``<camera>/image`` because rerun treats the
 pinhole entity and everything below it as 2-D image space: 3-D data (the point cloud,
@@ -58,7 +60,8 @@ from .frames import log_depth_frame, log_grasps, log_quality, log_segmentation, 
 from .scene import log_scene, object_entity
 from .trials import FORCE_SCALE, log_outcomes, log_trials, trials_blueprint
 from .boxes import log_box_grasps, log_boxes
+from .templates import log_templates, template_image, templates_blueprint
 
 __all__ = ["viridis", "blueprint", "scene_views", "trials_blueprint", "recording", "saved_recording", "log_depth_frame", "log_quality", "log_grasps",
            "log_suction", "log_scene", "log_segmentation", "log_trials", "log_outcomes", "log_boxes",
-           "log_box_grasps", "object_entity", "SEGMENTATION_OFFSET", "VISIBLE_GEOM_GROUPS", "FORCE_SCALE"]
+           "log_box_grasps", "log_templates", "template_image", "templates_blueprint", "object_entity", "SEGMENTATION_OFFSET", "VISIBLE_GEOM_GROUPS", "FORCE_SCALE"]

@@ -18,7 +18,7 @@ from .._checks import fail
 from .library import TemplateLibrary
 from .templates import TemplateSpec, Templates, templates_by_object
 
-__all__ = ["dataset_templates", "library_from_dataset", "split_by_object"]
+__all__ = ["dataset_templates", "library_from_dataset", "row_objects", "split_by_object"]
 
 
 def _nearest_segments(frame, grasps, objects: np.ndarray) -> np.ndarray:
@@ -64,21 +64,41 @@ def dataset_templates(dataset, rows=None, spec: TemplateSpec | None = None) -> t
     return Templates.concatenate(parts, spec), rows
 
 
-def split_by_object(dataset, validation: float = 0.25, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
-    """``(train rows, validation rows)``: every row of an object (its ``object_hash``; rows without one
-    by name) on one side, never split by row; about ``validation`` of the objects (at least one)
-    held out, chosen by a hash of the object and ``seed`` (stable across datasets)."""
+def row_objects(dataset) -> np.ndarray:
+    """(N,) the object each row's grasp is on: its ``object_hash``, or where the trial knew no object
+    (a collision at the pre-grasp, no contact) the hash of the scene's object whose body origin
+    lies nearest the grasp point."""
+    from ..jobs.shards import object_hash
+
+    table = dataset.table()
+    key = np.array(table.column("object_hash").to_pylist(), object)
+    unknown = np.flatnonzero(key == "")
+    if len(unknown):
+        position = dataset.grasps(unknown).position
+        for i, p in zip(unknown.tolist(), position):
+            scene = dataset.scene(i)
+            nearest = int(np.argmin(np.linalg.norm(scene.poses[:, :3] - p, axis=1)))
+            key[i] = object_hash(scene.objects[nearest])
+    return key
+
+
+def split_by_object(dataset, validation: float = 0.25, seed: int = 0, rows=None, *,
+                    salt: str = "") -> tuple[np.ndarray, np.ndarray]:
+    """``(train rows, validation rows)`` of ``rows`` (default all): every row of an object
+    (:func:`row_objects`) on one side, never split by row; about ``validation`` of the objects (at
+    least one) held out, chosen by a hash of the object, ``seed`` and ``salt`` (stable across
+    datasets; another salt splits again, independently)."""
     if not 0 < validation < 1:
         fail("validation", "a fraction between 0 and 1", repr(validation))
-    table = dataset.table()
-    key = [h or n or "-" for h, n in zip(table.column("object_hash").to_pylist(), table.column("object_name").to_pylist())]
-    objects = sorted(set(key))
+    rows = np.arange(len(dataset)) if rows is None else np.asarray(rows, np.int64)
+    key = row_objects(dataset)[rows]
+    objects = sorted(set(key.tolist()))
     if len(objects) < 2:
         fail("dataset", "rows of at least two objects to split by object", f"{len(objects)} object")
-    order = sorted(objects, key=lambda o: hashlib.sha256(f"{seed}:{o}".encode()).hexdigest())
+    order = sorted(objects, key=lambda o: hashlib.sha256(f"{salt}{seed}:{o}".encode()).hexdigest())
     held_out = set(order[:max(1, int(round(validation * len(objects))))])
-    is_validation = np.array([k in held_out for k in key])
-    return np.flatnonzero(~is_validation), np.flatnonzero(is_validation)
+    is_validation = np.array([k in held_out for k in key], bool)
+    return rows[~is_validation], rows[is_validation]
 
 
 def library_from_dataset(dataset, rows=None, spec: TemplateSpec | None = None) -> TemplateLibrary:

@@ -7,6 +7,8 @@ manifest hash, the split, the validation report). Kinds:
 - ``"templates"``: a :class:`~mjxgrasp.rankers.library.TemplateLibrary` (seed 001). A candidate's
   templates at ``spec.angles`` turns are matched against the library; it gets its best turn's
   score and the pose of its nearest success placed in that turn's frame.
+- ``"network"``: the learned stability ranker (:class:`mjxgrasp.rankers.network.NetworkRanker`,
+  seed 000 step F): P(held) from the candidate's features.
 """
 
 from __future__ import annotations
@@ -43,10 +45,14 @@ class Ranker:
     @staticmethod
     def load(path) -> "Ranker":
         """The ranker of a model file (module docstring)."""
+        from .network import NetworkRanker
+
         kind = read_meta(path).get("kind")
-        if kind == TemplateRanker.file_kind:
-            return TemplateRanker.load(path)
-        fail("path", f"a model of a known kind ({TemplateRanker.file_kind})", f"{str(path)!r} of kind {kind!r}")
+        for cls in (TemplateRanker, NetworkRanker):
+            if kind == cls.file_kind:
+                return cls.load(path)
+        fail("path", f"a model of a known kind ({TemplateRanker.file_kind}, {NetworkRanker.file_kind})",
+             f"{str(path)!r} of kind {kind!r}")
 
     def rank(self, candidates: GraspSet, frame: DepthFrame, *, gripper=None) -> GraspSet:
         raise NotImplementedError

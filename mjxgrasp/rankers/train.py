@@ -6,7 +6,9 @@ scores against held, and top-1 / top-3 held rates (95% Wilson intervals) when ea
 validation rows are ordered by the ranker's score, beside the same for the candidates' own score
 (the source's ranking the job stored). The scores are those of the executed grasps' own templates
 (at their own closing axis): a re-ranking of the grasps that were labelled, so every top-k pick has
-a label.
+a label. The network's probabilities are also judged for calibration (expected calibration error,
+the reliability table). Its early stopping uses other objects again: a share of the training
+objects (:data:`STOP_FRACTION`), split off the same way.
 """
 
 from __future__ import annotations
@@ -17,18 +19,31 @@ import json
 import numpy as np
 
 from .._checks import fail
-from .fit import dataset_templates, library_from_dataset, split_by_object
-from .metrics import TOP_K, roc_auc, top_k
+from .features import FeatureSpec, features
+from .fit import dataset_templates, library_from_dataset, row_objects, split_by_object
+from .metrics import TOP_K, calibration, roc_auc, top_k
+from .network import NetworkConfig, NetworkRanker, fit_network
 from .ranker import TemplateRanker
 from .templates import TemplateSpec
 
-__all__ = ["KINDS", "train_ranker", "format_report"]
+__all__ = ["KINDS", "STOP_FRACTION", "train_ranker", "format_report"]
 
-KINDS = ("templates",)
+#: Share of the training objects whose rows decide the network's early stopping.
+STOP_FRACTION = 0.2
+
+KINDS = ("templates", "network")
 
 
 def _manifest_hash(dataset) -> str:
     return hashlib.sha256(json.dumps(dataset.manifest, sort_keys=True, default=str).encode()).hexdigest()
+
+
+def _object_names(dataset, rows) -> list[str]:
+    """The names of the objects of ``rows`` (:func:`mjxgrasp.rankers.fit.row_objects`), sorted."""
+    table = dataset.table()
+    names = dict(zip(table.column("object_hash").to_pylist(), table.column("object_name").to_pylist()))
+    keys = row_objects(dataset)[rows]
+    return sorted({names.get(k) or k[:8] for k in keys})
 
 
 def _selection(scores, held, groups) -> dict:
@@ -40,10 +55,12 @@ def _selection(scores, held, groups) -> dict:
 
 
 def train_ranker(dataset, kind: str = "templates", *, gripper: str | None = None, validation: float = 0.25,
-                 seed: int = 0, spec: TemplateSpec | None = None):
+                 seed: int = 0, spec: TemplateSpec | None = None, network: NetworkConfig | None = None):
     """Fit a ranker of ``kind`` on ``dataset``'s training objects of ``gripper`` (its name in the
     dataset, e.g. ``"cup30mm"``; needed where the dataset has several); returns ``(ranker, report)``
-    (module docstring; the report is also the ranker's ``provenance["validation"]``)."""
+    (module docstring; the report is also the ranker's ``provenance["validation"]``). ``spec``:
+    the templates' sampling; ``network``: the network's training settings (default: seeded with
+    ``seed``)."""
     if kind not in KINDS:
         fail("kind", f"one of {KINDS}", repr(kind))
     table = dataset.table()
@@ -60,19 +77,50 @@ def train_ranker(dataset, kind: str = "templates", *, gripper: str | None = None
     if len(train) == 0 or len(held_out) == 0:
         fail("dataset", f"rows of {gripper} on both sides of the split by object",
              f"{len(train)} training and {len(held_out)} validation rows")
-    library = library_from_dataset(dataset, train, spec)
-    templates, rows = dataset_templates(dataset, held_out, library.spec)
-    scores = library.scores(templates)
+    if kind == "templates":
+        ranker = TemplateRanker(library_from_dataset(dataset, train, spec))
+        templates, rows = dataset_templates(dataset, held_out, ranker.library.spec)
+        scores = ranker.library.scores(templates)
+    else:
+        ranker, scores, rows = _fit_network(dataset, train, held_out, spec, seed, network)
     held = np.array(table.column("label").to_pylist(), object)[rows] == "held"
     groups = table.column("unit").to_numpy()[rows]
     plain = table.column("score").to_numpy()[rows]
     report = {"kind": kind, "gripper": gripper, "train_rows": int(len(train)), "validation_rows": int(len(rows)),
-              "validation_objects": sorted(set(table.column("object_name").to_pylist()[int(r)] or "-" for r in rows)),
+              "validation_objects": _object_names(dataset, rows),
               "ranker": _selection(scores, held, groups), "plain_score": _selection(plain, held, groups),
               "held_rate": float(held.mean())}
-    provenance = {"dataset": str(dataset.path), "manifest_sha256": _manifest_hash(dataset), "seed": seed,
-                  "validation_fraction": validation, "validation": report}
-    return TemplateRanker(library, provenance), report
+    if kind == "network":
+        cal = calibration(scores, held)
+        report["calibration"] = {k: np.asarray(v).tolist() if k != "ece" else v for k, v in cal.items()}
+        report["training"] = {k: v for k, v in ranker.provenance.pop("history").items() if k != "stop_loss"}
+    ranker.provenance.update({"dataset": str(dataset.path), "manifest_sha256": _manifest_hash(dataset), "seed": seed,
+                              "validation_fraction": validation, "validation": report})
+    return ranker, report
+
+
+def _rows_features(dataset, rows, spec: FeatureSpec):
+    """Features (R, F) of ``rows`` (one gripper) and their rows in template order."""
+    templates, rows = dataset_templates(dataset, rows, spec.template)
+    table = dataset.table()
+    rows = rows[templates.grasp]
+    gripper = dataset.unit(int(rows[0])).gripper.build()
+    x = features(templates, spec, gripper, table.column("score").to_numpy()[rows],
+                 np.array(table.column("source").to_pylist(), object)[rows])
+    held = np.array(table.column("label").to_pylist(), object)[rows] == "held"
+    return x, held, rows, gripper
+
+
+def _fit_network(dataset, train, held_out, spec, seed: int, config):
+    """The network fitted on ``train`` rows (early stopping on a share of their objects) and its
+    P(held) of the ``held_out`` rows, with those rows in the order of the probabilities."""
+    features_spec = FeatureSpec(spec) if spec is not None else FeatureSpec()
+    x, held, rows, gripper = _rows_features(dataset, np.concatenate([train, held_out]), features_spec)
+    fit_rows, stop_rows = split_by_object(dataset, STOP_FRACTION, seed, train, salt="stop:")
+    fit, stop, validation = (np.isin(rows, r) for r in (fit_rows, stop_rows, held_out))
+    params, mean, std, history = fit_network(x[fit], held[fit], x[stop], held[stop], config or NetworkConfig(seed=seed))
+    ranker = NetworkRanker(params, mean, std, features_spec, gripper, {"history": history})
+    return ranker, ranker.predict(x[validation]), rows[validation]
 
 
 def format_report(report: dict) -> str:
@@ -83,8 +131,15 @@ def format_report(report: dict) -> str:
             f"{100 * r[f'top{k}']['interval'][1]:.0f}] of {r[f'top{k}']['units']} units" for k in TOP_K]
         return f"  {name:12s} " + ", ".join(cells)
 
-    return "\n".join([f"{report['kind']} ranker for {report['gripper']}: {report['train_rows']} training rows; "
-                      f"validation on {report['validation_rows']} rows of {len(report['validation_objects'])} "
-                      f"held-out objects ({', '.join(report['validation_objects'])}), held rate "
-                      f"{100 * report['held_rate']:.0f}%",
-                      line("ranker", report["ranker"]), line("plain score", report["plain_score"])])
+    lines = [f"{report['kind']} ranker for {report['gripper']}: {report['train_rows']} training rows; "
+             f"validation on {report['validation_rows']} rows of {len(report['validation_objects'])} "
+             f"held-out objects ({', '.join(report['validation_objects'])}), held rate "
+             f"{100 * report['held_rate']:.0f}%",
+             line("ranker", report["ranker"]), line("plain score", report["plain_score"])]
+    if "calibration" in report:
+        cal = report["calibration"]
+        lines.append(f"  calibration  ECE {cal['ece']:.3f}; per bin (count, mean P, held rate): " + ", ".join(
+            f"{c} {p:.2f} {r:.2f}" for c, p, r in zip(cal["count"], cal["mean_prediction"], cal["held_rate"]) if c))
+        t = report["training"]
+        lines.append(f"  training     {t['epochs']} epochs, best at epoch {t['best_epoch']} (early stopping)")
+    return "\n".join(lines)
