@@ -478,6 +478,14 @@ def _cmd_train_ranker(args) -> None:
     print(format_report(report))
     ranker.save(args.out)
     print(f"wrote {args.out} (load with mjxgrasp.Ranker.load)")
+    if "calibration" in report:
+        from pathlib import Path
+
+        from .review.plots import write_reliability
+
+        plot = Path(args.out).with_suffix(".reliability.png")
+        write_reliability(report["calibration"], plot)
+        print(f"wrote {plot} (the reliability plot on the validation objects)")
 
 
 def _cmd_dataset(args) -> None:

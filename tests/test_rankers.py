@@ -144,14 +144,16 @@ def test_the_network_learns_a_synthetic_rule_and_training_is_deterministic():
         predict(params, mean, std, x[:, :4])
 
 
-def test_a_network_model_round_trips_and_names_bad_files(dataset, tmp_path):
-    from mjxgrasp.rankers.network import NetworkConfig, NetworkRanker
+def test_a_network_model_round_trips_and_names_bad_files(dataset, tmp_path, capsys):
+    from mjxgrasp.rankers.network import NetworkRanker
     from mjxgrasp.rankers.train import train_ranker
 
-    ranker, report = train_ranker(dataset, "network", network=NetworkConfig(hidden=(8,), epochs=30, seed=0))
-    assert 0.0 <= report["calibration"]["ece"] <= 1.0 and sum(report["calibration"]["count"]) == report["validation_rows"]
     path = tmp_path / "network.npz"
-    ranker.save(path)
+    assert cli.main(["train-ranker", str(dataset.path), "--kind", "network", "--out", str(path)]) == 0
+    assert "calibration  ECE" in capsys.readouterr().out
+    assert (tmp_path / "network.reliability.png").stat().st_size > 0
+    ranker, report = train_ranker(dataset, "network")                     # deterministic: the same model
+    assert 0.0 <= report["calibration"]["ece"] <= 1.0 and sum(report["calibration"]["count"]) == report["validation_rows"]
     loaded = mg.Ranker.load(path)
     assert isinstance(loaded, NetworkRanker) and loaded.provenance["validation"]["kind"] == "network"
     frame = dataset.scene(0).render_depth()

@@ -94,10 +94,8 @@ def engine_agreement_numbers(table, other) -> dict:
     return {k: (n, k_same / n) for k, (n, k_same) in groups.items()}
 
 
-def write_plots(dataset, folder=None, *, against=None) -> dict:
-    """Draw the plots of ``dataset`` (:class:`mjxgrasp.Dataset`) as PNG files in ``folder`` (default
-    ``<dataset>/plots``), with ``engine_agreement`` where ``against`` is another dataset of the same
-    config; returns {plot name: (numbers, path)}."""
+def _pyplot():
+    """matplotlib's pyplot on the Agg backend (files only), or an ImportError saying what to install."""
     try:
         import matplotlib
     except ImportError as e:
@@ -105,6 +103,39 @@ def write_plots(dataset, folder=None, *, against=None) -> dict:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    return plt
+
+
+def write_reliability(calibration: dict, path) -> None:
+    """The reliability plot of a ranker's probabilities (:func:`mjxgrasp.rankers.metrics.calibration`'s
+    numbers): held rate against mean predicted P(held) per bin, with the diagonal of a calibrated
+    model and the rows per bin, as a PNG at ``path``."""
+    from ..files import atomic_path
+
+    plt = _pyplot()
+    count = np.asarray(calibration["count"])
+    used = count > 0
+    fig, ax = plt.subplots(figsize=(4.5, 4))
+    ax.plot([0, 1], [0, 1], color="grey", linestyle="--", label="calibrated")
+    ax.plot(np.asarray(calibration["mean_prediction"])[used], np.asarray(calibration["held_rate"])[used], "o-",
+            color=np.array(OUTCOME_COLORS["held"]) / 255, label=f"ECE {calibration['ece']:.3f}")
+    for x, y, n in zip(np.asarray(calibration["mean_prediction"])[used], np.asarray(calibration["held_rate"])[used],
+                       count[used]):
+        ax.annotate(str(n), (x, y), textcoords="offset points", xytext=(4, 4), fontsize=7)
+    ax.set(xlim=(0, 1), ylim=(0, 1), xlabel="mean predicted P(held) (rows per bin)", ylabel="held rate",
+           title="reliability")
+    ax.legend(loc="upper left")
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=100, format="png")
+    plt.close(fig)
+
+
+def write_plots(dataset, folder=None, *, against=None) -> dict:
+    """Draw the plots of ``dataset`` (:class:`mjxgrasp.Dataset`) as PNG files in ``folder`` (default
+    ``<dataset>/plots``), with ``engine_agreement`` where ``against`` is another dataset of the same
+    config; returns {plot name: (numbers, path)}."""
+    plt = _pyplot()
     from ..files import atomic_path
 
     folder = Path(dataset.path / "plots" if folder is None else folder)
