@@ -13,7 +13,8 @@ NOTEBOOKS = sorted((Path(__file__).resolve().parents[1] / "notebooks").glob("*.i
 WRITES = {"01_python_api.ipynb": ("suction.rrd",),
           "02_batch_labelling.ipynb": ("dataset/manifest.json", "dataset/recordings/u00000.rrd", "label_mix.png",
                                        "replay.rrd"),
-          "03_review_recording.ipynb": ("job/plots/held_by_score.png", "review.rrd", "why.rrd")}
+          "03_review_recording.ipynb": ("job/plots/held_by_score.png", "review.rrd", "why.rrd"),
+          "04_rankers.ipynb": ("templates.npz", "network.npz", "templates.rrd")}
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.name for p in NOTEBOOKS])

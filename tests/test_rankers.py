@@ -72,7 +72,7 @@ def test_train_ranker_writes_a_model_that_reranks_candidates(dataset, tmp_path, 
     assert report["train_rows"] + report["validation_rows"] == len(dataset)
     assert ranker.provenance["manifest_sha256"] and len(ranker.provenance["manifest_sha256"]) == 64
     scene = dataset.scene(0)
-    frame = scene.render_depth()
+    frame = mg.remove_support(scene.render_depth())                     # the objects, as a robot sees them
     cup = mg.SuctionCup(diameter=0.03)
     candidates = mg.suction_grasps(frame, cup, top_k=8)
     ranked = ranker.rank(candidates, frame)
@@ -156,7 +156,7 @@ def test_a_network_model_round_trips_and_names_bad_files(dataset, tmp_path, caps
     assert 0.0 <= report["calibration"]["ece"] <= 1.0 and sum(report["calibration"]["count"]) == report["validation_rows"]
     loaded = mg.Ranker.load(path)
     assert isinstance(loaded, NetworkRanker) and loaded.provenance["validation"]["kind"] == "network"
-    frame = dataset.scene(0).render_depth()
+    frame = mg.remove_support(dataset.scene(0).render_depth())
     candidates = mg.suction_grasps(frame, mg.SuctionCup(diameter=0.03), top_k=8)
     a, b = ranker.rank(candidates, frame, source="suction"), loaded.rank(candidates, frame, source="suction")
     np.testing.assert_array_equal(a.score, b.score)
