@@ -411,6 +411,7 @@ def _cmd_review(args) -> None:
 def _show(path, args) -> None:
     """Open the recording ``path``: served to web viewers with ``--web`` (until interrupted), else
     in the native viewer."""
+    import signal
     import socket
 
     from .review import viewer
@@ -419,8 +420,14 @@ def _show(path, args) -> None:
         print(f"opening the rerun viewer (without a display: mjxgrasp review {args.path} --save OUT.rrd, or --web)")
         viewer.open_viewer(path)
         return
-    server = viewer.serve_web(path, web_port=args.web_port, grpc_port=args.grpc_port)
+
+    def interrupted(signum, frame):                 # SIGTERM as Ctrl-C: the server goes down with us
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, interrupted)
+    server = None
     try:
+        server = viewer.serve_web(path, web_port=args.web_port, grpc_port=args.grpc_port)
         viewer.wait_for_port(args.web_port, process=server)
         print(f"serving {path} to web viewers: open {viewer.web_url(socket.getfqdn(), args.web_port, args.grpc_port)}\n"
               f"  (through ssh -L {args.web_port}:localhost:{args.web_port} -L {args.grpc_port}:localhost:"
@@ -430,8 +437,9 @@ def _show(path, args) -> None:
     except KeyboardInterrupt:
         pass
     finally:
-        server.terminate()
-        server.wait()
+        if server is not None:
+            viewer.stop_server(server)
+        signal.signal(signal.SIGTERM, previous)
 
 
 def _cmd_replay(args) -> None:

@@ -102,9 +102,12 @@ def test_the_web_viewer_draws_the_review_recording(recording, tmp_path):
     finally:
         if browser is not None:
             browser.quit()
-        server.terminate()
+        server.terminate()                                    # as a user's kill: the rerun server goes too
         out, _ = server.communicate(timeout=30)
     assert f"serving {recording}" in out and viewer.web_url("localhost", web, grpc) in out
+    for port in (web, grpc):                                  # nothing listens any more
+        with socket.socket() as s:
+            assert s.connect_ex(("127.0.0.1", port)) != 0, f"port {port} still served after the command ended"
 
 
 def test_web_serving_names_bad_ports(recording):

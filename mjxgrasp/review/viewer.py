@@ -25,8 +25,8 @@ from urllib.parse import quote
 
 from .._checks import fail
 
-__all__ = ["WEB_PORT", "GRPC_PORT", "has_display", "open_viewer", "play_trial", "serve_web", "wait_for_port",
-           "web_url"]
+__all__ = ["WEB_PORT", "GRPC_PORT", "has_display", "open_viewer", "play_trial", "serve_web", "stop_server",
+           "wait_for_port", "web_url"]
 
 #: rerun's default ports: the web viewer's HTTP server and the gRPC server that streams the data.
 WEB_PORT, GRPC_PORT = 9090, 9876
@@ -53,8 +53,9 @@ def web_url(host: str = "localhost", web_port: int = WEB_PORT, grpc_port: int = 
 
 
 def serve_web(path, *, web_port: int = WEB_PORT, grpc_port: int = GRPC_PORT, log=None) -> subprocess.Popen:
-    """Start serving ``path`` (a .rrd) to web viewers; returns the server process (stop it with
-    ``terminate()``). Raises a ValueError naming the port that is taken."""
+    """Start serving ``path`` (a .rrd) to web viewers; returns the server process, the leader of a
+    process group of its own (``python -m rerun`` runs the rerun binary as its child): stop it with
+    :func:`stop_server`. Raises a ValueError naming the port that is taken."""
     web_port, grpc_port = _check_port("web_port", web_port), _check_port("grpc_port", grpc_port)
     if web_port == grpc_port:
         fail("grpc_port", f"a port other than the web viewer's ({web_port})", repr(grpc_port))
@@ -64,7 +65,25 @@ def serve_web(path, *, web_port: int = WEB_PORT, grpc_port: int = GRPC_PORT, log
                 fail(name, "a free TCP port", f"{port}, which another program listens on")
     return subprocess.Popen(_rerun_command("--serve-web", "--web-viewer-port", web_port, "--port", grpc_port,
                                            Path(path)),
-                            stdout=log or subprocess.DEVNULL, stderr=subprocess.STDOUT)
+                            stdout=log or subprocess.DEVNULL, stderr=subprocess.STDOUT, start_new_session=True)
+
+
+def stop_server(process: subprocess.Popen, timeout: float = 10.0) -> None:
+    """Stop a server of :func:`serve_web` and every process of its group (SIGTERM, then SIGKILL
+    after ``timeout`` seconds)."""
+    import os
+    import signal
+
+    for sig in (signal.SIGTERM, signal.SIGKILL):
+        try:
+            os.killpg(process.pid, sig)
+        except ProcessLookupError:
+            break
+        try:
+            process.wait(timeout)
+            break
+        except subprocess.TimeoutExpired:
+            continue
 
 
 def wait_for_port(port: int, timeout: float = 30.0, process: subprocess.Popen | None = None) -> None:
