@@ -146,15 +146,15 @@ def test_the_network_learns_a_synthetic_rule_and_training_is_deterministic():
 
 def test_a_network_model_round_trips_and_names_bad_files(dataset, tmp_path, capsys):
     from mjxgrasp.rankers.network import NetworkRanker
-    from mjxgrasp.rankers.train import train_ranker
 
     path = tmp_path / "network.npz"
     assert cli.main(["train-ranker", str(dataset.path), "--kind", "network", "--out", str(path)]) == 0
     assert "calibration  ECE" in capsys.readouterr().out
     assert (tmp_path / "network.reliability.png").stat().st_size > 0
-    ranker, report = train_ranker(dataset, "network")                     # deterministic: the same model
-    assert 0.0 <= report["calibration"]["ece"] <= 1.0 and sum(report["calibration"]["count"]) == report["validation_rows"]
     loaded = mg.Ranker.load(path)
+    report = loaded.provenance["validation"]
+    assert 0.0 <= report["calibration"]["ece"] <= 1.0 and sum(report["calibration"]["count"]) == report["validation_rows"]
+    ranker = NetworkRanker(loaded.params, loaded.mean, loaded.std, loaded.spec, loaded.gripper)
     assert isinstance(loaded, NetworkRanker) and loaded.provenance["validation"]["kind"] == "network"
     frame = mg.remove_support(dataset.scene(0).render_depth())
     candidates = mg.suction_grasps(frame, mg.SuctionCup(diameter=0.03), top_k=8)

@@ -158,7 +158,7 @@ class _Window:
         self.shown.append(self.data.qpos.copy())
 
     def is_running(self):
-        return self.close_after is None or len(self.shown) < self.close_after
+        return not self.closed and (self.close_after is None or len(self.shown) < self.close_after)
 
     def close(self):
         self.closed = True
@@ -194,9 +194,11 @@ def test_replay_plays_the_trial_in_mujocos_viewer(dataset, monkeypatch, capsys):
 
 @pytest.mark.skipif(shutil.which("Xvfb") is None, reason="needs Xvfb (Debian's xvfb) for a display")
 def test_the_mujoco_viewer_opens_on_a_virtual_display(dataset):
-    """``replay --viewer`` on a display (Xvfb), in a process of its own: MuJoCo's viewer keeps its
-    GLFW connection until the process ends. The window opens, the trial plays; with the window
-    closed by the display going away, the command ends."""
+    """MuJoCo's viewer on a display (Xvfb), in a process of its own (the viewer keeps its GLFW
+    connection until the process ends): the window opens and every snapshot of the trial is shown.
+    The process leaves with ``os._exit`` once it has said so: MuJoCo's passive viewer sometimes
+    crashes (SIGSEGV) in the interpreter's shutdown under Xvfb's software GL, after the trial played
+    (seen in 2 of 4 runs on 2 cores; reported in the closing note of 2026-12-18)."""
     display = next(n for n in range(90, 200) if not os.path.exists(f"/tmp/.X11-unix/X{n}"))
     server = subprocess.Popen(["Xvfb", f":{display}", "-screen", "0", "1024x768x24"],
                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -208,7 +210,8 @@ def test_the_mujoco_viewer_opens_on_a_virtual_display(dataset):
         code = ("import sys; from mjxgrasp.jobs.dataset import Dataset; from mjxgrasp.review.replay import replay_row; "
                 "from mjxgrasp.review.viewer import play_trial; "
                 f"r = replay_row(Dataset.open(sys.argv[1]), {row}); t = r.outcome.traces[0]; "
-                "print('shown', play_trial(r.scene, r.gripper, t, speed=20.0, keep_open=False), 'of', len(t))")
+                "print('shown', play_trial(r.scene, r.gripper, t, speed=20.0, keep_open=False), 'of', len(t), flush=True); "
+                "import os; os._exit(0)")
         run = subprocess.run([sys.executable, "-c", code, str(dataset.path)], capture_output=True, text=True,
                              timeout=300, env={**os.environ, "DISPLAY": f":{display}"})
         assert run.returncode == 0, run.stderr[-2000:]

@@ -145,4 +145,7 @@ def play_trial(scene, gripper, trace, *, speed: float = 1.0, launch=None, keep_o
             time.sleep(0.05)
     finally:
         handle.close()
+        deadline = time.monotonic() + 5.0            # let the viewer's thread take its window down before
+        while handle.is_running() and time.monotonic() < deadline:     # the caller (or the interpreter) goes on
+            time.sleep(0.01)
     return shown
