@@ -35,6 +35,8 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from .depth import project
+
 __all__ = ["SURFACE", "BACKGROUND", "EMPTY", "OCCLUDED", "TYPE_NAMES", "template_frames", "extract", "distance",
            "pairwise_distances"]
 
@@ -67,14 +69,6 @@ def template_frames(position: jax.Array, approach: jax.Array, closing: jax.Array
     return origin.reshape(-1, 3), rot.reshape(-1, 3, 3)
 
 
-def _project(k: jax.Array, world_to_camera: jax.Array, point: jax.Array):
-    """Pixel (u, v) and depth of world points (..., 3) in a pinhole camera (``k`` = fx, fy, cx, cy)."""
-    p = point @ world_to_camera[:3, :3].T + world_to_camera[:3, 3]
-    z = p[..., 2]
-    safe = jnp.where(z > 0, z, 1.0)
-    return k[0] * p[..., 0] / safe + k[2], k[1] * p[..., 1] / safe + k[3], z
-
-
 def _one(points, is_object, valid, origin, rotation, k, world_to_camera, depth, n, cell, reach, margin):
     """The (n, n) heights and types of one template (module docstring)."""
     local = (points - origin) @ rotation                                   # (P, 3) template frame
@@ -90,9 +84,9 @@ def _one(points, is_object, valid, origin, rotation, k, world_to_camera, depth, 
     centres = (jnp.arange(n, dtype=points.dtype) + 0.5 - n / 2) * cell
     cy, cx = jnp.meshgrid(centres, centres, indexing="ij")
     floor = origin + jnp.stack([cx, cy, jnp.full_like(cx, -reach)], axis=-1).reshape(-1, 3) @ rotation.T
-    u, v, z = _project(k, world_to_camera, floor)
+    uv, z = project(floor @ world_to_camera[:3, :3].T + world_to_camera[:3, 3], k)
     h, w = depth.shape
-    ui, vi = jnp.round(u).astype(jnp.int32), jnp.round(v).astype(jnp.int32)
+    ui, vi = jnp.round(uv[:, 0]).astype(jnp.int32), jnp.round(uv[:, 1]).astype(jnp.int32)
     in_image = (z > 0) & (ui >= 0) & (ui < w) & (vi >= 0) & (vi < h)
     seen = depth[jnp.clip(vi, 0, h - 1), jnp.clip(ui, 0, w - 1)]
     seen_ok = in_image & jnp.isfinite(seen) & (seen > 0)

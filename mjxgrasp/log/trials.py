@@ -68,7 +68,7 @@ def log_trials(rec, scene, traces, entity: str = TRIALS, *, gripper=None, every:
       found no surface is drawn at :data:`SEAL_GAP_CAP` times the lip tolerance, or left out
       without ``gripper``) beside
       ``<base>/plots/lip_tolerance`` (the gap at which the seal leaks, with ``gripper``):
-      the trial's time series, for a TimeSeriesView (:func:`trial_views`);
+      the trial's time series, for a TimeSeriesView (:func:`trials_blueprint`);
     - ``<base>/plots/phase``: ``Scalars``, the phase code (``trials.protocol.Phase``) at each
       phase change, drawn as a staircase: the phase boundaries on the same time axis;
     - ``<base>/phase``: ``TextDocument``, the phase name (``trials.protocol.Phase.NAMES``) at each

@@ -11,6 +11,7 @@ grasp point.
 from __future__ import annotations
 
 import hashlib
+from typing import NamedTuple
 
 import numpy as np
 
@@ -18,7 +19,8 @@ from .._checks import fail
 from .library import TemplateLibrary
 from .templates import TemplateSpec, Templates, templates_by_object
 
-__all__ = ["dataset_templates", "library_from_dataset", "row_objects", "split_by_object"]
+__all__ = ["LabelledTemplates", "dataset_templates", "labelled_templates", "library_from_dataset", "row_objects",
+           "split_by_object"]
 
 
 def _nearest_segments(frame, grasps, objects: np.ndarray) -> np.ndarray:
@@ -101,17 +103,45 @@ def split_by_object(dataset, validation: float = 0.25, seed: int = 0, rows=None,
     return rows[~is_validation], rows[is_validation]
 
 
-def library_from_dataset(dataset, rows=None, spec: TemplateSpec | None = None) -> TemplateLibrary:
-    """The template library of ``rows`` (default all) of ``dataset``: held rows as successes, the
-    others (dropped, invalid) as failures. The rows must be of one gripper."""
+class LabelledTemplates(NamedTuple):
+    """Rows of one gripper with their templates (T of them, one per row): ``rows`` (T,) the dataset
+    row of each template, ``grasps`` the rows' GraspSet (``templates.grasp`` indexes it), ``held``
+    (T,) bool, ``gripper`` the gripper they were labelled with."""
+
+    templates: Templates
+    rows: np.ndarray
+    grasps: object
+    held: np.ndarray
+    gripper: object
+
+    def subset(self, keep) -> "LabelledTemplates":
+        """The templates (and their rows and labels) where ``keep`` (T,) bool."""
+        keep = np.asarray(keep, bool)
+        return LabelledTemplates(self.templates.take(np.flatnonzero(keep)), self.rows[keep], self.grasps,
+                                 self.held[keep], self.gripper)
+
+    def library(self) -> TemplateLibrary:
+        """Their template library: held rows as successes, the others (dropped, invalid) as failures."""
+        library = TemplateLibrary.empty(self.gripper, self.templates.spec)
+        library.add(self.templates, self.grasps, self.held, self.gripper)
+        return library
+
+
+def labelled_templates(dataset, rows=None, spec: TemplateSpec | None = None) -> LabelledTemplates:
+    """:func:`dataset_templates` of ``rows`` (default all; of one gripper) with their labels."""
     rows = np.arange(len(dataset)) if rows is None else np.asarray(rows, np.int64)
     table = dataset.table()
     grippers = sorted(set(table.column("gripper").to_numpy(zero_copy_only=False)[rows].tolist()))
     if len(grippers) != 1:
         fail("rows", "rows of one gripper (a library is learnt for one gripper)", f"grippers {grippers}")
     templates, rows = dataset_templates(dataset, rows, spec)
-    held = table.column("label").to_numpy(zero_copy_only=False)[rows] == "held"
-    gripper = dataset.unit(int(rows[0])).gripper.build()
-    library = TemplateLibrary.empty(gripper, templates.spec)
-    library.add(templates, dataset.grasps(rows), held[templates.grasp], gripper)
-    return library
+    of_template = rows[templates.grasp]
+    held = table.column("label").to_numpy(zero_copy_only=False)[of_template] == "held"
+    return LabelledTemplates(templates, of_template, dataset.grasps(rows), held,
+                             dataset.unit(int(rows[0])).gripper.build())
+
+
+def library_from_dataset(dataset, rows=None, spec: TemplateSpec | None = None) -> TemplateLibrary:
+    """The template library of ``rows`` (default all) of ``dataset``: held rows as successes, the
+    others (dropped, invalid) as failures. The rows must be of one gripper."""
+    return labelled_templates(dataset, rows, spec).library()

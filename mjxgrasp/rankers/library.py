@@ -31,14 +31,25 @@ import numpy as np
 
 from .._checks import fail, positive_number
 from ..grasps import GraspSet
-from .templates import TemplateSpec, Templates
+from .model_file import check_kind, read_model, write_model
+from .templates import TemplateSpec, Templates, bucket
 
-__all__ = ["DEFAULT_SCALE", "TemplateLibrary", "gripper_key"]
+__all__ = ["DEFAULT_SCALE", "FILE_KIND", "TemplateLibrary", "gripper_key"]
+
+#: The ``kind`` of a template library's model file.
+FILE_KIND = "mjxgrasp-template-library"
 
 #: Metres: the template distance at which a match counts 1/e of an identical one.
 DEFAULT_SCALE = 0.01
 #: Candidate rows per batch of the distance kernel.
 _ROWS = 16
+
+
+def _transforms(rotation: np.ndarray, translation: np.ndarray) -> np.ndarray:
+    """(N, 4, 4) rigid transforms of (N, 3, 3) rotations and (N, 3) translations."""
+    out = np.tile(np.eye(4), (len(rotation), 1, 1))
+    out[:, :3, :3], out[:, :3, 3] = rotation, translation
+    return out
 
 
 def gripper_key(gripper) -> str:
@@ -55,7 +66,6 @@ def _distance_kernel(spec: TemplateSpec):
 
     return jax.jit(lambda ha, ta, hb, tb: kt.pairwise_distances(ha, ta, hb, tb, spec.w_surface, spec.w_other,
                                                                 batch_size=_ROWS))
-
 
 
 @dataclass
@@ -110,11 +120,8 @@ class TemplateLibrary:
         if not isinstance(grasps, GraspSet):
             fail("grasps", "an mjxgrasp.GraspSet", type(grasps).__name__)
         held = np.broadcast_to(np.asarray(held, bool), (len(templates),))
-        tcp = np.tile(np.eye(4), (len(templates), 1, 1))
-        tcp[:, :3, :3] = grasps.rotation[templates.grasp]
-        tcp[:, :3, 3] = grasps.position[templates.grasp]
-        frame = np.tile(np.eye(4), (len(templates), 1, 1))
-        frame[:, :3, :3], frame[:, :3, 3] = templates.rotation, templates.origin
+        tcp = _transforms(grasps.rotation[templates.grasp], grasps.position[templates.grasp])
+        frame = _transforms(templates.rotation, templates.origin)
         self.heights = np.concatenate([self.heights, templates.heights.astype(np.float32)])
         self.types = np.concatenate([self.types, templates.types.astype(np.int8)])
         self.held = np.concatenate([self.held, held])
@@ -136,7 +143,7 @@ class TemplateLibrary:
         self._check(templates)
         if len(self) == 0:
             fail("library", "a library with at least one entry", "an empty library")
-        t, size = len(templates), max(64, 1 << int(np.ceil(np.log2(len(self)))))
+        t, size = len(templates), bucket(len(self), 64)
         rows = -(-max(t, 1) // _ROWS) * _ROWS
         n = self.spec.n
         ha = np.zeros((rows, n, n), np.float32)
@@ -157,12 +164,16 @@ class TemplateLibrary:
         best = np.argmin(masked, axis=1)
         return masked[np.arange(len(d)), best], best
 
+    def _scores(self, templates: Templates) -> tuple[np.ndarray, np.ndarray]:
+        """(T,) candidate scores (module docstring) and (T,) each one's nearest success (-1: none)."""
+        d = self.distances(templates)
+        success, entry = self._nearest(d, True)
+        failure, _ = self._nearest(d, False)
+        return np.exp(-success / self.scale) - np.exp(-failure / self.scale), entry
+
     def scores(self, templates: Templates) -> np.ndarray:
         """(T,) candidate scores (module docstring), in (-1, 1]."""
-        d = self.distances(templates)
-        success, _ = self._nearest(d, True)
-        failure, _ = self._nearest(d, False)
-        return np.exp(-success / self.scale) - np.exp(-failure / self.scale)
+        return self._scores(templates)[0]
 
     def rank(self, templates: Templates, grasps: GraspSet, gripper) -> GraspSet:
         """The grasp hypotheses of the candidates' templates, best first: per candidate grasp (a row of
@@ -170,47 +181,30 @@ class TemplateLibrary:
         pose of its nearest success placed in that template's frame (the candidate's own pose where
         the library holds no success)."""
         self._check_gripper(gripper)
-        d = self.distances(templates)
-        success, entry = self._nearest(d, True)
-        failure, _ = self._nearest(d, False)
-        score = np.exp(-success / self.scale) - np.exp(-failure / self.scale)
+        score, entry = self._scores(templates)
         rows = np.unique(templates.grasp)
         best = np.array([np.flatnonzero(templates.grasp == r)[np.argmax(score[templates.grasp == r])] for r in rows],
                         np.int64)
         position, rotation = grasps.position[rows].copy(), grasps.rotation[rows].copy()
         matched = entry[best] >= 0
-        frame = np.tile(np.eye(4), (len(best), 1, 1))
-        frame[:, :3, :3], frame[:, :3, 3] = templates.rotation[best], templates.origin[best]
-        placed = frame[matched] @ self.pose[entry[best][matched]]
+        placed = _transforms(templates.rotation[best], templates.origin[best])[matched] @ self.pose[entry[best][matched]]
         position[matched], rotation[matched] = placed[:, :3, 3], placed[:, :3, :3]
         order = np.argsort(-score[best], kind="stable")
         return GraspSet(position=position[order], rotation=rotation[order], score=score[best][order],
                         frame=grasps.frame)
 
     def save(self, path, *, provenance: dict | None = None) -> None:
-        """Write the library to ``path`` (.npz, with its spec, gripper and ``provenance``: where it was
-        learnt from), through a temporary file."""
-        import json
-
-        from ..files import atomic_path
-
-        meta = {"kind": "mjxgrasp-template-library", "version": 1, "spec": self.spec.to_dict(),
-                "gripper": self.gripper, "scale": self.scale, "provenance": provenance or {}}
-        with atomic_path(path) as tmp, open(tmp, "wb") as f:
-            np.savez(f, heights=self.heights, types=self.types, held=self.held, pose=self.pose,
-                     meta=json.dumps(meta, default=float))
+        """Write the library to ``path`` (a model file, :mod:`mjxgrasp.rankers.model_file`, with its
+        spec, gripper and ``provenance``: where it was learnt from)."""
+        write_model(path, {"kind": FILE_KIND, "spec": self.spec.to_dict(), "gripper": self.gripper,
+                           "scale": self.scale, "provenance": provenance or {}},
+                    {"heights": self.heights, "types": self.types, "held": self.held, "pose": self.pose})
 
     @classmethod
     def load(cls, path) -> "TemplateLibrary":
         """A library written by :meth:`save`."""
-        import json
-
-        try:
-            with np.load(path) as z:
-                meta = json.loads(str(z["meta"]))
-                arrays = {k: z[k] for k in ("heights", "types", "held", "pose")}
-        except (OSError, KeyError, ValueError) as e:
-            fail("path", "a template library written by TemplateLibrary.save", f"{str(path)!r}: {e}")
-        if meta.get("kind") != "mjxgrasp-template-library" or meta.get("version") != 1:
-            fail("path", "a template library of version 1", f"{str(path)!r}: {meta.get('kind')} {meta.get('version')}")
-        return cls(TemplateSpec(**meta["spec"]), meta["gripper"], scale=meta["scale"], **arrays)
+        what = "a template library written by TemplateLibrary.save"
+        meta, arrays = read_model(path, what)
+        check_kind(path, meta, FILE_KIND, what)
+        return cls(TemplateSpec(**meta["spec"]), meta["gripper"], scale=meta["scale"],
+                   **{k: arrays[k] for k in ("heights", "types", "held", "pose")})

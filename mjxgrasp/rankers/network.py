@@ -12,7 +12,6 @@ keeps the best parameters. Everything is seeded: the same data and seed give the
 from __future__ import annotations
 
 import dataclasses
-import json
 from dataclasses import dataclass
 
 import numpy as np
@@ -23,7 +22,8 @@ from ..grasps import GraspSet
 from ..grippers import ParallelJaw, SuctionCup
 from .features import FeatureSpec, features
 from .library import gripper_key
-from .ranker import Ranker, read_meta
+from .model_file import check_kind, read_model, write_model
+from .ranker import Ranker
 from .templates import pixel_segments, templates_by_object
 
 __all__ = ["NetworkConfig", "NetworkRanker", "fit_network", "predict"]
@@ -176,21 +176,16 @@ class NetworkRanker(Ranker):
                         kept.valid, kept.frame)
 
     def save(self, path) -> None:
-        from ..files import atomic_path
-
         arrays = {f"w{i}": w for i, (w, _) in enumerate(self.params)} | {f"b{i}": b for i, (_, b) in enumerate(self.params)}
-        meta = {"kind": self.file_kind, "version": 1, "features": self.spec.to_dict(), "layers": len(self.params),
-                "gripper": _gripper_dict(self.gripper), "provenance": self.provenance}
-        with atomic_path(path) as tmp, open(tmp, "wb") as f:
-            np.savez(f, mean=self.mean, std=self.std, meta=json.dumps(meta, default=float), **arrays)
+        write_model(path, {"kind": self.file_kind, "features": self.spec.to_dict(), "layers": len(self.params),
+                           "gripper": _gripper_dict(self.gripper), "provenance": self.provenance},
+                    {"mean": self.mean, "std": self.std, **arrays})
 
     @classmethod
     def load(cls, path) -> "NetworkRanker":
-        meta = read_meta(path)
-        if meta.get("version") != 1:
-            fail("path", "a stability network of version 1", f"{str(path)!r}: version {meta.get('version')}")
+        what = "a stability network"
+        meta, z = read_model(path, what)
+        check_kind(path, meta, cls.file_kind, what)
         spec = FeatureSpec.from_dict(meta["features"])
-        with np.load(path) as z:
-            params = [(z[f"w{i}"], z[f"b{i}"]) for i in range(meta["layers"])]
-            mean, std = z["mean"], z["std"]
-        return cls(params, mean, std, spec, _gripper_from(meta["gripper"]), meta.get("provenance"))
+        params = [(z[f"w{i}"], z[f"b{i}"]) for i in range(meta["layers"])]
+        return cls(params, z["mean"], z["std"], spec, _gripper_from(meta["gripper"]), meta.get("provenance"))

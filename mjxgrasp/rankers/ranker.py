@@ -13,26 +13,20 @@ manifest hash, the split, the validation report). Kinds:
 
 from __future__ import annotations
 
-import json
-
-import numpy as np
-
 from .._checks import fail
 from ..camera import DepthFrame
 from ..grasps import GraspSet
-from .library import TemplateLibrary
+from .library import FILE_KIND, TemplateLibrary
+from .model_file import read_model
 from .templates import pixel_segments, templates_by_object
 
 __all__ = ["Ranker", "TemplateRanker", "read_meta"]
 
 
 def read_meta(path) -> dict:
-    """The ``meta`` of a model file; a ValueError naming ``path`` if it is none."""
-    try:
-        with np.load(path) as z:
-            return json.loads(str(z["meta"]))
-    except (OSError, KeyError, ValueError) as e:
-        fail("path", "a ranker model file (.npz with its meta)", f"{str(path)!r}: {e}")
+    """The ``meta`` of a model file (:mod:`mjxgrasp.rankers.model_file`); a ValueError naming
+    ``path`` if it is none."""
+    return read_model(path, "a ranker model file (.npz with its meta)")[0]
 
 
 class Ranker:
@@ -62,7 +56,7 @@ class TemplateRanker(Ranker):
     """The template library as a ranker."""
 
     kind = "templates"
-    file_kind = "mjxgrasp-template-library"
+    file_kind = FILE_KIND
 
     def __init__(self, library: TemplateLibrary, provenance: dict | None = None):
         if not isinstance(library, TemplateLibrary):

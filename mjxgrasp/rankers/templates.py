@@ -19,7 +19,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from .._checks import bool_array, fail, positive_number
+from .._checks import bool_array, fail, int_at_least, positive_number
 from ..camera import Camera, DepthFrame, transform_points
 from ..grasps import GraspSet
 
@@ -51,9 +51,7 @@ class TemplateSpec:
 
     def __post_init__(self):
         for name in ("n", "angles"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-                fail(name, "an integer >= 1", repr(value))
+            object.__setattr__(self, name, int_at_least(name, getattr(self, name), 1))
         for name in ("cell", "reach", "margin", "w_surface", "w_other"):
             object.__setattr__(self, name, positive_number(name, getattr(self, name)))
         if self.w_surface < self.w_other:
@@ -108,7 +106,8 @@ class Templates:
         return joined.take(np.argsort(joined.grasp, kind="stable"))
 
 
-def _bucket(n: int, minimum: int) -> int:
+def bucket(n: int, minimum: int) -> int:
+    """The padded size of ``n`` items: the next power of two, at least ``minimum`` (one compile per bucket)."""
     return max(minimum, 1 << max(0, int(np.ceil(np.log2(max(n, 1))))))
 
 
@@ -159,10 +158,10 @@ def _extract(points, is_object, camera: Camera, depth, grasps: GraspSet, spec: T
                                           jnp.asarray(grasps.rotation[rows, :, 0], jnp.float32),
                                           jnp.asarray(spec.angle_values() if rotations else [0.0], jnp.float32))
     t = len(origin)
-    padded = _bucket(t, 8) if t <= BATCH else -(-t // BATCH) * BATCH
+    padded = bucket(t, 8) if t <= BATCH else -(-t // BATCH) * BATCH
     near = _near_any(points, grasps.position[rows], spec)
     points, is_object = np.asarray(points)[near], np.asarray(is_object)[near]
-    p = _bucket(len(points), 1024)
+    p = bucket(len(points), 1024)
     world_to_camera = np.linalg.inv(camera.pose) if camera.pose is not None else np.eye(4)
     frames = np.tile(np.eye(3, dtype=np.float32), (padded, 1, 1))           # padding: identity frames
     frames[:t] = np.asarray(rotation)

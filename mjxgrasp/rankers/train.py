@@ -20,7 +20,7 @@ import numpy as np
 
 from .._checks import fail
 from .features import FeatureSpec, features
-from .fit import dataset_templates, library_from_dataset, row_objects, split_by_object
+from .fit import labelled_templates, row_objects, split_by_object
 from .metrics import TOP_K, calibration, roc_auc, top_k
 from .network import NetworkConfig, NetworkRanker, fit_network
 from .ranker import TemplateRanker
@@ -77,13 +77,17 @@ def train_ranker(dataset, kind: str = "templates", *, gripper: str | None = None
     if len(train) == 0 or len(held_out) == 0:
         fail("dataset", f"rows of {gripper} on both sides of the split by object",
              f"{len(train)} training and {len(held_out)} validation rows")
+    features_spec = FeatureSpec(spec) if spec is not None else FeatureSpec()
+    labelled = labelled_templates(dataset, np.concatenate([train, held_out]), features_spec.template)
+    validating = labelled.subset(np.isin(labelled.rows, held_out))
+    rows = validating.rows
     if kind == "templates":
-        ranker = TemplateRanker(library_from_dataset(dataset, train, spec))
-        templates, rows = dataset_templates(dataset, held_out, ranker.library.spec)
-        scores = ranker.library.scores(templates)
+        ranker = TemplateRanker(labelled.subset(np.isin(labelled.rows, train)).library())
+        scores = ranker.library.scores(validating.templates)
     else:
-        ranker, scores, rows = _fit_network(dataset, train, held_out, spec, seed, network)
-    held = np.array(table.column("label").to_pylist(), object)[rows] == "held"
+        ranker = _fit_network(dataset, labelled, train, features_spec, seed, network)
+        scores = ranker.predict(_features(validating, features_spec, dataset))
+    held = validating.held
     groups = table.column("unit").to_numpy()[rows]
     plain = table.column("score").to_numpy()[rows]
     report = {"kind": kind, "gripper": gripper, "train_rows": int(len(train)), "validation_rows": int(len(rows)),
@@ -99,28 +103,21 @@ def train_ranker(dataset, kind: str = "templates", *, gripper: str | None = None
     return ranker, report
 
 
-def _rows_features(dataset, rows, spec: FeatureSpec):
-    """Features (R, F) of ``rows`` (one gripper) and their rows in template order."""
-    templates, rows = dataset_templates(dataset, rows, spec.template)
+def _features(labelled, spec: FeatureSpec, dataset) -> np.ndarray:
+    """The feature rows of ``labelled`` templates."""
     table = dataset.table()
-    rows = rows[templates.grasp]
-    gripper = dataset.unit(int(rows[0])).gripper.build()
-    x = features(templates, spec, gripper, table.column("score").to_numpy()[rows],
-                 np.array(table.column("source").to_pylist(), object)[rows])
-    held = np.array(table.column("label").to_pylist(), object)[rows] == "held"
-    return x, held, rows, gripper
+    return features(labelled.templates, spec, labelled.gripper, table.column("score").to_numpy()[labelled.rows],
+                    np.array(table.column("source").to_pylist(), object)[labelled.rows])
 
 
-def _fit_network(dataset, train, held_out, spec, seed: int, config):
-    """The network fitted on ``train`` rows (early stopping on a share of their objects) and its
-    P(held) of the ``held_out`` rows, with those rows in the order of the probabilities."""
-    features_spec = FeatureSpec(spec) if spec is not None else FeatureSpec()
-    x, held, rows, gripper = _rows_features(dataset, np.concatenate([train, held_out]), features_spec)
+def _fit_network(dataset, labelled, train, spec: FeatureSpec, seed: int, config) -> NetworkRanker:
+    """The network fitted on the ``train`` rows of ``labelled``, stopping early on a share of their
+    objects (:data:`STOP_FRACTION`)."""
     fit_rows, stop_rows = split_by_object(dataset, STOP_FRACTION, seed, train, salt="stop:")
-    fit, stop, validation = (np.isin(rows, r) for r in (fit_rows, stop_rows, held_out))
-    params, mean, std, history = fit_network(x[fit], held[fit], x[stop], held[stop], config or NetworkConfig(seed=seed))
-    ranker = NetworkRanker(params, mean, std, features_spec, gripper, {"history": history})
-    return ranker, ranker.predict(x[validation]), rows[validation]
+    fit, stop = (labelled.subset(np.isin(labelled.rows, r)) for r in (fit_rows, stop_rows))
+    params, mean, std, history = fit_network(_features(fit, spec, dataset), fit.held, _features(stop, spec, dataset),
+                                             stop.held, config or NetworkConfig(seed=seed))
+    return NetworkRanker(params, mean, std, spec, labelled.gripper, {"history": history})
 
 
 def format_report(report: dict) -> str:

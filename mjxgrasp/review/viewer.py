@@ -41,6 +41,12 @@ def open_viewer(path) -> int:
     return subprocess.run(_rerun_command(path), check=False).returncode
 
 
+def _listening(port: int) -> bool:
+    """Whether something accepts connections on ``port`` of this machine."""
+    with socket.socket() as s:
+        return s.connect_ex(("127.0.0.1", port)) == 0
+
+
 def _check_port(name: str, port) -> int:
     if isinstance(port, bool) or not isinstance(port, int) or not 1 <= port <= 65535:
         fail(name, "a TCP port from 1 to 65535", repr(port))
@@ -60,9 +66,8 @@ def serve_web(path, *, web_port: int = WEB_PORT, grpc_port: int = GRPC_PORT, log
     if web_port == grpc_port:
         fail("grpc_port", f"a port other than the web viewer's ({web_port})", repr(grpc_port))
     for name, port in (("web_port", web_port), ("grpc_port", grpc_port)):
-        with socket.socket() as s:
-            if s.connect_ex(("127.0.0.1", port)) == 0:
-                fail(name, "a free TCP port", f"{port}, which another program listens on")
+        if _listening(port):
+            fail(name, "a free TCP port", f"{port}, which another program listens on")
     return subprocess.Popen(_rerun_command("--serve-web", "--web-viewer-port", web_port, "--port", grpc_port,
                                            Path(path)),
                             stdout=log or subprocess.DEVNULL, stderr=subprocess.STDOUT, start_new_session=True)
@@ -91,9 +96,8 @@ def wait_for_port(port: int, timeout: float = 30.0, process: subprocess.Popen | 
     seconds, or as soon as ``process`` (the server) has exited."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
-        with socket.socket() as s:
-            if s.connect_ex(("127.0.0.1", port)) == 0:
-                return
+        if _listening(port):
+            return
         if process is not None and process.poll() is not None:
             raise RuntimeError(f"the rerun server exited with status {process.returncode} before port {port} opened")
         time.sleep(0.1)
