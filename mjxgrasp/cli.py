@@ -365,6 +365,29 @@ def _cmd_label(args) -> None:
              if recordings else ""))
 
 
+def _picking_presets() -> dict:
+    from .picking.config import PRESETS
+
+    return PRESETS
+
+
+def _cmd_picking(args) -> None:
+    from .picking.config import load_picking_config, with_cycles
+    from .picking.run import evaluate_picking
+
+    config = load_picking_config(args.config)
+    if args.cycles is not None:
+        config = with_cycles(config, args.cycles)
+    result = evaluate_picking(config, args.picking_out, workers=args.picking_workers, parallel=args.parallel,
+                              resume=args.resume)
+    s = result.summary
+    print(result.markdown())
+    print(f"\n{s['cycles']:,} cycles of {len(config.methods)} methods ({config.protocol} protocol) in "
+          f"{s['seconds']:.1f} s; methods on {s['device']}, trials on {s['trial_workers']} MuJoCo C processes "
+          f"({s['cpu']}); results in {args.picking_out} (table.md, table.csv, cycles.csv, plots, recordings/)"
+          + "".join(f"\nskipped {why}" for why in s["skipped"]))
+
+
 def _check_mjxgrasp_recording(path) -> None:
     """A ValueError naming ``path`` unless it is a readable recording that mjxgrasp wrote."""
     from rerun.chunk import RrdReader
@@ -626,6 +649,20 @@ def build_parser() -> argparse.ArgumentParser:
                      help="local: every JAX device of this machine; ray: one Ray task per unit on the cluster "
                           "of RAY_ADDRESS, else a local Ray instance (pip install mjxgrasp[ray])")
     job.set_defaults(func=_cmd_label)
+
+    picking = sub.add_parser("picking", help="the papers' picking evaluation in simulation: top-1 / top-3 success "
+                                             "of executed grasps per method, with intervals")
+    picking.add_argument("config", help=f"a TOML config (mjxgrasp.picking.config) or a preset: "
+                                        f"{', '.join(sorted(_picking_presets()))}")
+    picking.add_argument("--out", dest="picking_out", required=True, help="the results folder")
+    picking.add_argument("--cycles", type=int, default=None, help="cycles per method instead of the config's")
+    picking.add_argument("--workers", dest="picking_workers", type=int, default=None,
+                         help="MuJoCo C processes for the scenes and trials (default every core)")
+    picking.add_argument("--parallel", type=int, default=None,
+                         help="trays of every method in flight at a time (default 4 per worker; results do not "
+                              "depend on it)")
+    picking.add_argument("--resume", action="store_true", help="go on with the interrupted run in --out (same config)")
+    picking.set_defaults(func=_cmd_picking)
 
     data = sub.add_parser("dataset", help="a labelled dataset folder: its summary")
     data.add_argument("action", choices=["summary"], help="what to show")

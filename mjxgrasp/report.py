@@ -6,7 +6,7 @@ import numpy as np
 
 from .grasps import GraspSet
 
-__all__ = ["count_line", "grasp_table", "outcome_table", "table"]
+__all__ = ["count_line", "grasp_table", "markdown_table", "outcome_table", "table"]
 
 
 def table(headers: list[str], rows: list[list]) -> str:
@@ -16,6 +16,14 @@ def table(headers: list[str], rows: list[list]) -> str:
     lines = ["  ".join(c.rjust(w) for c, w in zip(r, widths)) for r in cells]
     lines.insert(1, "  ".join("-" * w for w in widths))
     return "\n".join(lines)
+
+
+def markdown_table(headers: list[str], rows: list[list]) -> str:
+    """A GitHub-flavoured Markdown table (``|`` in cells escaped)."""
+    def line(cells):
+        return "| " + " | ".join(str(c).replace("|", "\\|") for c in cells) + " |"
+
+    return "\n".join([line(headers), line(["---"] * len(headers))] + [line(r) for r in rows])
 
 
 def grasp_table(grasps: GraspSet, segmentation: np.ndarray | None = None, max_rows: int = 20) -> str:

@@ -68,7 +68,7 @@ from ..grippers import ParallelJaw, SuctionCup, check_gripper
 from ..world.noise import DepthNoise
 from .support import fit_support_plane, support_plane_array, world_support
 
-__all__ = ["BoxHypotheses", "REJECT_REASONS", "box_hypotheses", "box_grasps", "scene_box_grasps", "OCCLUSION_TOLERANCE", "SNAP_DEPTH", "SUPPORT_TOLERANCE", "FINGER_CLEARANCE"]
+__all__ = ["BoxHypotheses", "REJECT_REASONS", "box_hypotheses", "box_grasps", "frame_box_grasps", "scene_box_grasps", "OCCLUSION_TOLERANCE", "SNAP_DEPTH", "SUPPORT_TOLERANCE", "FINGER_CLEARANCE"]
 
 #: Names of the ``rejected`` codes (0 = kept).
 REJECT_REASONS = ("kept", "padding", "not visible", "occluded", "on support", "too wide", "too small", "blocked")
@@ -298,25 +298,33 @@ def box_grasps(boxes: BoxSet, gripper, *, viewpoint=None, support=None,
 
 def scene_box_grasps(scene, gripper, *, seed: int = 0, noise: bool = True, profile: str = "d435",
                      max_points: int = 2048, **decompose) -> tuple[BoxSet, BoxHypotheses]:
-    """Box-derived candidates of a simulated scene, as a robot would get them from its camera.
+    """Box-derived candidates of a simulated scene, as a robot would get them from its camera:
+    :func:`frame_box_grasps` on the overhead camera's depth, rendered with the D435 noise model
+    (unless ``noise=False``, seeded by ``seed``) and its segmentation."""
+    frame = scene.render_depth(scene.default_camera(profile), noise=DepthNoise() if noise else None, seed=seed)
+    return frame_box_grasps(frame, gripper, seed=seed, max_points=max_points, **decompose)
 
-    The overhead camera's depth is rendered (D435 noise model unless ``noise=False``,
-    seeded by ``seed``); each object's pixels (the render's segmentation) are back-projected
-    to world points (:func:`mjxgrasp.candidates.boxes.object_points`, at most ``max_points`` each),
-    completed down to the support (:func:`mjxgrasp.candidates.boxes.extrude_to_support`; the support is
-    the plane fitted to the depth, :func:`mjxgrasp.fit_support_plane`) and decomposed into
-    boxes (``decompose``: keywords of :func:`mjxgrasp.decompose_boxes`). The viewpoint is
-    the camera's position; jaw fingertips keep :data:`FINGER_CLEARANCE` above the support.
+
+def frame_box_grasps(frame, gripper, *, seed: int = 0, max_points: int = 2048,
+                     **decompose) -> tuple[BoxSet, BoxHypotheses]:
+    """Box-derived candidates of a segmented depth frame whose camera has a world pose.
+
+    Each object's pixels (``frame.segmentation``) are back-projected to world points
+    (:func:`mjxgrasp.candidates.boxes.object_points`, at most ``max_points`` each, drawn with
+    ``seed``), completed down to the support (:func:`mjxgrasp.candidates.boxes.extrude_to_support`;
+    the support is the plane fitted to the depth, :func:`mjxgrasp.fit_support_plane`) and
+    decomposed into boxes (``decompose``: keywords of :func:`mjxgrasp.decompose_boxes`). The
+    viewpoint is the camera's position; jaw fingertips keep :data:`FINGER_CLEARANCE` above the support.
 
     Returns:
       ``(boxes, hypotheses)``: the :class:`~mjxgrasp.candidates.boxes.BoxSet` (``labels`` = scene object
       indices) and every :class:`BoxHypotheses` row; ``hypotheses.grasps.take(hypotheses.kept)``
       are the kept grasps (world frame; ``.compact()`` orders them best first).
     """
-    frame = scene.render_depth(scene.default_camera(profile), noise=DepthNoise() if noise else None, seed=seed)
     points = object_points(frame, max_points=max_points, seed=seed)
     if not points:
-        fail("scene", "a scene whose objects the camera sees", "no object pixels in the overhead view")
+        fail("frame", "a frame with object pixels in its segmentation (a camera that sees the objects)",
+             "no object pixels")
     pose = frame.camera.pose
     support = world_support(fit_support_plane(frame, seed=seed), pose)
     completed = [extrude_to_support(p, support) for p in points.values()]

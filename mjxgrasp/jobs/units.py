@@ -16,7 +16,7 @@ import numpy as np
 
 from .config import GripperSpec, JobConfig, SceneSpec, SourceSpec
 
-__all__ = ["Prepared", "Unit", "UnitResult", "label_unit", "prepare_unit", "run_unit", "units"]
+__all__ = ["Prepared", "Unit", "UnitResult", "build_scene", "label_unit", "prepare_unit", "run_unit", "units"]
 
 
 @dataclass(frozen=True)
@@ -40,21 +40,25 @@ class Unit:
         return f"{kind}-{s.support}-{s.objects}-s{self.seed}"
 
     def build_scene(self):
-        """The unit's :class:`mjxgrasp.Scene`, rebuilt identically from the spec and seed: the
-        preset's, or ``objects`` files drawn (seeded, without repeats while the folder lasts) from
-        the mesh folder, placed and settled on the support."""
-        import mjxgrasp as mg
+        """The unit's :class:`mjxgrasp.Scene` (:func:`build_scene` of its spec and seed)."""
+        return build_scene(self.scene, self.seed)
 
-        s = self.scene
-        if s.meshes is None:
-            return mg.Scene.packaged_food(n_objects=s.objects, seed=self.seed, support=s.support)
-        files = s.mesh_files()
-        rng = np.random.default_rng(self.seed)
-        drawn = [files[i] for i in (rng.permutation(len(files)).tolist() * s.objects)[:s.objects]]
-        weight = {"mass": s.mass} if s.mass is not None else ({"density": s.density} if s.density else {})
-        objects = [mg.Object.from_mesh(f, name=f.stem[:24], scale=s.scale, decompose=s.decompose, **weight)
-                   for f in drawn]
-        return mg.Scene.from_objects(objects, s.support, self.seed)
+
+def build_scene(spec: SceneSpec, seed: int):
+    """Scene ``seed`` of ``spec``, rebuilt identically from them: the preset's, or ``spec.objects``
+    files drawn (seeded, without repeats while the folder lasts) from the mesh folder, placed and
+    settled on the support."""
+    import mjxgrasp as mg
+
+    if spec.meshes is None:
+        return mg.Scene.packaged_food(n_objects=spec.objects, seed=seed, support=spec.support)
+    files = spec.mesh_files()
+    rng = np.random.default_rng(seed)
+    drawn = [files[i] for i in (rng.permutation(len(files)).tolist() * spec.objects)[:spec.objects]]
+    weight = {"mass": spec.mass} if spec.mass is not None else ({"density": spec.density} if spec.density else {})
+    objects = [mg.Object.from_mesh(f, name=f.stem[:24], scale=spec.scale, decompose=spec.decompose, **weight)
+               for f in drawn]
+    return mg.Scene.from_objects(objects, spec.support, seed)
 
 
 @dataclass(frozen=True)

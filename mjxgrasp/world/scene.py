@@ -307,6 +307,19 @@ class Scene:
             lying.append(lie)
         return cls.from_objects(objects, support, seed, lying=lying)
 
+    def without(self, indices) -> "Scene":
+        """The scene after the objects ``indices`` were taken out (a pick), settled again: what
+        rested on them comes to rest anew (:meth:`settled`). The remaining objects keep their
+        order (their segmentation ids shift down past the removed ones); at least one must remain."""
+        n = len(self.objects)
+        drop = np.asarray(indices).reshape(-1)
+        if drop.dtype.kind not in "iu" or np.any((drop < 0) | (drop >= n)):
+            fail("indices", f"object indices from 0 to {n - 1}", repr(np.asarray(indices).tolist()))
+        keep = np.setdiff1d(np.arange(n), drop)
+        if not len(keep):
+            fail("indices", f"fewer than all {n} objects (a scene keeps at least one)", repr(drop.tolist()))
+        return Scene([self.objects[i] for i in keep], self.support, self.poses[keep], self.seed).settled()
+
     def settled(self) -> "Scene":
         """The scene after simulating it (MuJoCo C) until all objects rest (at most 3 s), with the
         collision shapes of the trial model (cylinders as prism hulls, :mod:`mjxgrasp.world.collision`)."""
