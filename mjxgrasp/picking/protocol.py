@@ -149,15 +149,6 @@ def _build_state(task):
     return scene, scene.render_depth(noise=DepthNoise() if noise else None, seed=state_seed(key))
 
 
-def _run_task(task):
-    """Worker: the trials of one task, ``(labels, reasons, objects)`` arrays."""
-    from ..trials.mujoco_engine import run_trials
-
-    scene, grasps, gripper, trial = task
-    out = run_trials(scene, grasps, gripper, trial, workers=1)
-    return out.label, out.reason, out.object
-
-
 class _Run:
     """The state of one run (module docstring); :func:`run_cycles` drives it."""
 
@@ -294,17 +285,26 @@ class _Run:
             pose = _pose_key(grasps, row)
             if (state.key, pose) not in self.trials:
                 groups.setdefault(state.key, {}).setdefault(pose, (grasps, row))
-        tasks, owners = [], []
+        from ..trials.mujoco_engine import finish_trials, plan_trials, run_plan_block
+
+        plans, owners = [], []
         for key, poses in groups.items():
             items = list(poses.items())
             for k in range(0, len(items), TASK_TRIALS):
                 chunk = items[k:k + TASK_TRIALS]
                 grasps = GraspSet.concatenate([g.take([r]) for _, (g, r) in chunk])
-                tasks.append((self.states[key].scene, grasps, self.gripper, self.trial))
+                plans.append(plan_trials(self.states[key].scene, grasps, self.gripper, self.trial))   # JAX: here
                 owners.append((self.states[key], [p for p, _ in chunk]))
-        results = self.pool.map(_run_task, tasks) if self.pool is not None else map(_run_task, tasks)
-        for (state, poses), (labels, reasons, objects) in zip(owners, results):
-            for pose, label, reason, obj in zip(poses, labels, reasons, objects):
+        tasks = [(plan.shared, args) for plan in plans for args in plan.block_args]
+        if not tasks:
+            parts = []
+        elif self.pool is not None:
+            parts = list(self.pool.map(run_plan_block, *zip(*tasks)))
+        else:
+            parts = [run_plan_block(*t) for t in tasks]
+        for plan, (state, poses) in zip(plans, owners):
+            out, parts = finish_trials(plan, parts[:len(plan.blocks)]), parts[len(plan.blocks):]
+            for pose, label, reason, obj in zip(poses, out.label, out.reason, out.object):
                 self.trials[(state.key, pose)] = (LABELS[label], REASONS[reason], int(state.kept[obj]) if obj >= 0 else -1,
                                                   state.scene.objects[obj].name if obj >= 0 else "")
 

@@ -67,7 +67,8 @@ from .trace import MujocoRecorder, check_record, with_traces
 from .rules import (MAX_OBJECT_SPEED, Observation, PullKinematics, Schedule, gripper_rules, initial_state,
                           outcome_fields, risen, update)
 
-__all__ = ["MAX_OBJECT_SPEED", "run_jaw_trials", "run_suction_trials", "run_trials"]
+__all__ = ["MAX_OBJECT_SPEED", "TrialPlan", "finish_trials", "plan_trials", "run_jaw_trials", "run_plan_block",
+           "run_suction_trials", "run_trials"]
 
 # Trajectories are computed for this many trials at a time (bounds memory: T x 12 floats each).
 _CHUNK = 256
@@ -333,48 +334,88 @@ def run_trials(scene: Scene, grasps: GraspSet, gripper, config: TrialConfig | No
       end or the drop), ``peak_force`` (N, largest sum of normal forces between gripper and
       object, ``mj_contactForce``), ``final_pose`` (object position and quaternion at the end).
     """
-    config, scales = checked_inputs(scene, grasps, gripper, config, object_index, scales)
-    n = len(grasps)
-    if workers is None:
-        workers = default_workers()
-    if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
+    if isinstance(workers, bool) or not isinstance(workers, (int, np.integer, type(None))) or (
+            workers is not None and workers < 1):
         fail("workers", "None or an integer >= 1", repr(workers))
+    workers = default_workers() if workers is None else int(workers)
+    plan = plan_trials(scene, grasps, gripper, config, object_index=object_index, scales=scales, record=record,
+                       blocks_at_least=workers)
+    if not plan.blocks:
+        return finish_trials(plan, [])
+    workers = max(1, min(workers, len(plan.rows)))
+    if workers == 1:
+        parts = []
+        with progress(len(plan.rows), "trials") as bar:
+            for args, b in zip(plan.block_args, plan.blocks):
+                parts.append(_run_block(plan.shared, *args))
+                bar.update(len(b))
+    else:
+        with process_pool(workers, _set_worker_shared, (plan.shared,)) as pool, \
+                progress(len(plan.rows), "trials") as bar:                              # forked before the bar's thread
+            futures = {pool.submit(_run_worker_block, *args): len(b) for args, b in zip(plan.block_args, plan.blocks)}
+            for future in as_completed(futures):
+                bar.update(futures[future])
+            parts = [f.result() for f in futures]
+    return finish_trials(plan, parts)
+
+
+class TrialPlan(NamedTuple):
+    """A call's trials prepared on the host (:func:`plan_trials`): everything but the stepping.
+
+    ``shared`` and each of ``block_args`` go to :func:`run_plan_block` (in any process: it uses
+    MuJoCo and NumPy only, no JAX); :func:`finish_trials` puts the blocks' results together."""
+
+    scene: Scene
+    n: int
+    object_index: int | None
+    config: TrialConfig
+    rows: np.ndarray
+    shared: _Shared | None
+    blocks: list
+    block_args: list
+
+
+def plan_trials(scene: Scene, grasps: GraspSet, gripper, config: TrialConfig | None = None, *,
+                object_index: int | None = None, scales=None, record=None, blocks_at_least: int = 1) -> TrialPlan:
+    """The host's part of :func:`run_trials` (arguments as there): the inputs checked, the trial
+    model, the wrist targets (JAX), the schedule, and the trials split into blocks of about
+    ``_BLOCK_TRIALS``, at least ``blocks_at_least`` (one per worker)."""
+    config, scales = checked_inputs(scene, grasps, gripper, config, object_index, scales)
     recorded = check_record(record, grasps)
-    out = unsimulated(scene, n, object_index)
-    steps, gripper_body = {}, None
     rows = np.flatnonzero(grasps.valid)
-    if len(rows):
-        model, names = prepared_model(scene, gripper, config)
-        pos, quat = _trajectories(config, grasps.position[rows], grasps.rotation[rows])
-        lift = lift_directions(config, grasps.rotation[rows])
-        schedule = Schedule.of(config, len(scene.objects), object_index)
-        shared = _Shared(model, names, schedule, gripper_rules(gripper), _rim_local(gripper))
-        workers = max(1, min(int(workers), len(rows)))
-        # blocks of about _BLOCK_TRIALS trials in lockstep, at least one per worker, taking every
-        # n_blocks-th trial: neighbouring candidates tend to end alike (say, all in a collision at
-        # the pre-grasp pose), and a block of trials that stop early leaves its worker idle
-        n_blocks = max(workers, int(np.ceil(len(rows) / _BLOCK_TRIALS)))
-        blocks = [np.arange(j, len(rows), n_blocks) for j in range(n_blocks)]
-        block_args = [(pos[b], quat[b], lift[b], scales[rows][b], np.isin(rows[b], recorded)) for b in blocks]
-        if workers == 1:
-            parts = []
-            with progress(len(rows), "trials") as bar:
-                for args, b in zip(block_args, blocks):
-                    parts.append(_run_block(shared, *args))
-                    bar.update(len(b))
-        else:
-            with process_pool(workers, _set_worker_shared, (shared,)) as pool, \
-                    progress(len(rows), "trials") as bar:                              # forked before the bar's thread
-                futures = {pool.submit(_run_worker_block, *args): len(b) for args, b in zip(block_args, blocks)}
-                for future in as_completed(futures):
-                    bar.update(futures[future])
-                parts = [f.result() for f in futures]
+    if not len(rows):
+        return TrialPlan(scene, len(grasps), object_index, config, rows, None, [], [])
+    model, names = prepared_model(scene, gripper, config)
+    pos, quat = _trajectories(config, grasps.position[rows], grasps.rotation[rows])
+    lift = lift_directions(config, grasps.rotation[rows])
+    schedule = Schedule.of(config, len(scene.objects), object_index)
+    shared = _Shared(model, names, schedule, gripper_rules(gripper), _rim_local(gripper))
+    # blocks of about _BLOCK_TRIALS trials in lockstep, at least one per worker, taking every
+    # n_blocks-th trial: neighbouring candidates tend to end alike (say, all in a collision at
+    # the pre-grasp pose), and a block of trials that stop early leaves its worker idle
+    n_blocks = max(1, min(int(blocks_at_least), len(rows)), int(np.ceil(len(rows) / _BLOCK_TRIALS)))
+    blocks = [np.arange(j, len(rows), n_blocks) for j in range(n_blocks)]
+    block_args = [(pos[b], quat[b], lift[b], scales[rows][b], np.isin(rows[b], recorded)) for b in blocks]
+    return TrialPlan(scene, len(grasps), object_index, config, rows, shared, blocks, block_args)
+
+
+def run_plan_block(shared: _Shared, args: tuple):
+    """One block of a :class:`TrialPlan` (``shared``, one of its ``block_args``), in any process."""
+    return _run_block(shared, *args)
+
+
+def finish_trials(plan: TrialPlan, parts: list) -> Outcomes:
+    """The :class:`~mjxgrasp.outcomes.Outcomes` of a plan from its blocks' results, in block order."""
+    out = unsimulated(plan.scene, plan.n, plan.object_index)
+    steps, gripper_body = {}, None
+    if parts:
+        rows, blocks = plan.rows, plan.blocks
         order = rows[np.concatenate(blocks)]
         for key in parts[0][0]:
             out[key][order] = np.concatenate([p[0][key] for p in parts])
         steps = {int(rows[b[j]]): s for (_, part), b in zip(parts, blocks) for j, s in part.items()}
-        gripper_body = TrialLayout(model, names, len(scene.objects)).gripper_body
-    return with_traces(Outcomes(**out, engine="mujoco"), steps, config, gripper_body)
+        gripper_body = TrialLayout(plan.shared.model, plan.shared.names, len(plan.scene.objects)).gripper_body
+    return with_traces(Outcomes(**out, engine="mujoco"), steps, plan.config, gripper_body)
 
 
 def run_jaw_trials(scene: Scene, grasps: GraspSet, gripper: ParallelJaw, config: TrialConfig = DEFAULT_CONFIG, *,
