@@ -19,11 +19,12 @@ from .candidates.support import SupportPlane, fit_support_plane, remove_support
 from .jobs.dataset import Dataset
 from .jobs.run import label
 from .rankers.ranker import Ranker
+from .picking import evaluate_picking
 
 __version__ = "0.1.0"
 
 __all__ = [
     "BoxHypotheses", "BoxSet", "Camera", "Dataset", "DepthFrame", "DepthNoise", "GraspSet", "Object", "Outcomes", "ParallelJaw", "Perturbation", "Ranker", "Scene", "SuctionCup", "SuctionDetection", "SupportPlane",
-    "box_grasps", "box_hypotheses", "decompose_boxes", "detect_suction", "detect_suction_batch", "evaluate", "fit_support_plane", "frames_from_approach",
+    "box_grasps", "box_hypotheses", "decompose_boxes", "detect_suction", "detect_suction_batch", "evaluate", "evaluate_picking", "fit_support_plane", "frames_from_approach",
     "label", "remove_support", "suction_grasps",
 ]

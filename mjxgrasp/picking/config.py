@@ -306,8 +306,8 @@ kind = "oracle"
 
 #: Built-in configs. ``suction``: the food-handling paper's tables (Sect. 5, Tables 2 and 3) on
 #: procedural trays of six packaged-food items, 1,000 fresh scenes per row; ``suction-quick``: the
-#: same rows on 20 scenes; ``jaw``: the jaw protocol (box faces, random, oracle) on a bin of the
-#: packaged-food items, a success taking the object out.
+#: same rows on 20 scenes; ``jaw``: the jaw protocol (box faces, random, oracle) on a cluttered
+#: table of five packaged-food items, a success taking the object out.
 PRESETS = {
     "suction": _SUCTION_TABLE.format(cycles=1000),
     "suction-quick": _SUCTION_TABLE.format(cycles=20),
@@ -318,7 +318,7 @@ recordings = 2
 [scenes]
 preset = "packaged_food"
 objects = 5
-support = "bin"
+support = "table"
 first_seed = 200000
 [gripper]
 kind = "jaw"

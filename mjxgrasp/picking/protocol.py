@@ -167,8 +167,10 @@ class _Run:
     def _in_flight(self, method: Method, parallel: int) -> list[_Tray]:
         """The method's trays that run this step, new ones started while its cycles fall short."""
         trays = self.trays[method.name]
-        while (sum(not t.done for t in trays) < parallel and self._count(trays) < self.config.cycles):
+        running = sum(not t.done for t in trays)
+        while running < parallel and self._count(trays) + running < self.config.cycles:   # each gives one more at least
             trays.append(_Tray(self.config.first_seed + len(trays)))
+            running += 1
         return [t for t in trays if not t.done]
 
     def step(self, parallel: int) -> bool:
