@@ -317,20 +317,26 @@ def config_from_dict(table: dict) -> JobConfig:
 
 def load_config(config) -> JobConfig:
     """A :class:`JobConfig` from a TOML file path, a preset name (:data:`PRESETS`), a dict, or itself."""
-    if isinstance(config, JobConfig):
+    return load_toml_config(config, JobConfig, PRESETS, config_from_dict)
+
+
+def load_toml_config(config, kind: type, presets: dict, from_dict):
+    """``config`` as a ``kind``: itself, ``from_dict`` of a dict, of a preset's TOML text
+    (``presets``) or of a TOML file; a ValueError naming ``config`` otherwise."""
+    if isinstance(config, kind):
         return config
     if isinstance(config, dict):
-        return config_from_dict(config)
-    if isinstance(config, str) and config in PRESETS:
-        return config_from_dict(tomllib.loads(PRESETS[config]))
+        return from_dict(config)
+    if isinstance(config, str) and config in presets:
+        return from_dict(tomllib.loads(presets[config]))
     path = Path(config)
     if not path.is_file():
-        fail("config", f"a TOML file or one of the presets {sorted(PRESETS)}", repr(str(config)))
+        fail("config", f"a TOML file or one of the presets {sorted(presets)}", repr(str(config)))
     try:
         table = tomllib.loads(path.read_text())
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
         fail("config", "a TOML file", f"{str(path)!r}: {e}")
-    return config_from_dict(table)
+    return from_dict(table)
 
 
 #: Built-in configs. ``demo``: two packaged-food scenes, a 30 mm cup and the Franka jaw, the suction

@@ -48,12 +48,12 @@ configs.
 from __future__ import annotations
 
 import itertools
-import tomllib
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 from .._checks import fail
-from ..jobs.config import GripperSpec, SceneSpec, SourceSpec, _choice, _fields, _gripper, _scene, _source, _trial
+from ..jobs.config import (GripperSpec, SceneSpec, SourceSpec, _choice, _fields, _gripper, _scene, _source, _trial,
+                           load_toml_config)
 
 __all__ = ["MethodSpec", "PickingConfig", "PRESETS", "load_picking_config", "METHOD_KINDS", "PROTOCOLS", "MASKS"]
 
@@ -249,20 +249,7 @@ def config_from_dict(table: dict) -> PickingConfig:
 
 def load_picking_config(config) -> PickingConfig:
     """A :class:`PickingConfig` from a TOML file path, a preset name (:data:`PRESETS`), a dict, or itself."""
-    if isinstance(config, PickingConfig):
-        return config
-    if isinstance(config, dict):
-        return config_from_dict(config)
-    if isinstance(config, str) and config in PRESETS:
-        return config_from_dict(tomllib.loads(PRESETS[config]))
-    path = Path(config)
-    if not path.is_file():
-        fail("config", f"a TOML file or one of the presets {sorted(PRESETS)}", repr(str(config)))
-    try:
-        table = tomllib.loads(path.read_text())
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
-        fail("config", "a TOML file", f"{str(path)!r}: {e}")
-    return config_from_dict(table)
+    return load_toml_config(config, PickingConfig, PRESETS, config_from_dict)
 
 
 def with_cycles(config: PickingConfig, cycles: int) -> PickingConfig:
