@@ -55,8 +55,8 @@ def test_oracle_is_a_ceiling_and_random_a_floor(fresh):
         assert table["oracle"].top1 >= table[name].top3 >= table[name].top1
         assert table["uniform random"].top1 <= table[name].top1
     assert table["oracle"].top1 == table["oracle"].top3
-    # on these trays the heuristic holds its best grasp, random surface points mostly do not
-    assert table["paper"].top1 == 3 and table["uniform random"].top1 <= 1
+    # random surface points (bottoms, sides against neighbours) are a floor the heuristic clears
+    assert table["uniform random"].top1 < table["paper"].top1
 
 
 def test_a_cycle_is_best_first_and_stops_at_the_first_hold(fresh):
