@@ -44,7 +44,8 @@ class PickingResult:
     files: list[Path]
 
     def markdown(self) -> str:
-        return markdown(self.table)
+        """The table in Markdown, the methods' device in the time column's header."""
+        return markdown(self.table, self.summary.get("device"))
 
 
 def _cycles_csv(cycles) -> str:
@@ -156,25 +157,25 @@ def evaluate_picking(config, out, *, workers: int | None = None, parallel: int |
             pool.shutdown(cancel_futures=True)
     seconds = time.perf_counter() - t0
     table = rows(cycles, config.methods, config.attempts)
-    files, skipped = _write(out, config, table, cycles, samples, gripper)
-    summary = {"config": config.to_dict(), **_environment(workers), "seconds": seconds, "cycles": len(cycles),
+    environment = _environment(workers)
+    files, skipped = _write(out, config, table, cycles, samples, gripper, environment["device"])
+    summary = {"config": config.to_dict(), **environment, "seconds": seconds, "cycles": len(cycles),
                "resumed_cycles": len(done),
                "trays_in_flight": parallel, "skipped": skipped}
     write_json(out / "summary.json", summary)
     return PickingResult(table, cycles, summary, files + [out / "config.json", out / "cycles.jsonl", out / "summary.json"])
 
 
-def _write(out: Path, config: PickingConfig, table, cycles, samples, gripper) -> tuple[list[Path], list[str]]:
+def _write(out: Path, config: PickingConfig, table, cycles, samples, gripper, device: str) -> tuple[list[Path], list[str]]:
     """The tables, cycles, plots and recordings in ``out``; ``(paths, skipped: why each missing part is missing)``."""
     files, skipped = [out / "table.md", out / "table.csv", out / "cycles.csv"], []
-    write_text(out / "table.md", markdown(table) + "\n")
+    write_text(out / "table.md", markdown(table, device) + "\n")
     write_csv(out / "table.csv", table)
     write_text(out / "cycles.csv", _cycles_csv(cycles))
     try:
-        from ..bench.common import device_name
         from .plots import write_success_by_category, write_success_vs_time
 
-        write_success_vs_time(table, out / "success_vs_time.png", device_name())
+        write_success_vs_time(table, out / "success_vs_time.png", device)
         write_success_by_category(category_rates(cycles, [m.name for m in config.methods]), out / "success_by_category.png")
         files += [out / "success_vs_time.png", out / "success_by_category.png"]
     except ImportError as e:

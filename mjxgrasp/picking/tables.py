@@ -91,11 +91,12 @@ def _ms(row: Row) -> str:
 HEADERS = ["method", "cycles", "top-1 [95% CI]", "top-3 [95% CI]", "ms per cycle: median (IQR)", "paper"]
 
 
-def markdown(table: list[Row]) -> str:
-    """The rows as a Markdown table."""
+def markdown(table: list[Row], device: str | None = None) -> str:
+    """The rows as a Markdown table; ``device``: named in the time column's header."""
     from ..report import markdown_table
 
-    return markdown_table(HEADERS, [[r.method, f"{r.cycles:,}", _rate(r.top1, r.cycles, r.top1_interval),
+    headers = HEADERS[:4] + [HEADERS[4] + (f", {device}" if device else "")] + HEADERS[5:]
+    return markdown_table(headers, [[r.method, f"{r.cycles:,}", _rate(r.top1, r.cycles, r.top1_interval),
                                  _rate(r.top3, r.cycles, r.top3_interval), _ms(r), r.paper or "-"] for r in table])
 
 
