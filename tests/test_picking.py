@@ -44,7 +44,7 @@ def _by(result, method):
 
 def test_oracle_is_a_ceiling_and_random_a_floor(fresh):
     heuristics = [m.name for m in load_picking_config(small()).methods if m.kind == "suction"]
-    oracle, random = _by(fresh, "oracle"), _by(fresh, "uniform random")
+    oracle = _by(fresh, "oracle")
     assert sorted(oracle) == [7, 8, 9]
     for name in heuristics + ["uniform random"]:
         for tray, cycle in _by(fresh, name).items():
@@ -101,6 +101,8 @@ def test_the_folder_holds_tables_and_cycles(fresh):
     assert len(lines) == 1 + 3 * len(SMALL["methods"])
     summary = json.loads((folder / "summary.json").read_text())
     assert summary["cycles"] == 12 and summary["device"] and summary["config"]["protocol"] == "fresh"
+    attempts = sum(len(c.attempts) for c in fresh.cycles if c.method != "oracle")
+    assert 0 < summary["trials"] <= attempts + sum(c.candidates for c in fresh.cycles if c.method == "oracle")
 
 
 def test_clearing_a_tray_takes_the_held_object_out(tmp_path):

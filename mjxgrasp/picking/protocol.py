@@ -158,6 +158,7 @@ class _Run:
         self.states: dict[StateKey, _State] = {}
         self.trials: dict[tuple, tuple] = {}          # (StateKey, pose key) -> Attempt fields but the rank
         self.journal = None                           # called with each step's cycles (a checkpoint)
+        self.simulated = 0                            # trials run (after the sharing)
         self.trays = {m.name: [] for m in methods}
 
     # ---- scheduling -------------------------------------------------------------------------
@@ -298,6 +299,7 @@ class _Run:
                 plans.append(plan_trials(self.states[key].scene, grasps, self.gripper, self.trial))   # JAX: here
                 owners.append((self.states[key], [p for p, _ in chunk]))
         tasks = [(plan.shared, args) for plan in plans for args in plan.block_args]
+        self.simulated += sum(len(plan.rows) for plan in plans)
         if not tasks:
             parts = []
         elif self.pool is not None:
@@ -385,7 +387,7 @@ def fail_scenes(config: PickingConfig, trays) -> None:
 
 
 def run_cycles(config: PickingConfig, methods: list[Method], gripper, *, pool=None, parallel: int = 16,
-               progress=lambda n: None, done=(), journal=None) -> tuple[list[Cycle], list[tuple]]:
+               progress=lambda n: None, done=(), journal=None) -> tuple[list[Cycle], list[tuple], int]:
     """Run the protocol (module docstring) for every method: scenes and trials in ``pool`` (a
     process pool, or None: in this process), up to ``parallel`` trays of every method at a time;
     ``progress(k)`` after every k cycles.
@@ -396,12 +398,13 @@ def run_cycles(config: PickingConfig, methods: list[Method], gripper, *, pool=No
       journal: called with each step's new cycles before the run goes on (a checkpoint).
 
     Returns:
-      ``(cycles, samples)``: every method's first ``config.cycles`` cycles (method, then tray and
-      step order) and ``(cycle, view, candidates)`` of its first ``config.recordings``.
+      ``(cycles, samples, trials)``: every method's first ``config.cycles`` cycles (method, then
+      tray and step order), ``(cycle, view, candidates)`` of its first ``config.recordings``, and
+      the number of trials this call simulated (each distinct pose of a state once).
     """
     run = _Run(config, methods, gripper, pool, progress)
     run.replay(done)
     run.journal = journal
     while run.step(parallel):
         pass
-    return run.cycles(), run.recorded()
+    return run.cycles(), run.recorded(), run.simulated

@@ -11,7 +11,8 @@ The folder gets:
   JSON line each, flushed to disk after each step): a killed run goes on from there with
   ``resume=True`` (``--resume``) and gives the results of an uninterrupted one;
 - ``summary.json``: the expanded config, the device that ran the methods (JAX's default), the
-  CPU and workers that ran the trials, package versions, seconds, and what was skipped.
+  CPU and workers that ran the trials, package versions, seconds, the trials simulated (after
+  the sharing of identical grasps) and what was skipped.
 """
 
 from __future__ import annotations
@@ -149,7 +150,7 @@ def evaluate_picking(config, out, *, workers: int | None = None, parallel: int |
     try:
         methods = make_methods(config, gripper)
         with bar(config.cycles * len(methods), "cycles") as pbar:
-            cycles, samples = run_cycles(config, methods, gripper, pool=pool, parallel=parallel,
+            cycles, samples, trials = run_cycles(config, methods, gripper, pool=pool, parallel=parallel,
                                          progress=pbar.update if progress else (lambda n: None), done=done,
                                          journal=_appender(out / "cycles.jsonl"))
     finally:
@@ -160,7 +161,7 @@ def evaluate_picking(config, out, *, workers: int | None = None, parallel: int |
     environment = _environment(workers)
     files, skipped = _write(out, config, table, cycles, samples, gripper, environment["device"])
     summary = {"config": config.to_dict(), **environment, "seconds": seconds, "cycles": len(cycles),
-               "resumed_cycles": len(done),
+               "resumed_cycles": len(done), "trials": trials,
                "trays_in_flight": parallel, "skipped": skipped}
     write_json(out / "summary.json", summary)
     return PickingResult(table, cycles, summary, files + [out / "config.json", out / "cycles.jsonl", out / "summary.json"])
