@@ -203,3 +203,17 @@ def test_the_command_line_names_bad_input(tmp_path, capsys):
     assert main(["picking", "no-such-preset", "--out", str(tmp_path / "out")]) == 2
     assert "a TOML file or one of the presets ['jaw', 'suction', 'suction-quick']" in capsys.readouterr().err
     assert sorted(PRESETS) == ["jaw", "suction", "suction-quick"]
+
+
+def test_sampled_cycles_are_recorded_with_their_attempts(tmp_path):
+    from rrd_reading import read_recording
+
+    config = small(cycles=1, recordings=1, methods=[{"kind": "suction", "name": "paper"}, {"kind": "oracle"}])
+    result = evaluate_picking(config, tmp_path, workers=1, progress=False)
+    paths = sorted((tmp_path / "recordings").glob("*.rrd"))
+    assert [p.name for p in paths] == ["oracle_tray7_step0.rrd", "paper_tray7_step0.rrd"]
+    data, views = read_recording(paths[1])
+    attempts = result.cycles[0].attempts
+    labels = data["/world/attempts"]["Arrows3D:labels"][1]
+    assert len(labels) == len(attempts) and str(labels[-1]).endswith("held")
+    assert "/world/camera/image/depth" in data and "/world/trials/0/plots/seal_gap" in data
