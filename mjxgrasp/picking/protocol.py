@@ -328,8 +328,8 @@ class _Run:
             for i, state, grasps in todo:
                 attempts[i].append(Attempt(rank, *self._result(state, grasps, rank)))
         oracles = [i for i, (m, _, _) in enumerate(plain) if m.spec.kind == "oracle"]
-        for i in oracles:
-            attempts[i] = self._oracle(plain[i][1], plain[i][2])
+        for i, picked in zip(oracles, self._oracle_picks([plain[i][1:] for i in oracles])):
+            attempts[i] = picked
         cycles = []
         for (m, tray, key), (_, state, grasps), tried in zip(slots, plain, attempts):
             cycles.append(Cycle(m.name, tray.seed, len(tray.cycles), key.removed, len(state.scene.objects), len(grasps),
@@ -337,17 +337,26 @@ class _Run:
                                 tuple(tried)))
         return cycles
 
-    def _oracle(self, state: _State, pool: GraspSet) -> list[Attempt]:
-        """The oracle's pick on ``state`` from ``pool`` (module docstring): the first held in pool
-        order among the trials run so far, else the first held after running the rest."""
-        for attempt in range(2):
+    def _oracle_picks(self, items) -> list[list[Attempt]]:
+        """The oracle's pick on each ``(state, pool)`` of ``items`` (module docstring): the first
+        held in pool order among the trials run so far; where there is none, the rest of the pool
+        is run (one batch for all of them) and the first held taken, else its best one's failure."""
+        def held(state, pool):
             results = [self._result(state, pool, r) for r in range(len(pool))]
-            held = [r for r, res in enumerate(results) if res is not None and res[0] == "held"]
-            if held:
-                return [Attempt(held[0], *results[held[0]])]
-            if attempt == 0:
-                self._simulate([(state, pool, r) for r in range(len(pool)) if results[r] is None])
-        return [Attempt(0, *self._result(state, pool, 0))] if len(pool) else []
+            return results, [r for r, res in enumerate(results) if res is not None and res[0] == "held"]
+
+        missing = []
+        for state, pool in items:
+            results, rows = held(state, pool)
+            if not rows:
+                missing += [(state, pool, r) for r, res in enumerate(results) if res is None]
+        self._simulate(missing)
+        picks = []
+        for state, pool in items:
+            results, rows = held(state, pool)
+            picks.append([Attempt(rows[0], *results[rows[0]])] if rows else
+                         [Attempt(0, *results[0])] if len(pool) else [])
+        return picks
 
     def recorded(self) -> list[tuple]:
         """``(cycle, view, candidates)`` of every method's first ``config.recordings`` cycles, their
