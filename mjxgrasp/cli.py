@@ -654,11 +654,11 @@ def build_parser() -> argparse.ArgumentParser:
                                              "of executed grasps per method, with intervals")
     picking.add_argument("config", help=f"a TOML config (mjxgrasp.picking.config) or a preset: "
                                         f"{', '.join(sorted(_picking_presets()))}")
-    picking.add_argument("--out", dest="picking_out", required=True, help="the results folder")
-    picking.add_argument("--cycles", type=int, default=None, help="cycles per method instead of the config's")
-    picking.add_argument("--workers", dest="picking_workers", type=int, default=None,
+    picking.add_argument("--out", dest="picking_out", metavar="DIR", required=True, help="the results folder")
+    picking.add_argument("--cycles", type=int, metavar="N", default=None, help="cycles per method instead of the config's")
+    picking.add_argument("--workers", dest="picking_workers", metavar="N", type=int, default=None,
                          help="MuJoCo C processes for the scenes and trials (default every core)")
-    picking.add_argument("--parallel", type=int, default=None,
+    picking.add_argument("--parallel", type=int, metavar="N", default=None,
                          help="trays of every method in flight at a time (default 4 per worker; results do not "
                               "depend on it)")
     picking.add_argument("--resume", action="store_true", help="go on with the interrupted run in --out (same config)")
