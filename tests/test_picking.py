@@ -89,7 +89,12 @@ def test_a_killed_run_resumes_to_the_same_results(fresh, tmp_path):
     assert resumed.summary["resumed_cycles"] == methods
     assert outcome_of(resumed.cycles) == outcome_of(fresh.cycles)
     with pytest.raises(ValueError, match=r"^config: .*another config"):
-        evaluate_picking(small(cycles=4), run, workers=1, progress=False, resume=True)
+        evaluate_picking(small(candidates=4), run, workers=1, progress=False, resume=True)
+    with pytest.raises(ValueError, match=r"^config: .*only more cycles"):
+        evaluate_picking(small(cycles=2), run, workers=1, progress=False, resume=True)
+    longer = evaluate_picking(small(cycles=4), run, workers=1, progress=False, resume=True)
+    assert outcome_of([c for c in longer.cycles if c.tray < 10]) == outcome_of(fresh.cycles)
+    assert sorted(c.tray for c in longer.cycles if c.method == "paper") == [7, 8, 9, 10]
 
 
 def test_the_folder_holds_tables_and_cycles(fresh):

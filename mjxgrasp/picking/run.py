@@ -9,7 +9,8 @@ The folder gets:
 - ``recordings/*.rrd``: the sampled cycles (with rerun-sdk installed; config ``recordings``);
 - ``config.json`` and ``cycles.jsonl``: the expanded config and every cycle as it finished (one
   JSON line each, flushed to disk after each step): a killed run goes on from there with
-  ``resume=True`` (``--resume``) and gives the results of an uninterrupted one;
+  ``resume=True`` (``--resume``) and gives the results of an uninterrupted one; resumed with more
+  ``cycles`` (``--cycles N``), a finished run goes on to them (the first cycles stay as they were);
 - ``summary.json``: the expanded config, the device that ran the methods (JAX's default), the
   CPU and workers that ran the trials, package versions, seconds, the trials simulated (after
   the sharing of identical grasps) and what was skipped.
@@ -89,8 +90,11 @@ def _checkpoint(out: Path, config: PickingConfig, resume: bool) -> list:
         return []
     if not journal.exists() or not saved.exists():
         fail("resume", f"a folder with a run's config.json and cycles.jsonl in {str(out)!r}", "none there")
-    if json.loads(saved.read_text()) != expanded:
-        fail("config", f"the config of the run in {str(out)!r} (its config.json)", "another config")
+    before = json.loads(saved.read_text())
+    if {**before, "cycles": None} != {**expanded, "cycles": None} or expanded["cycles"] < before["cycles"]:
+        fail("config", f"the config of the run in {str(out)!r} (its config.json; only more cycles may be asked for)",
+             "another config")
+    write_json(saved, expanded)                 # more cycles: the run goes on to them
     lines = journal.read_text().split("\n")
     done = []
     for k, line in enumerate(lines):
@@ -128,8 +132,8 @@ def evaluate_picking(config, out, *, workers: int | None = None, parallel: int |
       parallel: trays of every method in flight at a time (default 4 per worker, at least 8);
         the results do not depend on it either.
       progress: a progress bar over the cycles.
-      resume: go on with the interrupted run of the same config in ``out`` (module docstring);
-        without it, a folder that holds a run is refused.
+      resume: go on with the interrupted run of the same config in ``out``, or extend a run to
+        more cycles (module docstring); without it, a folder that holds a run is refused.
     """
     from ..progress import progress as bar
     from ..workers import default_workers, process_pool
