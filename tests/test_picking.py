@@ -222,3 +222,18 @@ def test_sampled_cycles_are_recorded_with_their_attempts(tmp_path):
     labels = data["/world/attempts"]["Arrows3D:labels"][1]
     assert len(labels) == len(attempts) and str(labels[-1]).endswith("held")
     assert "/world/camera/image/depth" in data and "/world/trials/0/plots/seal_gap" in data
+
+
+def test_the_jaw_protocol_clears_a_table_with_box_faces(tmp_path):
+    config = small(protocol="clear", cycles=2, gripper={"kind": "jaw", "preset": "franka"},
+                   scenes={"preset": "packaged_food", "objects": 2, "support": "table", "first_seed": 3},
+                   methods=[{"kind": "boxes"}, {"kind": "random"}, {"kind": "oracle"}])
+    result = evaluate_picking(config, tmp_path, workers=1, progress=False)
+    boxes = [c for c in result.cycles if c.method == "box faces"]
+    assert len(boxes) == 2 and boxes[0].candidates > 0 and np.isfinite(boxes[0].seconds)
+    for c in result.cycles:
+        assert c.objects == (1 if c.removed else 2) and all(a.object < 2 for a in c.attempts)
+        if c.step == 1:      # the tray's second cycle comes after a success that took one item out
+            assert len(c.removed) == 1
+    table = {r.method: r for r in result.table}
+    assert table["oracle"].top1 >= max(table["box faces"].top3, table["uniform random"].top3)
