@@ -38,7 +38,8 @@ from .units import units
 __all__ = ["label"]
 
 
-def _versions() -> dict:
+def package_versions() -> dict:
+    """The installed versions of mjxgrasp and its main packages (None where one is missing)."""
     from importlib.metadata import PackageNotFoundError, version
 
     out = {}
@@ -79,7 +80,7 @@ def _prepare(out: Path, config: JobConfig, resume: bool, overwrite: bool) -> dic
         shutil.rmtree(out / sub, ignore_errors=True)
     manifest_path.unlink(missing_ok=True)
     return {"schema_version": SCHEMA_VERSION, "config": config.to_dict(), "config_hash": config.hash,
-            "versions": _versions(), "machine": f"{platform.node()} {platform.machine()} {platform.processor()}".strip(),
+            "versions": package_versions(), "machine": f"{platform.node()} {platform.machine()} {platform.processor()}".strip(),
             "devices": _devices(),
             "units": {}, "failed": {}}
 

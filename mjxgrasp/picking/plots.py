@@ -7,7 +7,7 @@ import numpy as np
 
 from ..datasets.agreement import wilson
 from ..files import atomic_path
-from ..review.plots import _pyplot
+from ..review.plots import pyplot
 
 __all__ = ["write_success_vs_time", "write_success_by_category"]
 
@@ -22,7 +22,7 @@ def write_success_vs_time(table, path, device: str) -> None:
     """Top-1 (filled) and top-3 (open) success with their 95% intervals against the median
     processing time per cycle (log axis; the interquartile range as horizontal bars), one colour per
     method; methods without image processing (random, oracle) drawn as horizontal lines."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(8, 5))
     colours = plt.cm.tab20(np.linspace(0, 1, max(len(table), 2)))
     timed = [r.ms_median for r in table if np.isfinite(r.ms_median)]
@@ -52,7 +52,7 @@ def write_success_vs_time(table, path, device: str) -> None:
 def write_success_by_category(rates: dict, path) -> None:
     """Grouped bars: each method's top-1 success per object category (the object of the cycle's
     first attempt), with 95% Wilson intervals."""
-    plt = _pyplot()
+    plt = pyplot()
     methods = list(rates)
     categories = sorted({c for r in rates.values() for c in r})
     fig, ax = plt.subplots(figsize=(max(8, 0.9 * len(categories) * max(1, len(methods)) ** 0.5), 5))

@@ -35,6 +35,7 @@ import numpy as np
 from .._checks import fail
 from ..grasps import GraspSet
 from ..outcomes import LABELS, REASONS
+from ..trials.mujoco_engine import finish_trials, plan_trials, run_plan_block
 from .config import PickingConfig
 from .methods import Method, View
 
@@ -135,6 +136,11 @@ class _Tray:
 def _pose_key(grasps: GraspSet, row: int) -> tuple:
     q = np.round(np.concatenate([grasps.position[row], grasps.rotation[row].ravel()]) / POSE_QUANTUM)
     return tuple(q.astype(np.int64).tolist())
+
+
+def _local(parent: _State, key: StateKey) -> int:
+    """The index in ``parent``'s scene of the tray object that ``key`` took out last."""
+    return int(np.flatnonzero(parent.kept == key.removed[-1])[0])
 
 
 def _build_state(task):
@@ -239,12 +245,11 @@ class _Run:
         return self.states[key]
 
     def _build_task(self, key: StateKey, parent: "_State | None") -> tuple:
-        local = None if parent is None else int(np.flatnonzero(parent.kept == key.removed[-1])[0])
+        local = None if parent is None else _local(parent, key)
         return (self.config.scenes, key, None if parent is None else parent.scene, local, self.config.noise)
 
     def _add_state(self, key: StateKey, parent, scene, frame) -> None:
-        kept = np.arange(len(scene.objects)) if parent is None else np.delete(
-            parent.kept, int(np.flatnonzero(parent.kept == key.removed[-1])[0]))
+        kept = np.arange(len(scene.objects)) if parent is None else np.delete(parent.kept, _local(parent, key))
         self.states[key] = _State(key, scene, kept, self._view(frame, scene, key))
 
     def _view(self, frame, scene, key: StateKey) -> View:
@@ -288,8 +293,6 @@ class _Run:
             pose = _pose_key(grasps, row)
             if (state.key, pose) not in self.trials:
                 groups.setdefault(state.key, {}).setdefault(pose, (grasps, row))
-        from ..trials.mujoco_engine import finish_trials, plan_trials, run_plan_block
-
         plans, owners = [], []
         for key, poses in groups.items():
             items = list(poses.items())

@@ -66,10 +66,10 @@ def _environment(workers: int) -> dict:
     import platform
 
     from ..bench.common import cpu_name, device_name
-    from ..jobs.run import _versions
+    from ..jobs.run import package_versions
 
     return {"device": device_name(), "cpu": f"{cpu_name() or platform.processor() or 'unknown'}, {os.cpu_count()} cores",
-            "trial_workers": workers, "versions": _versions()}
+            "trial_workers": workers, "versions": package_versions()}
 
 
 def _checkpoint(out: Path, config: PickingConfig, resume: bool) -> list:
@@ -139,8 +139,6 @@ def evaluate_picking(config, out, *, workers: int | None = None, parallel: int |
     from ..workers import default_workers, process_pool
 
     config = load_picking_config(config)
-    if not isinstance(config, PickingConfig):
-        fail("config", "a PickingConfig", type(config).__name__)
     workers = default_workers() if workers is None else int_at_least("workers", workers, 1)
     parallel = max(8, 4 * workers) if parallel is None else int_at_least("parallel", parallel, 1)
     out = Path(out)

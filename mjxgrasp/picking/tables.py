@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..datasets.agreement import wilson
+from ..files import write_text
 from .config import PAPER_SETTINGS, MethodSpec
 from .protocol import Cycle
 
@@ -109,8 +110,7 @@ def write_csv(path, table: list[Row]) -> None:
     for r in table:
         w.writerow([r.method, r.cycles, r.top1, r.top1 / max(r.cycles, 1), *r.top1_interval, r.top3,
                     r.top3 / max(r.cycles, 1), *r.top3_interval, r.ms_median, r.ms_p25, r.ms_p75, r.paper])
-    with open(path, "w", newline="") as f:
-        f.write(buf.getvalue())
+    write_text(path, buf.getvalue())
 
 
 def category_rates(cycles: list[Cycle], names) -> dict[str, dict[str, tuple[int, int]]]:

@@ -23,7 +23,7 @@ import numpy as np
 
 from ..log.review import LABEL_ORDER, OUTCOME_COLORS
 
-__all__ = ["engine_agreement_numbers", "held_by_object_numbers", "held_by_score_numbers", "label_mix_numbers", "outcome_name",
+__all__ = ["pyplot", "engine_agreement_numbers", "held_by_object_numbers", "held_by_score_numbers", "label_mix_numbers", "outcome_name",
            "robustness_numbers", "write_plots"]
 
 SCORE_BINS = 5
@@ -94,7 +94,7 @@ def engine_agreement_numbers(table, other) -> dict:
     return {k: (n, k_same / n) for k, (n, k_same) in groups.items()}
 
 
-def _pyplot():
+def pyplot():
     """matplotlib's pyplot on the Agg backend (files only), or an ImportError saying what to install."""
     try:
         import matplotlib
@@ -112,7 +112,7 @@ def write_reliability(calibration: dict, path) -> None:
     model and the rows per bin, as a PNG at ``path``."""
     from ..files import atomic_path
 
-    plt = _pyplot()
+    plt = pyplot()
     count = np.asarray(calibration["count"])
     used = count > 0
     fig, ax = plt.subplots(figsize=(4.5, 4))
@@ -135,7 +135,7 @@ def write_plots(dataset, folder=None, *, against=None) -> dict:
     """Draw the plots of ``dataset`` (:class:`mjxgrasp.Dataset`) as PNG files in ``folder`` (default
     ``<dataset>/plots``), with ``engine_agreement`` where ``against`` is another dataset of the same
     config; returns {plot name: (numbers, path)}."""
-    plt = _pyplot()
+    plt = pyplot()
     from ..files import atomic_path
 
     folder = Path(dataset.path / "plots" if folder is None else folder)

@@ -334,10 +334,10 @@ def run_trials(scene: Scene, grasps: GraspSet, gripper, config: TrialConfig | No
       end or the drop), ``peak_force`` (N, largest sum of normal forces between gripper and
       object, ``mj_contactForce``), ``final_pose`` (object position and quaternion at the end).
     """
-    if isinstance(workers, bool) or not isinstance(workers, (int, np.integer, type(None))) or (
-            workers is not None and workers < 1):
+    if workers is None:
+        workers = default_workers()
+    if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
         fail("workers", "None or an integer >= 1", repr(workers))
-    workers = default_workers() if workers is None else int(workers)
     plan = plan_trials(scene, grasps, gripper, config, object_index=object_index, scales=scales, record=record,
                        blocks_at_least=workers)
     if not plan.blocks:
