@@ -248,12 +248,24 @@ class SuctionCup:
       evacuation_time: seconds for the vacuum pull to rise (linearly) from 0 to
         ``vacuum * area`` once the lip has sealed: the ejector evacuating the cup, tens of
         milliseconds for a small cup (> 0; not part of the MJCF, used by the trial engines).
+      max_tilt: radians the bellows lets the lip tilt against the tool axis (the cup's
+        angle compensation). Default (None): ``atan(lip_travel / radius)``, the tilt at which
+        one side of the lip ring has used the whole stroke while the opposite side is relaxed
+        (26.6 degrees for this cup); 0 gives a rigid lip (no tilt joints: the cup before the bellows could tilt).
+      max_stretch: largest relative stretch of one perimeter spring of the lip ring (the
+        segment between two neighbouring rim points, :mod:`mjxgrasp.trials.seal_model`) that
+        still seals: 0.1 lets the elastomer lip span a step of about 0.46 segment lengths
+        (1.8 mm on the 16-point ring of this cup) and no more.
 
     MJCF (:meth:`mjcf`): the wrist body carries the tool shaft (a capsule on the approach
     axis, half the cup's radius, up to ``column_height`` behind the lip) and the cup body
     ``<name>_cup``, which slides along the approach axis on ``<name>_lip_slide`` (range
     ``[-lip_travel, 0]``, 0 = relaxed, with stiff end stops) held by a spring of
-    ``lip_stiffness`` and damped near critically: the lip's compliance is a joint, not a soft contact, so the contact
+    ``lip_stiffness`` and damped near critically, and (unless ``max_tilt`` is 0) tilts about
+    the lip face's centre on two hinges across the axis, ``<name>_lip_tilt_x`` and
+    ``<name>_lip_tilt_y`` (range ``[-max_tilt, max_tilt]``, held by
+    :attr:`tilt_stiffness` and damped near critically): the bellows conforms to a surface
+    the lip meets at an angle. The lip's compliance is a joint, not a soft contact, so the contact
     itself stays stiff (no sinking: priority 1 gives its contacts the lip's solref 4 ms,
     solimp 0.95-0.99 and friction 1, as :class:`ParallelJaw`'s pads) and the compression
     is a state that the vacuum model and the labels can read (sensor
@@ -273,11 +285,18 @@ class SuctionCup:
     lip_stiffness: float = 1000.0
     mass: float = 0.3
     evacuation_time: float = 0.05
+    max_tilt: float | None = None
+    max_stretch: float = 0.1
 
     def __post_init__(self):
         for name in ("diameter", "vacuum", "lip_tolerance", "column_height", "cup_length", "lip_travel",
-                     "lip_stiffness", "mass", "evacuation_time"):
+                     "lip_stiffness", "mass", "evacuation_time", "max_stretch"):
             object.__setattr__(self, name, positive_number(name, getattr(self, name)))
+        if self.max_tilt is not None:
+            tilt = self.max_tilt
+            if isinstance(tilt, bool) or not isinstance(tilt, numbers.Real) or not 0 <= tilt < math.pi / 2:
+                fail("max_tilt", "None or an angle in radians in [0, pi/2)", repr(tilt))
+            object.__setattr__(self, "max_tilt", float(tilt))
         if self.cup_length >= self.column_height:
             fail("cup_length", f"less than column_height = {self.column_height:g} m", repr(self.cup_length))
         if self.lip_travel >= self.cup_length:
@@ -298,6 +317,18 @@ class SuctionCup:
         """Largest normal pull in newtons the vacuum can hold: ``vacuum * area``."""
         return self.vacuum * self.area
 
+    @property
+    def tilt_limit(self) -> float:
+        """Radians the lip can tilt: ``max_tilt``, or ``atan(lip_travel / radius)`` where it is None."""
+        return math.atan2(self.lip_travel, self.radius) if self.max_tilt is None else self.max_tilt
+
+    @property
+    def tilt_stiffness(self) -> float:
+        """The bellows' stiffness against tilting the lip, N m / rad: a ring of axial springs of
+        total stiffness ``lip_stiffness`` at the lip radius resists a tilt ``theta`` with the moment
+        ``lip_stiffness * radius**2 / 2 * theta`` (each spring compressed by ``r cos(phi) theta``)."""
+        return 0.5 * self.lip_stiffness * self.radius ** 2
+
     # Mass of the moving cup (kg), its axial damping ratio.
     _CUP_MASS = 0.01
     _LIP_DAMPING_RATIO = 1.0
@@ -305,6 +336,9 @@ class SuctionCup:
     # damped). MuJoCo's default limit (20 ms on the 10 g cup) let a lifted load pull the cup
     # several mm past its stop, and objects rocked off the lip.
     _STOP_SOLREF = (0.004, 1.0)
+    # Rotor inertia added to each tilt hinge (kg m^2), about the cup's own (1.6e-6): keeps the
+    # stiff, light hinge well inside the 2 ms step's stability (natural period ~70 ms).
+    _TILT_ARMATURE = 4e-6
 
     def mjcf(self, name: str = "gripper", *, pos=(0.0, 0.0, 0.3), quat=(0.0, 1.0, 0.0, 0.0)) -> MjcfFragment:
         """The cup's MJCF fragment.
@@ -342,6 +376,7 @@ class SuctionCup:
             f'  <body name="{name}_cup" gravcomp="1">',
             f'    <joint name="{name}_lip_slide" type="slide" axis="0 0 1" range="{_v(-self.lip_travel, 0)}" '
             f'stiffness="{_f(k)}" springref="0" damping="{_f(damping)}" solreflimit="{_v(*self._STOP_SOLREF)}"/>',
+            *self._tilt_joints(name),
             f'    <geom name="{name}_lip" class="{name}_cup" mesh="{name}_cup" mass="{_f(self._CUP_MASS)}"/>',
             f'    <site name="{name}_lip" type="cylinder" size="{_v(r, 0.0005)}" rgba="0.2 0.4 0.9 0.5" group="4"/>',
             "  </body>",
@@ -363,6 +398,22 @@ class SuctionCup:
             sensor=f'<jointpos name="{name}_lip_compression" joint="{name}_lip_slide"/>',
             names=names,
         )
+
+    def _tilt_joints(self, name: str) -> list[str]:
+        """The lip's two tilt hinges (none for a rigid lip): about x and y through the lip face's
+        centre, damped near critically for the cup's inertia about that point (a 16-gon prism of
+        ``_CUP_MASS``: ``m (3 r^2 + L^2) / 12 + m (L / 2)^2``) plus ``_TILT_ARMATURE``."""
+        limit = self.tilt_limit
+        if limit == 0:
+            return []
+        r, L, m = self.radius, self.cup_length, self._CUP_MASS
+        inertia = m * (3 * r * r + L * L) / 12 + m * (L / 2) ** 2 + self._TILT_ARMATURE
+        k = self.tilt_stiffness
+        damping = 2.0 * self._LIP_DAMPING_RATIO * math.sqrt(k * inertia)
+        return [f'    <joint name="{name}_lip_tilt_{axis}" type="hinge" pos="0 0 0" axis="{vec}" '
+                f'range="{_v(-limit, limit)}" stiffness="{_f(k)}" springref="0" damping="{_f(damping)}" '
+                f'armature="{_f(self._TILT_ARMATURE)}" solreflimit="{_v(*self._STOP_SOLREF)}"/>'
+                for axis, vec in (("x", "1 0 0"), ("y", "0 1 0"))]
 
     def standalone_mjcf(self, name: str = "gripper") -> str:
         """A complete model: this cup 0.3 m above a floor, pointing down. Loads in plain MuJoCo."""

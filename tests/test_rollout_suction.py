@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 from trial_helpers import TOP_DOWN, grasps as _grasps
 
@@ -74,18 +76,30 @@ def test_seal_check_edge_small_sphere_and_face():
     assert beside.names == ["invalid: no contact"]
 
 
-def test_tilted_cup_seals_while_the_rim_gap_of_the_tilt_is_within_the_lip_tolerance():
-    """A rigid lip tilted by theta over a flat face leaves 2 r sin(theta) between its low and high
-    rim points: 2.1 mm at 6 degrees seals (tolerance 3 mm), 4.2 mm at 12 degrees does not, however
-    long the lip is pressed on (the seal is tried at every step of the close phase)."""
+def _tilted_labels(cup, degrees):
     box = _scene(mg.Object.box(HALF, mass=0.2))
     labels = []
-    for degrees in (6.0, 12.0):
-        a = np.radians(degrees)
+    for d in degrees:
+        a = np.radians(d)
         tilt = np.array([[1.0, 0.0, 0.0], [0.0, np.cos(a), -np.sin(a)], [0.0, np.sin(a), np.cos(a)]])
-        labels += run_suction_trials(box, _grasps(TOP_CENTRE, tilt @ TOP_DOWN), CUP, CONFIG).names
+        labels += run_suction_trials(box, _grasps(TOP_CENTRE, tilt @ TOP_DOWN), cup, CONFIG).names
+    return labels
+
+
+def test_tilted_rigid_lip_seals_while_the_rim_gap_of_the_tilt_is_within_the_lip_tolerance():
+    """A rigid lip (``max_tilt=0``) tilted by theta over a flat face leaves 2 r sin(theta) between
+    its low and high rim points: 2.1 mm at 6 degrees seals (tolerance 3 mm), 4.2 mm at 12 degrees
+    does not, however long the lip is pressed on (the seal is tried at every step of the close)."""
+    rigid = replace(CUP, max_tilt=0.0)
     assert 2 * CUP.radius * np.sin(np.radians(6.0)) < CUP.lip_tolerance < 2 * CUP.radius * np.sin(np.radians(12.0))
-    assert labels == ["held", "invalid: unsealed"]
+    assert _tilted_labels(rigid, (6.0, 12.0)) == ["held", "invalid: unsealed"]
+
+
+def test_the_bellows_tilts_the_lip_onto_a_face_the_rigid_lip_misses():
+    """The default cup's lip tilts on its bellows (up to 26.6 degrees): at 12 and 20 degrees off
+    the face's normal it turns onto the face and seals; at 45 degrees, past the tilt limit plus
+    the lip's flexion (35 degrees), it does not."""
+    assert _tilted_labels(CUP, (12.0, 20.0, 45.0)) == ["held", "held", "invalid: unsealed"]
 
 
 def test_bitwise_determinism():

@@ -42,11 +42,14 @@ The vacuum (:class:`CupRules`):
 
 - **seal**: at every step of the close at which the cup is not sealed and its lip touches an
   object, the rim rays of :func:`mjxgrasp.trials.vacuum.rim_rays` are cast from the lip site's pose
-  against the true geometry; the cup seals on that object when every rim point finds it first,
-  within the lip tolerance of the lip plane. The seal may form at any step of the press (a
-  pressed bellows conforms: a lip meeting a slightly tilted face first touches on one side, and
-  the engines' contact routines may differ there by a step), and a seal that breaks during the
-  press may form again: what counts is the seal the lift starts with;
+  (the lip tilts on the bellows' hinges) against the true geometry; the cup seals on that
+  object when every rim point finds it first and the ring passes
+  :func:`mjxgrasp.trials.seal_model.ring_seals` (each rim point within the lip tolerance of
+  the lip plane, no perimeter spring stretched past the cup's ``max_stretch``). The seal may
+  form at any step of the press (a pressed bellows conforms: a lip meeting a tilted face
+  first touches on one side and turns onto it, and the engines' contact routines may differ
+  there by a step), and a seal that breaks during the press may form again: what counts is
+  the seal the lift starts with;
 - **pull**: while sealed and commanded closed, ``vacuum * area`` (times the trial's vacuum
   scale, rising linearly over the cup's ``evacuation_time`` from the latest seal) on the object
   at the lip centre towards the cup, with its moment about the object's centre of mass, and the
@@ -65,8 +68,9 @@ friction and its moments by the ring of contact; the vacuum force is the theoret
 force of suction-cup sizing, pressure difference x cup area. Where that model bounds shear and
 moments analytically, this one lets MuJoCo's lip contact carry them (the tests pin the pull
 limit within 10% of dP A / (g + a), and a plate held on its side face, the load all shear, held
-at 0.8 and dropped at 1.5 x mu dP A / (g + a)). Not modelled: pressure-dependent area, leakage
-flow, the bellows' tilt and lateral compliance (the lip is a rigid 16-gon on an axial spring).
+at 0.8 and dropped at 1.5 x mu dP A / (g + a)). The bellows' axial and tilt compliance are
+joints of the cup (:class:`mjxgrasp.SuctionCup`); not modelled: pressure-dependent area,
+leakage flow, the bellows' lateral (shear) compliance and its stiffening under vacuum.
 """
 
 from __future__ import annotations
@@ -81,6 +85,7 @@ from ..outcomes import (COLLISION, NO_CONTACT, NONE, STILL_CLOSING, UNSEALED, UN
                        label_from_quantities, still_closing)
 from .protocol import TrialConfig, gripper_command
 from .model import PAD_LEFT, PAD_LIP, PAD_RIGHT
+from .seal_model import ring_seals
 
 __all__ = ["MAX_OBJECT_SPEED", "Controls", "CupRules", "JawRules", "Observation", "PullKinematics", "Schedule",
            "TrialState", "gripper_rules", "initial_state", "outcome_fields", "risen", "update"]
@@ -283,7 +288,7 @@ class CupRules:
         trying = ok & ~state.sealed & closed & (step_end <= schedule.end_close) & xp.any(lip > 0, axis=1)
         obj = xp.where(trying, xp.argmax(lip, axis=1), state.obj).astype(np.int32)
         g = gaps(obj, trying | (ok & state.sealed))
-        seals = trying & xp.all(xp.abs(g) <= tol, axis=1)
+        seals = trying & ring_seals(g, self.gripper, xp)
         leaking = ok & state.sealed & xp.any(g > tol, axis=1)
         leak_since = xp.where(leaking, xp.where(state.leak_since < 0, step_end, state.leak_since), -1).astype(np.int32)
         broke = leaking & (step_end - leak_since + 1 >= c.leak_window_steps)
