@@ -47,6 +47,11 @@ the caller's mask, at observed pixels whose ``A x A`` window is at least 90% obs
 **Approach.** Each candidate's normal is refitted as the plane through the smoothed
 surface under the cup's footprint (:func:`footprint_normal`); approach = -normal.
 
+**Approach cone (optional).** Given a support plane's normal ``n_s`` (towards the camera)
+and a largest tilt ``theta``, a candidate whose normal makes more than ``theta`` with
+``n_s`` is dropped before ray casting and pruning (side grasps on container walls and on
+objects' flanks, which a robot reaching from above cannot take).
+
 **Ray-casting rejection.** The cup (radius ``r``) is placed on the candidate's point with
 its axis along the normal. For each of ``n_rim`` rim points a ray is marched along
 ``-n`` from ``+tol`` to ``-tol`` (``tol`` = lip tolerance) against the smoothed depth
@@ -369,9 +374,9 @@ def prune_by_distance(positions: jax.Array, valid: jax.Array, min_distance) -> j
 
 
 def suction_image(depth: jax.Array, intrinsics: jax.Array, mask: jax.Array, params: SuctionParams,
-                  *, A: int = 5, T: int = 5, normal_window: int = 7, max_candidates: int = 256,
-                  top_k: int = 32, ray_check_enabled: bool = True, prune: bool = True,
-                  with_maps: bool = False) -> SuctionResult:
+                  cone: jax.Array | None = None, *, A: int = 5, T: int = 5, normal_window: int = 7,
+                  max_candidates: int = 256, top_k: int = 32, ray_check_enabled: bool = True,
+                  prune: bool = True, with_maps: bool = False) -> SuctionResult:
     """The whole suction heuristic on one depth image.
 
     Args:
@@ -379,6 +384,9 @@ def suction_image(depth: jax.Array, intrinsics: jax.Array, mask: jax.Array, para
       intrinsics: (4,) float32 ``(fx, fy, cx, cy)``.
       mask: (H, W) bool, pixels allowed to hold a grasp (e.g. object pixels).
       params: traced :class:`SuctionParams`.
+      cone: optional (4,) float32 approach cone ``(n_s, cos(theta))``: the support's unit
+        normal (camera frame, towards the camera) and the cosine of the largest tilt of a
+        candidate's normal from it (module docstring); None: no cone.
       A, T, normal_window, max_candidates, top_k, ray_check_enabled, prune, with_maps:
         static (each combination compiles once per image shape).
 
@@ -405,6 +413,8 @@ def suction_image(depth: jax.Array, intrinsics: jax.Array, mask: jax.Array, para
     nrm = jax.vmap(footprint_normal, in_axes=(0, 0, None, None, None))(
         pos, normals[row, col], surface, intrinsics, params.cup_radius)
 
+    if cone is not None:
+        valid = valid & (nrm @ cone[:3] >= cone[3])
     if ray_check_enabled:
         usable = density >= RIM_OBSERVED_FRACTION
         ok = jax.vmap(ray_check, in_axes=(0, 0, None, None, None, None))(
@@ -429,10 +439,11 @@ STATIC_ARGS = ("A", "T", "normal_window", "max_candidates", "top_k", "ray_check_
 @functools.partial(jax.jit, static_argnames=STATIC_ARGS)
 @full_precision
 def suction_batch(depth: jax.Array, intrinsics: jax.Array, mask: jax.Array, params: SuctionParams,
-                  *, A: int = 5, T: int = 5, normal_window: int = 7, max_candidates: int = 256,
-                  top_k: int = 32, ray_check_enabled: bool = True, prune: bool = True,
-                  with_maps: bool = False) -> SuctionResult:
-    """:func:`suction_image` vmapped over a batch: (B, H, W), (B, 4), (B, H, W) -> (B, ...) results.
+                  cones: jax.Array | None = None, *, A: int = 5, T: int = 5, normal_window: int = 7,
+                  max_candidates: int = 256, top_k: int = 32, ray_check_enabled: bool = True,
+                  prune: bool = True, with_maps: bool = False) -> SuctionResult:
+    """:func:`suction_image` vmapped over a batch: (B, H, W), (B, 4), (B, H, W) [, (B, 4) cones]
+    -> (B, ...) results.
 
     ``params`` is shared by the batch; the keywords are static, as in :func:`suction_image`.
     Matrix products run at full float32 precision, on GPUs too (:func:`~.precision.full_precision`).
@@ -440,4 +451,6 @@ def suction_batch(depth: jax.Array, intrinsics: jax.Array, mask: jax.Array, para
     single = functools.partial(
         suction_image, A=A, T=T, normal_window=normal_window, max_candidates=max_candidates,
         top_k=top_k, ray_check_enabled=ray_check_enabled, prune=prune, with_maps=with_maps)
-    return jax.vmap(single, in_axes=(0, 0, 0, None))(depth, intrinsics, mask, params)
+    if cones is None:
+        return jax.vmap(single, in_axes=(0, 0, 0, None))(depth, intrinsics, mask, params)
+    return jax.vmap(single, in_axes=(0, 0, 0, None, 0))(depth, intrinsics, mask, params, cones)

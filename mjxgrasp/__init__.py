@@ -15,7 +15,7 @@ from .world.objects import Object
 from .outcomes import Outcomes
 from .world.scene import Scene
 from .candidates.suction import SuctionDetection, detect_suction, detect_suction_batch, suction_grasps
-from .candidates.support import SupportPlane, fit_support_plane, remove_support
+from .candidates.support import SupportPlane, SupportRemoval, fit_support_plane, remove_support, support_removal
 from .jobs.dataset import Dataset
 from .jobs.run import label
 from .rankers.ranker import Ranker
@@ -24,7 +24,7 @@ from .picking import evaluate_picking
 __version__ = "0.1.0"
 
 __all__ = [
-    "BoxHypotheses", "BoxSet", "Camera", "Dataset", "DepthFrame", "DepthNoise", "GraspSet", "Object", "Outcomes", "ParallelJaw", "Perturbation", "Ranker", "Scene", "SuctionCup", "SuctionDetection", "SupportPlane",
+    "BoxHypotheses", "BoxSet", "Camera", "Dataset", "DepthFrame", "DepthNoise", "GraspSet", "Object", "Outcomes", "ParallelJaw", "Perturbation", "Ranker", "Scene", "SuctionCup", "SuctionDetection", "SupportPlane", "SupportRemoval",
     "box_grasps", "box_hypotheses", "decompose_boxes", "detect_suction", "detect_suction_batch", "evaluate", "evaluate_picking", "fit_support_plane", "frames_from_approach",
-    "label", "remove_support", "suction_grasps",
+    "label", "remove_support", "suction_grasps", "support_removal",
 ]

@@ -26,6 +26,10 @@ def _add_suction_settings(p: argparse.ArgumentParser) -> None:
     g.add_argument("--no-prune", dest="prune", action="store_false", help="keep candidates closer than a cup")
     g.add_argument("--keep-support", dest="remove_support", action="store_false",
                    help="without a mask, allow grasps on the dominant plane (table) too")
+    g.add_argument("--keep-walls", dest="containers", action="store_false",
+                   help="without a mask, remove the support plane only, not a tray's or bin's walls and rims")
+    g.add_argument("--max-tilt", type=float, default=45.0, metavar="DEG",
+                   help="without a mask, drop candidates tilted more than DEG from the support's normal (default 45)")
     p.add_argument("--out", help="write the ranked grasps as JSON")
     p.add_argument("--rrd", help="write a rerun recording (.rrd)")
 
@@ -49,10 +53,13 @@ def _add_trial_settings(p: argparse.ArgumentParser, backend: str) -> None:
 def _detect(frame, args):
     import mjxgrasp as mg
 
+    support = None
     if args.remove_support and frame.mask is None:
-        frame = mg.remove_support(frame)
+        removal = mg.support_removal(frame, containers=args.containers)
+        frame, support = removal.frame, removal.plane
     det = mg.detect_suction(frame, mg.SuctionCup(diameter=args.cup_diameter), A=args.A, c=args.c, T=args.T,
-                            ray_check=args.ray_check, prune=args.prune, top_k=args.top_k)
+                            ray_check=args.ray_check, prune=args.prune, top_k=args.top_k, support=support,
+                            max_tilt=np.radians(args.max_tilt))
     return frame, det
 
 
@@ -94,6 +101,8 @@ def _check_args(args) -> None:
         path = getattr(args, name, None)
         if path is not None:
             check_output_path(f"--{name}", path)
+    if not 0 < getattr(args, "max_tilt", 45.0) <= 90:
+        fail("--max-tilt", "degrees in (0, 90]", repr(args.max_tilt))
     if not hasattr(args, "backend"):
         return
     backend = _backend(args)
@@ -257,9 +266,11 @@ def _cmd_evaluate(args) -> None:
     elif args.gripper != "suction":
         raise ValueError(f"--gripper: expected suction with --source suction, got {args.gripper}")
     else:
-        grasps = scene_suction_grasps(scene, gripper, args.n, seed=args.seed, prune=args.prune)
+        grasps = scene_suction_grasps(scene, gripper, args.n, seed=args.seed, prune=args.prune,
+                                      segmentation=args.segmentation)
+        masked = "" if args.segmentation else "; no segmentation: support and container removed"
         print(f"packaged food on a {scene.support} (seed {args.seed}): {len(grasps)} suction candidates "
-              f"(asked for {args.n}{', pruned by cup diameter' if args.prune else ''})")
+              f"(asked for {args.n}{', pruned by cup diameter' if args.prune else ''}{masked})")
     out = _label(scene, grasps, gripper, args)
     if args.out:                                   # the grasps with their labels, readable by labelled.load_labelled
         from .labelled import write_labelled
@@ -600,6 +611,9 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--cup-diameter", type=float, default=0.02, help="suction cup diameter in metres")
     evaluate.add_argument("--prune", action="store_true",
                           help="one candidate per cup diameter (the seed's pruning; few candidates)")
+    evaluate.add_argument("--no-segmentation", dest="segmentation", action="store_false",
+                          help="suction: no instance masks; the support, a tray's or bin's walls and side grasps "
+                               "are removed as a robot without an object detector does (mg.support_removal)")
     evaluate.add_argument("--out", help="write the outcomes as JSON")
     evaluate.add_argument("--rrd", help="write a rerun recording: scene, labelled grasps, recorded trials")
     _add_trial_settings(evaluate, backend="auto")

@@ -15,6 +15,7 @@ from ..devices import device_memory
 from ..grasps import GraspSet, frames_from_approach
 from ..grippers import SuctionCup
 from ..kernels import suction as ks
+from .support import DEFAULT_MAX_TILT, SupportPlane
 
 __all__ = ["SuctionDetection", "scene_suction_grasps", "detect_suction", "detect_suction_batch", "suction_grasps",
            "MAX_A", "kernel_bytes", "memory_budget"]
@@ -161,15 +162,34 @@ def _to_grasps(res, frame: DepthFrame, b: int | None) -> GraspSet:
                     frame="camera" if pose is None else "world")
 
 
+def _approach_cones(supports, n: int, max_tilt) -> np.ndarray | None:
+    """(n, 4) float32 approach cones ``(normal, cos(max_tilt))`` of the frames' support planes
+    (``(0, 0, 0, -1)``, no cone, for a frame without one), or None where no frame has one."""
+    if supports is None:
+        return None
+    supports = list(supports)
+    if len(supports) != n or not all(p is None or isinstance(p, SupportPlane) for p in supports):
+        fail("supports", f"{n} SupportPlane or None, one per frame", [type(p).__name__ for p in supports])
+    if isinstance(max_tilt, bool) or not isinstance(max_tilt, numbers.Real) or not 0 < max_tilt <= np.pi / 2:
+        fail("max_tilt", "an angle in radians in (0, pi/2]", repr(max_tilt))
+    if all(p is None for p in supports):
+        return None
+    return np.array([(0.0, 0.0, 0.0, -1.0) if p is None else (*p.normal, np.cos(max_tilt)) for p in supports],
+                    np.float32)
+
+
 def detect_suction_batch(frames: Sequence[DepthFrame], cup: SuctionCup = SuctionCup(), *, A: int = 5,
                          c: float = 0.9, T: int = 5, ray_check: bool = True, prune: bool = True,
                          top_k: int = 32, floor: float = 0.5, normal_window: int = 7,
-                         max_candidates: int = 256, with_maps: bool = True) -> list[SuctionDetection]:
+                         max_candidates: int = 256, with_maps: bool = True, supports=None,
+                         max_tilt: float = DEFAULT_MAX_TILT) -> list[SuctionDetection]:
     """Run the suction heuristic on frames of one image size in a single vmapped call.
 
-    Arguments as in :func:`suction_grasps`. Frames may have different cameras (intrinsics
+    Arguments as in :func:`suction_grasps`; ``supports``: None, or one
+    :class:`~mjxgrasp.SupportPlane` (or None) per frame, each frame's approach cone.
+    Frames may have different cameras (intrinsics
     and poses) but must share (H, W). Each distinct set of static settings and image
-    shape compiles once; ``c``, ``floor`` and the cup's dimensions are traced.
+    shape compiles once; ``c``, ``floor``, the cup's dimensions and the cones are traced.
     Without ``with_maps`` the returned maps are empty (0, 0) arrays (less transfer).
 
     Before anything is compiled or allocated, the call is refused (ValueError naming the
@@ -186,6 +206,7 @@ def detect_suction_batch(frames: Sequence[DepthFrame], cup: SuctionCup = Suction
     _check_settings(cup, A, c, T, floor, top_k, max_candidates, normal_window)
     _check_windows(frames[0].depth.shape, A, normal_window)
     _check_memory(len(frames), frames[0].depth.shape, A, max_candidates)
+    cones = _approach_cones(supports, len(frames), max_tilt)
     if ray_check:
         _check_cup_fits(frames, cup)
     params = ks.SuctionParams(c=jnp.float32(c), floor=jnp.float32(floor), cup_radius=jnp.float32(cup.radius),
@@ -194,28 +215,31 @@ def detect_suction_batch(frames: Sequence[DepthFrame], cup: SuctionCup = Suction
     res = ks.suction_batch(
         jnp.asarray(np.stack([f.depth for f in frames])),
         jnp.asarray(np.stack([f.camera.intrinsics for f in frames])),
-        jnp.asarray(np.stack([f.allowed for f in frames])), params,
+        jnp.asarray(np.stack([f.allowed for f in frames])), params, None if cones is None else jnp.asarray(cones),
         A=A, T=T, normal_window=normal_window, max_candidates=max_candidates, top_k=top_k,
         ray_check_enabled=bool(ray_check), prune=bool(prune), with_maps=bool(with_maps))
     return [SuctionDetection(_to_grasps(res, f, b), np.asarray(res.quality_map[b]), np.asarray(res.score_map[b]))
             for b, f in enumerate(frames)]
 
 
-def detect_suction(frame: DepthFrame, cup: SuctionCup = SuctionCup(), **settings) -> SuctionDetection:
-    """:func:`detect_suction_batch` on one frame; returns grasps and the quality / score maps."""
-    return detect_suction_batch([frame], cup, **settings)[0]
+def detect_suction(frame: DepthFrame, cup: SuctionCup = SuctionCup(), *, support: SupportPlane | None = None,
+                   **settings) -> SuctionDetection:
+    """:func:`detect_suction_batch` on one frame (``support``: its approach cone's plane, as in
+    :func:`suction_grasps`); returns grasps and the quality / score maps."""
+    return detect_suction_batch([frame], cup, supports=None if support is None else [support], **settings)[0]
 
 
 def suction_grasps(frame: DepthFrame, cup: SuctionCup = SuctionCup(), *, A: int = 5, c: float = 0.9,
                    T: int = 5, ray_check: bool = True, prune: bool = True, top_k: int = 32,
-                   floor: float = 0.5, normal_window: int = 7, max_candidates: int = 256) -> GraspSet:
+                   floor: float = 0.5, normal_window: int = 7, max_candidates: int = 256,
+                   support: SupportPlane | None = None, max_tilt: float = DEFAULT_MAX_TILT) -> GraspSet:
     """Ranked suction grasps on a depth frame (the heuristic of seed 002).
 
     The formulas are documented in :mod:`mjxgrasp.kernels.suction`.
 
     Args:
       frame: the depth frame; ``frame.mask`` (if any) restricts where grasps may lie
-        (see :func:`mjxgrasp.remove_support` to mask out a table).
+        (see :func:`mjxgrasp.remove_support` to mask out a table, a tray's or a bin's walls).
       cup: the suction cup (diameter, lip tolerance, approach column).
       A: odd neighbourhood side (pixels) of the normal-consistency heuristic, 3 <= A <=
         min(``MAX_A`` = 31, H, W).
@@ -228,6 +252,12 @@ def suction_grasps(frame: DepthFrame, cup: SuctionCup = SuctionCup(), *, A: int 
       normal_window: odd side (pixels) of the local plane fit that gives the normals,
         3 <= normal_window <= min(H, W).
       max_candidates: local maxima examined before ray casting and pruning (>= top_k).
+      support: the support's :class:`~mjxgrasp.SupportPlane` (camera frame,
+        :func:`mjxgrasp.support_removal`); with it, candidates whose normal is tilted more
+        than ``max_tilt`` from the support's normal are dropped before ray casting and
+        pruning (the approach cone: no side grasps on walls and flanks). None: no cone.
+      max_tilt: the cone's half-angle in radians, in (0, pi/2] (default
+        :data:`~mjxgrasp.candidates.support.DEFAULT_MAX_TILT`, 45 degrees).
 
     Returns:
       :class:`GraspSet` with ``top_k`` rows, best first, in the world frame when the
@@ -235,24 +265,35 @@ def suction_grasps(frame: DepthFrame, cup: SuctionCup = SuctionCup(), *, A: int 
     """
     return detect_suction(frame, cup, A=A, c=c, T=T, ray_check=ray_check, prune=prune, top_k=top_k,
                           floor=floor, normal_window=normal_window, max_candidates=max_candidates,
-                          with_maps=False).grasps
+                          with_maps=False, support=support, max_tilt=max_tilt).grasps
 
 
 def scene_suction_grasps(scene, cup: SuctionCup = SuctionCup(), n: int = 32, *, seed: int = 0, prune: bool = True,
-                         noise: bool = True, profile: str = "d435", **heuristic) -> GraspSet:
+                         noise: bool = True, profile: str = "d435", segmentation: bool = True,
+                         **heuristic) -> GraspSet:
     """Suction candidates on a simulated scene: the heuristic on its overhead camera's depth.
 
     The depth is rendered (with the D435 noise model of :class:`mjxgrasp.DepthNoise`, seeded
-    by ``seed``, unless ``noise=False``), restricted to the objects by the camera's
-    segmentation, and the ``n`` best candidates are returned in the world frame, compacted
+    by ``seed``, unless ``noise=False``) and restricted to the objects: by the camera's
+    segmentation (``segmentation=True``), or without it as a robot with no object detector
+    sees them, by :func:`~mjxgrasp.support_removal` (support plane, container walls and rims)
+    with the support's approach cone (``max_tilt``, 45 degrees by default). The ``n`` best
+    candidates are returned in the world frame, compacted
     (no padding), best first. With ``prune`` (the seed's rule: one candidate per cup
     diameter) a scene gives a few per object; without it, up to ``n`` neighbouring local
     maxima (a dense set for labelling datasets). ``heuristic``: :func:`suction_grasps`' other
-    settings (``A``, ``c``, ``T``, ``ray_check``, ...).
+    settings (``A``, ``c``, ``T``, ``ray_check``, ``max_tilt``, ...).
     """
     from ..world.noise import DepthNoise
+    from .support import support_removal
 
     int_at_least("n", n, 1)
     frame = scene.render_depth(scene.default_camera(profile), noise=DepthNoise() if noise else None, seed=seed)
-    frame = frame.with_mask(frame.segmentation >= 0)
-    return suction_grasps(frame, cup, top_k=n, prune=prune, max_candidates=max(256, 2 * n), **heuristic).compact()
+    support = None
+    if segmentation:
+        frame = frame.with_mask(frame.segmentation >= 0)
+    else:
+        removal = support_removal(DepthFrame(frame.depth, frame.camera), seed=seed)
+        frame, support = removal.frame, removal.plane
+    return suction_grasps(frame, cup, top_k=n, prune=prune, max_candidates=max(256, 2 * n), support=support,
+                          **heuristic).compact()

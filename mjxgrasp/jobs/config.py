@@ -29,7 +29,8 @@ compatible (scene, gripper, source) combination (:mod:`mjxgrasp.jobs.units`)::
     preset = "franka"          # default | franka | robotiq_2f85
     [[sources]]
     kind = "suction"           # the suction heuristic on the rendered depth (suction grippers only)
-    prune = true               # and its settings: A (odd, 3 to 31), c (0 to 1), T (>= 1), ray_check
+    prune = true               # and its settings: A (odd, 3 to 31), c (0 to 1), T (>= 1), ray_check,
+    segmentation = true        # false: no instance masks, support and container removed (mg.support_removal)
     A = 5
     c = 0.9
     T = 5
@@ -111,8 +112,10 @@ class GripperSpec:
 @dataclass(frozen=True)
 class SourceSpec:
     """A candidate source: ``suction`` (the heuristic: neighbourhood ``A``, threshold ``c``, ``T``
-    iterations, ``ray_check`` against the cup, ``prune``: one candidate per cup diameter),
-    ``boxes`` (box-face hypotheses) or ``uniform`` (random surface points, the baseline)."""
+    iterations, ``ray_check`` against the cup, ``prune``: one candidate per cup diameter, and
+    ``segmentation``: the render's instance masks, or without them the support, container and
+    approach-cone removal of :func:`mjxgrasp.support_removal`), ``boxes`` (box-face hypotheses)
+    or ``uniform`` (random surface points, the baseline)."""
 
     kind: str
     prune: bool = True
@@ -120,6 +123,7 @@ class SourceSpec:
     c: float = 0.9
     T: int = 5
     ray_check: bool = True
+    segmentation: bool = True
 
     def heuristic(self) -> dict:
         """The suction heuristic's settings (:func:`mjxgrasp.suction_grasps`)."""
@@ -247,7 +251,8 @@ def _gripper(where: str, table) -> GripperSpec:
 def _source(where: str, table) -> SourceSpec:
     f = _fields(where, table, {"kind": (str, f"one of {SOURCES}"), "prune": (bool, "true or false"),
                                "A": (int, "an odd neighbourhood size, 3 to 31"), "c": (float, "a threshold in (0, 1)"),
-                               "T": (int, "an integer number of iterations >= 1"), "ray_check": (bool, "true or false")})
+                               "T": (int, "an integer number of iterations >= 1"), "ray_check": (bool, "true or false"),
+                               "segmentation": (bool, "true or false")})
     if "kind" not in f:
         fail(f"{where}.kind", f"one of {SOURCES}", "nothing")
     _choice(f"{where}.kind", f["kind"], SOURCES)

@@ -92,7 +92,7 @@ def _candidates(unit: Unit, scene, gripper, config: JobConfig):
         from ..candidates.suction import scene_suction_grasps
 
         return scene_suction_grasps(scene, gripper, n, seed=unit.seed, prune=unit.source.prune, noise=config.noise,
-                                    **unit.source.heuristic())
+                                    segmentation=unit.source.segmentation, **unit.source.heuristic())
     if unit.source.kind == "uniform":
         from ..candidates.uniform import uniform_grasps
 

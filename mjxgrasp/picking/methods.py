@@ -39,16 +39,19 @@ class View:
     Attributes:
       scene: the :class:`mjxgrasp.Scene` (for the baselines that know the true geometry).
       frame: the overhead depth frame as the robot has it: masked to the objects by the
-        render's segmentation (config ``mask = "objects"``), or by :func:`mjxgrasp.remove_support`
-        with no segmentation at all (``mask = "support"``).
+        render's segmentation (config ``mask = "objects"``), or by :func:`mjxgrasp.support_removal`
+        with no segmentation at all (``mask = "support"``: support plane, container walls and rims).
       mask_seconds: the time the mask took (support removal; 0 for the segmentation).
       seed: the state's seed (noise, point subsets, random draws).
+      support: with ``mask = "support"`` the fitted support plane, whose approach cone the
+        suction heuristic applies (:func:`mjxgrasp.suction_grasps`); else None.
     """
 
     scene: object
     frame: DepthFrame
     mask_seconds: float
     seed: int
+    support: object = None
 
 
 class Method:
@@ -88,7 +91,7 @@ class SuctionHeuristic(Method):
 
         s, n = self.spec.heuristic, self.config.candidates
         return suction_grasps(view.frame, self.gripper, A=s.A, c=s.c, T=s.T, ray_check=s.ray_check, prune=s.prune,
-                              top_k=n, max_candidates=max(256, 2 * n)).compact()
+                              top_k=n, max_candidates=max(256, 2 * n), support=view.support).compact()
 
 
 class BoxFaces(Method):

@@ -257,14 +257,14 @@ class _Run:
         import time
 
         from ..camera import DepthFrame
-        from ..candidates.support import remove_support
+        from ..candidates.support import support_removal
 
         seed = state_seed(key)
         if self.config.mask == "objects":
             return View(scene, frame.with_mask(frame.segmentation >= 0), 0.0, seed)
         t0 = time.perf_counter()
-        robot = remove_support(DepthFrame(frame.depth, frame.camera), seed=seed)
-        return View(scene, robot, time.perf_counter() - t0, seed)
+        robot = support_removal(DepthFrame(frame.depth, frame.camera), seed=seed)
+        return View(scene, robot.frame, time.perf_counter() - t0, seed, robot.plane)
 
     def _ensure_proposals(self, key: StateKey, methods) -> None:
         state = self.states[key]
