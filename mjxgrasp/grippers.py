@@ -264,8 +264,8 @@ class SuctionCup:
     ``lip_stiffness`` and damped near critically, and (unless ``max_tilt`` is 0) tilts about
     the lip face's centre on two hinges across the axis, ``<name>_lip_tilt_x`` and
     ``<name>_lip_tilt_y`` (range ``[-max_tilt, max_tilt]``, held by
-    :attr:`tilt_stiffness` and damped near critically): the bellows conforms to a surface
-    the lip meets at an angle. The lip's compliance is a joint, not a soft contact, so the contact
+    :attr:`tilt_stiffness`, damped with a 0.1 s relaxation time): the bellows conforms to a
+    surface the lip meets at an angle. The lip's compliance is a joint, not a soft contact, so the contact
     itself stays stiff (no sinking: priority 1 gives its contacts the lip's solref 4 ms,
     solimp 0.95-0.99 and friction 1, as :class:`ParallelJaw`'s pads) and the compression
     is a state that the vacuum model and the labels can read (sensor
@@ -336,9 +336,11 @@ class SuctionCup:
     # damped). MuJoCo's default limit (20 ms on the 10 g cup) let a lifted load pull the cup
     # several mm past its stop, and objects rocked off the lip.
     _STOP_SOLREF = (0.004, 1.0)
-    # Rotor inertia added to each tilt hinge (kg m^2), about the cup's own (1.6e-6): keeps the
-    # stiff, light hinge well inside the 2 ms step's stability (natural period ~70 ms).
+    # Rotor inertia added to each tilt hinge (kg m^2), about the cup's own (1.6e-6 for 20 mm):
+    # keeps the stiff, light hinge well inside the 2 ms step's stability.
     _TILT_ARMATURE = 4e-6
+    # The bellows elastomer's relaxation time (s): the tilt hinges' damping over their stiffness.
+    _TILT_RELAXATION = 0.1
 
     def mjcf(self, name: str = "gripper", *, pos=(0.0, 0.0, 0.3), quat=(0.0, 1.0, 0.0, 0.0)) -> MjcfFragment:
         """The cup's MJCF fragment.
@@ -401,15 +403,20 @@ class SuctionCup:
 
     def _tilt_joints(self, name: str) -> list[str]:
         """The lip's two tilt hinges (none for a rigid lip): about x and y through the lip face's
-        centre, damped near critically for the cup's inertia about that point (a 16-gon prism of
-        ``_CUP_MASS``: ``m (3 r^2 + L^2) / 12 + m (L / 2)^2``) plus ``_TILT_ARMATURE``."""
+        centre, held by :attr:`tilt_stiffness` and damped with the elastomer's relaxation time
+        ``_TILT_RELAXATION`` (damping = stiffness x 0.1 s), plus ``_TILT_ARMATURE``.
+
+        The damping is the bellows', not the light cup's: a held object hangs from the hinges
+        as a pendulum of 100 to 1,000 times the cup's inertia, which damping sized for the cup
+        alone (critical for it) leaves swinging under the shake until the lip slips and the
+        seal breaks (measured on 12 trays of scanned groceries, top three candidates: 7 of 12
+        trays held one with damping critical for the cup, 12 of 12 with the 0.1 s relaxation;
+        0.2 s: 10 of 12, the lip too slow to conform during the press)."""
         limit = self.tilt_limit
         if limit == 0:
             return []
-        r, L, m = self.radius, self.cup_length, self._CUP_MASS
-        inertia = m * (3 * r * r + L * L) / 12 + m * (L / 2) ** 2 + self._TILT_ARMATURE
         k = self.tilt_stiffness
-        damping = 2.0 * self._LIP_DAMPING_RATIO * math.sqrt(k * inertia)
+        damping = k * self._TILT_RELAXATION
         return [f'    <joint name="{name}_lip_tilt_{axis}" type="hinge" pos="0 0 0" axis="{vec}" '
                 f'range="{_v(-limit, limit)}" stiffness="{_f(k)}" springref="0" damping="{_f(damping)}" '
                 f'armature="{_f(self._TILT_ARMATURE)}" solreflimit="{_v(*self._STOP_SOLREF)}"/>'

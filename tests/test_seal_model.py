@@ -54,7 +54,10 @@ def _case(kind: str, value: float, tmp_path):
                 down)
     roof, top = _roof(value, tmp_path / f"roof{value:g}.obj")
     z = roof.mesh.file_pose[2, 3]                        # the body origin (centre of mass) above the file's base
-    return mg.Scene((roof,), "table", np.array([[0, 0, z, 1, 0, 0, 0]])), np.r_[0, 0, top], down
+    # turned half a rim spacing about z: no rim ray runs exactly along the ridge's mesh edge
+    yaw = np.pi / 32
+    return (mg.Scene((roof,), "table", np.array([[0, 0, z, np.cos(yaw / 2), 0, 0, np.sin(yaw / 2)]])),
+            np.r_[0, 0, top], down)
 
 
 # (surface, parameter, the analytic model's answer for the bellows cup, for the rigid lip), from

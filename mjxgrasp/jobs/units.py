@@ -50,6 +50,10 @@ def build_scene(spec: SceneSpec, seed: int):
     settled on the support."""
     import mjxgrasp as mg
 
+    if spec.preset == "ycb":
+        from ..world.ycb import ycb_scene
+
+        return ycb_scene(spec.objects, seed, spec.support)
     if spec.meshes is None:
         return mg.Scene.packaged_food(n_objects=spec.objects, seed=seed, support=spec.support)
     files = spec.mesh_files()

@@ -27,6 +27,9 @@ MESH_AXES = ("file", "principal")
 DEFAULT_DENSITY = 500.0   # kg/m^3, packaged food with air inside (cartons, cups, bottles ~300-1000)
 #: CoACD's concavity threshold for ``decompose=True`` (CoACD's own default).
 DEFAULT_CONCAVITY = 0.05
+#: Most convex pieces a decomposed mesh gets (CoACD's ``max_convex_hull``): every piece is a
+#: collision geom of every trial, and a scanned can's recessed lid alone asked for 40 at 0.05.
+MAX_CONVEX_PIECES = 16
 
 
 def _volume(shape: str, size) -> float:
@@ -269,16 +272,39 @@ def _load_mesh(path: Path, label: str, scale: float):
 
 
 def _convex_pieces(mesh, label: str, concavity: float) -> list[np.ndarray]:
-    """Convex decomposition with CoACD (optional dependency) at the concavity threshold ``concavity``.
+    """Convex decomposition with CoACD (optional dependency) at the concavity threshold ``concavity``,
+    at most :data:`MAX_CONVEX_PIECES` pieces, cached on disk.
 
     A watertight mesh is decomposed as it is: CoACD's preprocessing (for non-manifold input)
     remeshes it on a 50-cell grid first, which thickens thin walls: ACRONYM's mug (87.3 cm^3) came
-    out as pieces of 137.7 cm^3 with it, 105.8 cm^3 without (and in 21 s instead of 226 s).
+    out as pieces of 137.7 cm^3 with it, 105.8 cm^3 without (and in 21 s instead of 226 s). A
+    scanned mesh takes CoACD 5 to 35 s (16,384 triangles), so the pieces are kept under
+    ``<cache_dir>/coacd`` (:func:`mjxgrasp.world.ycb.cache_dir`), keyed by the mesh's vertices
+    and faces, the threshold, the cap and CoACD's version: a scene of the same objects is built
+    again without decomposing.
     """
     try:
         import coacd
     except ImportError as e:
         raise ImportError(f"decompose=True for {label!r} needs CoACD: pip install coacd") from e
-    parts = coacd.run_coacd(coacd.Mesh(np.asarray(mesh.vertices), np.asarray(mesh.faces)), threshold=concavity,
+    import hashlib
+    import os
+    from importlib.metadata import version
+
+    from .ycb import cache_dir
+
+    vertices, faces = np.ascontiguousarray(mesh.vertices, np.float64), np.ascontiguousarray(mesh.faces, np.int64)
+    key = hashlib.sha256(vertices.tobytes() + faces.tobytes()
+                         + f"{concavity:.6g}/{MAX_CONVEX_PIECES}/{version('coacd')}".encode()).hexdigest()[:32]
+    path = cache_dir() / "coacd" / f"{key}.npz"
+    if path.is_file():
+        with np.load(path) as cached:
+            return [cached[f"piece{i}"] for i in range(len(cached.files))]
+    parts = coacd.run_coacd(coacd.Mesh(vertices, faces), threshold=concavity, max_convex_hull=MAX_CONVEX_PIECES,
                             preprocess_mode="off" if mesh.is_watertight else "auto")
-    return [np.asarray(v, float) for v, _ in parts]
+    pieces = [np.asarray(v, float) for v, _ in parts]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    partial = path.with_suffix(f".{os.getpid()}.tmp.npz")
+    np.savez(partial, **{f"piece{i}": v for i, v in enumerate(pieces)})
+    os.replace(partial, path)
+    return pieces
