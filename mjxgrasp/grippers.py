@@ -336,9 +336,12 @@ class SuctionCup:
     # damped). MuJoCo's default limit (20 ms on the 10 g cup) let a lifted load pull the cup
     # several mm past its stop, and objects rocked off the lip.
     _STOP_SOLREF = (0.004, 1.0)
-    # Rotor inertia added to each tilt hinge (kg m^2), about the cup's own (1.6e-6 for 20 mm):
-    # keeps the stiff, light hinge well inside the 2 ms step's stability.
-    _TILT_ARMATURE = 4e-6
+    # Rotor inertia added to each tilt hinge (kg m^2), 60 times the 20 mm cup's own (1.6e-6):
+    # a lighter hinge, squeezed between the cup and a sealed load by the vacuum's pull, chatters
+    # at the 2 ms step (measured on a 514 g scanned sugar box, cup over its centre of mass and
+    # 3 and 5 cm off it: dropped at the lift at 4e-6 and 2e-5, held from 5e-5 on; the same drops,
+    # of a physical overload only, from 5e-5 to 2e-4 at twice its mass).
+    _TILT_ARMATURE = 1e-4
     # The bellows elastomer's relaxation time (s): the tilt hinges' damping over their stiffness.
     _TILT_RELAXATION = 0.1
 

@@ -6,7 +6,14 @@ kernels with default settings reuses one compiled function.
 
 from __future__ import annotations
 
+import os
+import tempfile
+
 import pytest
+
+# derived files (CoACD pieces, cleaned YCB meshes) of the suite go to a folder of its own, not to
+# the user's cache: the suite checks what a fresh machine computes
+os.environ.setdefault("MJXGRASP_CACHE", tempfile.mkdtemp(prefix="mjxgrasp-test-cache-"))
 
 import mjxgrasp as mg
 from mjxgrasp.world import synthetic as sy
