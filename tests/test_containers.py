@@ -4,6 +4,8 @@ middle and against the walls."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -59,6 +61,23 @@ def test_walls_and_rims_go_the_objects_stay(rendered):
     assert np.count_nonzero(kept & walls) < 0.01 * np.count_nonzero(walls)
     assert removal.container_pixels > 0.9 * np.count_nonzero(walls)
     assert removal.footprint is not None and removal.footprint.shape[1] == 2
+
+
+def test_a_tray_whose_floor_holds_fewer_pixels_than_the_table_around_it():
+    """The camera 0.3 m higher sees more table around the tray than tray floor: the dominant
+    plane is the table, 23 mm below the floor. The floor is found above it (the plane 23 mm up,
+    parallel) and the walls still go: what is kept is objects to 98%."""
+    scene = mg.Scene.packaged_food(5, seed=3, support="tray")
+    camera = scene.default_camera()
+    pose = camera.pose.copy()
+    pose[2, 3] += 0.3
+    frame = scene.render_depth(dataclasses.replace(camera, pose=pose), noise=mg.DepthNoise(), seed=1)
+    table = mg.fit_support_plane(_bare(frame))
+    removal = mg.support_removal(_bare(frame))
+    assert table.offset - removal.plane.offset == pytest.approx(0.023, abs=0.002)
+    kept, objects = removal.frame.mask, frame.segmentation >= 0
+    assert np.count_nonzero(kept & objects) / np.count_nonzero(kept) > 0.98
+    assert np.count_nonzero(kept & objects) / np.count_nonzero(objects) > 0.7
 
 
 def test_an_open_table_keeps_its_objects():

@@ -190,8 +190,53 @@ _FOOTPRINT_SAMPLES = 20_000
 #: Share of the support's inliers that the regions away from the image border must hold to be
 #: taken as a container's floor (module docstring); smaller enclosed regions are gaps between objects.
 ENCLOSED_FLOOR_FRACTION = 0.25
+#: A container floor above the dominant plane (a tray on a table): at most this tilt from it
+#: (radians, 5 degrees) and at least this share of the observed pixels.
+RAISED_FLOOR_TILT = float(np.radians(5.0))
+RAISED_FLOOR_FRACTION = 0.05
 #: Regions of the plane smaller than this share of its inliers are no part of a floor (speckle).
 MIN_REGION_FRACTION = 0.01
+
+
+def _raised_floor(frame: DepthFrame, plane: SupportPlane, pts: np.ndarray, above: np.ndarray, threshold: float,
+                  min_height: float):
+    """A container's floor above the dominant ``plane`` (module docstring, step 2), or ``plane`` as it was.
+
+    Where a tray's floor is mostly covered, the table around the tray holds more pixels than the
+    floor, and the dominant plane is the table. The floor is then the most populated level of
+    the pixels ``above`` the table, parallel to it (a tray stands flat on its table; height bins
+    of ``threshold``, the level +- ``threshold``), taken where that level holds
+    :data:`RAISED_FLOOR_FRACTION` of the observed pixels in regions away from the image border
+    and carries objects: its largest region encloses pixels higher still (objects standing on
+    it are holes in the floor; the flat tops of objects on an open table, each a region of its
+    own, enclose nothing).
+
+    Returns:
+      ``(plane, floor)``: the support plane and its floor pixels (``plane.inliers`` itself
+      where no container floor was found).
+    """
+    unchanged = (plane, plane.inliers)
+    height = pts @ plane.normal + plane.offset
+    counts, edges = np.histogram(height[above], bins=max(1, int(np.ceil((height[above].max(initial=0.0) - min_height)
+                                                                         / threshold))),
+                                 range=(min_height, max(height[above].max(initial=0.0), min_height + threshold)))
+    if counts.size == 0 or counts.max() == 0:
+        return unchanged
+    pairs = counts[:-1] + counts[1:] if counts.size > 1 else counts
+    level = edges[int(np.argmax(pairs)) + 1] if counts.size > 1 else 0.5 * (edges[0] + edges[1])
+    floor = _floor(above & (np.abs(height - level) <= threshold))
+    if np.count_nonzero(floor) < RAISED_FLOOR_FRACTION * np.count_nonzero(frame.observed):
+        return unchanged
+    raised = _refit(plane, pts[floor], pts, frame.observed, threshold)
+    if raised.normal @ plane.normal < np.cos(RAISED_FLOOR_TILT):
+        return unchanged
+    higher = ndimage.binary_opening(pts @ raised.normal + raised.offset > min_height, np.ones((3, 3), bool))
+    labels, _ = ndimage.label(ndimage.binary_closing(floor, np.ones((5, 5), bool)), np.ones((3, 3), int))
+    largest = labels == np.argmax(np.bincount(labels.ravel(), weights=floor.ravel()))
+    standing = ndimage.binary_fill_holes(largest) & ~largest & higher & frame.observed
+    if np.count_nonzero(standing) < MIN_REGION_FRACTION * np.count_nonzero(floor):
+        return unchanged
+    return raised, raised.inliers & floor
 
 
 def _floor(inliers: np.ndarray) -> np.ndarray:
@@ -240,6 +285,8 @@ def support_removal(frame: DepthFrame, *, threshold: float = 0.005, min_height: 
     kept = above
     if containers:
         floor = _floor(plane.inliers)
+        if floor is plane.inliers:                       # no enclosed floor: a tray standing on the plane?
+            plane, floor = _raised_floor(frame, plane, pts, above, threshold, min_height)
         if floor is not plane.inliers:                   # a container's floor: the plane refitted on it alone
             plane = _refit(plane, pts[floor], pts, frame.observed, threshold)
             height = np.where(frame.observed, pts @ plane.normal + plane.offset, -np.inf)
