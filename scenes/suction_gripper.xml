@@ -27,8 +27,8 @@
       <geom name="gripper_shaft" type="capsule" size="0.005" fromto="0 0 -0.025 0 0 -0.095" mass="0.29" rgba="0.55 0.57 0.6 1"/>
       <body name="gripper_cup" gravcomp="1">
         <joint name="gripper_lip_slide" type="slide" axis="0 0 1" range="-0.005 0" stiffness="1000" springref="0" damping="6.32456" solreflimit="0.004 1"/>
-        <joint name="gripper_lip_tilt_x" type="hinge" pos="0 0 0" axis="1 0 0" range="-0.463648 0.463648" stiffness="0.05" springref="0" damping="0.005" armature="4e-06" solreflimit="0.004 1"/>
-        <joint name="gripper_lip_tilt_y" type="hinge" pos="0 0 0" axis="0 1 0" range="-0.463648 0.463648" stiffness="0.05" springref="0" damping="0.005" armature="4e-06" solreflimit="0.004 1"/>
+        <joint name="gripper_lip_tilt_x" type="hinge" pos="0 0 0" axis="1 0 0" range="-0.463648 0.463648" stiffness="0.05" springref="0" damping="0.005" armature="0.0001" solreflimit="0.004 1"/>
+        <joint name="gripper_lip_tilt_y" type="hinge" pos="0 0 0" axis="0 1 0" range="-0.463648 0.463648" stiffness="0.05" springref="0" damping="0.005" armature="0.0001" solreflimit="0.004 1"/>
         <geom name="gripper_lip" class="gripper_cup" mesh="gripper_cup" mass="0.01"/>
         <site name="gripper_lip" type="cylinder" size="0.01 0.0005" rgba="0.2 0.4 0.9 0.5" group="4"/>
       </body>
