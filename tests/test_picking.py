@@ -206,8 +206,8 @@ def test_the_command_line_names_bad_input(tmp_path, capsys):
     assert main(["picking", str(bad), "--out", str(tmp_path / "out")]) == 2
     assert re.search(r"error: methods\[0\]\.kind: expected one of", capsys.readouterr().err)
     assert main(["picking", "no-such-preset", "--out", str(tmp_path / "out")]) == 2
-    assert "a TOML file or one of the presets ['jaw', 'suction', 'suction-quick']" in capsys.readouterr().err
-    assert sorted(PRESETS) == ["jaw", "suction", "suction-quick"]
+    assert "a TOML file or one of the presets ['jaw', 'suction', 'suction-quick', 'suction-ycb']" in capsys.readouterr().err
+    assert sorted(PRESETS) == ["jaw", "suction", "suction-quick", "suction-ycb"]
 
 
 def test_sampled_cycles_are_recorded_with_their_attempts(tmp_path):
