@@ -79,6 +79,7 @@ from .depth import box_mean, inpaint, normals_from_depth, observed_mask, project
 
 __all__ = [
     "SuctionParams",
+    "tangent_basis",
     "SuctionResult",
     "quality_map",
     "score_map",
@@ -251,8 +252,9 @@ def local_maxima(score: jax.Array, size: int) -> jax.Array:
     return score >= peak
 
 
-def _tangent_basis(n: jax.Array) -> tuple[jax.Array, jax.Array]:
-    """Two unit vectors spanning the plane orthogonal to the unit vector ``n`` (3,)."""
+def tangent_basis(n: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """Two unit vectors (3,) spanning the plane orthogonal to the unit vector ``n`` (3,): the
+    frame of the cup's rim wherever one is laid out (heuristic, seal rays, seal model)."""
     helper = jnp.where(jnp.abs(n[0]) < 0.9, jnp.array([1.0, 0.0, 0.0]), jnp.array([0.0, 1.0, 0.0]))
     e1 = jnp.cross(n, helper)
     e1 = e1 / jnp.linalg.norm(e1)
@@ -286,7 +288,7 @@ def ray_check(point, normal, surface, usable, intrinsics, params: SuctionParams,
     Returns:
       () bool.
     """
-    e1, e2 = _tangent_basis(normal)
+    e1, e2 = tangent_basis(normal)
     theta = jnp.linspace(0.0, 2.0 * jnp.pi, n_rim, endpoint=False)
     ring = jnp.cos(theta)[:, None] * e1 + jnp.sin(theta)[:, None] * e2          # (R, 3)
     rim = point + params.cup_radius * ring                                      # (R, 3)
@@ -325,7 +327,7 @@ def footprint_normal(point, normal, surface, intrinsics, radius, n_rings: int = 
       (3,) unit normal facing the camera.
     """
     fx, fy, cx, cy = intrinsics
-    e1, e2 = _tangent_basis(normal)
+    e1, e2 = tangent_basis(normal)
     theta = jnp.linspace(0.0, 2.0 * jnp.pi, n_angles, endpoint=False)
     radii = radius * jnp.arange(1, n_rings + 1) / n_rings
     disk = (radii[:, None, None] * (jnp.cos(theta)[:, None] * e1 + jnp.sin(theta)[:, None] * e2)).reshape(-1, 3)

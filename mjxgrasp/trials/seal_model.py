@@ -53,6 +53,7 @@ import numpy as np
 
 from ..grippers import SuctionCup
 from ..kernels import raycast as kr
+from ..kernels.suction import tangent_basis
 
 __all__ = ["AnalyticSeal", "analytic_seal", "perimeter_stretch", "ring_seals"]
 
@@ -121,27 +122,19 @@ def _face_samples(n_rim: int) -> np.ndarray:
     return np.concatenate(parts)
 
 
-def _frame(axis):
-    """Two unit vectors spanning the plane orthogonal to ``axis`` (as :func:`vacuum.rim_rays`)."""
-    helper = jnp.where(jnp.abs(axis[0]) < 0.9, jnp.array([1.0, 0.0, 0.0]), jnp.array([0.0, 1.0, 0.0]))
-    e1 = jnp.cross(axis, helper)
-    e1 = e1 / jnp.linalg.norm(e1)
-    return e1, jnp.cross(axis, e1)
-
-
 @partial(jax.jit, static_argnames=("n_rim",))
 def _tilted_gaps(prims, meshes, geom_object, target, point, approach, radius, tilts, azimuths, n_rim: int):
     """Rim gaps (K, n_rim) of the lip tilted by each (tilt, azimuth) pair (K,) about its centre
     ``point``, its plane moved along its axis to where its face first meets the surface."""
     approach = approach / jnp.linalg.norm(approach)
-    u, v = _frame(approach)
+    u, v = tangent_basis(approach)
     face = jnp.asarray(_face_samples(n_rim), jnp.float32) * radius
     reach = 4.0 * radius
 
     def one(tilt, azimuth):
         side = jnp.cos(azimuth) * u + jnp.sin(azimuth) * v
         axis = jnp.cos(tilt) * approach + jnp.sin(tilt) * side
-        e1, e2 = _frame(axis)
+        e1, e2 = tangent_basis(axis)
         origins = point + face[:, :1] * e1 + face[:, 1:] * e2 - reach * axis
         t, gid = jax.vmap(lambda o: tuple(x[0] for x in kr.cast(o, axis[None], prims, meshes)))(origins)
         t = jnp.where(geom_object[jnp.maximum(gid, 0)] == target, t, jnp.where(gid >= 0, -jnp.inf, jnp.inf))

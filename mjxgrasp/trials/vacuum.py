@@ -21,6 +21,7 @@ import jax
 import jax.numpy as jnp
 
 from ..kernels import raycast as kr
+from ..kernels.suction import tangent_basis
 
 __all__ = ["rim_rays", "seal_gaps", "seals"]
 
@@ -33,10 +34,7 @@ def rim_rays(tcp, approach, radius, lip_tolerance, n_rim: int = 16):
       radius: lip radius, metres; lip_tolerance: metres.
     """
     approach = approach / jnp.linalg.norm(approach)
-    helper = jnp.where(jnp.abs(approach[0]) < 0.9, jnp.array([1.0, 0.0, 0.0]), jnp.array([0.0, 1.0, 0.0]))
-    e1 = jnp.cross(approach, helper)
-    e1 = e1 / jnp.linalg.norm(e1)
-    e2 = jnp.cross(approach, e1)
+    e1, e2 = tangent_basis(approach)
     theta = jnp.linspace(0.0, 2.0 * jnp.pi, n_rim, endpoint=False)
     ring = jnp.cos(theta)[:, None] * e1 + jnp.sin(theta)[:, None] * e2
     origins = tcp + radius * ring - lip_tolerance * approach
