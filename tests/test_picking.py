@@ -165,6 +165,13 @@ def test_paper_numbers_sit_beside_the_papers_settings():
     assert len(load_picking_config("suction").methods) == len(specs)
 
 
+def test_the_wrench_check_is_a_row_of_its_own():
+    config = config_from_dict(small(methods=[{"kind": "suction"}, {"kind": "suction", "wrench": True}]))
+    assert [(m.name, m.wrench) for m in config.methods] == [("heuristic A5 c0.9 T5", False),
+                                                            ("heuristic A5 c0.9 T5, wrench check", True)]
+    assert ["wrench" in row and row["wrench"] for row in config.to_dict()["methods"]] == [False, True]
+
+
 def test_a_full_grid_is_every_combination():
     config = config_from_dict(small(methods=[{"kind": "suction-grid", "A": [3, 5], "c": [0.8, 0.9], "T": [2],
                                               "design": "full"}]))
@@ -186,6 +193,8 @@ def test_a_full_grid_is_every_combination():
     ({"cycles": 0}, r"^cycles: expected an integer from 1"),
     ({"scenes": {"seeds": [0, 4]}}, r"^scenes\.seeds: expected no seeds"),
     ({"attempt": 3}, r"^config\.attempt: "),
+    ({"methods": [{"kind": "suction", "wrench": 1}]}, r"^methods\[0\]\.wrench: expected true or false, got 1"),
+    ({"methods": [{"kind": "random", "wrench": True}]}, r"^methods\[0\]\.wrench: expected no setting for kind = 'random'"),
 ])
 def test_bad_configs_are_refused_by_name(changes, message):
     with pytest.raises(ValueError, match=message):

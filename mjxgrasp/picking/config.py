@@ -21,7 +21,9 @@ simulation, one row per method::
     kind = "suction"
     [trial]                    # mjxgrasp.TrialConfig fields
     [[methods]]
-    kind = "suction"           # the heuristic: A, c, T, ray_check, prune (a job source's keys)
+    kind = "suction"           # the heuristic: A, c, T, ray_check, prune (a job source's keys);
+    wrench = true              # and its candidates that carry their object's estimated weight
+                               # first (mjxgrasp.candidates.wrench; default false)
     [[methods]]
     kind = "suction-grid"      # the heuristic at every value of a grid, A / c / T lists; design:
     A = [3, 5, 7]              # "one-at-a-time" (the paper's Table 3: one setting varied from
@@ -75,12 +77,16 @@ class MethodSpec:
       heuristic: the suction heuristic's settings (kind "suction", and "ranker" on a cup: the
         candidates it re-ranks).
       model: the ranker's model file (kind "ranker").
+      wrench: kind "suction": the heuristic's candidates reordered by the wrench check
+        (:func:`mjxgrasp.candidates.wrench.rank_by_wrench`: those whose cup carries the
+        object's weight, estimated from the depth, first).
     """
 
     kind: str
     name: str
     heuristic: SourceSpec | None = None
     model: str | None = None
+    wrench: bool = False
 
 
 def heuristic_name(s: SourceSpec) -> str:
@@ -124,6 +130,8 @@ class PickingConfig:
                 row.update({k: v for k, v in asdict(m.heuristic).items() if k != "kind"})
             if m.model is not None:
                 row["model"] = m.model
+            if m.wrench:
+                row["wrench"] = True
             methods.append(row)
         return {"protocol": self.protocol, "cycles": self.cycles, "attempts": self.attempts,
                 "candidates": self.candidates, "noise": self.noise, "mask": self.mask, "recordings": self.recordings,
@@ -182,8 +190,12 @@ def _method(where: str, table) -> list[MethodSpec]:
             fail(f"{where}.name", "no name for a grid (each of its rows is named by its settings)", repr(name))
         return [MethodSpec("suction", heuristic_name(s), heuristic=s) for s in _grid(where, rest)]
     if kind == "suction":
+        wrench = rest.pop("wrench", False)
+        if not isinstance(wrench, bool):
+            fail(f"{where}.wrench", "true or false", repr(wrench))
         spec = _source(where, rest)
-        return [MethodSpec("suction", name or heuristic_name(spec), heuristic=spec)]
+        default = heuristic_name(spec) + (", wrench check" if wrench else "")
+        return [MethodSpec("suction", name or default, heuristic=spec, wrench=wrench)]
     if kind == "ranker":
         model = rest.pop("model", None)
         if not isinstance(model, str) or not Path(model).is_file():

@@ -7,7 +7,9 @@ processing time is the wall time of :meth:`Method.propose` on JAX's default devi
 view's masking time for the methods that use the image; compiling is done by a first call on
 the first view, outside the timing.
 
-- ``suction``: :func:`mjxgrasp.suction_grasps` with the row's A, c, T, ray casting and pruning.
+- ``suction``: :func:`mjxgrasp.suction_grasps` with the row's A, c, T, ray casting and pruning;
+  with ``wrench = true`` reordered by :func:`mjxgrasp.candidates.wrench.rank_by_wrench` (the
+  support plane: the view's, or fitted to the frame where the view has none).
 - ``boxes``: box-face hypotheses (:func:`mjxgrasp.candidates.box_grasps.frame_box_grasps`), the
   seed's baseline ranking.
 - ``ranker``: the paper heuristic's candidates (a cup; the row's heuristic settings) or the box
@@ -90,8 +92,17 @@ class SuctionHeuristic(Method):
         from ..candidates.suction import suction_grasps
 
         s, n = self.spec.heuristic, self.config.candidates
-        return suction_grasps(view.frame, self.gripper, A=s.A, c=s.c, T=s.T, ray_check=s.ray_check, prune=s.prune,
-                              top_k=n, max_candidates=max(256, 2 * n), support=view.support).compact()
+        grasps = suction_grasps(view.frame, self.gripper, A=s.A, c=s.c, T=s.T, ray_check=s.ray_check, prune=s.prune,
+                                top_k=n, max_candidates=max(256, 2 * n), support=view.support).compact()
+        return self._wrench_ranked(grasps, view) if self.spec.wrench and len(grasps) else grasps
+
+    def _wrench_ranked(self, grasps: GraspSet, view: View) -> GraspSet:
+        from ..candidates.support import fit_support_plane
+        from ..candidates.wrench import estimate_objects, rank_by_wrench, wrench_margin
+
+        support = view.support if view.support is not None else fit_support_plane(view.frame, seed=view.seed)
+        objects = estimate_objects(view.frame, support)
+        return rank_by_wrench(grasps, wrench_margin(grasps, objects, self.gripper, view.frame.camera.pose))
 
 
 class BoxFaces(Method):
