@@ -10,6 +10,7 @@ from contextlib import contextmanager
 import numpy as np
 
 from ._checks import fail
+from .caches import enable_compile_cache
 from .files import atomic_path, check_output_path, write_json, write_text
 
 __all__ = ["main"]
@@ -745,6 +746,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         _check_args(args)
+        enable_compile_cache()
         args.func(args)
     except (ValueError, ImportError) as e:
         print(f"mjxgrasp {args.command}: error: {e}", file=sys.stderr)

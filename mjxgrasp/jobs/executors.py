@@ -92,6 +92,9 @@ def work(unit: Unit, config: JobConfig, out: Path, backend: str | None, workers:
     runs on, for the manifest (default: JAX's first)."""
     import jax
 
+    from ..caches import enable_compile_cache
+
+    enable_compile_cache()                                  # a Ray worker's process
     device = device or str(jax.devices()[0])
     return finish(prepare(unit, config, device), config, out, backend, workers, device)
 

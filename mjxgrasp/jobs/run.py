@@ -27,6 +27,7 @@ import time
 from pathlib import Path
 
 from .._checks import fail
+from ..caches import enable_compile_cache
 from ..files import check_output_path, write_json, write_text
 from ..progress import progress
 from .config import JobConfig, load_config
@@ -129,6 +130,7 @@ def label(config, out, *, resume: bool = False, overwrite: bool = False, backend
       The :class:`~mjxgrasp.jobs.dataset.Dataset` in ``out``.
     """
     config = load_config(config)
+    enable_compile_cache()
     try:
         Path(out).mkdir(parents=True, exist_ok=True)
     except OSError as e:

@@ -59,7 +59,8 @@ bundles; needs NVIDIA Warp, ``warp-lang``: the ``warp`` and ``test`` extras inst
 
 Compilation: the jitted rollout is cached per (scene MJCF, gripper, config, object_index,
 impl) and compiled once per batch size; a second call with the same ones does not retrace
-(:func:`trace_count`). MuJoCo Warp's messages are off (:func:`_quiet_warp`).
+(:func:`trace_count`). MuJoCo Warp's messages are off and its kernels are
+cached in mjxgrasp's cache folder (:func:`_configure_warp`).
 """
 
 from __future__ import annotations
@@ -111,12 +112,18 @@ def _solver_loop_conditional() -> bool:
     return jax.default_backend() == "cpu" or wp.is_conditional_graph_supported()
 
 
-def _quiet_warp() -> None:
-    """NVIDIA Warp's messages off: without it, every MJX call on MuJoCo Warp printed a line per
-    kernel module loaded (~45 on the first call of a process) to standard output. Warp >= 1.19
-    reads ``config.log_level`` (warnings and errors still show), older ones ``config.quiet``.
-    ``MJXGRASP_WARP_VERBOSE=1`` in the environment keeps them."""
+def _configure_warp() -> None:
+    """NVIDIA Warp set up before it initialises: its kernel cache in mjxgrasp's cache folder
+    (:func:`mjxgrasp.caches.warp_kernel_cache`), and its messages off: without that, every MJX
+    call on MuJoCo Warp printed a line per kernel module loaded (~45 on the first call of a
+    process) to standard output. Warp >= 1.19 reads ``config.log_level`` (warnings and errors
+    still show), older ones ``config.quiet``. ``MJXGRASP_WARP_VERBOSE=1`` in the environment
+    keeps the messages."""
     import warp as wp
+
+    from ..caches import warp_kernel_cache
+
+    warp_kernel_cache()
 
     if os.environ.get("MJXGRASP_WARP_VERBOSE", "0").strip().lower() in ("0", "", "false", "no", "off"):
         wp.config.quiet = True
@@ -348,7 +355,7 @@ class _Engine:
         from mujoco import mjx
 
         if impl == "warp":
-            _quiet_warp()
+            _configure_warp()
         model, names = prepared_model(scene, gripper, config)
         model.opt.solver = getattr(mujoco.mjtSolver, SOLVERS[impl])    # module docstring: "Solver"
         model.opt.ls_iterations = LS_ITERATIONS

@@ -279,7 +279,7 @@ def _convex_pieces(mesh, label: str, concavity: float) -> list[np.ndarray]:
     remeshes it on a 50-cell grid first, which thickens thin walls: ACRONYM's mug (87.3 cm^3) came
     out as pieces of 137.7 cm^3 with it, 105.8 cm^3 without (and in 21 s instead of 226 s). A
     scanned mesh takes CoACD 5 to 35 s (16,384 triangles), so the pieces are kept under
-    ``<cache_dir>/coacd`` (:func:`mjxgrasp.world.ycb.cache_dir`), keyed by the mesh's vertices
+    ``<cache_dir>/coacd`` (:func:`mjxgrasp.caches.cache_dir`), keyed by the mesh's vertices
     and faces, the threshold, the cap and CoACD's version: a scene of the same objects is built
     again without decomposing.
     """
@@ -291,7 +291,7 @@ def _convex_pieces(mesh, label: str, concavity: float) -> list[np.ndarray]:
     import os
     from importlib.metadata import version
 
-    from .ycb import cache_dir
+    from ..caches import cache_dir
 
     vertices, faces = np.ascontiguousarray(mesh.vertices, np.float64), np.ascontiguousarray(mesh.faces, np.int64)
     key = hashlib.sha256(vertices.tobytes() + faces.tobytes()

@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from .._checks import fail, nonnegative_int
+from ..caches import cache_dir
 from .objects import Object
 
 __all__ = ["YCB_GROCERIES", "cache_dir", "ycb_mesh", "ycb_object", "ycb_scene"]
@@ -44,12 +45,6 @@ YCB_FRICTION = 0.5
 LIES_WHEN_TALLER = 1.3
 #: Draws of a seed's objects tried until one fits side by side on the support.
 DRAWS = 20
-
-
-def cache_dir() -> Path:
-    """The folder of mjxgrasp's derived files: ``$MJXGRASP_CACHE``, else ``~/.cache/mjxgrasp``."""
-    root = os.environ.get("MJXGRASP_CACHE") or Path.home() / ".cache" / "mjxgrasp"
-    return Path(root)
 
 
 def _package_meshes() -> Path:
