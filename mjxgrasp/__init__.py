@@ -16,6 +16,7 @@ from .outcomes import Outcomes
 from .world.scene import Scene
 from .candidates.suction import SuctionDetection, detect_suction, detect_suction_batch, suction_grasps
 from .candidates.support import SupportPlane, SupportRemoval, fit_support_plane, remove_support, support_removal
+from .candidates.wrench import ObjectEstimates, estimate_objects, rank_by_wrench, wrench_margin
 from .jobs.dataset import Dataset
 from .jobs.run import label
 from .rankers.ranker import Ranker
@@ -24,7 +25,7 @@ from .picking import evaluate_picking
 __version__ = "0.1.0"
 
 __all__ = [
-    "BoxHypotheses", "BoxSet", "Camera", "Dataset", "DepthFrame", "DepthNoise", "GraspSet", "Object", "Outcomes", "ParallelJaw", "Perturbation", "Ranker", "Scene", "SuctionCup", "SuctionDetection", "SupportPlane", "SupportRemoval",
-    "box_grasps", "box_hypotheses", "decompose_boxes", "detect_suction", "detect_suction_batch", "evaluate", "evaluate_picking", "fit_support_plane", "frames_from_approach",
-    "label", "remove_support", "suction_grasps", "support_removal",
+    "BoxHypotheses", "BoxSet", "Camera", "Dataset", "DepthFrame", "DepthNoise", "GraspSet", "Object", "ObjectEstimates", "Outcomes", "ParallelJaw", "Perturbation", "Ranker", "Scene", "SuctionCup", "SuctionDetection", "SupportPlane", "SupportRemoval",
+    "box_grasps", "box_hypotheses", "decompose_boxes", "detect_suction", "detect_suction_batch", "estimate_objects", "evaluate", "evaluate_picking", "fit_support_plane", "frames_from_approach",
+    "label", "rank_by_wrench", "remove_support", "suction_grasps", "support_removal", "wrench_margin",
 ]

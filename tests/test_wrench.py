@@ -11,6 +11,7 @@ import mjxgrasp as mg
 from mjxgrasp.candidates.wrench import (DEFAULT_FRICTION, DEFAULT_LOAD_FACTOR, GRAVITY, ObjectEstimates,
                                         estimate_objects, rank_by_wrench, wrench_margin)
 from mjxgrasp.trials.mujoco_engine import run_trials
+from mjxgrasp.trials.protocol import DEFAULT_SHAKE, TrialConfig
 
 # full sizes (m) of the two blocks: a low one and a tall one beside it
 LOW, TALL = np.array([0.10, 0.08, 0.04]), np.array([0.06, 0.06, 0.12])
@@ -63,6 +64,13 @@ def test_two_touching_blocks_are_two_columns_of_their_volume(touching):
         np.testing.assert_allclose(center, scene.poses[i, :3], atol=0.005)
     heavier = estimate_objects(removal.frame, removal.plane, density=2500.0)
     np.testing.assert_allclose(heavier.mass, 2.5 * est.mass)
+
+
+def test_the_default_load_is_the_default_trials_peak():
+    """1.4 g: the shake's largest translation (6 mm at 4 Hz: 3.8 m/s^2) over the lift's start."""
+    peak = max([s.amplitude * (2 * np.pi * s.frequency) ** 2 for s in DEFAULT_SHAKE if s.kind == "translate"]
+               + [TrialConfig().lift_acceleration])
+    assert 1 + peak / GRAVITY <= DEFAULT_LOAD_FACTOR < 1 + peak / GRAVITY + 0.05
 
 
 def _estimate(mass: float) -> ObjectEstimates:

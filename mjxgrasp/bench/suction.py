@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import json
 import os
-import time
 from importlib import resources
 from typing import Callable, Sequence
 
@@ -28,7 +27,7 @@ from ..grippers import SuctionCup
 from ..kernels import suction as ks
 from ..world.synthetic import add_noise, load_primitives, overhead_camera, render
 from . import common
-from .common import Column, cpu_label, device_name, median_seconds, ratio_cell
+from .common import Column, cpu_label, device_name, median_seconds, ratio_cell, timed_first_call
 from .numpy_suction import suction_image_numpy
 
 __all__ = ["scene_batch", "run", "format_table"]
@@ -66,6 +65,7 @@ COLUMNS = (
     Column("ms/image", 10, ">", lambda r: f"{r['ms_per_image']:.2f}"),
     Column("images/s", 10, ">", lambda r: f"{r['images_per_s']:.1f}"),
     Column("vs numpy", 9, ">", lambda r: ratio_cell(r["speedup_vs_numpy"])),
+    Column("first s", 7, ">", lambda r: f"{r['compile_s']:.1f}" if r["backend"] == "jax" else "-"),
 )
 
 
@@ -137,9 +137,7 @@ def run(batch_sizes: Sequence[int] = (1, 64), repeats: int | None = None, width:
         jax.block_until_ready(args)
         call = lambda: jax.block_until_ready(  # noqa: E731
             ks.suction_batch(*args, params, ray_check_enabled=rc, with_maps=False))
-        t0 = time.perf_counter()
-        call()                                                       # compile (and run once)
-        compile_s = time.perf_counter() - t0
+        compile_s = timed_first_call(call)
         n_reps = reps("jax_small" if b <= 4 else "jax_large")
         per_image = median_seconds(call, n_reps) / b
         rows.append(dict(backend="jax", device=device, batch=b, ray_check=rc, ms_per_image=1e3 * per_image,
