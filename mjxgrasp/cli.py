@@ -551,6 +551,8 @@ def _cmd_bench(args) -> None:
         from .bench import label as bench
     elif args.target == "templates":
         from .bench import templates as bench
+    elif args.target == "suction-stages":
+        from .bench import suction_stages as bench
     else:
         from .bench import suction as bench
 
@@ -728,7 +730,8 @@ def build_parser() -> argparse.ArgumentParser:
     train.set_defaults(func=_cmd_train_ranker)
 
     bench = sub.add_parser("bench", help="speed benchmarks")
-    bench.add_argument("target", choices=["suction", "render", "rollout", "boxes", "label", "templates"],
+    bench.add_argument("target", choices=["suction", "suction-stages", "render", "rollout", "boxes", "label",
+                                          "templates"],
                        help="what to measure")
     bench.add_argument("--batch-sizes", type=int, nargs="+", default=None,
                        help="JAX batch sizes (default: suction 1 64; render 1 256, the 256 capped at 16 on a "
