@@ -43,14 +43,15 @@ def compile_cache_enabled() -> bool:
 
 def enable_compile_cache() -> Path | None:
     """Turn on JAX's persistent compilation cache in ``cache_dir() / "jax"``; returns the folder
-    in use (the user's own where ``jax_compilation_cache_dir`` was already set), None where
+    in use: the user's own where ``jax_compilation_cache_dir`` was already set (whatever
+    ``MJXGRASP_COMPILE_CACHE`` says: it is JAX's setting), else None where
     ``MJXGRASP_COMPILE_CACHE`` turns it off. Programs compiled before the call are not written."""
     import jax
 
-    if not compile_cache_enabled():
-        return None
     if jax.config.jax_compilation_cache_dir:
         return Path(jax.config.jax_compilation_cache_dir)
+    if not compile_cache_enabled():
+        return None
     folder = cache_dir() / "jax"
     folder.mkdir(parents=True, exist_ok=True)
     jax.config.update("jax_compilation_cache_dir", str(folder))

@@ -563,6 +563,9 @@ def _cmd_bench(args) -> None:
         if args.target != "rollout":
             raise ValueError(f"--impls: only for 'bench rollout', given for 'bench {args.target}'")
         sizes["impls"] = tuple(args.impls)
+    cache = enable_compile_cache()
+    print(f"compilation cache: {cache} (a first call loads what an earlier run compiled; MJXGRASP_COMPILE_CACHE=0 "
+          "times compiles)" if cache is not None else "compilation cache: off (first calls compile)")
     rows = bench.run(quick=args.quick, **sizes)
     if args.json:
         _write_json(args.json, rows)

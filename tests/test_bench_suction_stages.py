@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+
 import pytest
 
 from mjxgrasp.bench import suction_stages
@@ -22,3 +26,11 @@ def test_bad_batch_sizes_are_named(capsys):
         suction_stages.run(batch_sizes=(0,), quick=True, out=None)
     assert main(["bench", "suction-stages", "--batch-sizes", "0", "--quick"]) == 2
     assert "batch_sizes: expected positive integers" in capsys.readouterr().err
+
+
+def test_the_command_says_whether_first_calls_compile():
+    """A fresh process (JAX's cache setting is per process) with the cache turned off."""
+    out = subprocess.run([sys.executable, "-m", "mjxgrasp", "bench", "suction-stages", "--quick", "--batch-sizes", "1"],
+                         capture_output=True, text=True, timeout=300, env={**os.environ, "MJXGRASP_COMPILE_CACHE": "0"})
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.startswith("compilation cache: off (first calls compile)") and "whole" in out.stdout
