@@ -121,16 +121,16 @@ def estimate_objects(frame: DepthFrame, support: SupportPlane, *, density: float
 def _region_of(grasps: GraspSet, labels: np.ndarray, search: int) -> np.ndarray:
     """(N,) the region under each grasp's pixel (``uv``), else the nearest labelled pixel within
     ``search`` pixels; -1 where there is none or the grasp has no pixel."""
-    h, w = labels.shape
     out = np.full(len(grasps), -1, np.int64)
     for row, (u, v) in enumerate(grasps.uv):
         if not np.isfinite(u + v):
             continue
         u0, v0 = int(round(u)), int(round(v))
-        win = labels[max(v0 - search, 0):v0 + search + 1, max(u0 - search, 0):u0 + search + 1]
+        top, left = max(v0 - search, 0), max(u0 - search, 0)
+        win = labels[top:v0 + search + 1, left:u0 + search + 1]
         vv, uu = np.nonzero(win >= 0)
         if len(vv):
-            near = np.argmin((vv + max(v0 - search, 0) - v0) ** 2 + (uu + max(u0 - search, 0) - u0) ** 2)
+            near = np.argmin((vv + top - v0) ** 2 + (uu + left - u0) ** 2)
             out[row] = win[vv[near], uu[near]]
     return out
 
