@@ -14,6 +14,10 @@ import pytest
 # derived files (CoACD pieces, cleaned YCB meshes) of the suite go to a folder of its own, not to
 # the user's cache: the suite checks what a fresh machine computes
 os.environ.setdefault("MJXGRASP_CACHE", tempfile.mkdtemp(prefix="mjxgrasp-test-cache-"))
+# and no compiled programs written to disk by the commands the suite calls in its own process
+# (writing every program costs time and a fresh folder never hits); tests/test_caches.py and the
+# benchmarks' cache line check the caches in processes of their own
+os.environ["MJXGRASP_COMPILE_CACHE"] = "0"
 
 import mjxgrasp as mg
 from mjxgrasp.world import synthetic as sy

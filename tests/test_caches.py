@@ -28,7 +28,7 @@ print(json.dumps({"folder": folder and str(folder), "hits": len(hits), "y": floa
 
 def _fresh(code: str, cache: Path, **env) -> dict:
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300,
-                         env={**os.environ, "MJXGRASP_CACHE": str(cache), **env})
+                         env={**os.environ, "MJXGRASP_CACHE": str(cache), "MJXGRASP_COMPILE_CACHE": "1", **env})
     assert out.returncode == 0, out.stderr[-2000:]
     return json.loads(out.stdout.strip().splitlines()[-1])
 
