@@ -46,7 +46,7 @@ from .._checks import fail, positive_number
 from ..camera import DepthFrame, transform_directions, transform_points
 from ..grasps import GraspSet
 from ..grippers import SuctionCup
-from .support import SupportPlane
+from .support import SupportPlane, _points
 
 __all__ = ["ObjectEstimates", "estimate_objects", "wrench_margin", "rank_by_wrench", "GRAVITY", "DEFAULT_DENSITY",
            "DEFAULT_LOAD_FACTOR", "DEFAULT_FRICTION", "DEFAULT_MAX_STEP"]
@@ -92,7 +92,8 @@ def estimate_objects(frame: DepthFrame, support: SupportPlane, *, density: float
     density = positive_number("density", density)
     max_step = positive_number("max_step", max_step)
     depth = np.where(frame.observed, frame.depth, np.nan).astype(np.float64)
-    height = support.height(frame)
+    points = _points(frame)                                  # once: the heights and the centres
+    height = np.where(frame.observed, points @ support.normal + support.offset, np.nan)
     region = frame.observed & (height > 0) & (frame.allowed if frame.mask is not None else height > max_step)
     low_side = np.zeros_like(region)
     for axis in (0, 1):
@@ -108,8 +109,6 @@ def estimate_objects(frame: DepthFrame, support: SupportPlane, *, density: float
     inside = labels >= 0
     cam = frame.camera
     column = np.where(inside, height * depth ** 2 / (cam.fx * cam.fy), 0.0)   # m^3 per pixel
-    v, u = np.indices(depth.shape)
-    points = np.stack([(u - cam.cx) * depth / cam.fx, (v - cam.cy) * depth / cam.fy, depth], -1)
     middle = points[inside] - 0.5 * height[inside, None] * support.normal
     idx, weight = labels[inside], column[inside]
     volume = np.bincount(idx, weight, minlength=k)
