@@ -92,6 +92,9 @@ def test_a_killed_run_resumes_to_the_same_results(fresh, tmp_path):
         evaluate_picking(small(candidates=4), run, workers=1, progress=False, resume=True)
     with pytest.raises(ValueError, match=r"^config: .*only more cycles"):
         evaluate_picking(small(cycles=2), run, workers=1, progress=False, resume=True)
+    saved = json.loads((run / "config.json").read_text())      # as runs before 2026-12-18 wrote a preset's scenes
+    (run / "config.json").write_text(json.dumps({**saved, "scenes": {**saved["scenes"], "scale": 1.0,
+                                                                      "decompose": False}}))
     longer = evaluate_picking(small(cycles=4), run, workers=1, progress=False, resume=True)
     assert outcome_of([c for c in longer.cycles if c.tray < 10]) == outcome_of(fresh.cycles)
     assert sorted(c.tray for c in longer.cycles if c.method == "paper") == [7, 8, 9, 10]
@@ -246,3 +249,22 @@ def test_the_jaw_protocol_clears_a_table_with_box_faces(tmp_path):
             assert len(c.removed) == 1
     table = {r.method: r for r in result.table}
     assert table["oracle"].top1 >= max(table["box faces"].top3, table["uniform random"].top3)
+
+
+@pytest.mark.parametrize("name", sorted(PRESETS))
+def test_a_preset_written_out_reads_back_as_itself(name):
+    config = load_picking_config(name)
+    written = config.to_dict()
+    assert config_from_dict(json.loads(json.dumps(written))) == config
+    assert not {"scale", "mass", "density", "decompose", "meshes"} & set(written["scenes"])
+
+
+def test_a_mesh_folder_config_written_out_reads_back_as_itself(tmp_path):
+    import trimesh
+
+    trimesh.creation.box((0.05, 0.04, 0.03)).export(tmp_path / "box.stl")
+    config = config_from_dict(small(scenes={"meshes": str(tmp_path), "objects": 1, "scale": 1.0, "density": 500.0},
+                                    methods=[{"kind": "suction-grid", "c": [0.8, 0.9]}]))
+    written = config.to_dict()
+    assert "preset" not in written["scenes"] and written["scenes"]["density"] == 500.0
+    assert config_from_dict(written) == config

@@ -83,6 +83,13 @@ class SceneSpec:
     density: float | None = None
     decompose: bool = False
 
+    def to_dict(self) -> dict:
+        """The ``[[scenes]]`` table this spec parses from: a preset's without the mesh keys (which a
+        preset refuses), a folder's without ``preset``; unset (None) keys left out."""
+        mesh_keys = ("meshes", "scale", "mass", "density", "decompose")
+        return {k: (list(v) if k == "seeds" else v) for k, v in asdict(self).items()
+                if v is not None and (k not in mesh_keys if self.meshes is None else k != "preset")}
+
     def mesh_files(self) -> list[Path]:
         """The folder's mesh files, sorted by name (empty for a preset)."""
         if self.meshes is None:
@@ -159,11 +166,7 @@ class JobConfig:
 
     def to_dict(self) -> dict:
         """The config as the TOML document it parses from (:func:`config_from_dict` gives it back)."""
-        mesh_keys = ("scale", "mass", "density", "decompose")
-        scenes = [{k: (list(v) if k == "seeds" else v) for k, v in asdict(s).items() if v is not None
-                   and (s.meshes is not None or k not in mesh_keys + ("meshes",)) and (s.meshes is None or k != "preset")}
-                  for s in self.scenes]
-        return {"scenes": scenes, "grippers": [asdict(g) for g in self.grippers],
+        return {"scenes": [s.to_dict() for s in self.scenes], "grippers": [asdict(g) for g in self.grippers],
                 "sources": [asdict(s) if s.kind == "suction" else {"kind": s.kind} for s in self.sources], "candidates": self.candidates, "seed": self.seed,
                 "perturb": self.perturb, "noise": self.noise, "recordings": self.recordings, "trial": dict(self.trial)}
 

@@ -121,8 +121,9 @@ class PickingConfig:
         return TrialConfig(**dict(self.trial))
 
     def to_dict(self) -> dict:
-        """The config as a TOML-like document (the grid already expanded into its rows)."""
-        scenes = {k: v for k, v in asdict(self.scenes).items() if v is not None and k != "seeds"}
+        """The config as the TOML document it parses from (:func:`config_from_dict` gives it back; a
+        grid comes back as the rows it expanded into)."""
+        scenes = {k: v for k, v in self.scenes.to_dict().items() if k != "seeds"}
         methods = []
         for m in self.methods:
             row = {"kind": m.kind, "name": m.name}

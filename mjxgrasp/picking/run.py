@@ -72,6 +72,15 @@ def _environment(workers: int) -> dict:
             "trial_workers": workers, "versions": package_versions()}
 
 
+def _older_scenes_table(saved: dict) -> dict:
+    """A saved ``config.json`` as this version writes it: runs before 2026-12-18 wrote a preset's
+    ``[scenes]`` with the mesh keys' defaults (``scale``, ``decompose``), which a preset leaves out."""
+    scenes = saved.get("scenes")
+    if isinstance(scenes, dict) and "meshes" not in scenes:
+        saved = {**saved, "scenes": {k: v for k, v in scenes.items() if k not in ("scale", "decompose")}}
+    return saved
+
+
 def _checkpoint(out: Path, config: PickingConfig, resume: bool) -> list:
     """The cycles of an earlier run in ``out`` to go on from (``resume``), after checking that it
     ran this config; a new run's ``config.json`` and empty journal otherwise."""
@@ -90,7 +99,7 @@ def _checkpoint(out: Path, config: PickingConfig, resume: bool) -> list:
         return []
     if not journal.exists() or not saved.exists():
         fail("resume", f"a folder with a run's config.json and cycles.jsonl in {str(out)!r}", "none there")
-    before = json.loads(saved.read_text())
+    before = _older_scenes_table(json.loads(saved.read_text()))
     if {**before, "cycles": None} != {**expanded, "cycles": None} or expanded["cycles"] < before["cycles"]:
         fail("config", f"the config of the run in {str(out)!r} (its config.json; only more cycles may be asked for)",
              "another config")
