@@ -75,20 +75,18 @@ import numpy as np
 
 from .._checks import fail
 from ..grasps import GraspSet
-from ..kernels import raycast as kr
 from ..devices import device_memory
 from ..kernels.precision import full_precision
-from . import vacuum
-from .mjx_contacts import contact_rows, contact_stats, is_warp, trace_contacts
+from .mjx_contacts import is_warp
+from .mjx_steps import BatchSteps
 from ..outcomes import Outcomes
 from ..progress import progress
 from ..world.scene import Scene
-from .protocol import TrialConfig, wrist_target
+from .protocol import TrialConfig
 from .inputs import checked_inputs, unsimulated
 from .model import MJX_MAX_CONTACTS, TrialLayout, lift_directions, prepared_model
 from .trace import TraceSteps, check_record, with_traces
-from .rules import (Observation, PullKinematics, Schedule, TrialState, gripper_rules, initial_state,
-                          outcome_fields, risen, update)
+from .rules import Schedule, TrialState, gripper_rules, outcome_fields, risen
 
 __all__ = ["IMPLS", "LS_ITERATIONS", "SOLVERS", "available_impls", "default_batch_size", "default_impl", "run_trials_mjx", "trace_count"]
 
@@ -196,120 +194,42 @@ def _scaled_models(m, scale, obj_body):
 def _make_rollout(layout: TrialLayout, schedule: Schedule, rules, geometry, efc_layout):
     """jit of the batched trial for one model / schedule; the mjx model and data are arguments.
 
-    The scan runs over the steps of the trial with the whole batch in its carry: the wrist targets
-    of every trial (vmapped :func:`~mjxgrasp.trials.protocol.wrist_target`), the gripper's controls and one
-    batched ``mjx.step``, then the batch's observation (contacts reduced per trial,
-    :mod:`mjxgrasp.trials.mjx_contacts`) and the rules' update (:mod:`mjxgrasp.trials.rules`, on
-    ``jax.numpy``), all batched. The trials at the batch indices ``record`` (R,) are recorded
-    as they run: the scan's output is their :func:`_snapshot` at every step (R = 0: none).
+    The scan runs over the steps of the trial with the whole batch in its carry: before each step
+    the fields of :meth:`~mjxgrasp.trials.mjx_steps.BatchSteps.before` (wrist targets, gripper
+    controls), one batched ``mjx.step``, then the observation and the rules' update
+    (:meth:`~mjxgrasp.trials.mjx_steps.BatchSteps.after`), all batched. The trials at the batch
+    indices ``record`` (R,) are recorded as they run: the scan's output is their snapshot at
+    every step (R = 0: none).
     """
     from mujoco import mjx
 
-    config, gripper = schedule.config, rules.gripper
-    dt = config.timestep
-    qa = layout.wrist_qadr
-    obj_body = jnp.asarray(layout.object_body)
-    object_q = jnp.asarray(layout.object_q)
-    object_v = jnp.asarray(layout.object_v)
-    object_lin = jnp.asarray(layout.object_lin)
-    finger_dofs = None if layout.suction else jnp.asarray(layout.finger_dofs)
-    pulled = jnp.asarray(np.append(layout.object_body, layout.cup_body)) if layout.suction else None
+    steps = BatchSteps(layout, schedule, rules, efc_layout)
     if layout.suction:
         arrays, geom_object = geometry
-        arrays = jax.tree_util.tree_map(jnp.asarray, arrays)
-        geom_object = jnp.asarray(geom_object)
-        radius, tol = jnp.float32(gripper.radius), jnp.float32(gripper.lip_tolerance)
-
-    efc_address = None if efc_layout is None else efc_layout[0]
-
-    def observe(d) -> Observation:
-        b = d.qpos.shape[0]
-        rows = contact_rows(d, efc_address)
-        stats = contact_stats(rows, layout.geom_gripper, layout.geom_pad, layout.geom_object, rules.pads, b,
-                              schedule.n_objects)
-        velocity = d.qvel[:, object_lin].reshape(b, -1, 3)
-        opening = jnp.zeros(b, d.qvel.dtype) if finger_dofs is None else jnp.sum(d.qvel[:, finger_dofs], axis=1)
-        return Observation(
-            finite=jnp.all(jnp.isfinite(d.qpos), axis=1) & jnp.all(jnp.isfinite(d.qvel), axis=1),
-            object_speed=jnp.sqrt(jnp.max(jnp.sum(velocity * velocity, axis=2), axis=1)),
-            object_pos=d.xpos[:, obj_body], object_pose=d.qpos[:, object_q].reshape(b, -1, 7),
-            tcp_pos=d.site_xpos[:, layout.tcp], tcp_rot=d.site_xmat[:, layout.tcp].reshape(b, 3, 3),
-            opening_rate=opening, pad_counts=stats.pad_counts, force=stats.force, n_active=stats.n_active,
-            gripper_other=stats.gripper_other)
-
-    def gaps_of(d):
-        """The rules' ``gaps(obj, need)`` on the states ``d``: every trial's rays (``need`` unused)."""
-        def one(xpos, xquat, lip_pos, lip_mat, obj):
-            poses = jnp.concatenate([xpos[obj_body], xquat[obj_body]], axis=1)
-            return vacuum.scene_seal_gaps(arrays, geom_object, poses, lip_pos, lip_mat.reshape(3, 3)[:, 2], radius,
-                                          tol, obj)
-
-        def gaps(obj, need):
-            return jax.vmap(one)(d.xpos, d.xquat, d.site_xpos[:, layout.lip_site], d.site_xmat[:, layout.lip_site],
-                                 obj)
-        return gaps
-
-    def snapshot(d, state, after, record):
-        """The recorded trials' part of a step (:class:`~mjxgrasp.trials.trace.TraceSteps`, one step):
-        whether each was live, the object it knew, TCP, gripper and object poses, contacts (``state``:
-        the rules' state the step began with), the seal and seal gap (``after``: its update)."""
-        contacts = trace_contacts(d, contact_rows(d, efc_address), layout.geom_gripper, layout.geom_pad,
-                                  layout.geom_object, record, MJX_MAX_CONTACTS, efc_layout)
-        tcp = jnp.concatenate([d.site_xpos[record, layout.tcp],
-                               kr.mat_to_quat(d.site_xmat[record, layout.tcp].reshape(-1, 3, 3))], axis=-1)
-        bodies = jnp.asarray(layout.gripper_body)
-        return (~state.stopped[record], state.object[record], tcp,
-                jnp.concatenate([d.xpos[record][:, bodies], d.xquat[record][:, bodies]], axis=-1),
-                jnp.concatenate([d.xpos[record][:, obj_body], d.xquat[record][:, obj_body]], axis=-1),
-                contacts.count, contacts.pos, contacts.force, d.qpos[record], after.sealed[record],
-                after.seal_gap[record])
-
-    def targets(position, rotation, t):
-        p, r = jax.vmap(lambda pos, rot: wrist_target(config, pos, rot, t))(position, rotation)
-        return p, kr.mat_to_quat(r)
+        geometry = (jax.tree_util.tree_map(jnp.asarray, arrays), jnp.asarray(geom_object), False)
+    else:
+        geometry = None
+    gripper = rules.gripper
 
     def rollout(m, d0, position, rotation, scale, lift_dir, record):
         _TRACES[0] += 1
         b = len(position)
-        models, axes = _scaled_models(m, scale, obj_body)
+        models, axes = _scaled_models(m, scale, steps.obj_body)
         step = jax.vmap(mjx.step, in_axes=(axes, 0))
         max_pull = (gripper.max_pull if layout.suction else 0.0) * scale[:, 2]
         d = jax.vmap(lambda _: d0)(jnp.arange(b))
-        p0, q0 = targets(position, rotation, jnp.float32(0.0))
-        fields = {"qpos": d.qpos.at[:, qa:qa + 3].set(p0).at[:, qa + 3:qa + 7].set(q0),
-                  "mocap_pos": d.mocap_pos.at[:, layout.mocap].set(p0),
-                  "mocap_quat": d.mocap_quat.at[:, layout.mocap].set(q0)}
-        if not layout.suction:
-            fields["ctrl"] = d.ctrl.at[:, layout.actuator].set(float(gripper.stroke))
-        d = jax.vmap(mjx.forward, in_axes=(axes, 0))(models, d.replace(**fields))
-        obs0 = observe(d)
-        state = initial_state(jnp, schedule, rules, obs0)
-        start, held_q = obs0.object_pose[:, :, :3], d.qpos[:, object_q]
+        d = jax.vmap(mjx.forward, in_axes=(axes, 0))(models, d.replace(**steps.start(d, position, rotation)))
+        state, start, held_q = steps.first_state(d)
 
         def body(carry, k):
             d, state, overflow = carry
-            t = k.astype(jnp.float32) * jnp.float32(dt)
-            p, q = targets(position, rotation, t)
-            fields = {"mocap_pos": d.mocap_pos.at[:, layout.mocap].set(p),
-                      "mocap_quat": d.mocap_quat.at[:, layout.mocap].set(q)}
-            if config.free_floating:                          # objects held in place until released
-                hold = k < schedule.release
-                fields["qpos"] = d.qpos.at[:, object_q].set(jnp.where(hold, held_q, d.qpos[:, object_q]))
-                fields["qvel"] = d.qvel.at[:, object_v].set(jnp.where(hold, 0.0, d.qvel[:, object_v]))
-            kin = (PullKinematics(d.site_xpos[:, layout.lip_site], d.site_xmat[:, layout.lip_site].reshape(b, 3, 3),
-                                  d.xipos[:, pulled]) if rules.needs_kinematics else None)
-            controls = rules.controls(jnp, schedule, state, k, kin, max_pull)
-            if controls.ctrl is not None:
-                fields["ctrl"] = d.ctrl.at[:, layout.actuator].set(controls.ctrl)
-            if controls.xfrc is not None:
-                fields["xfrc_applied"] = d.xfrc_applied.at[:, pulled].set(controls.xfrc)
-            d = step(models, d.replace(**fields))
-            after = update(jnp, schedule, rules, state, observe(d), k, gaps_of(d))
-            return (d, after, overflow | _overflow(d)), snapshot(d, state, after, record)
+            d = step(models, d.replace(**steps.before(d, state, k, position, rotation, max_pull, held_q)))
+            after = steps.after(d, state, k, geometry)
+            return (d, after, overflow | _overflow(d)), steps.snapshot(d, state, after, record)
 
         carry = (d, state, jnp.zeros(b, jnp.int32))
-        (d, state, overflow), steps = jax.lax.scan(body, carry, jnp.arange(schedule.n_steps, dtype=jnp.int32))
-        return state, risen(jnp, state, start, d.qpos[:, object_q].reshape(b, -1, 7), lift_dir), overflow, steps
+        (d, state, overflow), snapshots = jax.lax.scan(body, carry, jnp.arange(schedule.n_steps, dtype=jnp.int32))
+        return state, risen(jnp, state, start, d.qpos[:, steps.object_q].reshape(b, -1, 7), lift_dir), overflow, snapshots
 
     return jax.jit(full_precision(rollout))
 

@@ -22,7 +22,8 @@ from ..world.scene import Scene
 from .protocol import TrialConfig
 
 __all__ = ["GRIPPER_NAME", "MJX_MAX_CONTACTS", "PAD_LEFT", "PAD_LIP", "PAD_RIGHT", "TrialLayout",
-           "classify_contacts", "gripper_object_contacts", "lift_directions", "pad_codes", "prepared_model", "trial_model"]
+           "classify_contacts", "gripper_object_contacts", "lift_directions", "merged_document", "pad_codes", "prepare",
+           "prepared_model", "trial_model"]
 
 #: MJCF name prefix of the gripper in trial models.
 GRIPPER_NAME = "gripper"
@@ -77,6 +78,12 @@ def _merged_model(mjcf: str, gripper, name: str, object_names: tuple):
     gripper and name; callers get copies."""
     import mujoco
 
+    root, names = merged_document(mjcf, gripper, name, object_names)
+    return mujoco.MjModel.from_xml_string(ET.tostring(root, encoding="unicode")), names
+
+
+def merged_document(mjcf: str, gripper, name: str, object_names: tuple) -> tuple[ET.Element, dict]:
+    """The trial model's MJCF document before it is compiled (:func:`trial_model`) and its names."""
     root = ET.fromstring(mjcf)
     fragment = gripper.mjcf(name, pos=_PARK_POS, quat=(0.0, 1.0, 0.0, 0.0))
     for section, text in fragment.sections().items():
@@ -98,22 +105,27 @@ def _merged_model(mjcf: str, gripper, name: str, object_names: tuple):
     if custom is None:
         custom = ET.SubElement(root, "custom")
     ET.SubElement(custom, "numeric", name="max_contact_points", data=str(MJX_MAX_CONTACTS))
-    model = mujoco.MjModel.from_xml_string(ET.tostring(root, encoding="unicode"))
     names = dict(fragment.names)
     names["objects"] = object_names
-    return model, names
+    return root, names
 
 
 def prepared_model(scene: Scene, gripper, config: TrialConfig):
-    """:func:`trial_model` set up for ``config``: its timestep; with ``config.sleep`` (on a support)
-    MuJoCo's sleeping on (``mjENBL_SLEEP``) and the gripper's kinematic tree marked as never
-    sleeping (``mjSLEEP_AUTO_NEVER``, the policy MuJoCo's compiler gives actuated trees: the cup
-    has no actuator, and a wrist waiting at the pre-grasp pose must not fall asleep before its
-    target moves); in free-floating mode a support that collides with nothing (the world body's
-    geoms lose contype / conaffinity), and no gravity where ``config.gravity`` is False."""
+    """:func:`trial_model` set up for ``config`` (:func:`prepare`)."""
+    model, names = trial_model(scene, gripper)
+    return prepare(model, names, config), names
+
+
+def prepare(model, names: dict, config: TrialConfig):
+    """A compiled trial model set up for ``config``, in place (and returned): its timestep; with
+    ``config.sleep`` (on a support) MuJoCo's sleeping on (``mjENBL_SLEEP``) and the gripper's
+    kinematic tree marked as never sleeping (``mjSLEEP_AUTO_NEVER``, the policy MuJoCo's compiler
+    gives actuated trees: the cup has no actuator, and a wrist waiting at the pre-grasp pose must
+    not fall asleep before its target moves); in free-floating mode a support that collides with
+    nothing (the world body's geoms lose contype / conaffinity), and no gravity where
+    ``config.gravity`` is False."""
     import mujoco
 
-    model, names = trial_model(scene, gripper)
     model.opt.timestep = config.timestep
     if config.free_floating:
         static = np.asarray(model.geom_bodyid) == 0
@@ -125,7 +137,7 @@ def prepared_model(scene: Scene, gripper, config: TrialConfig):
         model.opt.enableflags |= mujoco.mjtEnableBit.mjENBL_SLEEP
         wrist_tree = model.body_treeid[model.body(names["wrist"]).id]
         model.tree_sleep_policy[wrist_tree] = mujoco.mjtSleepPolicy.mjSLEEP_AUTO_NEVER
-    return model, names
+    return model
 
 
 def lift_directions(config: TrialConfig, grasps_rotation: np.ndarray) -> np.ndarray:
