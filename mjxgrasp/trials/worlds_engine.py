@@ -1,0 +1,312 @@
+"""The world engine: one batch of grasp trials across many scenes, on MuJoCo Warp directly.
+
+A labelling job is thousands of distinct scenes with a few hundred trials each; the MJX engine
+compiles one program per scene and fills a device batch only with trials of that scene. Here
+the trials of every scene of a :class:`~mjxgrasp.trials.worlds.WorldSet` (scenes of one
+structure) share batches: trial ``i`` is world ``i`` of one MuJoCo Warp model whose per-world
+fields (meshes, geom frames and sizes, masses and inertias, :mod:`mjxgrasp.trials.worlds`) are
+its scene's, times its perturbation scales (friction, object mass and inertia, as the MJX
+engine's ``scales``). The trial, the rules and the per-step work are the MJX engine's
+(:class:`~mjxgrasp.trials.mjx_steps.BatchSteps`, run on ``jax.numpy`` over arrays that alias
+MuJoCo Warp's data without copies); the step is ``mujoco_warp.step`` (on a GPU replayed from one
+captured CUDA graph per batch). Same model options as the MJX engine on MuJoCo Warp: Newton, the
+MJX engine's line-search iterations, the solver loop ending once every trial has converged,
+sleeping on a GPU only, the same contact and constraint capacities.
+
+Labels equal the per-scene MJX engine's on MuJoCo Warp (``run_trials_mjx(..., impl="warp")``)
+up to MuJoCo Warp's run-to-run repeatability (its contact list is filled with atomic operations;
+the tests compare them on the CPU). Not here: recording trials step by step (use the MJX or C
+engine for a recorded trial), ``object_index`` (each trial's object is the one its gripper
+touches, the engines' default).
+"""
+
+from __future__ import annotations
+
+import copy
+import warnings
+from types import SimpleNamespace
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._checks import fail
+from ..kernels.precision import full_precision
+from ..outcomes import Outcomes
+from ..progress import progress
+from .inputs import checked_inputs, unsimulated
+from .mjx_engine import (LS_ITERATIONS, SOLVERS, _WARP_DROPPED, _configure_warp, _sleeps, _solver_loop_conditional,
+                         _warp_data_sizes, default_batch_size)
+from .mjx_steps import BatchSteps
+from .model import lift_directions
+from .rules import Schedule, TrialState, gripper_rules, outcome_fields, risen
+from .worlds import WorldSet
+
+__all__ = ["run_trials_worlds"]
+
+#: Data fields the per-step functions read (MJX names: ``_impl`` ones are MuJoCo Warp's nested
+#: fields joined by ``__``), and those written before a step.
+_READ = ("qpos", "qvel", "xpos", "xquat", "xipos", "site_xpos", "site_xquat", "mocap_pos", "mocap_quat", "ctrl",
+         "xfrc_applied")
+_READ_IMPL = ("contact__dist", "contact__worldid", "contact__efc_address", "contact__geom", "contact__includemargin",
+              "nacon", "efc__force", "overflow")
+
+
+def _field(d, name: str):
+    """The MuJoCo Warp array of an MJX-style field name (``contact__dist``: ``d.contact.dist``)."""
+    for part in name.split("__"):
+        d = getattr(d, part)
+    return d
+
+
+def _flat_float(array):
+    """A flat float32 Warp view of a contiguous Warp array of float32 scalars, vectors, quaternions or matrices."""
+    import warp as wp
+
+    n = array.size * wp.types.type_size_in_bytes(array.dtype) // 4
+    return wp.array(ptr=array.ptr, dtype=wp.float32, shape=(n,), device=array.device, copy=False)
+
+
+class _Batch:
+    """One batch of B worlds on MuJoCo Warp: the model with per-world fields, its data, and the
+    JAX views of that data the per-step functions read."""
+
+    def __init__(self, world_set: WorldSet, impl_model, batch_size: int):
+        import warp as wp
+        from mujoco.mjx.third_party import mujoco_warp as mjw
+
+        self.size, self.world_set = batch_size, world_set
+        self.varying = dict(world_set.varying)
+        for field in ("geom_friction", "body_mass", "body_inertia"):        # scaled per trial
+            self.varying.setdefault(field, np.asarray(getattr(impl_model, field))[None])
+        self.m = mjw.put_model(impl_model, batch_sizes={f: batch_size for f in self.varying})
+        self.m.opt.warn_overflow = 0
+        self.m.opt.graph_conditional = _solver_loop_conditional()
+        self.d = mjw.make_data(impl_model, nworld=batch_size, **_warp_data_sizes(impl_model, batch_size))
+        self.views = {name: wp.to_jax(_field(self.d, name)) for name in _READ + _READ_IMPL}
+        self._written = {}
+        self.graph = None
+        self.mjw, self.wp = mjw, wp
+
+    def data(self):
+        """The batch's data as the per-step functions read it (an ``mjx.Data``-like namespace)."""
+        return self.views
+
+    def load(self, world: np.ndarray, scale: np.ndarray, object_body: np.ndarray) -> None:
+        """Set world i to scene ``world[i]`` with the scales ``scale[i]`` (friction, mass, -), at its initial state."""
+        for field, values in self.varying.items():
+            per_trial = np.array(values[np.minimum(world, len(values) - 1)])
+            if field == "geom_friction":
+                per_trial[:, :, 0] *= scale[:, :1]
+            elif field == "body_mass":
+                per_trial[:, object_body] *= scale[:, 1:2]
+            elif field == "body_inertia":
+                per_trial[:, object_body] *= scale[:, 1:2, None]
+            target = getattr(self.m, field)
+            target.assign(per_trial.reshape(target.numpy().shape).astype(target.numpy().dtype))
+        self.mjw.reset_data(self.m, self.d)
+        qpos0 = self.varying.get("qpos0", np.asarray(self.world_set.model.qpos0)[None])
+        self.d.qpos.assign(np.asarray(qpos0[np.minimum(world, len(qpos0) - 1)], np.float32))
+
+    def write(self, fields: dict) -> None:
+        """Copy the per-step functions' new field values (JAX arrays) into the data."""
+        jax.block_until_ready(fields)
+        for name, value in fields.items():
+            if name not in self._written:
+                self._written[name] = _flat_float(_field(self.d, name))
+            self.wp.copy(self._written[name], self.wp.from_jax(jnp.ravel(value)))
+
+    def forward(self) -> None:
+        self.mjw.forward(self.m, self.d)
+        self.wp.synchronize_device(self.d.qpos.device)
+
+    def step(self) -> None:
+        """One physics step of every world (a captured CUDA graph on a GPU)."""
+        wp = self.wp
+        if self.d.qpos.device.is_cpu:
+            self.mjw.step(self.m, self.d)
+        else:
+            if self.graph is None:
+                with wp.ScopedCapture(device=self.d.qpos.device) as capture:
+                    self.mjw.step(self.m, self.d)
+                self.graph = capture.graph
+            wp.capture_launch(self.graph)
+        wp.synchronize_device(self.d.qpos.device)
+
+
+def _namespace(views: dict):
+    """An ``mjx.Data``-like namespace over the views (MuJoCo Warp's fields under ``_impl``), with
+    ``site_xmat`` from MuJoCo Warp's site quaternions as ``mjx.step`` makes it (MJX's
+    ``support.sync_warp_xmat``)."""
+    from mujoco.mjx._src import math as mjx_math
+
+    site_xmat = jax.vmap(jax.vmap(mjx_math.quat_to_mat))(views["site_xquat"])
+    return SimpleNamespace(**{k: views[k] for k in _READ}, site_xmat=site_xmat,
+                           _impl=SimpleNamespace(**{k: views[k] for k in _READ_IMPL}))
+
+
+class _Engine:
+    """A world set's shared model on MuJoCo Warp, its per-step functions (jitted) and its batches."""
+
+    def __init__(self, world_set: WorldSet, gripper, config):
+        import mujoco
+
+        _configure_warp()
+        model = world_set.model
+        impl_model = copy.copy(model)
+        impl_model.opt.solver = getattr(mujoco.mjtSolver, SOLVERS["warp"])
+        impl_model.opt.ls_iterations = LS_ITERATIONS
+        if not _sleeps("warp"):
+            impl_model.opt.enableflags &= ~int(mujoco.mjtEnableBit.mjENBL_SLEEP)
+        self.impl_model, self.world_set = impl_model, world_set
+        self.layout = world_set.layout
+        self.schedule = Schedule.of(config, len(world_set.scenes[0].objects), None)
+        self.rules = gripper_rules(gripper)
+        self.steps = steps = BatchSteps(self.layout, self.schedule, self.rules)
+        self.geometry = _stacked_geometry(world_set) if self.layout.suction else None
+        self._batches = {}
+
+        @jax.jit
+        @full_precision
+        def start(views, position, rotation):
+            return steps.start(_namespace(views), position, rotation)
+
+        @jax.jit
+        @full_precision
+        def first(views):
+            return steps.first_state(_namespace(views))
+
+        @jax.jit
+        @full_precision
+        def before(views, state, k, position, rotation, max_pull, held_q):
+            return steps.before(_namespace(views), state, k, position, rotation, max_pull, held_q)
+
+        @jax.jit
+        @full_precision
+        def after(views, state, k, overflow, geometry, world):
+            geometry = None if geometry is None else (*jax.tree_util.tree_map(lambda a: a[world], geometry), True)
+            d = _namespace(views)
+            return steps.after(d, state, k, geometry), overflow | d._impl.overflow
+
+        @jax.jit
+        def final(views, state, start_pos, lift_dir):
+            d = _namespace(views)
+            b = d.qpos.shape[0]
+            return risen(jnp, state, start_pos, d.qpos[:, steps.object_q].reshape(b, -1, 7), lift_dir)
+
+        self._start, self._first, self._before, self._after, self._final = start, first, before, after, final
+
+    def batch(self, size: int) -> _Batch:
+        if size not in self._batches:
+            self._batches[size] = _Batch(self.world_set, self.impl_model, size)
+        return self._batches[size]
+
+    def run(self, world, position, rotation, scale, lift_dir):
+        """One batch of trials (arrays with leading axis B): (rules' final state, risen, overflow bits)."""
+        batch = self.batch(len(world))
+        batch.load(world, scale, self.layout.object_body)
+        views = batch.data()
+        position, rotation = jnp.asarray(position, jnp.float32), jnp.asarray(rotation, jnp.float32)
+        lift_dir = jnp.asarray(lift_dir, jnp.float32)
+        max_pull = jnp.asarray((self.rules.gripper.max_pull if self.layout.suction else 0.0) * scale[:, 2], jnp.float32)
+        world_j = jnp.asarray(world, jnp.int32)
+        batch.write(self._start(views, position, rotation))
+        batch.forward()
+        state, start_pos, held_q = self._first(views)
+        overflow = jnp.zeros(len(world), jnp.int32)
+        for k in range(self.schedule.n_steps):
+            k = jnp.int32(k)
+            batch.write(self._before(views, state, k, position, rotation, max_pull, held_q))
+            batch.step()
+            state, overflow = self._after(views, state, k, overflow, self.geometry, world_j)
+        return jax.device_get((state, self._final(views, state, start_pos, lift_dir), overflow))
+
+
+def _stacked_geometry(world_set: WorldSet):
+    """The scenes' render geometry for the cup's seal rays, one scene per leading index (W, ...):
+    mesh triangle lists padded to the longest (padding triangles not valid)."""
+    per_world = [s.geometry for s in world_set.scenes]
+    arrays = {}
+    for kind, entry in per_world[0].arrays.items():
+        arrays[kind] = {}
+        for key in entry:
+            values = [g.arrays[kind][key] for g in per_world]
+            if key in ("triangles", "valid"):
+                t_max = max(v.shape[1] for v in values)
+                values = [np.concatenate([v, np.zeros((v.shape[0], t_max - v.shape[1]) + v.shape[2:], v.dtype)], 1)
+                          for v in values]
+            arrays[kind][key] = jnp.asarray(np.stack(values))
+    return arrays, jnp.asarray(np.stack([g.geom_object for g in per_world]))
+
+
+def run_trials_worlds(scenes, grasps, gripper, config=None, *, scales=None, batch_size: int | None = None):
+    """Run the trials of several scenes of one structure in shared MuJoCo Warp batches (module docstring).
+
+    Args:
+      scenes: W :class:`mjxgrasp.Scene` of one structure (:func:`mjxgrasp.trials.worlds.group_by_structure`).
+      grasps: W :class:`mjxgrasp.GraspSet`, scene w's grasps (world frame); invalid rows are not simulated.
+      gripper: a :class:`mjxgrasp.ParallelJaw` or :class:`mjxgrasp.SuctionCup`.
+      config: the trial; default as the other engines'.
+      scales: None or W (N_w, 3) arrays of per-trial factors on friction, object mass and vacuum.
+      batch_size: trials per device batch (the last one padded); default
+        :func:`~mjxgrasp.trials.mjx_engine.default_batch_size` of all the trials on ``"warp"``.
+
+    Returns:
+      W :class:`~mjxgrasp.outcomes.Outcomes`, engine ``"mjx-warp-worlds"``.
+    """
+    scenes, grasps = list(scenes), list(grasps)
+    if len(grasps) != len(scenes):
+        fail("grasps", f"one GraspSet per scene ({len(scenes)})", f"{len(grasps)}")
+    if scales is not None and len(scales) != len(scenes):
+        fail("scales", f"None or one (N, 3) array per scene ({len(scenes)})", f"{len(scales)}")
+    checked = [checked_inputs(s, g, gripper, config, None, None if scales is None else scales[w])
+               for w, (s, g) in enumerate(zip(scenes, grasps))]
+    config = checked[0][0]
+    if batch_size is not None and (isinstance(batch_size, bool) or not isinstance(batch_size, (int, np.integer))
+                                   or batch_size < 1):
+        fail("batch_size", "None or a positive integer", repr(batch_size))
+    rows = [np.flatnonzero(g.valid) for g in grasps]
+    outs = [unsimulated(s, len(g), None) for s, g in zip(scenes, grasps)]
+    n = sum(len(r) for r in rows)
+    if n == 0:
+        return [Outcomes(**o, engine="mjx-warp-worlds") for o in outs]
+    world = np.concatenate([np.full(len(r), w, np.int32) for w, r in enumerate(rows)])
+    inputs = [np.concatenate(parts).astype(np.float32) for parts in zip(*(
+        (g.position[r], g.rotation[r], s[r], lift_directions(config, g.rotation[r]))
+        for g, r, (_, s) in zip(grasps, rows, checked)))]
+    engine = _engine(tuple(scenes), gripper, config)
+    bs = int(batch_size or default_batch_size(n, "warp"))
+    parts = []
+    with progress(n, "trials") as bar:
+        for start in range(0, n, bs):
+            chunk = [world[start:start + bs]] + [a[start:start + bs] for a in inputs]
+            k = len(chunk[0])
+            chunk = [np.concatenate([a, np.repeat(a[:1], bs - k, 0)]) for a in chunk]     # pad to the batch size
+            state, rise, overflow = engine.run(*chunk)
+            parts.append((TrialState(*(np.asarray(v)[:k] for v in state)), np.asarray(rise)[:k],
+                          np.asarray(overflow)[:k]))
+            bar.update(k)
+    state = TrialState(*(np.concatenate(v) for v in zip(*(p[0] for p in parts))))
+    if np.any(np.concatenate([p[2] for p in parts]) & _WARP_DROPPED):
+        warnings.warn("MuJoCo Warp overflowed its contact or constraint capacity in this call "
+                      "(trials.mjx_engine._warp_data_sizes): contacts or constraints beyond it were dropped", stacklevel=2)
+    fields = outcome_fields(engine.schedule, engine.rules, state, np.concatenate([p[1] for p in parts]))
+    offset = 0
+    for r, out in zip(rows, outs):
+        for key, value in fields.items():
+            out[key][r] = value[offset:offset + len(r)]
+        offset += len(r)
+    return [Outcomes(**o, engine="mjx-warp-worlds") for o in outs]
+
+
+_ENGINES: dict = {}
+
+
+def _engine(scenes: tuple, gripper, config) -> _Engine:
+    """The engine of a world set, kept for the last few (scene MJCFs, gripper, config)."""
+    key = (tuple(s.to_mjcf() for s in scenes), gripper, config)
+    if key not in _ENGINES:
+        if len(_ENGINES) >= 4:
+            _ENGINES.pop(next(iter(_ENGINES)))
+        _ENGINES[key] = _Engine(WorldSet.of(scenes, gripper, config), gripper, config)
+    return _ENGINES[key]

@@ -1,0 +1,130 @@
+"""Trials of several scenes in one MuJoCo Warp batch (trials.worlds, trials.worlds_engine): the
+scenes' structure groups, the shared model's meshes, and labels that are each scene's own.
+
+Three one-object mesh scenes (the same structure: one box mesh in principal axes on the table):
+a light box, a light box of other dimensions, and a heavy copy of the first that the weak jaw
+cannot hold (2 mu F = 12 N against 29 N). MuJoCo C runs each scene on its own model: the world
+engine, running them as worlds of one model, must give each scene's labels and final poses.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import trimesh
+from trial_helpers import grasps as _grasps
+
+import mjxgrasp as mg
+from mjxgrasp.trials.protocol import TrialConfig
+
+pytest.importorskip("warp")
+
+from mjxgrasp.trials.mjx_engine import run_trials_mjx  # noqa: E402
+from mjxgrasp.trials.mujoco_engine import run_trials  # noqa: E402
+from mjxgrasp.trials.worlds import WorldSet, group_by_structure, structure_key  # noqa: E402
+from mjxgrasp.trials.model import prepared_model  # noqa: E402
+from mjxgrasp.trials.worlds_engine import run_trials_worlds  # noqa: E402
+
+JAW = mg.ParallelJaw(force=20.0, pad_friction=0.3)        # 2 mu F = 12 N: 0.3 kg held, 3 kg dropped
+CONFIG = TrialConfig(shake=(), settle_time=0.01, clearance=0.01, close_time=0.5, lift_height=0.03, lift_speed=0.3,
+                     hold_time=0.05)
+HALVES = [(0.02, 0.02, 0.03), (0.015, 0.025, 0.02), (0.02, 0.02, 0.03)]
+MASSES = [0.2, 0.3, 3.0]
+
+
+def _mesh_scene(folder, half, mass) -> mg.Scene:
+    path = folder / f"box{len(list(folder.iterdir()))}.stl"
+    trimesh.creation.box(2 * np.asarray(half)).export(path)
+    obj = mg.Object.from_mesh(path, mass=mass, name="box", axes="principal")
+    return mg.Scene((obj,), "table", np.array([[0.0, 0.0, obj.half_extents()[2], 1, 0, 0, 0]]))
+
+
+def _top_grasps(scene) -> mg.GraspSet:
+    """A top-down grasp 12 mm below the top, and one 5 cm above the object (it closes on air)."""
+    top = 2 * scene.objects[0].half_extents()[2]
+    return _grasps([[0.0, 0.0, top - 0.012], [0.0, 0.0, top + 0.05]])
+
+
+@pytest.fixture(scope="module")
+def scenes(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("meshes")
+    return [_mesh_scene(folder, h, m) for h, m in zip(HALVES, MASSES)]
+
+
+@pytest.fixture(scope="module")
+def worlds(scenes):
+    """The world engine's outcomes of the three scenes, in one batch of 8."""
+    return run_trials_worlds(scenes, [_top_grasps(s) for s in scenes], JAW, CONFIG, batch_size=8)
+
+
+def test_each_scene_gets_its_own_labels_and_poses(scenes, worlds):
+    names = [o.names for o in worlds]
+    assert names == [["held", "invalid: still closing"], ["held", "invalid: still closing"],
+                     ["dropped", "invalid: still closing"]]
+    for scene, out in zip(scenes, worlds):
+        ref = run_trials(scene, _top_grasps(scene), JAW, CONFIG)
+        assert out.names == ref.names and out.engine == "mjx-warp-worlds"
+        np.testing.assert_allclose(out.final_pose[:, :3], ref.final_pose[:, :3], atol=1e-3)
+    # the second box is shorter (40 mm): its held pose ends lower than the first's (60 mm)
+    assert worlds[1].final_pose[0, 2] < worlds[0].final_pose[0, 2] - 0.005
+
+
+def test_a_world_steps_as_its_scene_does_on_mjx_warp(scenes, worlds):
+    ref = run_trials_mjx(scenes[1], _top_grasps(scenes[1]), JAW, CONFIG, impl="warp", batch_size=8)
+    assert ref.names == worlds[1].names
+    np.testing.assert_allclose(worlds[1].final_pose, ref.final_pose, atol=1e-5)
+
+
+def test_the_shared_model_holds_each_distinct_mesh_once(scenes):
+    config = CONFIG.for_gripper(JAW)
+    one = WorldSet.of([scenes[0], scenes[2]], JAW, config)          # the same mesh, other masses
+    assert one.model.nmesh == prepared_model(scenes[0], JAW, config)[0].nmesh
+    assert "geom_dataid" not in one.varying and one.varying["body_mass"].shape[0] == 2
+    both = WorldSet.of(scenes[:2], JAW, config)
+    assert both.model.nmesh == 2 * one.model.nmesh
+    ids = both.varying["geom_dataid"]
+    mesh_geoms = np.flatnonzero(np.asarray(both.model.geom_type) == 7)
+    assert np.all(ids[0, mesh_geoms] != ids[1, mesh_geoms])
+
+
+def test_scenes_group_by_structure(scenes):
+    config = CONFIG.for_gripper(JAW)
+    box = mg.Scene.from_objects([mg.Object.box((0.02, 0.02, 0.02), mass=0.1)], "table", seed=0, settle=False)
+    two = mg.Scene.from_objects([mg.Object.box((0.02, 0.02, 0.02), mass=0.1),
+                                 mg.Object.box((0.03, 0.02, 0.01), mass=0.2)], "table", seed=0, settle=False)
+    bigger = mg.Scene.from_objects([mg.Object.box((0.03, 0.01, 0.02), mass=0.4)], "table", seed=3, settle=False)
+    assert group_by_structure([box, scenes[0], two, bigger, scenes[1]], JAW, config) == [[0, 3], [1, 4], [2]]
+    assert structure_key(prepared_model(box, JAW, config)[0]) != structure_key(prepared_model(two, JAW, config)[0])
+    with pytest.raises(ValueError, match=r"^scenes: .*one structure.*got scene 1 of another structure"):
+        WorldSet.of([box, two], JAW, config)
+
+
+def test_bad_inputs_name_the_argument(scenes):
+    g = [_top_grasps(s) for s in scenes[:2]]
+    with pytest.raises(ValueError, match=r"^grasps: expected one GraspSet per scene \(2\), got 1"):
+        run_trials_worlds(scenes[:2], g[:1], JAW, CONFIG)
+    with pytest.raises(ValueError, match=r"^scales: expected None or one \(N, 3\) array per scene"):
+        run_trials_worlds(scenes[:2], g, JAW, CONFIG, scales=[np.ones((2, 3))])
+    with pytest.raises(ValueError, match=r"^scales: expected an \(2, 3\) array"):
+        run_trials_worlds(scenes[:2], g, JAW, CONFIG, scales=[np.ones((2, 3)), np.ones((3, 3))])
+    with pytest.raises(ValueError, match=r"^batch_size: expected None or a positive integer, got 0"):
+        run_trials_worlds(scenes[:2], g, JAW, CONFIG, batch_size=0)
+    with pytest.raises(ValueError, match=r"^scenes: expected a non-empty sequence of mjxgrasp.Scene"):
+        WorldSet.of([], JAW, CONFIG)
+
+
+def test_cup_trials_seal_on_each_scene_s_own_geometry():
+    """The cup's seal rays are cast against each trial's own scene: a 20 mm cup on a light box's
+    top is held, on a heavy one (29 N against the 18.8 N pull) dropped; across an edge, unsealed."""
+    cup = mg.SuctionCup()
+    light = mg.Scene((mg.Object.box((0.03, 0.025, 0.02), mass=0.2),), "table", np.array([[0, 0, 0.02, 1, 0, 0, 0]]))
+    heavy = mg.Scene((mg.Object.box((0.025, 0.03, 0.03), mass=3.0),), "table", np.array([[0, 0, 0.03, 1, 0, 0, 0]]))
+    config = TrialConfig(shake=(), settle_time=0.01, clearance=0.01, close_time=0.1, lift_height=0.03,
+                         lift_speed=0.3, hold_time=0.05, press=0.002)
+    rot = np.diag([1.0, -1.0, -1.0])
+    grasps = [_grasps([[0.0, 0.0, 2 * s.objects[0].size[2]], [s.objects[0].size[0], 0.0, 2 * s.objects[0].size[2]]],
+                      rot) for s in (light, heavy)]
+    outs = run_trials_worlds([light, heavy], grasps, cup, config)
+    refs = [run_trials(s, g, cup, config) for s, g in zip((light, heavy), grasps)]
+    assert [o.names for o in outs] == [r.names for r in refs] == [["held", "invalid: unsealed"],
+                                                                  ["dropped", "invalid: unsealed"]]
