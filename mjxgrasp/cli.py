@@ -553,6 +553,8 @@ def _cmd_bench(args) -> None:
         from .bench import templates as bench
     elif args.target == "suction-stages":
         from .bench import suction_stages as bench
+    elif args.target == "scenes":
+        from .bench import scenes as bench
     else:
         from .bench import suction as bench
 
@@ -733,12 +735,13 @@ def build_parser() -> argparse.ArgumentParser:
     train.set_defaults(func=_cmd_train_ranker)
 
     bench = sub.add_parser("bench", help="speed benchmarks")
-    bench.add_argument("target", choices=["suction", "suction-stages", "render", "rollout", "boxes", "label",
+    bench.add_argument("target", choices=["suction", "suction-stages", "render", "rollout", "scenes", "boxes", "label",
                                           "templates"],
                        help="what to measure")
     bench.add_argument("--batch-sizes", type=int, nargs="+", default=None,
                        help="JAX batch sizes (default: suction 1 64; render 1 256, the 256 capped at 16 on a "
-                            "CPU-only JAX; quick render 1 4; rollout: MJX trial counts; boxes: objects per batch, default 64)")
+                            "CPU-only JAX; quick render 1 4; rollout: MJX trial counts; scenes: numbers of distinct scenes, "
+                            "default 1000, 2 on a CPU; boxes: objects per batch, default 64)")
     bench.add_argument("--impls", nargs="+", choices=["jax", "warp"], default=None,
                        help="rollout: MJX implementations (default: jax, and warp where warp-lang is installed)")
     bench.add_argument("--quick", action="store_true", help="few repeats (a smoke run)")

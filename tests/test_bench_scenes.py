@@ -1,0 +1,37 @@
+"""`mjxgrasp bench scenes --quick`: the world engine against one MJX call per scene, same labels."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytest.importorskip("warp")
+
+from mjxgrasp.bench import scenes  # noqa: E402
+
+
+def test_quick_scenes_benchmark_rows_and_labels():
+    lines = []
+    rows = scenes.run(batch_sizes=(2,), quick=True, baseline_scenes=1, out=lines.append)
+    base, worlds = rows
+    assert (base["engine"], base["scenes"], base["ratio"]) == ("per scene", 1, 1.0)
+    assert (worlds["engine"], worlds["scenes"]) == ("worlds", 2)
+    assert worlds["trials"] == 2 * 2 * 2 and base["trials"] == 4         # 2 candidates x (1 + 1 copy) per tray
+    assert worlds["agreement"] == 1.0 and 1 <= worlds["groups"] <= 2
+    for r in rows:
+        assert r["trials_per_s"] == pytest.approx(r["trials"] / r["seconds"])
+    assert worlds["ratio"] == pytest.approx(worlds["trials_per_s"] / base["trials_per_s"])
+    assert lines[-1].splitlines()[0].startswith("engine")
+
+
+def test_trays_carry_their_candidates_and_copies():
+    trays, grasps, scales = scenes.scene_trials(2, candidates=3, copies=2, objects=2)
+    assert [len(s.objects) for s in trays] == [2, 2] and trays[0].to_mjcf() != trays[1].to_mjcf()
+    for g, f in zip(grasps, scales):
+        base = len(g) // 3
+        assert f.shape == (len(g), 3) and np.all(f[:base] == 1) and not np.all(f[base:] == 1)
+
+
+def test_bad_scene_counts_are_named():
+    with pytest.raises(ValueError, match="batch_sizes"):
+        scenes.run(batch_sizes=(0,), quick=True, out=None)
