@@ -109,12 +109,14 @@ class _Batch:
         self.d.qpos.assign(np.asarray(qpos0[np.minimum(world, len(qpos0) - 1)], np.float32))
 
     def write(self, fields: dict) -> None:
-        """Copy the per-step functions' new field values (JAX arrays) into the data."""
-        jax.block_until_ready(fields)
-        for name, value in fields.items():
+        """Copy the per-step functions' new field values (JAX arrays) into the data: after JAX has
+        computed them, and finished before the JAX buffers may be freed (Warp copies on its own stream)."""
+        flat = jax.block_until_ready({name: jnp.ravel(value) for name, value in fields.items()})
+        for name, value in flat.items():
             if name not in self._written:
                 self._written[name] = _flat_float(_field(self.d, name))
-            self.wp.copy(self._written[name], self.wp.from_jax(jnp.ravel(value)))
+            self.wp.copy(self._written[name], self.wp.from_jax(value))
+        self.wp.synchronize_device(self.d.qpos.device)
 
     def forward(self) -> None:
         self.mjw.forward(self.m, self.d)
