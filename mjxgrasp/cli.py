@@ -368,7 +368,7 @@ def _cmd_label(args) -> None:
     t0 = time.perf_counter()
     dataset = label(args.config or args.preset, args.dataset, resume=args.resume, overwrite=args.overwrite,
                     backend=None if args.label_backend == "auto" else args.label_backend,
-                    workers=args.label_workers, executor=args.executor)
+                    workers=args.label_workers, executor=args.executor, scenes_per_batch=args.scenes_per_batch)
     print(dataset.summary())
     recordings = [u["recording"] for u in dataset.manifest["units"].values() if u.get("recording")]
     print(f"\n{len(dataset.manifest['units'])} units, {len(dataset)} labelled trials in "
@@ -670,6 +670,9 @@ def build_parser() -> argparse.ArgumentParser:
     job.add_argument("--executor", choices=["local", "ray"], default="local",
                      help="local: every JAX device of this machine; ray: one Ray task per unit on the cluster "
                           "of RAY_ADDRESS, else a local Ray instance (pip install mjxgrasp[ray])")
+    job.add_argument("--scenes-per-batch", type=int, default=1,
+                     help="MJX with MuJoCo Warp, local executor: label this many units at a time per device, "
+                          "those of one gripper and scene structure in shared batches (the world engine)")
     job.set_defaults(func=_cmd_label)
 
     picking = sub.add_parser("picking", help="the papers' picking evaluation in simulation: top-1 / top-3 success "

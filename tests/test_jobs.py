@@ -300,3 +300,30 @@ def test_a_ray_job_survives_a_killed_worker_and_equals_the_local_one(uninterrupt
         ray.shutdown()
     assert (markers / "u00001").read_text() == "crashed"               # the worker did die once
     assert dataset.table().equals(Dataset.open(uninterrupted).table())
+
+
+def test_units_in_shared_world_batches_give_the_per_unit_rows(tmp_path):
+    """Two units whose scenes have one structure (a block drawn from a one-file folder) labelled
+    together on the world engine give the rows of one unit at a time on MJX (MuJoCo Warp)."""
+    pytest.importorskip("warp")
+    import trimesh
+
+    folder = tmp_path / "meshes"
+    folder.mkdir()
+    trimesh.creation.box((40.0, 30.0, 60.0)).export(folder / "block.stl")
+    config = {"candidates": 2, "perturb": 1, "recordings": 0,
+              "scenes": [{"meshes": str(folder), "seeds": [0, 2], "objects": 1, "scale": 0.001, "mass": 0.1,
+                          "support": "table"}],
+              "grippers": [{"kind": "jaw", "preset": "franka"}], "sources": [{"kind": "uniform"}],
+              "trial": {"settle_time": 0.01, "clearance": 0.01, "close_time": 0.5, "lift_height": 0.03,
+                        "lift_speed": 0.3, "hold_time": 0.05}}
+    one = label(config, tmp_path / "one", backend="mjx")
+    shared = label(config, tmp_path / "shared", backend="mjx", scenes_per_batch=2)
+    columns = ["unit", "rank", "label", "reason", "robustness", "copies_held"]
+    assert shared.table().select(columns).equals(one.table().select(columns))
+    np.testing.assert_allclose(shared.table()["final_z"].to_numpy(), one.table()["final_z"].to_numpy(), atol=1e-4)
+    assert {u["engine"] for u in shared.manifest["units"].values()} == {"mjx-warp-worlds"}
+    with pytest.raises(ValueError, match=r"^scenes_per_batch: expected 1 unless the backend is MJX"):
+        label(config, tmp_path / "c", backend="mujoco", scenes_per_batch=2)
+    with pytest.raises(ValueError, match=r"^scenes_per_batch: expected an integer >= 1, got 0"):
+        label(config, tmp_path / "zero", backend="mjx", scenes_per_batch=0)

@@ -20,6 +20,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from .._checks import int_at_least
 from ..workers import FORK_GUARD
 from .config import JobConfig
 from .units import Unit
@@ -63,18 +64,45 @@ def prepare(unit: Unit, config: JobConfig, device: str = ""):
 def finish(prepared, config: JobConfig, out: Path, backend: str | None, workers: int | None,
            device: str = "") -> UnitOutput:
     """Label a prepared unit, record it where the config asks, and make its :class:`UnitOutput`."""
-    from .recordings import TRIALS, record_unit
-    from .shards import unit_table
+    from .recordings import TRIALS
     from .units import label_unit
 
     if isinstance(prepared, UnitOutput):                    # it failed while being prepared
         return prepared
-    unit = prepared.unit
-    recorded = unit.index < config.recordings
+    recorded = prepared.unit.index < config.recordings
     try:
         result = label_unit(prepared, config, backend=backend, workers=workers, record=TRIALS if recorded else 0)
     except _UNIT_ERRORS as e:
-        return _failed(unit, e, device)
+        return _failed(prepared.unit, e, device)
+    return _output(result, config, out, device)
+
+
+def finish_together(prepared: list, config: JobConfig, out: Path, device: str = "") -> list[UnitOutput]:
+    """:func:`finish` for several prepared units at once, in their order: those of one gripper and
+    scene structure share the world engine's batches (:func:`mjxgrasp.jobs.units.label_units`); a
+    unit that failed while being prepared stays failed, one to record runs alone (MJX), and an error
+    of a shared batch fails each of its units."""
+    from .units import label_units
+
+    shared = [p for p in prepared if not isinstance(p, UnitOutput) and p.unit.index >= config.recordings]
+    alone = [p for p in prepared if all(p is not q for q in shared)]
+    outputs = {p.unit.index: finish(p, config, out, "mjx", None, device) for p in alone}
+    try:
+        results = label_units(shared, config)
+    except _UNIT_ERRORS as e:
+        outputs.update({p.unit.index: _failed(p.unit, e, device) for p in shared})
+    else:
+        outputs.update({r.unit.index: _output(r, config, out, device) for r in results})
+    return [outputs[p.unit.index] for p in prepared]
+
+
+def _output(result, config: JobConfig, out: Path, device: str) -> UnitOutput:
+    """A labelled unit's :class:`UnitOutput`: its rows and scene, recorded where the config asks."""
+    from .recordings import record_unit
+    from .shards import unit_table
+
+    unit = result.unit
+    recorded = unit.index < config.recordings
     t_record = time.perf_counter()
     with FORK_GUARD.section():                                  # another device's runner may fork a pool
         if recorded:
@@ -106,10 +134,11 @@ class LocalExecutor:
     preparing runs inside :data:`mjxgrasp.workers.FORK_GUARD` sections: the C engine's pools are
     forked between them (a fork during a BLAS call of the other thread can deadlock it)."""
 
-    def __init__(self, devices=None):
+    def __init__(self, devices=None, scenes_per_batch: int = 1):
         import jax
 
         self.devices = list(jax.local_devices() if devices is None else devices)
+        self.scenes_per_batch = int_at_least("scenes_per_batch", scenes_per_batch, 1)
 
     def map(self, units, config: JobConfig, out: Path, backend, workers):
         import jax
@@ -143,11 +172,24 @@ class LocalExecutor:
         @guarded
         def runner(device, ready):
             with jax.default_device(device):
-                while (prepared := ready.get()) is not None:
-                    done.put(finish(prepared, config, out, backend, workers, str(device)))
+                if self.scenes_per_batch == 1:
+                    while (prepared := ready.get()) is not None:
+                        done.put(finish(prepared, config, out, backend, workers, str(device)))
+                    return
+                last = False
+                while not last:
+                    batch = []
+                    while len(batch) < self.scenes_per_batch:
+                        item = ready.get()
+                        if item is None:
+                            last = True
+                            break
+                        batch.append(item)
+                    for output in finish_together(batch, config, out, str(device)):
+                        done.put(output)
 
         for device in self.devices:
-            ready: queue.Queue = queue.Queue(maxsize=1)             # one unit prepared ahead per device
+            ready: queue.Queue = queue.Queue(maxsize=self.scenes_per_batch)   # a batch of units prepared ahead
             for target in (preparer, runner):
                 threading.Thread(target=target, args=(device, ready), daemon=True).start()
         for _ in range(len(units)):

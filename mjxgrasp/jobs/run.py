@@ -26,7 +26,7 @@ import shutil
 import time
 from pathlib import Path
 
-from .._checks import fail
+from .._checks import fail, int_at_least
 from ..caches import enable_compile_cache
 from ..files import check_output_path, write_json, write_text
 from ..progress import progress
@@ -113,8 +113,25 @@ def _commit(out: Path, manifest: dict, done: UnitOutput) -> None:
     write_json(out / MANIFEST, manifest)
 
 
+def _executor(executor, backend: str | None, scenes_per_batch):
+    """The job's executor: ``executor`` made from its name, with ``scenes_per_batch`` (checked: more
+    than 1 only for the local executor on MJX with MuJoCo Warp)."""
+    from ..trials.evaluate import default_backend
+    from ..trials.mjx_engine import default_impl
+
+    if scenes_per_batch != 1:
+        int_at_least("scenes_per_batch", scenes_per_batch, 1)
+        if executor != "local":
+            fail("scenes_per_batch", "1 with an executor other than the local one", repr(scenes_per_batch))
+        if (backend or default_backend()) != "mjx" or default_impl() != "warp":
+            fail("scenes_per_batch", "1 unless the backend is MJX with MuJoCo Warp (warp-lang installed)",
+                 f"{scenes_per_batch!r} with backend {backend or default_backend()!r}")
+        return make_executor("local", scenes_per_batch=scenes_per_batch)
+    return make_executor(executor) if isinstance(executor, str) else executor
+
+
 def label(config, out, *, resume: bool = False, overwrite: bool = False, backend: str | None = None,
-          workers: int | None = None, executor="local") -> Dataset:
+          workers: int | None = None, executor="local", scenes_per_batch: int = 1) -> Dataset:
     """Label every unit of ``config`` into the dataset folder ``out`` (module docstring).
 
     Args:
@@ -125,11 +142,17 @@ def label(config, out, *, resume: bool = False, overwrite: bool = False, backend
       backend, workers: as :func:`mjxgrasp.evaluate`'s.
       executor: "local" (every local JAX device), "ray" (a Ray cluster) or an executor
         (:mod:`mjxgrasp.jobs.executors`).
+      scenes_per_batch: with the local executor on MJX with MuJoCo Warp, label this many units
+        at a time on each device, those of one gripper and scene structure in shared batches of
+        the world engine (:func:`mjxgrasp.jobs.units.label_units`); 1 (the default): one unit at
+        a time on the MJX or C engine. The rows are the same either way, up to MuJoCo Warp's
+        run-to-run repeatability, and a job may resume with another value.
 
     Returns:
       The :class:`~mjxgrasp.jobs.dataset.Dataset` in ``out``.
     """
     config = load_config(config)
+    executor = _executor(executor, backend, scenes_per_batch)
     enable_compile_cache()
     try:
         Path(out).mkdir(parents=True, exist_ok=True)
@@ -142,7 +165,6 @@ def label(config, out, *, resume: bool = False, overwrite: bool = False, backend
     todo = [u for u in units(config) if u.id not in manifest["units"]]
     manifest["failed"] = {}
     write_json(out / MANIFEST, manifest)
-    executor = make_executor(executor) if isinstance(executor, str) else executor
     started, trials = time.perf_counter(), 0
     with progress(len(todo), "units") as bar:
         for done in executor.map(todo, config, out, backend, workers):

@@ -3,7 +3,8 @@
 :func:`units` enumerates them in a fixed order (scene specs, their seeds, grippers, sources that
 fit the gripper), so that a unit's index names the same work in every run of the same config;
 :func:`prepare_unit` builds the unit's scene and proposes its candidates (host work and JAX kernels),
-:func:`label_unit` labels them (the rollouts); :func:`run_unit` does both.
+:func:`label_unit` labels them (the rollouts), :func:`label_units` several of them in shared batches
+on the world engine; :func:`run_unit` does both.
 """
 
 from __future__ import annotations
@@ -16,7 +17,8 @@ import numpy as np
 
 from .config import GripperSpec, JobConfig, SceneSpec, SourceSpec
 
-__all__ = ["Prepared", "Unit", "UnitResult", "build_scene", "label_unit", "prepare_unit", "run_unit", "units"]
+__all__ = ["Prepared", "Unit", "UnitResult", "build_scene", "label_unit", "label_units", "prepare_unit", "run_unit",
+           "units"]
 
 
 @dataclass(frozen=True)
@@ -152,6 +154,45 @@ def label_unit(prepared: Prepared, config: JobConfig, *, backend: str | None = N
                            **engine) if len(grasps) else None
     return UnitResult(prepared.unit, prepared.scene, grasps, outcomes,
                       {**prepared.stages, "rollouts": time.perf_counter() - t0})
+
+
+def label_units(prepared: list, config: JobConfig) -> list[UnitResult]:
+    """Label several prepared units together on the world engine (MuJoCo Warp,
+    :mod:`mjxgrasp.trials.worlds_engine`): the units of one gripper whose scenes have one structure
+    share device batches. Each unit's trials are :func:`label_unit`'s (its candidates and
+    ``config.perturb`` copies drawn with the seed ``config.seed`` plus its index, the config's trial),
+    so its labels are the ones :func:`label_unit` gives on MJX with MuJoCo Warp, up to MuJoCo Warp's
+    run-to-run repeatability; nothing is recorded step by step (a unit to record goes through
+    :func:`label_unit`). A unit's ``rollouts`` seconds are its share (by trials) of its group's."""
+    import mjxgrasp as mg
+    from ..trials.evaluate import nominal_outcomes, with_copies
+    from ..trials.worlds import group_by_structure
+    from ..trials.worlds_engine import run_trials_worlds
+
+    trial = config.trial_config()
+    perturb = mg.Perturbation(n=config.perturb) if config.perturb else None
+    results: dict[int, UnitResult] = {}
+    empty = [p for p in prepared if not len(p.grasps)]
+    for p in empty:
+        results[p.unit.index] = UnitResult(p.unit, p.scene, p.grasps, None, {**p.stages, "rollouts": 0.0})
+    by_gripper: dict = {}
+    for p in prepared:
+        if len(p.grasps):
+            by_gripper.setdefault(p.unit.gripper, []).append(p)
+    for members in by_gripper.values():
+        gripper = members[0].gripper
+        for group in group_by_structure([p.scene for p in members], gripper, trial.for_gripper(gripper)):
+            units = [members[i] for i in group]
+            trials = [with_copies(p.grasps, perturb, config.seed + p.unit.index) for p in units]
+            t0 = time.perf_counter()
+            outs = run_trials_worlds([p.scene for p in units], [t[0] for t in trials], gripper, trial,
+                                     scales=None if perturb is None else [t[1] for t in trials])
+            seconds = time.perf_counter() - t0
+            total = sum(len(t[0]) for t in trials)
+            for p, (batch, _), out in zip(units, trials, outs):
+                results[p.unit.index] = UnitResult(p.unit, p.scene, p.grasps, nominal_outcomes(out, p.grasps, perturb),
+                                                   {**p.stages, "rollouts": seconds * len(batch) / total})
+    return [results[p.unit.index] for p in prepared]
 
 
 def run_unit(unit: Unit, config: JobConfig, *, backend: str | None = None, workers: int | None = None,

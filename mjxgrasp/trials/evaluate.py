@@ -25,7 +25,7 @@ from ..outcomes import Outcomes
 from .protocol import TrialConfig
 from .trace import check_record
 
-__all__ = ["BACKENDS", "Perturbation", "default_backend", "evaluate"]
+__all__ = ["BACKENDS", "Perturbation", "default_backend", "evaluate", "nominal_outcomes", "with_copies"]
 
 BACKENDS = ("mjx", "mujoco")
 
@@ -151,16 +151,28 @@ def evaluate(scene, grasps: GraspSet, gripper, *, backend: str | None = None, pe
     if not isinstance(grasps, GraspSet):
         fail("grasps", "an mjxgrasp.GraspSet", type(grasps).__name__)
     nonnegative_int("seed", seed)
-    batch, scales = grasps, None
-    if perturb is not None:
-        copies, copy_scales = perturb.draw(grasps, seed)
-        batch = GraspSet.concatenate([grasps, copies])
-        scales = np.concatenate([np.ones((len(grasps), 3)), copy_scales])
+    batch, scales = with_copies(grasps, perturb, seed)
     common = dict(object_index=object_index, scales=scales, record=check_record(record, grasps))
     if backend == "mjx":
         out = run_trials_mjx(scene, batch, gripper, config, batch_size=batch_size, impl=impl, **common)
     else:
         out = run_trials(scene, batch, gripper, config, workers=workers, **common)
+    return nominal_outcomes(out, grasps, perturb)
+
+
+def with_copies(grasps: GraspSet, perturb: Perturbation | None, seed: int) -> tuple[GraspSet, np.ndarray | None]:
+    """The trials :func:`evaluate` runs: the N grasps, then their perturbed copies (``perturb``'s
+    draw with ``seed``), and the (N + N K, 3) scales (ones for the grasps themselves); without
+    ``perturb`` the grasps and None."""
+    if perturb is None:
+        return grasps, None
+    copies, copy_scales = perturb.draw(grasps, seed)
+    return GraspSet.concatenate([grasps, copies]), np.concatenate([np.ones((len(grasps), 3)), copy_scales])
+
+
+def nominal_outcomes(out: Outcomes, grasps: GraspSet, perturb: Perturbation | None) -> Outcomes:
+    """The outcomes of the N nominal trials of :func:`with_copies`' trials ``out``, with their
+    robustness and copies where there are copies."""
     if perturb is None:
         return out
     n = len(grasps)
