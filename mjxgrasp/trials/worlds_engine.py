@@ -13,6 +13,9 @@ captured CUDA graph per batch). Same model options as the MJX engine on MuJoCo W
 MJX engine's line-search iterations, the solver loop ending once every trial has converged,
 sleeping on a GPU only, the same contact and constraint capacities.
 
+Memory: MuJoCo Warp allocates the batch's model and data itself, beside JAX's pool (which takes
+75% of a GPU by default, ``XLA_PYTHON_CLIENT_MEM_FRACTION``): the rest of the card must hold them.
+
 Labels equal the per-scene MJX engine's on MuJoCo Warp (``run_trials_mjx(..., impl="warp")``)
 up to MuJoCo Warp's run-to-run repeatability (its contact list is filled with atomic operations;
 the tests compare them on the CPU). Not here: recording trials step by step (use the MJX or C
