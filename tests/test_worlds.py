@@ -128,3 +128,20 @@ def test_cup_trials_seal_on_each_scene_s_own_geometry():
     refs = [run_trials(s, g, cup, config) for s, g in zip((light, heavy), grasps)]
     assert [o.names for o in outs] == [r.names for r in refs] == [["held", "invalid: unsealed"],
                                                                   ["dropped", "invalid: unsealed"]]
+
+
+def test_trays_of_the_same_objects_in_other_orders_share_a_batch_and_keep_their_indices():
+    cup = mg.SuctionCup()
+    box, can = mg.Object.box((0.03, 0.025, 0.02), mass=0.2, name="box"), mg.Object.cylinder(0.03, 0.025, mass=0.15,
+                                                                                            name="can")
+    first = mg.Scene((box, can), "table", np.array([[-0.06, 0, 0.02, 1, 0, 0, 0], [0.06, 0, 0.025, 1, 0, 0, 0]]))
+    second = mg.Scene((can, box), "table", np.array([[-0.06, 0, 0.025, 1, 0, 0, 0], [0.06, 0, 0.02, 1, 0, 0, 0]]))
+    config = TrialConfig(shake=(), settle_time=0.01, clearance=0.01, close_time=0.1, lift_height=0.03,
+                         lift_speed=0.3, hold_time=0.05, press=0.002)
+    assert group_by_structure([first, second], cup, config.for_gripper(cup)) == [[0, 1]]
+    rot = np.diag([1.0, -1.0, -1.0])
+    on_box = [_grasps([[-0.06, 0.0, 0.04], [0.06, 0.0, 0.05]], rot), _grasps([[0.06, 0.0, 0.04], [-0.06, 0.0, 0.05]], rot)]
+    outs = run_trials_worlds([first, second], on_box, cup, config)
+    assert [o.names for o in outs] == [["held", "held"], ["held", "held"]]
+    assert outs[0].object.tolist() == [0, 1] and outs[1].object.tolist() == [1, 0]     # box, can in each tray's order
+    np.testing.assert_allclose(outs[0].final_pose[:, :2], outs[1].final_pose[:, :2] * [-1, 1], atol=2e-3)

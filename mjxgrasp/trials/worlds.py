@@ -13,9 +13,11 @@ same gripper and trial) have the same *structure* (:func:`structure_key`): every
 compiled model that MuJoCo Warp cannot batch is equal, apart from those it does not read in a
 step (names, MuJoCo C's bounding-volume hierarchies, ``geom_sameframe``, ``dof_M0``) and the
 mesh arrays, which the set replaces by one list holding every scene's meshes. In practice: the
-same number of objects, each with the same geom types in the same order (a box stays a box, a
-mesh object keeps its number of convex pieces), on the same support. :func:`group_by_structure`
-splits a list of scenes into such sets.
+same number of objects, each with the same geom types (a box stays a box, a mesh object keeps
+its number of convex pieces, and MuJoCo finds its inertia aligned with its axes or not), on the
+same support. :func:`group_by_structure` splits a list of scenes into such sets, each scene's
+objects taken in a canonical order (:func:`canonical`: by kind), so that trays of the same kinds
+of products drawn in other orders share one.
 
 The set's model is the first scene's trial model with the meshes of the other scenes added to
 its assets (a mesh whose MJCF matches one already there is stored once: scenes drawn from one
@@ -42,7 +44,7 @@ from ..world.scene import Scene
 from .model import GRIPPER_NAME, TrialLayout, merged_document, prepare, prepared_model
 from .protocol import TrialConfig
 
-__all__ = ["WorldSet", "batchable_fields", "group_by_structure", "structure_key"]
+__all__ = ["WorldSet", "batchable_fields", "canonical", "group_by_structure", "structure_key"]
 
 #: Compiled-model arrays that MuJoCo Warp's step does not read, left out of the structure test.
 _UNREAD = ("name_", "names", "bvh_", "mesh_", "oct_", "text_", "paths")
@@ -84,12 +86,30 @@ def structure_key(model) -> str:
     return digest.hexdigest()[:16]
 
 
+def _object_kind(obj) -> tuple:
+    """What an object's collision geoms are, for the canonical order: its shape, and a mesh's
+    number of convex pieces."""
+    return (obj.shape, len(obj.mesh.hulls) if obj.mesh is not None else 0)
+
+
+def canonical(scene: Scene) -> tuple[Scene, np.ndarray]:
+    """The scene with its objects in the canonical order (sorted by :func:`_object_kind`, ties in
+    the scene's order) and ``order`` (n,): canonical object k is the scene's object ``order[k]``.
+    Trays of the same kinds of objects in other orders then have one structure; the physics is
+    the same scene's (the same objects at the same poses; MuJoCo's bodies in another order)."""
+    order = np.array(sorted(range(len(scene.objects)), key=lambda i: _object_kind(scene.objects[i])), np.int64)
+    if np.array_equal(order, np.arange(len(order))):
+        return scene, order
+    return Scene([scene.objects[i] for i in order], scene.support, scene.poses[order], scene.seed), order
+
+
 def group_by_structure(scenes, gripper, config: TrialConfig) -> list[list[int]]:
-    """Indices of ``scenes`` grouped by the structure of their trial models (:func:`structure_key`),
-    each group in the scenes' order, the groups in the order of their first scene."""
+    """Indices of ``scenes`` grouped by the structure of their trial models with the objects in the
+    canonical order (:func:`canonical`, :func:`structure_key`), each group in the scenes' order,
+    the groups in the order of their first scene."""
     groups: dict[str, list[int]] = {}
     for i, scene in enumerate(scenes):
-        groups.setdefault(structure_key(prepared_model(scene, gripper, config)[0]), []).append(i)
+        groups.setdefault(structure_key(prepared_model(canonical(scene)[0], gripper, config)[0]), []).append(i)
     return list(groups.values())
 
 

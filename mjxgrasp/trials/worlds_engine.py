@@ -43,7 +43,7 @@ from .mjx_engine import (LS_ITERATIONS, SOLVERS, _WARP_DROPPED, _configure_warp,
 from .mjx_steps import BatchSteps
 from .model import lift_directions
 from .rules import Schedule, TrialState, gripper_rules, outcome_fields, risen
-from .worlds import WorldSet
+from .worlds import WorldSet, canonical, structure_key
 
 __all__ = ["run_trials_worlds"]
 
@@ -150,26 +150,12 @@ def _namespace(views: dict):
                            _impl=SimpleNamespace(**{k: views[k] for k in _READ_IMPL}))
 
 
-class _Engine:
-    """A world set's shared model on MuJoCo Warp, its per-step functions (jitted) and its batches."""
+class _StepFunctions:
+    """The jitted per-step functions of one trial layout, schedule and gripper (shared by every
+    world set of one structure: :func:`_step_functions`), on the JAX views of a batch's data."""
 
-    def __init__(self, world_set: WorldSet, gripper, config):
-        import mujoco
-
-        _configure_warp()
-        model = world_set.model
-        impl_model = copy.copy(model)
-        impl_model.opt.solver = getattr(mujoco.mjtSolver, SOLVERS["warp"])
-        impl_model.opt.ls_iterations = LS_ITERATIONS
-        if not _sleeps("warp"):
-            impl_model.opt.enableflags &= ~int(mujoco.mjtEnableBit.mjENBL_SLEEP)
-        self.impl_model, self.world_set = impl_model, world_set
-        self.layout = world_set.layout
-        self.schedule = Schedule.of(config, len(world_set.scenes[0].objects), None)
-        self.rules = gripper_rules(gripper)
-        self.steps = steps = BatchSteps(self.layout, self.schedule, self.rules)
-        self.geometry = _stacked_geometry(world_set) if self.layout.suction else None
-        self._batches = {}
+    def __init__(self, layout, schedule, rules):
+        steps = BatchSteps(layout, schedule, rules)
 
         @jax.jit
         @full_precision
@@ -199,7 +185,46 @@ class _Engine:
             b = d.qpos.shape[0]
             return risen(jnp, state, start_pos, d.qpos[:, steps.object_q].reshape(b, -1, 7), lift_dir)
 
-        self._start, self._first, self._before, self._after, self._final = start, first, before, after, final
+        self.start, self.first, self.before, self.after, self.final = start, first, before, after, final
+
+
+def _bounded(store: dict, key, make, size: int = 4):
+    """``store[key]``, made by ``make()`` the first time; the oldest entry goes past ``size`` entries."""
+    if key not in store:
+        if len(store) >= size:
+            store.pop(next(iter(store)))
+        store[key] = make()
+    return store[key]
+
+
+_FUNCTIONS: dict = {}     # (structure, gripper, config) -> (schedule, rules, _StepFunctions)
+_ENGINES: dict = {}       # (scene MJCFs, gripper, config) -> _Engine
+
+
+class _Engine:
+    """A world set's shared model on MuJoCo Warp, its batches, and its structure's step functions."""
+
+    def __init__(self, world_set: WorldSet, gripper, config):
+        import mujoco
+
+        _configure_warp()
+        model = world_set.model
+        impl_model = copy.copy(model)
+        impl_model.opt.solver = getattr(mujoco.mjtSolver, SOLVERS["warp"])
+        impl_model.opt.ls_iterations = LS_ITERATIONS
+        if not _sleeps("warp"):
+            impl_model.opt.enableflags &= ~int(mujoco.mjtEnableBit.mjENBL_SLEEP)
+        self.impl_model, self.world_set = impl_model, world_set
+        self.layout = world_set.layout
+        def functions():                          # compiled once for every world set of this structure
+            schedule = Schedule.of(config, len(world_set.scenes[0].objects), None)
+            rules = gripper_rules(gripper)
+            return schedule, rules, _StepFunctions(self.layout, schedule, rules)
+
+        self.schedule, self.rules, self.functions = _bounded(_FUNCTIONS, (structure_key(model), gripper, config),
+                                                             functions, size=8)
+        self.geometry = _stacked_geometry(world_set) if self.layout.suction else None
+        self._batches = {}
 
     def batch(self, size: int) -> _Batch:
         if size not in self._batches:
@@ -215,16 +240,16 @@ class _Engine:
         lift_dir = jnp.asarray(lift_dir, jnp.float32)
         max_pull = jnp.asarray((self.rules.gripper.max_pull if self.layout.suction else 0.0) * scale[:, 2], jnp.float32)
         world_j = jnp.asarray(world, jnp.int32)
-        batch.write(self._start(views, position, rotation))
+        batch.write(self.functions.start(views, position, rotation))
         batch.forward()
-        state, start_pos, held_q = self._first(views)
+        state, start_pos, held_q = self.functions.first(views)
         overflow = jnp.zeros(len(world), jnp.int32)
         for k in range(self.schedule.n_steps):
             k = jnp.int32(k)
-            batch.write(self._before(views, state, k, position, rotation, max_pull, held_q))
+            batch.write(self.functions.before(views, state, k, position, rotation, max_pull, held_q))
             batch.step()
-            state, overflow = self._after(views, state, k, overflow, self.geometry, world_j)
-        return jax.device_get((state, self._final(views, state, start_pos, lift_dir), overflow))
+            state, overflow = self.functions.after(views, state, k, overflow, self.geometry, world_j)
+        return jax.device_get((state, self.functions.final(views, state, start_pos, lift_dir), overflow))
 
 
 def _stacked_geometry(world_set: WorldSet):
@@ -248,7 +273,10 @@ def run_trials_worlds(scenes, grasps, gripper, config=None, *, scales=None, batc
     """Run the trials of several scenes of one structure in shared MuJoCo Warp batches (module docstring).
 
     Args:
-      scenes: W :class:`mjxgrasp.Scene` of one structure (:func:`mjxgrasp.trials.worlds.group_by_structure`).
+      scenes: W :class:`mjxgrasp.Scene` of one structure, objects in any order
+        (:func:`mjxgrasp.trials.worlds.group_by_structure`; the trials run on their canonical
+        order, :func:`~mjxgrasp.trials.worlds.canonical`, and the outcomes name the scenes' own
+        object indices).
       grasps: W :class:`mjxgrasp.GraspSet`, scene w's grasps (world frame); invalid rows are not simulated.
       gripper: a :class:`mjxgrasp.ParallelJaw` or :class:`mjxgrasp.SuctionCup`.
       config: the trial; default as the other engines'.
@@ -272,6 +300,7 @@ def run_trials_worlds(scenes, grasps, gripper, config=None, *, scales=None, batc
         fail("batch_size", "None or a positive integer", repr(batch_size))
     rows = [np.flatnonzero(g.valid) for g in grasps]
     outs = [unsimulated(s, len(g), None) for s, g in zip(scenes, grasps)]
+    scenes, orders = zip(*(canonical(s) for s in scenes))
     n = sum(len(r) for r in rows)
     if n == 0:
         return [Outcomes(**o, engine="mjx-warp-worlds") for o in outs]
@@ -297,21 +326,16 @@ def run_trials_worlds(scenes, grasps, gripper, config=None, *, scales=None, batc
                       "(trials.mjx_engine._warp_data_sizes): contacts or constraints beyond it were dropped", stacklevel=2)
     fields = outcome_fields(engine.schedule, engine.rules, state, np.concatenate([p[1] for p in parts]))
     offset = 0
-    for r, out in zip(rows, outs):
-        for key, value in fields.items():
-            out[key][r] = value[offset:offset + len(r)]
+    for order, r, out in zip(orders, rows, outs):
+        part = {key: value[offset:offset + len(r)] for key, value in fields.items()}
+        part["object"] = np.where(part["object"] >= 0, order[np.maximum(part["object"], 0)], -1)   # the scene's indices
+        for key, value in part.items():
+            out[key][r] = value
         offset += len(r)
     return [Outcomes(**o, engine="mjx-warp-worlds") for o in outs]
 
 
-_ENGINES: dict = {}
-
-
 def _engine(scenes: tuple, gripper, config) -> _Engine:
     """The engine of a world set, kept for the last few (scene MJCFs, gripper, config)."""
-    key = (tuple(s.to_mjcf() for s in scenes), gripper, config)
-    if key not in _ENGINES:
-        if len(_ENGINES) >= 4:
-            _ENGINES.pop(next(iter(_ENGINES)))
-        _ENGINES[key] = _Engine(WorldSet.of(scenes, gripper, config), gripper, config)
-    return _ENGINES[key]
+    return _bounded(_ENGINES, (tuple(s.to_mjcf() for s in scenes), gripper, config),
+                    lambda: _Engine(WorldSet.of(scenes, gripper, config), gripper, config))
