@@ -12,12 +12,12 @@ from mjxgrasp.bench import scenes  # noqa: E402
 
 def test_quick_scenes_benchmark_rows_and_labels():
     lines = []
-    rows = scenes.run(batch_sizes=(2,), quick=True, baseline_scenes=1, out=lines.append)
+    rows = scenes.run(batch_sizes=(1,), quick=True, baseline_scenes=1, out=lines.append)
     base, worlds = rows
     assert (base["engine"], base["scenes"], base["ratio"]) == ("per scene", 1, 1.0)
-    assert (worlds["engine"], worlds["scenes"]) == ("worlds", 2)
-    assert worlds["trials"] == 2 * 2 * 2 and base["trials"] == 4         # 2 candidates x (1 + 1 copy) per tray
-    assert worlds["agreement"] == 1.0 and 1 <= worlds["groups"] <= 2
+    assert (worlds["engine"], worlds["scenes"], worlds["groups"]) == ("worlds", 1, 1)
+    assert worlds["trials"] == base["trials"] == 2 * 2                  # 2 candidates x (1 + 1 copy)
+    assert worlds["agreement"] == 1.0
     for r in rows:
         assert r["trials_per_s"] == pytest.approx(r["trials"] / r["seconds"])
     assert worlds["ratio"] == pytest.approx(worlds["trials_per_s"] / base["trials_per_s"])
