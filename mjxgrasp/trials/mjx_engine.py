@@ -102,6 +102,14 @@ _TRACES = [0]
 _WARP_DROPPED = 0b10111111
 
 
+def warn_dropped(overflow: np.ndarray) -> None:
+    """Warn (to the engine's caller's caller) where MuJoCo Warp's overflow bits (B,) say that
+    contacts or constraint rows were dropped: the batch's shared contact list or a trial's rows."""
+    if np.any(overflow & _WARP_DROPPED):
+        warnings.warn("MuJoCo Warp overflowed its contact or constraint capacity in this call "
+                      "(trials.mjx_engine._warp_data_sizes): contacts or constraints beyond it were dropped", stacklevel=3)
+
+
 def _solver_loop_conditional() -> bool:
     """Whether MuJoCo Warp's solver loop can stop once every trial has converged (module docstring:
     "Solver"): always on a CPU, on a GPU where CUDA supports conditional graph nodes (CUDA >= 12.4)."""
@@ -414,9 +422,7 @@ def run_trials_mjx(scene: Scene, grasps: GraspSet, gripper, config: TrialConfig 
     if impl == "jax" and full_lists:
         warnings.warn(f"{full_lists} MJX trials filled the contact list ({MJX_MAX_CONTACTS} contacts, "
                       "trials.model.MJX_MAX_CONTACTS): contacts beyond it were dropped", stacklevel=2)
-    if np.any(overflow & _WARP_DROPPED):          # Warp's flags: the batch's shared list or a trial's rows
-        warnings.warn("MuJoCo Warp overflowed its contact or constraint capacity in this call "
-                      "(trials.mjx_engine._warp_data_sizes): contacts or constraints beyond it were dropped", stacklevel=2)
+    warn_dropped(overflow)
     fields = outcome_fields(engine.schedule, engine.rules, state, np.concatenate([p[1] for p in parts]))
     for key, value in fields.items():
         out[key][rows] = value

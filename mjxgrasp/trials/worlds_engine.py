@@ -26,7 +26,6 @@ touches, the engines' default).
 from __future__ import annotations
 
 import copy
-import warnings
 from types import SimpleNamespace
 
 import jax
@@ -38,8 +37,8 @@ from ..kernels.precision import full_precision
 from ..outcomes import Outcomes
 from ..progress import progress
 from .inputs import checked_inputs, unsimulated
-from .mjx_engine import (LS_ITERATIONS, SOLVERS, _WARP_DROPPED, _configure_warp, _sleeps, _solver_loop_conditional,
-                         _warp_data_sizes, default_batch_size)
+from .mjx_engine import (LS_ITERATIONS, SOLVERS, _configure_warp, _sleeps, _solver_loop_conditional, _warp_data_sizes,
+                         default_batch_size, warn_dropped)
 from .mjx_steps import BatchSteps
 from .model import lift_directions
 from .rules import Schedule, TrialState, gripper_rules, outcome_fields, risen
@@ -91,14 +90,10 @@ class _Batch:
         self.graph = None
         self.mjw, self.wp = mjw, wp
 
-    def data(self):
-        """The batch's data as the per-step functions read it (an ``mjx.Data``-like namespace)."""
-        return self.views
-
     def load(self, world: np.ndarray, scale: np.ndarray, object_body: np.ndarray) -> None:
         """Set world i to scene ``world[i]`` with the scales ``scale[i]`` (friction, mass, -), at its initial state."""
         for field, values in self.varying.items():
-            per_trial = np.array(values[np.minimum(world, len(values) - 1)])
+            per_trial = np.array(values[world if len(values) > 1 else np.zeros_like(world)])   # one row: shared
             if field == "geom_friction":
                 per_trial[:, :, 0] *= scale[:, :1]
             elif field == "body_mass":
@@ -106,10 +101,11 @@ class _Batch:
             elif field == "body_inertia":
                 per_trial[:, object_body] *= scale[:, 1:2, None]
             target = getattr(self.m, field)
-            target.assign(per_trial.reshape(target.numpy().shape).astype(target.numpy().dtype))
+            layout = target.numpy()
+            target.assign(per_trial.reshape(layout.shape).astype(layout.dtype))
         self.mjw.reset_data(self.m, self.d)
         qpos0 = self.varying.get("qpos0", np.asarray(self.world_set.model.qpos0)[None])
-        self.d.qpos.assign(np.asarray(qpos0[np.minimum(world, len(qpos0) - 1)], np.float32))
+        self.d.qpos.assign(np.asarray(qpos0[world if len(qpos0) > 1 else np.zeros_like(world)], np.float32))
 
     def write(self, fields: dict) -> None:
         """Copy the per-step functions' new field values (JAX arrays) into the data: after JAX has
@@ -216,6 +212,7 @@ class _Engine:
             impl_model.opt.enableflags &= ~int(mujoco.mjtEnableBit.mjENBL_SLEEP)
         self.impl_model, self.world_set = impl_model, world_set
         self.layout = world_set.layout
+
         def functions():                          # compiled once for every world set of this structure
             schedule = Schedule.of(config, len(world_set.scenes[0].objects), None)
             rules = gripper_rules(gripper)
@@ -235,7 +232,7 @@ class _Engine:
         """One batch of trials (arrays with leading axis B): (rules' final state, risen, overflow bits)."""
         batch = self.batch(len(world))
         batch.load(world, scale, self.layout.object_body)
-        views = batch.data()
+        views = batch.views
         position, rotation = jnp.asarray(position, jnp.float32), jnp.asarray(rotation, jnp.float32)
         lift_dir = jnp.asarray(lift_dir, jnp.float32)
         max_pull = jnp.asarray((self.rules.gripper.max_pull if self.layout.suction else 0.0) * scale[:, 2], jnp.float32)
@@ -321,9 +318,7 @@ def run_trials_worlds(scenes, grasps, gripper, config=None, *, scales=None, batc
                           np.asarray(overflow)[:k]))
             bar.update(k)
     state = TrialState(*(np.concatenate(v) for v in zip(*(p[0] for p in parts))))
-    if np.any(np.concatenate([p[2] for p in parts]) & _WARP_DROPPED):
-        warnings.warn("MuJoCo Warp overflowed its contact or constraint capacity in this call "
-                      "(trials.mjx_engine._warp_data_sizes): contacts or constraints beyond it were dropped", stacklevel=2)
+    warn_dropped(np.concatenate([p[2] for p in parts]))
     fields = outcome_fields(engine.schedule, engine.rules, state, np.concatenate([p[1] for p in parts]))
     offset = 0
     for order, r, out in zip(orders, rows, outs):
@@ -336,6 +331,7 @@ def run_trials_worlds(scenes, grasps, gripper, config=None, *, scales=None, batc
 
 
 def _engine(scenes: tuple, gripper, config) -> _Engine:
-    """The engine of a world set, kept for the last few (scene MJCFs, gripper, config)."""
+    """The engine of a world set, kept for the last two (scene MJCFs, gripper, config): each holds its
+    batches' model and data on the device."""
     return _bounded(_ENGINES, (tuple(s.to_mjcf() for s in scenes), gripper, config),
-                    lambda: _Engine(WorldSet.of(scenes, gripper, config), gripper, config))
+                    lambda: _Engine(WorldSet.of(scenes, gripper, config), gripper, config), size=2)
