@@ -12,8 +12,8 @@ share them: the MJX engine's ``lax.scan`` around the batched ``mjx.step``
 worlds of different scenes (:mod:`mjxgrasp.trials.worlds_engine`).
 
 The cup's seal rays are cast against the scene's render geoms (:func:`mjxgrasp.trials.vacuum.scene_seal_gaps`):
-one scene's arrays shared by the batch, or (``per_trial_geometry``) arrays with a leading
-batch axis, one scene per trial.
+one scene's arrays shared by the batch, or arrays with a leading batch axis, one scene per
+trial (:meth:`BatchSteps.after`'s ``geometry``).
 """
 
 from __future__ import annotations

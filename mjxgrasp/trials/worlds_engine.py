@@ -77,7 +77,7 @@ class _Batch:
         import warp as wp
         from mujoco.mjx.third_party import mujoco_warp as mjw
 
-        self.size, self.world_set = batch_size, world_set
+        self.world_set = world_set
         self.varying = dict(world_set.varying)
         for field in ("geom_friction", "body_mass", "body_inertia"):        # scaled per trial
             self.varying.setdefault(field, np.asarray(getattr(impl_model, field))[None])
