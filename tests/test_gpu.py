@@ -69,3 +69,25 @@ def test_a_labelling_job_on_mjx_agrees_with_the_c_engine(tmp_path):
     assert mjx.num_rows == c.num_rows > 0
     same = np.mean(np.array(mjx["label"].to_pylist()) == np.array(c["label"].to_pylist()))
     assert same >= 0.9, same
+
+
+@pytest.mark.skipif("warp" not in available_impls(), reason="needs warp-lang")
+def test_the_world_engine_on_a_gpu_gives_the_per_scene_labels():
+    """Trays of one structure in one MuJoCo Warp batch on the GPU (a captured step, JAX views of
+    Warp's data) label as each tray's own MJX warp run, up to Warp's run-to-run repeatability."""
+    from mjxgrasp.bench.scenes import scene_trials
+    from mjxgrasp.trials.protocol import SUCTION_CONFIG
+    from mjxgrasp.trials.worlds import group_by_structure
+    from mjxgrasp.trials.worlds_engine import run_trials_worlds
+
+    cup = mg.SuctionCup()
+    trays, grasps, scales = scene_trials(8, candidates=8, copies=3)
+    group = max(group_by_structure(trays, cup, SUCTION_CONFIG.for_gripper(cup)), key=len)
+    outs = run_trials_worlds([trays[i] for i in group], [grasps[i] for i in group], cup, SUCTION_CONFIG,
+                             scales=[scales[i] for i in group])
+    same = total = 0
+    for i, out in zip(group, outs):
+        ref = run_trials_mjx(trays[i], grasps[i], cup, SUCTION_CONFIG, scales=scales[i], impl="warp")
+        same += int(np.sum((out.label == ref.label) & (out.reason == ref.reason)))
+        total += len(ref)
+    assert same >= 0.99 * total, (same, total)
