@@ -72,9 +72,10 @@ class SupportPlane:
     offset: float
     inliers: np.ndarray
 
-    def height(self, frame: DepthFrame) -> np.ndarray:
-        """(H, W) height in metres of every pixel above the plane (towards the camera; NaN if missing)."""
-        pts = _points(frame)
+    def height(self, frame: DepthFrame, points: np.ndarray | None = None) -> np.ndarray:
+        """(H, W) height in metres of every pixel above the plane (towards the camera; NaN if missing);
+        ``points``: the frame's :func:`pixel_points`, where the caller has them already."""
+        pts = pixel_points(frame) if points is None else points
         return np.where(frame.observed, pts @ self.normal + self.offset, np.nan)
 
     def basis(self) -> np.ndarray:
@@ -85,7 +86,7 @@ class SupportPlane:
         return np.stack([e1, np.cross(self.normal, e1)])
 
 
-def _points(frame: DepthFrame) -> np.ndarray:
+def pixel_points(frame: DepthFrame) -> np.ndarray:
     """(H, W, 3) camera-frame points of the frame's pixels, metres (0 at missing pixels: no NaN arithmetic)."""
     pts = np.asarray(kd.backproject(jnp.asarray(frame.depth), jnp.asarray(frame.camera.intrinsics)), np.float64)
     return np.where(frame.observed[..., None], pts, 0.0)
@@ -278,7 +279,7 @@ def support_removal(frame: DepthFrame, *, threshold: float = 0.005, min_height: 
     min_height = threshold if min_height is None else positive_number("min_height", min_height)
     if isinstance(wall_margin, bool) or not isinstance(wall_margin, (int, float)) or not wall_margin >= 0:
         fail("wall_margin", "a distance in metres >= 0", repr(wall_margin))
-    pts = _points(frame)
+    pts = pixel_points(frame)
     height = np.where(frame.observed, pts @ plane.normal + plane.offset, -np.inf)
     above = height > min_height
     footprint = None

@@ -46,7 +46,7 @@ from .._checks import fail, positive_number
 from ..camera import DepthFrame, transform_directions, transform_points
 from ..grasps import GraspSet
 from ..grippers import SuctionCup
-from .support import SupportPlane, _points
+from .support import SupportPlane, pixel_points
 
 __all__ = ["ObjectEstimates", "estimate_objects", "wrench_margin", "rank_by_wrench", "GRAVITY", "DEFAULT_DENSITY",
            "DEFAULT_LOAD_FACTOR", "DEFAULT_FRICTION", "DEFAULT_MAX_STEP"]
@@ -92,8 +92,8 @@ def estimate_objects(frame: DepthFrame, support: SupportPlane, *, density: float
     density = positive_number("density", density)
     max_step = positive_number("max_step", max_step)
     depth = np.where(frame.observed, frame.depth, np.nan).astype(np.float64)
-    points = _points(frame)                                  # once: the heights and the centres
-    height = np.where(frame.observed, points @ support.normal + support.offset, np.nan)
+    points = pixel_points(frame)                             # once: the heights and the centres
+    height = support.height(frame, points)
     region = frame.observed & (height > 0) & (frame.allowed if frame.mask is not None else height > max_step)
     low_side = np.zeros_like(region)
     for axis in (0, 1):

@@ -11,7 +11,7 @@ from ..outcomes import INVALID, NO_CONTACT
 from ..world.scene import Scene
 from .protocol import TrialConfig
 
-__all__ = ["check_scales", "check_trial_args", "checked_inputs", "unsimulated"]
+__all__ = ["check_batch_size", "check_scales", "check_trial_args", "checked_inputs", "unsimulated"]
 
 
 def check_trial_args(scene, grasps, config, object_index) -> None:
@@ -40,6 +40,13 @@ def check_scales(scales, n: int) -> np.ndarray:
         fail("scales", f"an ({n}, 3) array of finite factors > 0 (friction, mass, vacuum)",
              f"shape {arr.shape}" if arr.shape != (n, 3) else "non-finite or non-positive entries")
     return arr
+
+
+def check_batch_size(batch_size) -> None:
+    """An MJX engine's ``batch_size``: None or a positive integer (ValueError naming it)."""
+    if batch_size is not None and (isinstance(batch_size, bool) or not isinstance(batch_size, (int, np.integer))
+                                   or batch_size < 1):
+        fail("batch_size", "None or a positive integer", repr(batch_size))
 
 
 def checked_inputs(scene, grasps, gripper, config, object_index, scales):

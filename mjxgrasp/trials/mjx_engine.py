@@ -83,10 +83,10 @@ from ..outcomes import Outcomes
 from ..progress import progress
 from ..world.scene import Scene
 from .protocol import TrialConfig
-from .inputs import checked_inputs, unsimulated
+from .inputs import check_batch_size, checked_inputs, unsimulated
 from .model import MJX_MAX_CONTACTS, TrialLayout, lift_directions, prepared_model
 from .trace import TraceSteps, check_record, with_traces
-from .rules import Schedule, TrialState, gripper_rules, outcome_fields, risen
+from .rules import Schedule, TrialState, gripper_rules, outcome_fields
 
 __all__ = ["IMPLS", "LS_ITERATIONS", "SOLVERS", "available_impls", "default_batch_size", "default_impl", "run_trials_mjx", "trace_count"]
 
@@ -217,14 +217,13 @@ def _make_rollout(layout: TrialLayout, schedule: Schedule, rules, geometry, efc_
         geometry = (jax.tree_util.tree_map(jnp.asarray, arrays), jnp.asarray(geom_object), False)
     else:
         geometry = None
-    gripper = rules.gripper
 
     def rollout(m, d0, position, rotation, scale, lift_dir, record):
         _TRACES[0] += 1
         b = len(position)
         models, axes = _scaled_models(m, scale, steps.obj_body)
         step = jax.vmap(mjx.step, in_axes=(axes, 0))
-        max_pull = (gripper.max_pull if layout.suction else 0.0) * scale[:, 2]
+        max_pull = steps.max_pull(scale)
         d = jax.vmap(lambda _: d0)(jnp.arange(b))
         d = jax.vmap(mjx.forward, in_axes=(axes, 0))(models, d.replace(**steps.start(d, position, rotation)))
         state, start, held_q = steps.first_state(d)
@@ -237,7 +236,7 @@ def _make_rollout(layout: TrialLayout, schedule: Schedule, rules, geometry, efc_
 
         carry = (d, state, jnp.zeros(b, jnp.int32))
         (d, state, overflow), snapshots = jax.lax.scan(body, carry, jnp.arange(schedule.n_steps, dtype=jnp.int32))
-        return state, risen(jnp, state, start, d.qpos[:, steps.object_q].reshape(b, -1, 7), lift_dir), overflow, snapshots
+        return state, steps.risen(d, state, start, lift_dir), overflow, snapshots
 
     return jax.jit(full_precision(rollout))
 
@@ -387,9 +386,7 @@ def run_trials_mjx(scene: Scene, grasps: GraspSet, gripper, config: TrialConfig 
     recorded = check_record(record, grasps)
     n = len(grasps)
     impl = _check_impl(impl)
-    if batch_size is not None and (isinstance(batch_size, bool) or not isinstance(batch_size, (int, np.integer))
-                                   or batch_size < 1):
-        fail("batch_size", "None or a positive integer", repr(batch_size))
+    check_batch_size(batch_size)
     out = unsimulated(scene, n, object_index)
     rows = np.flatnonzero(grasps.valid)
     if len(rows) == 0:
@@ -407,26 +404,39 @@ def run_trials_mjx(scene: Scene, grasps: GraspSet, gripper, config: TrialConfig 
         for start in range(0, len(rows), bs):
             chunk = [a[start:start + bs] for a in inputs]
             k = len(chunk[0])
-            chunk = [np.concatenate([a, np.repeat(a[:1], bs - k, 0)]) for a in chunk]   # pad to the static batch size
+            chunk = padded(chunk, bs)
             mine = (recorded_at >= start) & (recorded_at < start + k)
             slots = np.where(mine, recorded_at - start, 0).astype(np.int32)            # others: unused slots
             state, risen, overflow, snapshots = jax.device_get(
                 engine.rollout(engine.m, d0, *(jnp.asarray(a) for a in chunk), jnp.asarray(slots)))
-            parts.append((TrialState(*(np.asarray(v)[:k] for v in state)), np.asarray(risen)[:k],
-                          np.asarray(overflow)[:k]))
+            parts.append((state, risen, overflow, k))
             steps.update({int(recorded[r]): _trace_steps(snapshots, r) for r in np.flatnonzero(mine)})
             bar.update(k)
-    state = TrialState(*(np.concatenate(v) for v in zip(*(p[0] for p in parts))))
-    overflow = np.concatenate([p[2] for p in parts])
+    state, risen, overflow = joined(parts)
     full_lists = int(np.count_nonzero(state.most_contacts >= MJX_MAX_CONTACTS))
     if impl == "jax" and full_lists:
         warnings.warn(f"{full_lists} MJX trials filled the contact list ({MJX_MAX_CONTACTS} contacts, "
                       "trials.model.MJX_MAX_CONTACTS): contacts beyond it were dropped", stacklevel=2)
     warn_dropped(overflow)
-    fields = outcome_fields(engine.schedule, engine.rules, state, np.concatenate([p[1] for p in parts]))
+    fields = outcome_fields(engine.schedule, engine.rules, state, risen)
     for key, value in fields.items():
         out[key][rows] = value
     return with_traces(Outcomes(**out, engine=f"mjx-{impl}"), steps, config, engine.layout.gripper_body)
+
+
+def padded(chunk: list, size: int) -> list:
+    """A chunk's input arrays (leading axis k <= ``size``) padded to the static batch ``size`` by
+    repeating their first row (the padding's results are dropped)."""
+    return [np.concatenate([a, np.repeat(a[:1], size - len(a), 0)]) for a in chunk]
+
+
+def joined(parts: list) -> tuple:
+    """(rules' state, risen, overflow) of all the trials of ``parts``: per chunk (state, risen,
+    overflow, k) on the host, of which the first k rows are trials and the rest padding."""
+    states = [TrialState(*(np.asarray(v)[:k] for v in state)) for state, _, _, k in parts]
+    return (TrialState(*(np.concatenate(v) for v in zip(*states))),
+            np.concatenate([np.asarray(r)[:k] for _, r, _, k in parts]),
+            np.concatenate([np.asarray(o)[:k] for _, _, o, k in parts]))
 
 
 def _trace_steps(snapshots, r: int) -> TraceSteps:

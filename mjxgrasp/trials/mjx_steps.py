@@ -27,7 +27,7 @@ from . import vacuum
 from .mjx_contacts import contact_rows, contact_stats, trace_contacts
 from .model import MJX_MAX_CONTACTS, TrialLayout
 from .protocol import wrist_target
-from .rules import Observation, PullKinematics, Schedule, initial_state, update
+from .rules import Observation, PullKinematics, Schedule, initial_state, risen, update
 
 __all__ = ["BatchSteps"]
 
@@ -53,6 +53,16 @@ class BatchSteps:
         self.object_lin = jnp.asarray(layout.object_lin)
         self.finger_dofs = None if layout.suction else jnp.asarray(layout.finger_dofs)
         self.pulled = jnp.asarray(np.append(layout.object_body, layout.cup_body)) if layout.suction else None
+
+    def max_pull(self, scale):
+        """(B,) the cup's largest pull (N) of each trial, times its vacuum scale ``scale[:, 2]``; 0 for a jaw."""
+        return (self.rules.gripper.max_pull if self.layout.suction else 0.0) * scale[:, 2]
+
+    def risen(self, d, state, start, lift_dir):
+        """(B,) how far each trial's object rose along ``lift_dir`` (B, 3) from ``start`` (B, n, 3)
+        to its position in the final states ``d`` (:func:`~mjxgrasp.trials.rules.risen`), m."""
+        b = d.qpos.shape[0]
+        return risen(jnp, state, start, d.qpos[:, self.object_q].reshape(b, -1, 7), lift_dir)
 
     def observe(self, d) -> Observation:
         """The rules' :class:`~mjxgrasp.trials.rules.Observation` of a batch of states ``d``."""

@@ -36,12 +36,12 @@ from .._checks import fail
 from ..kernels.precision import full_precision
 from ..outcomes import Outcomes
 from ..progress import progress
-from .inputs import checked_inputs, unsimulated
+from .inputs import check_batch_size, checked_inputs, unsimulated
 from .mjx_engine import (LS_ITERATIONS, SOLVERS, _configure_warp, _sleeps, _solver_loop_conditional, _warp_data_sizes,
-                         default_batch_size, warn_dropped)
+                         default_batch_size, joined, padded, warn_dropped)
 from .mjx_steps import BatchSteps
 from .model import lift_directions
-from .rules import Schedule, TrialState, gripper_rules, outcome_fields, risen
+from .rules import Schedule, gripper_rules, outcome_fields
 from .worlds import WorldSet, canonical, structure_key
 
 __all__ = ["run_trials_worlds"]
@@ -177,10 +177,9 @@ class _StepFunctions:
 
         @jax.jit
         def final(views, state, start_pos, lift_dir):
-            d = _namespace(views)
-            b = d.qpos.shape[0]
-            return risen(jnp, state, start_pos, d.qpos[:, steps.object_q].reshape(b, -1, 7), lift_dir)
+            return steps.risen(_namespace(views), state, start_pos, lift_dir)
 
+        self.steps = steps
         self.start, self.first, self.before, self.after, self.final = start, first, before, after, final
 
 
@@ -235,7 +234,7 @@ class _Engine:
         views = batch.views
         position, rotation = jnp.asarray(position, jnp.float32), jnp.asarray(rotation, jnp.float32)
         lift_dir = jnp.asarray(lift_dir, jnp.float32)
-        max_pull = jnp.asarray((self.rules.gripper.max_pull if self.layout.suction else 0.0) * scale[:, 2], jnp.float32)
+        max_pull = jnp.asarray(self.functions.steps.max_pull(scale), jnp.float32)
         world_j = jnp.asarray(world, jnp.int32)
         batch.write(self.functions.start(views, position, rotation))
         batch.forward()
@@ -292,9 +291,7 @@ def run_trials_worlds(scenes, grasps, gripper, config=None, *, scales=None, batc
     checked = [checked_inputs(s, g, gripper, config, None, None if scales is None else scales[w])
                for w, (s, g) in enumerate(zip(scenes, grasps))]
     config = checked[0][0]
-    if batch_size is not None and (isinstance(batch_size, bool) or not isinstance(batch_size, (int, np.integer))
-                                   or batch_size < 1):
-        fail("batch_size", "None or a positive integer", repr(batch_size))
+    check_batch_size(batch_size)
     rows = [np.flatnonzero(g.valid) for g in grasps]
     outs = [unsimulated(s, len(g), None) for s, g in zip(scenes, grasps)]
     scenes, orders = zip(*(canonical(s) for s in scenes))
@@ -312,14 +309,11 @@ def run_trials_worlds(scenes, grasps, gripper, config=None, *, scales=None, batc
         for start in range(0, n, bs):
             chunk = [world[start:start + bs]] + [a[start:start + bs] for a in inputs]
             k = len(chunk[0])
-            chunk = [np.concatenate([a, np.repeat(a[:1], bs - k, 0)]) for a in chunk]     # pad to the batch size
-            state, rise, overflow = engine.run(*chunk)
-            parts.append((TrialState(*(np.asarray(v)[:k] for v in state)), np.asarray(rise)[:k],
-                          np.asarray(overflow)[:k]))
+            parts.append((*engine.run(*padded(chunk, bs)), k))
             bar.update(k)
-    state = TrialState(*(np.concatenate(v) for v in zip(*(p[0] for p in parts))))
-    warn_dropped(np.concatenate([p[2] for p in parts]))
-    fields = outcome_fields(engine.schedule, engine.rules, state, np.concatenate([p[1] for p in parts]))
+    state, rise, overflow = joined(parts)
+    warn_dropped(overflow)
+    fields = outcome_fields(engine.schedule, engine.rules, state, rise)
     offset = 0
     for order, r, out in zip(orders, rows, outs):
         part = {key: value[offset:offset + len(r)] for key, value in fields.items()}
