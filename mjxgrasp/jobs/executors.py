@@ -84,9 +84,11 @@ def finish_together(prepared: list, config: JobConfig, out: Path, device: str = 
     of a shared batch fails each of its units."""
     from .units import label_units
 
-    shared = [p for p in prepared if not isinstance(p, UnitOutput) and p.unit.index >= config.recordings]
-    alone = [p for p in prepared if all(p is not q for q in shared)]
-    outputs = {p.unit.index: finish(p, config, out, "mjx", None, device) for p in alone}
+    def together(p) -> bool:
+        return not isinstance(p, UnitOutput) and p.unit.index >= config.recordings
+
+    shared = [p for p in prepared if together(p)]
+    outputs = {p.unit.index: finish(p, config, out, "mjx", None, device) for p in prepared if not together(p)}
     try:
         results = label_units(shared, config)
     except _UNIT_ERRORS as e:
@@ -172,20 +174,10 @@ class LocalExecutor:
         @guarded
         def runner(device, ready):
             with jax.default_device(device):
-                if self.scenes_per_batch == 1:
-                    while (prepared := ready.get()) is not None:
-                        done.put(finish(prepared, config, out, backend, workers, str(device)))
-                    return
-                last = False
-                while not last:
-                    batch = []
-                    while len(batch) < self.scenes_per_batch:
-                        item = ready.get()
-                        if item is None:
-                            last = True
-                            break
-                        batch.append(item)
-                    for output in finish_together(batch, config, out, str(device)):
+                for batch in _batches(ready, self.scenes_per_batch):
+                    outputs = (finish_together(batch, config, out, str(device)) if self.scenes_per_batch > 1
+                               else [finish(batch[0], config, out, backend, workers, str(device))])
+                    for output in outputs:
                         done.put(output)
 
         for device in self.devices:
@@ -197,6 +189,18 @@ class LocalExecutor:
             if isinstance(item, BaseException):
                 raise item
             yield item
+
+
+def _batches(ready: queue.Queue, size: int):
+    """Lists of up to ``size`` prepared units from ``ready``, until its closing None."""
+    batch = []
+    while (item := ready.get()) is not None:
+        batch.append(item)
+        if len(batch) == size:
+            yield batch
+            batch = []
+    if batch:
+        yield batch
 
 
 class RayExecutor:

@@ -26,7 +26,7 @@ import shutil
 import time
 from pathlib import Path
 
-from .._checks import fail, int_at_least
+from .._checks import fail
 from ..caches import enable_compile_cache
 from ..files import check_output_path, write_json, write_text
 from ..progress import progress
@@ -119,8 +119,7 @@ def _executor(executor, backend: str | None, scenes_per_batch):
     from ..trials.evaluate import default_backend
     from ..trials.mjx_engine import default_impl
 
-    if scenes_per_batch != 1:
-        int_at_least("scenes_per_batch", scenes_per_batch, 1)
+    if scenes_per_batch != 1:                      # the local executor checks the number itself
         if executor != "local":
             fail("scenes_per_batch", "1 with an executor other than the local one", repr(scenes_per_batch))
         if (backend or default_backend()) != "mjx" or default_impl() != "warp":

@@ -189,8 +189,10 @@ class WorldSet:
 
 def _dataid(world_model, world_meshes: dict, name_of_key: dict, model) -> np.ndarray:
     """(ngeom,) the shared model's mesh index of every geom of one world (-1: not a mesh)."""
+    import mujoco
+
     dataid = np.asarray(world_model.geom_dataid).copy()
-    for g in np.flatnonzero(np.asarray(world_model.geom_type) == 7):       # mjGEOM_MESH
+    for g in np.flatnonzero(np.asarray(world_model.geom_type) == mujoco.mjtGeom.mjGEOM_MESH):
         own = world_model.mesh(int(dataid[g])).name
         dataid[g] = model.mesh(name_of_key[_mesh_key(world_meshes[own])]).id
     return dataid
