@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 import zipfile
@@ -131,8 +132,12 @@ def test_scenes_are_packaged_and_load_in_mujoco(name):
 
 
 def test_built_wheel_ships_kernels_and_scenes(tmp_path):
+    # built from a copy without the checkout's build/ folder, whose stale files setuptools would ship
+    source = tmp_path / "source"
+    shutil.copytree(ROOT, source, ignore=lambda folder, names: [
+        n for n in names if n.startswith(".") or n in ("build", "__pycache__") or n.endswith(".egg-info")])
     subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q",
-                    "-w", str(tmp_path), str(ROOT)], check=True, capture_output=True)
+                    "-w", str(tmp_path), str(source)], check=True, capture_output=True)
     wheel = next(tmp_path.glob("mjxgrasp-*.whl"))
     names = set(zipfile.ZipFile(wheel).namelist())
     for required in ("mjxgrasp/__init__.py", "mjxgrasp/kernels/__init__.py", "mjxgrasp/kernels/suction.py",
@@ -142,6 +147,8 @@ def test_built_wheel_ships_kernels_and_scenes(tmp_path):
                      "mjxgrasp/trials/rules.py", "mjxgrasp/world/scene.py", "mjxgrasp/candidates/suction.py",
                      "mjxgrasp/log/trials.py"):
         assert required in names, required
+    assert set(_source_packages()) <= {n[:-len("/__init__.py")].replace("/", ".") for n in names
+                                       if n.endswith("/__init__.py")}
     assert not any(n.startswith(("kernels/", "scenes/", "tests/")) for n in names)
     for xml in ("parallel_jaw.xml", "suction_gripper.xml"):
         assert f"mjxgrasp/scenes/{xml}" in names
@@ -149,8 +156,23 @@ def test_built_wheel_ships_kernels_and_scenes(tmp_path):
     site = tmp_path / "site"
     subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "-q", "--target", str(site), str(wheel)],
                    check=True, capture_output=True)
-    probe = ("import mjxgrasp, mjxgrasp.kernels.suction, mjxgrasp.scenes as s; "
-             "print(mjxgrasp.__file__); print(s.path('tray.xml').is_file())")
-    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, cwd=tmp_path,
-                         env={**os.environ, "PYTHONPATH": str(site)}, check=True).stdout.split()
-    assert out[0].startswith(str(site)) and out[1] == "True"
+    # every subpackage must come from the wheel: the editable checkout's finder would otherwise
+    # supply one the wheel lacks
+    probe = ("import importlib, sys, mjxgrasp.kernels.suction, mjxgrasp.scenes as s; "
+             "print(s.path('tray.xml').is_file()); "
+             "[print(importlib.import_module(p).__file__) for p in sys.argv[1:]]")
+    out = subprocess.run([sys.executable, "-c", probe, *_source_packages()], capture_output=True, text=True,
+                         cwd=tmp_path, env={**os.environ, "PYTHONPATH": str(site)}, check=True).stdout.split()
+    assert out[0] == "True"
+    assert all(path.startswith(str(site)) for path in out[1:]), out[1:]
+
+
+def _source_packages() -> list[str]:
+    """Dotted names of the packages in the source tree, as installed (``kernels``, ``scenes``
+    become ``mjxgrasp.kernels``, ``mjxgrasp.scenes``)."""
+    names = []
+    for top in ("mjxgrasp", "kernels", "scenes"):
+        for init in sorted((ROOT / top).glob("**/__init__.py")):
+            parts = init.parent.relative_to(ROOT).parts
+            names.append(".".join(parts if top == "mjxgrasp" else ("mjxgrasp", *parts)))
+    return names
