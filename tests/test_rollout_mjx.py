@@ -127,6 +127,24 @@ def test_warp_without_warp_lang_is_a_clear_error(monkeypatch):
         run_trials_mjx(_scene(0.5), _grasps([0.0, 0.0, H]), JAW, CONFIG, impl="warp")
 
 
+def test_warp_with_mismatched_mujoco_and_mjx_releases_is_a_clear_error(monkeypatch):
+    """MuJoCo Warp inside mujoco-mjx 4.1 fails on mujoco 4.2's models: refused before it runs."""
+    from importlib import metadata
+
+    from mujoco.mjx import warp as mjx_warp
+
+    monkeypatch.setattr(mjx_warp, "WARP_INSTALLED", True)
+    real = metadata.version
+    monkeypatch.setattr(metadata, "version", lambda name: {"mujoco": "4.2.0", "mujoco-mjx": "4.1.0"}.get(name)
+                        or real(name))
+    assert available_impls() == ("jax",)
+    with pytest.raises(ValueError, match=r'impl.*"warp" with mujoco 4\.2\.0 and mujoco-mjx 4\.1\.0'):
+        run_trials_mjx(_scene(0.5), _grasps([0.0, 0.0, H]), JAW, CONFIG, impl="warp")
+    monkeypatch.setattr(metadata, "version", lambda name: {"mujoco": "4.1.2", "mujoco-mjx": "4.1.0"}.get(name)
+                        or real(name))
+    assert available_impls() == ("jax", "warp")                   # patch releases of one release pair
+
+
 def test_light_box_held_and_beside_still_closing_agree_without_recompiling(impl, capsys):
     """Beside the box, the Franka closes on air and is still moving when the 0.5 s close ends."""
     scene = _scene(0.5)

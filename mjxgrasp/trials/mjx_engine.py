@@ -88,7 +88,8 @@ from .model import MJX_MAX_CONTACTS, TrialLayout, lift_directions, prepared_mode
 from .trace import TraceSteps, check_record, with_traces
 from .rules import Schedule, TrialState, gripper_rules, outcome_fields
 
-__all__ = ["IMPLS", "LS_ITERATIONS", "SOLVERS", "available_impls", "default_batch_size", "default_impl", "run_trials_mjx", "trace_count"]
+__all__ = ["IMPLS", "LS_ITERATIONS", "SOLVERS", "available_impls", "default_batch_size", "default_impl", "run_trials_mjx",
+           "trace_count", "warp_unavailable"]
 
 IMPLS = ("jax", "warp")
 #: Line-search iterations of MJX's solver per solver iteration (module docstring: "Solver").
@@ -148,12 +149,32 @@ def trace_count() -> int:
     return _TRACES[0]
 
 
-def available_impls() -> tuple[str, ...]:
-    """The MJX implementations this process can run: ``"jax"``, and ``"warp"`` where warp-lang is
-    installed and imports (MJX's own test, ``mujoco.mjx.warp.WARP_INSTALLED``)."""
+def warp_unavailable() -> str | None:
+    """Why MJX's MuJoCo Warp implementation cannot run here, or None when it can: warp-lang must
+    be installed and import (MJX's own test, ``mujoco.mjx.warp.WARP_INSTALLED``), and mujoco and
+    mujoco-mjx must be of one release (major.minor): the MuJoCo Warp that mujoco-mjx carries
+    reads the fields of its own release's compiled models (mujoco 4.2.0 with mujoco-mjx 4.1.0
+    fails on a missing model field)."""
+    from importlib import metadata
+
     from mujoco.mjx import warp as mjx_warp
 
-    return IMPLS if mjx_warp.WARP_INSTALLED else IMPLS[:1]
+    if not mjx_warp.WARP_INSTALLED:
+        return "warp-lang is not installed"
+    try:
+        versions = {name: metadata.version(name) for name in ("mujoco", "mujoco-mjx")}
+    except metadata.PackageNotFoundError:                  # a source build: nothing to compare
+        return None
+    if len({".".join(v.split(".")[:2]) for v in versions.values()}) > 1:
+        return (f"mujoco {versions['mujoco']} and mujoco-mjx {versions['mujoco-mjx']} "
+                f"(install one release of both)")
+    return None
+
+
+def available_impls() -> tuple[str, ...]:
+    """The MJX implementations this process can run: ``"jax"``, and ``"warp"`` where
+    :func:`warp_unavailable` finds no reason against it."""
+    return IMPLS if warp_unavailable() is None else IMPLS[:1]
 
 
 def default_impl() -> str:
@@ -351,7 +372,7 @@ def _check_impl(impl) -> str:
     if impl not in IMPLS:
         fail("impl", f"None or one of {IMPLS}", repr(impl))
     if impl not in available_impls():
-        fail("impl", '"jax", or "warp" with NVIDIA Warp (warp-lang) installed', '"warp" without warp-lang')
+        fail("impl", '"jax", or "warp" where MuJoCo Warp can run', f'"warp" with {warp_unavailable()}')
     return impl
 
 
