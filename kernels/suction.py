@@ -73,6 +73,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from .precision import full_precision
 from .depth import box_mean, inpaint, normals_from_depth, observed_mask, project
@@ -197,6 +198,48 @@ def _distance_1d(outside: jax.Array) -> jax.Array:
     return jnp.minimum(idx - before, after - idx)
 
 
+def _nearest_parabola(g: jax.Array) -> jax.Array:
+    """Squared distance along axis 1 to the nearest cell of a row distance ``g`` (H, W):
+    ``out[i, x] = min_x' (x - x')**2 + g[i, x']**2``, (H, W) float32.
+
+    A rolling minimum over the offsets ``k = 1 .. W - 1`` (both directions), each step
+    elementwise on (H, W); the same sums as the direct (H, W, W) minimum, so the same values.
+    The direct form is one reduce over W**2 terms per row whose GPU compile takes minutes at
+    batch 64 (BENCHMARKS.md, suction kernels); this loop compiles in under a second.
+    """
+    w = g.shape[1]
+    g2 = g * g
+    far = jnp.full_like(g2, jnp.inf)
+    padded = jnp.concatenate([far, g2, far], axis=1)            # (H, 3W): shifts past the ends are inf
+
+    def offset(k, best):
+        right = jax.lax.dynamic_slice_in_dim(padded, w + k, w, axis=1)
+        left = jax.lax.dynamic_slice_in_dim(padded, w - k, w, axis=1)
+        return jnp.minimum(best, jnp.minimum(left, right) + (k * k).astype(jnp.float32))
+
+    return jax.lax.fori_loop(1, w, offset, g2, unroll=8)
+
+
+def _upsample_linear(d: jax.Array, f: int) -> jax.Array:
+    """(h, w) -> (h f, w f) bilinear upsampling by an integer factor, as
+    ``jax.image.resize(d, (h f, w f), "linear")``: half-pixel centres, the border clamped.
+
+    Static gathers and lerps (two samples per output along each axis); ``jax.image.resize``
+    builds the same weights as dense matrices and compiles for seconds on a GPU.
+    """
+    if f == 1:
+        return d
+    for axis in (0, 1):
+        n = d.shape[axis]
+        s = np.clip((np.arange(n * f) + 0.5) / f - 0.5, 0.0, n - 1)
+        lo = np.minimum(np.floor(s), max(n - 2, 0)).astype(np.int32)
+        hi = np.minimum(lo + 1, n - 1)
+        t = jnp.asarray((s - lo).astype(np.float32))
+        t = t[:, None] if axis == 0 else t[None, :]
+        d = jnp.take(d, lo, axis=axis) * (1.0 - t) + jnp.take(d, hi, axis=axis) * t
+    return d
+
+
 def distance_to_outside(inside: jax.Array) -> jax.Array:
     """Approximate Euclidean distance (pixels) from each inside pixel to the nearest outside one.
 
@@ -217,11 +260,8 @@ def distance_to_outside(inside: jax.Array) -> jax.Array:
     padded = jnp.pad(inside, ((0, hc * f - h), (0, wc * f - w)), constant_values=True)
     cells = padded.reshape(hc, f, wc, f).all(axis=(1, 3))
     g = _distance_1d(~cells)                                   # (hc, wc) along rows
-    x = jnp.arange(wc, dtype=jnp.float32)
-    d2 = jnp.min((x[None, :, None] - x[None, None, :]) ** 2 + g[:, None, :] ** 2, axis=-1)
-    d = jnp.sqrt(d2) * f
-    up = jax.image.resize(d, (hc * f, wc * f), method="linear")[:h, :w]
-    return jnp.where(inside, up, 0.0)
+    d = jnp.sqrt(_nearest_parabola(g)) * f
+    return jnp.where(inside, _upsample_linear(d, f)[:h, :w], 0.0)
 
 
 def score_map(quality: jax.Array, inside: jax.Array) -> jax.Array:
