@@ -23,7 +23,8 @@ from mjxgrasp.trials.mjx_engine import run_trials_mjx  # noqa: E402
 from mjxgrasp.trials.mujoco_engine import run_trials  # noqa: E402
 from mjxgrasp.trials.worlds import WorldSet, group_by_structure, structure_key  # noqa: E402
 from mjxgrasp.trials.model import prepared_model  # noqa: E402
-from mjxgrasp.trials.worlds_engine import run_trials_worlds  # noqa: E402
+from mjxgrasp.trials import mjx_engine  # noqa: E402
+from mjxgrasp.trials.worlds_engine import balanced_batch_size, run_trials_worlds  # noqa: E402
 
 JAW = mg.ParallelJaw(force=20.0, pad_friction=0.3)        # 2 mu F = 12 N: 0.3 kg held, 3 kg dropped
 CONFIG = TrialConfig(shake=(), settle_time=0.01, clearance=0.01, close_time=0.5, lift_height=0.03, lift_speed=0.3,
@@ -111,6 +112,20 @@ def test_bad_inputs_name_the_argument(scenes):
         run_trials_worlds(scenes[:2], g, JAW, CONFIG, batch_size=0)
     with pytest.raises(ValueError, match=r"^scenes: expected a non-empty sequence of mjxgrasp.Scene"):
         WorldSet.of([], JAW, CONFIG)
+
+
+@pytest.mark.parametrize("backend, cap", [("gpu", 16384), ("cpu", 32)])
+def test_batches_are_as_few_as_the_cap_allows_and_evenly_filled(monkeypatch, backend, cap):
+    monkeypatch.setattr(mjx_engine.jax, "default_backend", lambda: backend)
+    quantum = cap // 8
+    for n in [1, 2, 3, 7, 100, 2144, 7856, 9264, 16383, 16384, 16385, 18528, 27824, 50000, 108000, 1_000_000]:
+        size = balanced_batch_size(n)
+        batches = -(-n // size)
+        assert size <= cap and batches == -(-n // cap), (n, size)           # no more batches than full ones need
+        per = -(-n // batches)
+        assert per <= size < per + quantum, (n, size)                       # padding under an eighth of the cap
+        assert size == cap or size % quantum == 0 or size & (size - 1) == 0, (n, size)
+    assert balanced_batch_size(27824 if backend == "gpu" else 40) == (14336 if backend == "gpu" else 20)
 
 
 def test_cup_trials_seal_on_each_scene_s_own_geometry():

@@ -44,7 +44,7 @@ from .model import lift_directions
 from .rules import Schedule, gripper_rules, outcome_fields
 from .worlds import WorldSet, canonical, structure_key
 
-__all__ = ["run_trials_worlds"]
+__all__ = ["balanced_batch_size", "run_trials_worlds"]
 
 #: Data fields the per-step functions read (MJX names: ``_impl`` ones are MuJoCo Warp's nested
 #: fields joined by ``__``), and those written before a step.
@@ -86,7 +86,7 @@ class _Batch:
         self.m.opt.graph_conditional = _solver_loop_conditional()
         self.d = mjw.make_data(impl_model, nworld=batch_size, **_warp_data_sizes(impl_model, batch_size))
         self.views = {name: wp.to_jax(_field(self.d, name)) for name in _READ + _READ_IMPL}
-        self._written = {}
+        self._written, self._copied = {}, None
         self.graph = None
         self.mjw, self.wp = mjw, wp
 
@@ -108,18 +108,24 @@ class _Batch:
         self.d.qpos.assign(np.asarray(qpos0[world if len(qpos0) > 1 else np.zeros_like(world)], np.float32))
 
     def write(self, fields: dict) -> None:
-        """Copy the per-step functions' new field values (JAX arrays) into the data: after JAX has
-        computed them, and finished before the JAX buffers may be freed (Warp copies on its own stream)."""
+        """Copy the per-step functions' new field values (JAX arrays) into the data, after JAX has
+        computed them. The copies go on Warp's stream, before the :meth:`forward` or :meth:`step`
+        that reads them; the JAX buffers are kept until that call has synchronised the device."""
         flat = jax.block_until_ready({name: jnp.ravel(value) for name, value in fields.items()})
         for name, value in flat.items():
             if name not in self._written:
                 self._written[name] = _flat_float(_field(self.d, name))
             self.wp.copy(self._written[name], self.wp.from_jax(value))
+        self._copied = flat
+
+    def _finish(self) -> None:
+        """Wait for Warp's stream (the JAX views read its results next), then free the copied buffers."""
         self.wp.synchronize_device(self.d.qpos.device)
+        self._copied = None
 
     def forward(self) -> None:
         self.mjw.forward(self.m, self.d)
-        self.wp.synchronize_device(self.d.qpos.device)
+        self._finish()
 
     def step(self) -> None:
         """One physics step of every world (a captured CUDA graph on a GPU)."""
@@ -132,7 +138,7 @@ class _Batch:
                     self.mjw.step(self.m, self.d)
                 self.graph = capture.graph
             wp.capture_launch(self.graph)
-        wp.synchronize_device(self.d.qpos.device)
+        self._finish()
 
 
 def _namespace(views: dict):
@@ -265,6 +271,23 @@ def _stacked_geometry(world_set: WorldSet):
     return arrays, jnp.asarray(np.stack([g.geom_object for g in per_world]))
 
 
+def balanced_batch_size(n: int) -> int:
+    """Trials per device batch for ``n`` trials of one world set: the fewest batches of at most
+    :func:`~mjxgrasp.trials.mjx_engine.default_batch_size`'s cap on ``"warp"`` (16,384 on a GPU),
+    of equal size rounded up to the smaller of the next power of two and the next multiple of an
+    eighth of the cap (a few distinct sizes, each compiled once).
+
+    A world set's trials rarely fill whole batches, and a padded trial costs about what a real
+    one does (on an H100 a step took about 4.3 ms plus 0.31 us per world, BENCHMARKS.md): 27,824
+    trials run as two batches of 14,336, not of 16,384 (the second one 11,440 trials and padding:
+    12% fewer simulated worlds), 18,528 as two of 10,240, not of 16,384 (38% fewer).
+    """
+    cap = default_batch_size(1 << 30, "warp")
+    per = -(-n // -(-max(n, 1) // cap))
+    quantum = max(1, cap // 8)
+    return int(min(cap, 1 << max(0, int(np.ceil(np.log2(per)))), -(-per // quantum) * quantum))
+
+
 def run_trials_worlds(scenes, grasps, gripper, config=None, *, scales=None, batch_size: int | None = None):
     """Run the trials of several scenes of one structure in shared MuJoCo Warp batches (module docstring).
 
@@ -278,7 +301,7 @@ def run_trials_worlds(scenes, grasps, gripper, config=None, *, scales=None, batc
       config: the trial; default as the other engines'.
       scales: None or W (N_w, 3) arrays of per-trial factors on friction, object mass and vacuum.
       batch_size: trials per device batch (the last one padded); default
-        :func:`~mjxgrasp.trials.mjx_engine.default_batch_size` of all the trials on ``"warp"``.
+        :func:`balanced_batch_size` of all the trials.
 
     Returns:
       W :class:`~mjxgrasp.outcomes.Outcomes`, engine ``"mjx-warp-worlds"``.
@@ -303,7 +326,7 @@ def run_trials_worlds(scenes, grasps, gripper, config=None, *, scales=None, batc
         (g.position[r], g.rotation[r], s[r], lift_directions(config, g.rotation[r]))
         for g, r, (_, s) in zip(grasps, rows, checked)))]
     engine = _engine(tuple(scenes), gripper, config)
-    bs = int(batch_size or default_batch_size(n, "warp"))
+    bs = int(batch_size or balanced_batch_size(n))
     parts = []
     with progress(n, "trials") as bar:
         for start in range(0, n, bs):
