@@ -278,7 +278,7 @@ def balanced_batch_size(n: int) -> int:
     eighth of the cap (a few distinct sizes, each compiled once).
 
     A world set's trials rarely fill whole batches, and a padded trial costs about what a real
-    one does (on an H100 a step took about 4.3 ms plus 0.31 us per world, BENCHMARKS.md): 27,824
+    one does (on an H100 a step took about 4.4 ms plus 0.31 us per world, BENCHMARKS.md): 27,824
     trials run as two batches of 14,336, not of 16,384 (the second one 11,440 trials and padding:
     12% fewer simulated worlds), 18,528 as two of 10,240, not of 16,384 (38% fewer).
     """
