@@ -205,7 +205,9 @@ def _nearest_parabola(g: jax.Array) -> jax.Array:
     A rolling minimum over the offsets ``k = 1 .. W - 1`` (both directions), each step
     elementwise on (H, W); the same sums as the direct (H, W, W) minimum, so the same values.
     The direct form is one reduce over W**2 terms per row whose GPU compile takes minutes at
-    batch 64 (BENCHMARKS.md, suction kernels); this loop compiles in under a second.
+    batch 64 (BENCHMARKS.md, suction kernels); this loop compiled in half a second on an H100
+    (unrolled 8). Unrolled 32: a few loop iterations (each costs a launch on a GPU); on a CPU
+    it ran in half the time of 8, and a full unroll in four times the time.
     """
     w = g.shape[1]
     g2 = g * g
@@ -217,7 +219,7 @@ def _nearest_parabola(g: jax.Array) -> jax.Array:
         left = jax.lax.dynamic_slice_in_dim(padded, w - k, w, axis=1)
         return jnp.minimum(best, jnp.minimum(left, right) + (k * k).astype(jnp.float32))
 
-    return jax.lax.fori_loop(1, w, offset, g2, unroll=8)
+    return jax.lax.fori_loop(1, w, offset, g2, unroll=32)
 
 
 def _upsample_linear(d: jax.Array, f: int) -> jax.Array:
