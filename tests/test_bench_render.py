@@ -90,3 +90,14 @@ def test_bench_render_imports_without_rerun():
             "import mjxgrasp.bench.render as b; assert callable(b.run)")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
+
+
+def test_unknown_scene_and_scene_for_other_benchmarks_are_refused(capsys):
+    with pytest.raises(ValueError, match=r"^scene: expected one of \['packaged_food', 'ycb'\], got 'kitchen'"):
+        bench.run(quick=True, scene="kitchen", out=None)
+    with pytest.raises(ValueError, match=r"^scene: expected one of"):
+        bench.benchmark_scene("kitchen")
+    from mjxgrasp import cli
+
+    assert cli.main(["bench", "suction", "--scene", "ycb", "--quick"]) == 2
+    assert "--scene: only for 'bench render', given for 'bench suction'" in capsys.readouterr().err
