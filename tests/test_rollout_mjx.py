@@ -227,7 +227,12 @@ def test_suction_labels_agree_with_the_c_engine_and_a_blow_up_stays_in_its_lane(
         assert not finite.any() or close.mean() >= 0.9, close.mean()           # (on the edge: none finite)
     held = c.label == HELD
     np.testing.assert_allclose(x.time_held[held], c.time_held[held], atol=2 * config.timestep + 1e-6)
-    np.testing.assert_allclose(x.final_pose[held, :3], c.final_pose[held, :3], atol=2e-3)
+    # final positions within 2 mm of C's, but for one: the held can (trial 2) settles in the cup at a
+    # tilt that float rounding decides, and MJX's own result for it moves by 3 mm with the batch
+    # (the JAX implementation on the CPU, 2026-12-21: batches of 4 and of 8 put it 0.03 mm and
+    # 2.9 mm from C's), so one held trial may differ by up to 5 mm
+    gap = np.abs(x.final_pose[held, :3] - c.final_pose[held, :3]).max(axis=1)
+    assert np.count_nonzero(gap > 2e-3) <= 1 and gap.max() <= 5e-3, gap
     # when a too-weak pull lets go depends on how the lip leaves the surface (float32 against
     # float64 contact dynamics): both engines only agree that it happens during the lift
     for out in (c, x):
