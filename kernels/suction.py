@@ -205,9 +205,9 @@ def _nearest_parabola(g: jax.Array) -> jax.Array:
     A rolling minimum over the offsets ``k = 1 .. W - 1`` (both directions), each step
     elementwise on (H, W); the same sums as the direct (H, W, W) minimum, so the same values.
     The direct form is one reduce over W**2 terms per row whose GPU compile takes minutes at
-    batch 64 (BENCHMARKS.md, suction kernels); this loop compiled in half a second on an H100
-    (unrolled 8). Unrolled 32: a few loop iterations (each costs a launch on a GPU); on a CPU
-    it ran in half the time of 8, and a full unroll in four times the time.
+    batch 64 (BENCHMARKS.md, suction kernels); this loop, unrolled 8 (20 iterations: on a GPU
+    each costs launches), compiled in half a second on an H100. In the score stage on a CPU,
+    unrolled 1 / 8 / 32 took 2.7 / 6-8 / 45 ms an image: 8 is the GPU's choice.
     """
     w = g.shape[1]
     g2 = g * g
@@ -219,7 +219,7 @@ def _nearest_parabola(g: jax.Array) -> jax.Array:
         left = jax.lax.dynamic_slice_in_dim(padded, w - k, w, axis=1)
         return jnp.minimum(best, jnp.minimum(left, right) + (k * k).astype(jnp.float32))
 
-    return jax.lax.fori_loop(1, w, offset, g2, unroll=32)
+    return jax.lax.fori_loop(1, w, offset, g2, unroll=8)
 
 
 def _upsample_linear(d: jax.Array, f: int) -> jax.Array:
