@@ -101,3 +101,13 @@ def test_unknown_scene_and_scene_for_other_benchmarks_are_refused(capsys):
 
     assert cli.main(["bench", "suction", "--scene", "ycb", "--quick"]) == 2
     assert "--scene: only for 'bench render', given for 'bench suction'" in capsys.readouterr().err
+
+
+@pytest.mark.skipif(jax.default_backend() != "cpu", reason="the mesh guard applies to a CPU-only JAX")
+def test_heavy_mesh_scenes_skip_the_jax_rows_on_a_cpu_unless_asked(monkeypatch):
+    monkeypatch.setattr(bench, "CPU_TESTS_PER_FRAME", -1.0)                # every scene counts as heavy
+    lines = []
+    rows = bench.run(quick=True, out=lines.append)
+    assert [r["backend"] for r in rows] == ["mujoco"] and any("not run on a CPU-only JAX" in x for x in lines)
+    rows = bench.run(batch_sizes=(1,), quick=True, out=None)            # explicit sizes run it
+    assert [r["backend"] for r in rows] == ["mujoco", "jax"]

@@ -16,7 +16,9 @@ and CoACD, the test extra). Measured, as median wall time per frame:
 
 On a CPU-only JAX the default big batch (256) is capped at :data:`CPU_BATCH_CAP` frames (a
 CPU renders about as many frames per second at any batch size, and 256 frames would take
-minutes there); the row says so. Batch sizes passed explicitly are never capped.
+minutes there); the row says so. Batch sizes passed explicitly are never capped. A scene of
+more than :data:`CPU_TESTS_PER_FRAME` ray-triangle tests a frame (the scanned meshes) gets
+no JAX rows there unless batch sizes are passed.
 
 Imports mujoco (the scene's render model), not rerun.
 """
@@ -36,12 +38,15 @@ from ..world.scene import Scene
 from . import common
 from .common import Column, cpu_label, cpu_name, device_name, median_seconds, ratio_cell, timed_first_call
 
-__all__ = ["CPU_BATCH_CAP", "SCENES", "benchmark_scene", "jittered_poses", "device_inputs", "render_jax", "run",
+__all__ = ["CPU_BATCH_CAP", "CPU_TESTS_PER_FRAME", "SCENES", "benchmark_scene", "jittered_poses", "device_inputs", "render_jax", "run",
            "format_table"]
 
 DEFAULT_BATCH_SIZES = (1, 256)
 QUICK_BATCH_SIZES = (1, 4)
 CPU_BATCH_CAP = 16                 # default big batch on a CPU-only JAX (explicit batch sizes are not capped)
+#: Ray-triangle tests per frame beyond which a CPU-only JAX skips its rows unless batch sizes are
+#: given: the YCB tray at 160x120 (1.6e9 tests) took 277 s a frame on 2 cores.
+CPU_TESTS_PER_FRAME = 2e8
 DEFAULT_REPEATS = {"mujoco": 10, "jax_small": 10, "jax_large": 5}  # batch <= 4 counts as small
 JITTER_M = 0.003                   # each position coordinate moves by up to 3 mm
 JITTER_DEG = 3.0                   # each object turns by up to 3 degrees about a random axis
@@ -199,7 +204,11 @@ def run(batch_sizes: Sequence[int] | None = None, repeats: int | None = None, qu
                      note="mj_multiRay, one frame at a time", **common_row))
     say(f"  mujoco batch 1: {1e3 * mj_s:.1f} ms/frame")
 
-    all_poses = jittered_poses(scene.poses, max(b for b, _ in configs), seed=0)
+    tests = w * h * triangles
+    if on_cpu and batch_sizes is None and tests > CPU_TESTS_PER_FRAME:
+        say(f"  jax: not run on a CPU-only JAX ({tests:.1e} ray-triangle tests a frame; --batch-sizes runs it)")
+        configs = []
+    all_poses = jittered_poses(scene.poses, max([b for b, _ in configs], default=1), seed=0)
     for b, b_asked in configs:
         inputs = device_inputs(camera, all_poses[:b])
         call = lambda: jax.block_until_ready(render_jax(scene, camera, inputs))  # noqa: E731
