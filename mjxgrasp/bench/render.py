@@ -158,8 +158,6 @@ def run(batch_sizes: Sequence[int] | None = None, repeats: int | None = None, qu
       included), ``note``.
     """
     say = out if out is not None else (lambda *_: None)
-    if scene not in SCENES:
-        raise ValueError(f"scene: expected one of {sorted(SCENES)}, got {scene!r}")
     if repeats is not None and (isinstance(repeats, bool) or int(repeats) != repeats or repeats < 1):
         raise ValueError(f"repeats: expected an integer >= 1 or None, got {repeats!r}")
     on_cpu = jax.default_backend() == "cpu"
