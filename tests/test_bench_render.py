@@ -27,10 +27,17 @@ def _check_rows(rows, width, height):
     assert rows[0]["backend"] == "mujoco" and rows[0]["speedup_vs_mujoco"] == 1.0
 
 
+def _warp_rows_expected() -> bool:
+    from mjxgrasp.trials.mjx_engine import warp_unavailable
+
+    return warp_unavailable() is None
+
+
 def test_bench_render_smoke():
     lines = []
     rows = bench.run(quick=True, out=lines.append)
-    assert [(r["backend"], r["batch"]) for r in rows] == [("mujoco", 1), ("jax", 1), ("jax", 4)]
+    warp = [("warp", 1), ("warp", 4)] if _warp_rows_expected() else []
+    assert [(r["backend"], r["batch"]) for r in rows] == [("mujoco", 1), ("jax", 1), ("jax", 4)] + warp
     _check_rows(rows, 160, 120)
     assert all(r["repeats"] == 1 for r in rows)
     assert any("ms/frame" in line for line in lines) and any("mujoco" in line for line in lines)
@@ -42,10 +49,10 @@ def test_default_big_batch_capped_on_cpu_only(monkeypatch):
     monkeypatch.setattr(bench, "CPU_BATCH_CAP", 2)
     rows = bench.run(repeats=1, out=None)                      # full 640x480 frame
     _check_rows(rows, 640, 480)
-    big = rows[-1]
+    big = [r for r in rows if r["backend"] == "jax"][-1]
     assert (big["batch"], big["requested_batch"]) == (2, 3) and "capped" in big["note"]
     rows = bench.run(batch_sizes=(3,), repeats=1, quick=True, out=None)   # explicit sizes: no cap
-    assert [(r["batch"], r["note"]) for r in rows[1:]] == [(3, "")]
+    assert [(r["batch"], "capped" in r["note"]) for r in rows[1:]] == [(3, False)] * (len(rows) - 1)
 
 
 def test_jittered_poses_are_a_seeded_batch_near_the_settled_state():
@@ -107,7 +114,9 @@ def test_unknown_scene_and_scene_for_other_benchmarks_are_refused(capsys):
 def test_heavy_mesh_scenes_skip_the_jax_rows_on_a_cpu_unless_asked(monkeypatch):
     monkeypatch.setattr(bench, "CPU_TESTS_PER_FRAME", -1.0)                # every scene counts as heavy
     lines = []
+    warp = ["warp"] if _warp_rows_expected() else []                     # a BVH: no guard
     rows = bench.run(quick=True, out=lines.append)
-    assert [r["backend"] for r in rows] == ["mujoco"] and any("not run on a CPU-only JAX" in x for x in lines)
+    assert [r["backend"] for r in rows] == ["mujoco"] + warp * 2
+    assert any("not run on a CPU-only JAX" in x for x in lines)
     rows = bench.run(batch_sizes=(1,), quick=True, out=None)            # explicit sizes run it
-    assert [r["backend"] for r in rows] == ["mujoco", "jax"]
+    assert [r["backend"] for r in rows] == ["mujoco", "jax"] + warp

@@ -1,4 +1,5 @@
-"""Speed of depth rendering: batched JAX ray casting against MuJoCo C rays (``mjxgrasp bench render``).
+"""Speed of depth rendering: batched JAX ray casting and MuJoCo Warp's BVH renderer against MuJoCo C
+rays (``mjxgrasp bench render``).
 
 The frame is one of :data:`SCENES`, seen by the overhead camera of the rig (640x480, the "d435"
 profile): ``"packaged_food"`` (the default scene, :meth:`mjxgrasp.Scene.packaged_food`, 6
@@ -12,13 +13,19 @@ and CoACD, the test extra). Measured, as median wall time per frame:
   at each batch size: B different scene states, the settled object poses and B - 1 copies
   jittered by up to 3 mm and 3 degrees (seeded), seen by the overhead camera. Compiled before
   timing, inputs already on the device, ``jax.block_until_ready``; the depth and geom-id
-  images stay on the device (no copy back to the host is timed).
+  images stay on the device (no copy back to the host is timed). It tests every ray against
+  every triangle: its cost grows with rays x triangles;
+* MuJoCo Warp's batch renderer (:class:`mjxgrasp.world.render_warp.WarpDepthRenderer`: a BVH
+  over the worlds' geoms, refitted each frame, and one per mesh) at the same batch sizes and
+  states, where warp-lang is installed: the poses uploaded, depth and geom ids drawn into
+  device buffers, ``wp.synchronize_device``. Its cost grows with the log of the triangles.
 
 On a CPU-only JAX the default big batch (256) is capped at :data:`CPU_BATCH_CAP` frames (a
 CPU renders about as many frames per second at any batch size, and 256 frames would take
-minutes there); the row says so. Batch sizes passed explicitly are never capped. A scene of
-more than :data:`CPU_TESTS_PER_FRAME` ray-triangle tests a frame (the scanned meshes) gets
-no JAX rows there unless batch sizes are passed.
+minutes there); the row says so, and MuJoCo Warp's rows take the same sizes. Batch sizes
+passed explicitly are never capped. A scene of more than :data:`CPU_TESTS_PER_FRAME`
+ray-triangle tests a frame (the scanned meshes) gets no JAX rows there unless batch sizes
+are passed (MuJoCo Warp's rows still run).
 
 Imports mujoco (the scene's render model), not rerun.
 """
@@ -26,6 +33,7 @@ Imports mujoco (the scene's render model), not rerun.
 from __future__ import annotations
 
 import os
+import time
 from typing import Callable, Sequence
 
 import jax
@@ -135,6 +143,47 @@ def format_table(rows: Sequence[dict]) -> str:
     return common.format_table(rows, COLUMNS)
 
 
+def _warp_rows(scene: Scene, camera, all_poses: np.ndarray, configs, reps: Callable[[str], int], mj_s: float,
+               common_row: dict, say) -> list[dict]:
+    """Rows of MuJoCo Warp's BVH renderer (:class:`~mjxgrasp.world.render_warp.WarpDepthRenderer`) at
+    each ``(batch run, batch asked)`` of ``configs``, or none (and a line saying why) where MuJoCo
+    Warp cannot run. ``compile_s`` is the renderer's construction (kernel loads, mesh BVHs, the
+    CUDA graph capture on a GPU) and its first frame; a timed call uploads the B poses and draws
+    the frames into device buffers (depth and geom ids, not copied back)."""
+    from ..trials.mjx_engine import warp_unavailable
+
+    why = warp_unavailable()
+    if why is not None:
+        say(f"  warp: not run ({why})")
+        return []
+    import warp as wp
+
+    from ..world.render_warp import WarpDepthRenderer
+
+    rows = []
+    for b, b_asked in configs:
+        poses = all_poses[:b]
+        t0 = time.perf_counter()
+        renderer = WarpDepthRenderer(scene, camera, b)
+
+        def call():
+            renderer.render_device(poses)
+            wp.synchronize_device(renderer.device)
+
+        call()
+        compile_s = time.perf_counter() - t0
+        n_reps = reps("jax_small" if b <= 4 else "jax_large")
+        per_frame = median_seconds(call, n_reps) / b
+        device = renderer.device.name if renderer.device.is_cuda else cpu_label()
+        note = f"batch capped at {b} on CPU ({b_asked} asked)" if b != b_asked else ""
+        rows.append(dict(backend="warp", device=device, batch=b, requested_batch=b_asked,
+                         ms_per_frame=1e3 * per_frame, frames_per_s=1.0 / per_frame,
+                         speedup_vs_mujoco=mj_s / per_frame, repeats=n_reps, compile_s=compile_s,
+                         note=("MuJoCo Warp BVH renderer" + (f"; {note}" if note else "")), **common_row))
+        say(f"  warp   batch {b}: {1e3 * per_frame:.2f} ms/frame (first call {compile_s:.1f} s)")
+    return rows
+
+
 def run(batch_sizes: Sequence[int] | None = None, repeats: int | None = None, quick: bool = False,
         out: Callable[[str], object] | None = print, scene: str = "packaged_food") -> list[dict]:
     """Benchmark depth rendering of a scene; prints a table through ``out`` and returns its rows.
@@ -150,7 +199,7 @@ def run(batch_sizes: Sequence[int] | None = None, repeats: int | None = None, qu
       out: a ``print``-like function for progress and the table, or None for silence.
 
     Returns:
-      One dict per configuration: ``backend`` ("mujoco" / "jax"), ``device``, ``batch``,
+      One dict per configuration: ``backend`` ("mujoco" / "jax" / "warp"), ``device``, ``batch``,
       ``requested_batch`` (the batch asked for, before any CPU cap), ``ms_per_frame``,
       ``frames_per_s``, ``speedup_vs_mujoco`` (MuJoCo time per frame over this one's),
       ``repeats``, ``compile_s`` (first JAX call: compilation and one run; 0 for MuJoCo),
@@ -203,11 +252,12 @@ def run(batch_sizes: Sequence[int] | None = None, repeats: int | None = None, qu
     say(f"  mujoco batch 1: {1e3 * mj_s:.1f} ms/frame")
 
     tests = w * h * triangles
+    jax_configs = configs
     if on_cpu and batch_sizes is None and tests > CPU_TESTS_PER_FRAME:
         say(f"  jax: not run on a CPU-only JAX ({tests:.1e} ray-triangle tests a frame; --batch-sizes runs it)")
-        configs = []
-    all_poses = jittered_poses(scene.poses, max([b for b, _ in configs], default=1), seed=0)
-    for b, b_asked in configs:
+        jax_configs = []
+    all_poses = jittered_poses(scene.poses, max(b for b, _ in configs), seed=0)
+    for b, b_asked in jax_configs:
         inputs = device_inputs(camera, all_poses[:b])
         call = lambda: jax.block_until_ready(render_jax(scene, camera, inputs))  # noqa: E731
         compile_s = timed_first_call(call)
@@ -220,6 +270,7 @@ def run(batch_sizes: Sequence[int] | None = None, repeats: int | None = None, qu
                          **common_row))
         say(f"  jax    batch {b}: {1e3 * per_frame:.2f} ms/frame (first call {compile_s:.1f} s)")
 
+    rows += _warp_rows(scene, camera, all_poses, configs, reps, mj_s, common_row, say)
     say(format_table(rows))
     return rows
 
