@@ -89,7 +89,16 @@ def inpaint(depth: jax.Array, *, smoothing_iterations: int = 32) -> jax.Array:
         mean4 = 0.25 * (p[:-2, 1:-1] + p[2:, 1:-1] + p[1:-1, :-2] + p[1:-1, 2:])
         return jnp.where(known, clean, mean4)
 
-    return jax.lax.fori_loop(0, smoothing_iterations, sweep, filled)
+    return jax.lax.fori_loop(0, smoothing_iterations, sweep, filled, unroll=_sweeps_unrolled(smoothing_iterations))
+
+
+def _sweeps_unrolled(n: int) -> int:
+    """Unroll factor of :func:`inpaint`'s ``n`` sweeps (static): all of them on a GPU, where each
+    iteration of a device loop costs a round trip of its own (~12 us on an H200: at batch 1 the
+    unrolled sweeps took 0.59 ms against 0.99, the whole heuristic 0.82 ms against 1.17; same
+    values), none on a CPU, where the unrolled program ran slower (BENCHMARKS.md, suction
+    kernels). Read when the program is traced, on JAX's default backend."""
+    return max(n, 1) if jax.default_backend() != "cpu" else 1
 
 
 def _window_sum_1d(x: jax.Array, radius: int, axis: int, weights=None) -> jax.Array:
