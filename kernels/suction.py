@@ -388,6 +388,35 @@ def footprint_normal(point, normal, surface, intrinsics, radius, n_rings: int = 
     return jnp.where(ok, n, normal)
 
 
+#: Row length of :func:`top_k_exact`'s first stage by JAX backend (None: one ``jax.lax.top_k``), and
+#: for backends not named. On an H200 (the whole heuristic, 640x480, BENCHMARKS.md) rows of 2,048
+#: took batch 64 from 4,882-4,914 to 5,295 images/s and batch 256 from 5,743-5,756 to 5,821, batch 1
+#: from 0.75-0.78 to 0.84 ms; on a CPU the two stages were 8-10x slower than one.
+TOP_K_ROW = {"cpu": None}
+TOP_K_ROW_DEFAULT = 2048
+
+
+def top_k_exact(x: jax.Array, k: int) -> tuple[jax.Array, jax.Array]:
+    """``jax.lax.top_k(x, k)`` of a long (N,) ``x``: the same values and indices (ties to the lower
+    index), in two stages where :data:`TOP_K_ROW` gives a row length R: the top ``k`` of each row
+    of R elements (the last padded with -inf), then the top ``k`` of those. The rows' winners,
+    concatenated in row order, hold equal values in index order, and ``jax.lax.top_k`` puts the
+    lower index first among equals, so the result is the one-stage result. On a GPU the
+    one-stage top 256 of an image's 307,200 pixels is a sort of all of them; on a CPU it is the
+    faster form and is used. ``x``: (N,) float32; returns ((k,) values, (k,) int32 indices).
+    """
+    row = TOP_K_ROW.get(jax.default_backend(), TOP_K_ROW_DEFAULT)
+    n = x.shape[0]
+    if row is None or k > row or n <= 2 * row:
+        return jax.lax.top_k(x, k)
+    rows = -(-n // row)
+    padded = jnp.pad(x, (0, rows * row - n), constant_values=-jnp.inf)
+    values, idx = jax.lax.top_k(padded.reshape(rows, row), k)
+    idx = idx + (jnp.arange(rows, dtype=idx.dtype) * row)[:, None]
+    best, pick = jax.lax.top_k(values.reshape(-1), k)
+    return best, idx.reshape(-1)[pick]
+
+
 def prune_by_distance(positions: jax.Array, valid: jax.Array, min_distance) -> jax.Array:
     """Greedy suppression in index order (best first): (K, 3), (K,) -> (K,) bool kept.
 
@@ -449,7 +478,7 @@ def suction_image(depth: jax.Array, intrinsics: jax.Array, mask: jax.Array, para
                 & local_maxima(s, A))
     flat = jnp.where(eligible, s, -jnp.inf).reshape(-1)
     flat = jnp.pad(flat, (0, max(0, max_candidates - h * w)), constant_values=-jnp.inf)  # tiny images
-    top_score, idx = jax.lax.top_k(flat, max_candidates)
+    top_score, idx = top_k_exact(flat, max_candidates)
     idx = jnp.minimum(idx, h * w - 1)
     valid = jnp.isfinite(top_score)
     row, col = idx // w, idx % w

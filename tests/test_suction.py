@@ -269,3 +269,20 @@ def test_nan_depth_and_tiny_images_still_work(box_scene, cup):
     tiny = mg.DepthFrame(frame.depth[100:112, 150:162], mg.Camera(400.0, 400.0, 9.5, -0.5, 12, 12, frame.camera.pose))
     g = mg.suction_grasps(tiny, cup, ray_check=False, prune=False, top_k=8)
     assert len(g) == 8 and np.all(np.isnan(g.uv[~g.valid]))
+
+
+@pytest.mark.parametrize("invalid_share", [0.5, 0.999, 1.0])
+def test_two_stage_top_k_is_the_one_stage_top_k_with_ties(monkeypatch, invalid_share):
+    """The candidates' top k in rows then over the rows' winners (the GPU path, forced here on the
+    CPU) gives jax.lax.top_k's values and indices, ties (scores on a 0.01 grid) and -inf included."""
+    import jax
+
+    monkeypatch.setitem(ks.TOP_K_ROW, jax.default_backend(), 1000)
+    rng = np.random.default_rng(0)
+    x = np.round(rng.random(10_500), 2).astype(np.float32)     # 11 rows, the last one padded
+    x[rng.random(x.size) < invalid_share] = -np.inf
+    one_value, one_index = jax.lax.top_k(x, 256)
+    two_value, two_index = ks.top_k_exact(x, 256)
+    np.testing.assert_array_equal(np.asarray(two_value), np.asarray(one_value))
+    np.testing.assert_array_equal(np.asarray(two_index), np.asarray(one_index))
+    assert np.all(np.asarray(two_index) < x.size)
