@@ -72,11 +72,15 @@ class SupportPlane:
     offset: float
     inliers: np.ndarray
 
-    def height(self, frame: DepthFrame, points: np.ndarray | None = None) -> np.ndarray:
-        """(H, W) height in metres of every pixel above the plane (towards the camera; NaN if missing);
-        ``points``: the frame's :func:`pixel_points`, where the caller has them already."""
+    def height(self, frame: DepthFrame, points: np.ndarray | None = None, missing: float = np.nan) -> np.ndarray:
+        """(H, W) height in metres of every pixel above the plane (towards the camera; ``missing``
+        where the pixel is); ``points``: the frame's :func:`pixel_points`, where the caller has them."""
         pts = pixel_points(frame) if points is None else points
-        return np.where(frame.observed, pts @ self.normal + self.offset, np.nan)
+        return np.where(frame.observed, self.signed_distance(pts), missing)
+
+    def signed_distance(self, points: np.ndarray) -> np.ndarray:
+        """(...) metres from the plane of (..., 3) camera-frame points, positive towards the camera."""
+        return points @ self.normal + self.offset
 
     def basis(self) -> np.ndarray:
         """(2, 3) two unit vectors spanning the plane (in-plane coordinates ``x @ basis.T``)."""
@@ -217,7 +221,7 @@ def _raised_floor(frame: DepthFrame, plane: SupportPlane, pts: np.ndarray, above
       where no container floor was found).
     """
     unchanged = (plane, plane.inliers)
-    height = pts @ plane.normal + plane.offset
+    height = plane.signed_distance(pts)
     counts, edges = np.histogram(height[above], bins=max(1, int(np.ceil((height[above].max(initial=0.0) - min_height)
                                                                          / threshold))),
                                  range=(min_height, max(height[above].max(initial=0.0), min_height + threshold)))
@@ -231,7 +235,7 @@ def _raised_floor(frame: DepthFrame, plane: SupportPlane, pts: np.ndarray, above
     raised = _refit(plane, pts[floor], pts, frame.observed, threshold)
     if raised.normal @ plane.normal < np.cos(RAISED_FLOOR_TILT):
         return unchanged
-    higher = ndimage.binary_opening(pts @ raised.normal + raised.offset > min_height, np.ones((3, 3), bool))
+    higher = ndimage.binary_opening(raised.signed_distance(pts) > min_height, np.ones((3, 3), bool))
     labels, _ = ndimage.label(ndimage.binary_closing(floor, np.ones((5, 5), bool)), np.ones((3, 3), int))
     largest = labels == np.argmax(np.bincount(labels.ravel(), weights=floor.ravel()))
     standing = ndimage.binary_fill_holes(largest) & ~largest & higher & frame.observed
@@ -280,7 +284,7 @@ def support_removal(frame: DepthFrame, *, threshold: float = 0.005, min_height: 
     if isinstance(wall_margin, bool) or not isinstance(wall_margin, (int, float)) or not wall_margin >= 0:
         fail("wall_margin", "a distance in metres >= 0", repr(wall_margin))
     pts = pixel_points(frame)
-    height = np.where(frame.observed, pts @ plane.normal + plane.offset, -np.inf)
+    height = plane.height(frame, pts, missing=-np.inf)
     above = height > min_height
     footprint = None
     kept = above
@@ -290,7 +294,7 @@ def support_removal(frame: DepthFrame, *, threshold: float = 0.005, min_height: 
             plane, floor = _raised_floor(frame, plane, pts, above, threshold, min_height)
         if floor is not plane.inliers:                   # a container's floor: the plane refitted on it alone
             plane = _refit(plane, pts[floor], pts, frame.observed, threshold)
-            height = np.where(frame.observed, pts @ plane.normal + plane.offset, -np.inf)
+            height = plane.height(frame, pts, missing=-np.inf)
             above = kept = height > min_height
             floor = plane.inliers & floor
         inliers = pts[floor]
