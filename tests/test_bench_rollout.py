@@ -9,9 +9,11 @@ from mjxgrasp.trials.mjx_engine import available_impls
 
 
 def test_quick_rollout_benchmark_rows_and_agreement():
+    # the default implementation only: the JAX one's agreement with C is tests/test_rollout_mjx.py's,
+    # and on a CPU its compile alone took 90 s of this test
+    impls = available_impls()[-1:]
     lines = []
-    rows = rollout.run(quick=True, out=lines.append)
-    impls = available_impls()
+    rows = rollout.run(quick=True, impls=impls, out=lines.append)
     assert [r["backend"] for r in rows] == ["mujoco"] + ["mjx"] * len(impls)
     assert [r["impl"] for r in rows[1:]] == list(impls)
     c = rows[0]

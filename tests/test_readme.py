@@ -39,6 +39,15 @@ def test_readme_has_the_snippets_this_test_runs():
     assert "load_frame" in snippets[0] and "mg.evaluate" in snippets[1] and "mg.decompose_boxes" in snippets[2]
 
 
+def test_ci_runs_the_readme_test_command():
+    """.ci/run ends with the test command README gives (CI must run what users are told to)."""
+    commands = [c.strip() for c in re.findall(r"```bash\n(.*?)```", README.read_text(), flags=re.S)
+                if "pytest" in c]
+    assert len(commands) == 1, commands
+    ci = (README.parent / ".ci" / "run").read_text().strip().splitlines()
+    assert ci[-1] == commands[0]
+
+
 @pytest.mark.parametrize("index", range(3))
 def test_readme_snippet_runs_as_written(index, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)

@@ -246,9 +246,12 @@ def test_suction_labels_agree_with_the_c_engine_and_a_blow_up_stays_in_its_lane(
         np.testing.assert_array_equal(getattr(y, field)[others], getattr(x, field)[others])
 
 
+@pytest.mark.parametrize("impl", [default_impl()])
 def test_free_floating_grasp_from_below_agrees(impl):
     """No support, the box held in place until the jaws closed: a grasp from below holds it and
-    lifts it along -approach (down), as in the C engine."""
+    lifts it along -approach (down), as in the C engine. On the default implementation only:
+    free floating changes the trial's rules, which both implementations share (the JAX one's
+    physics is the other tests'; its compile here took a minute on a CPU)."""
     from dataclasses import replace
 
     scene = _scene(0.5)
