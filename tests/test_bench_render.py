@@ -120,3 +120,20 @@ def test_heavy_mesh_scenes_skip_the_jax_rows_on_a_cpu_unless_asked(monkeypatch):
     assert any("not run on a CPU-only JAX" in x for x in lines)
     rows = bench.run(batch_sizes=(1,), quick=True, out=None)            # explicit sizes run it
     assert [r["backend"] for r in rows] == ["mujoco", "jax"] + warp
+
+
+def test_renderers_pick_the_rows_and_bad_ones_are_named(capsys):
+    rows = bench.run(quick=True, renderers=("jax",), out=None)
+    assert [r["backend"] for r in rows] == ["mujoco", "jax", "jax"]
+    with pytest.raises(ValueError, match=r"^renderers: expected some of \['jax', 'warp'\], got \['opengl'\]"):
+        bench.run(quick=True, renderers=("opengl",), out=None)
+    with pytest.raises(ValueError, match=r"^renderers: expected some of"):
+        bench.run(quick=True, renderers=(), out=None)
+    from mjxgrasp import cli
+
+    assert cli.main(["bench", "suction", "--impls", "jax", "--quick"]) == 2
+    assert "--impls: only for 'bench rollout' and 'bench render', given for 'bench suction'" in capsys.readouterr().err
+    if _warp_rows_expected():
+        assert cli.main(["bench", "render", "--impls", "warp", "--quick"]) == 0
+        out = capsys.readouterr().out
+        assert "warp " in out and "jax    batch" not in out

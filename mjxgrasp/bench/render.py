@@ -46,7 +46,7 @@ from ..world.scene import Scene
 from . import common
 from .common import Column, cpu_label, cpu_name, device_name, median_seconds, ratio_cell, timed_first_call
 
-__all__ = ["CPU_BATCH_CAP", "CPU_TESTS_PER_FRAME", "SCENES", "benchmark_scene", "jittered_poses", "device_inputs", "render_jax", "run",
+__all__ = ["CPU_BATCH_CAP", "CPU_TESTS_PER_FRAME", "RENDERERS", "SCENES", "benchmark_scene", "jittered_poses", "device_inputs", "render_jax", "run",
            "format_table"]
 
 DEFAULT_BATCH_SIZES = (1, 256)
@@ -63,6 +63,8 @@ JITTER_DEG = 3.0                   # each object turns by up to 3 degrees about 
 #: name -> what the bench renders (module docstring).
 SCENES = {"packaged_food": "the packaged-food tray (6 objects, seed 0)",
           "ycb": "a tray of 5 scanned YCB groceries (seed 0)"}
+#: The renderers timed beside MuJoCo C (module docstring): the JAX ray caster, MuJoCo Warp's BVH renderer.
+RENDERERS = ("jax", "warp")
 
 
 def benchmark_scene(name: str = "packaged_food") -> Scene:
@@ -185,11 +187,14 @@ def _warp_rows(scene: Scene, camera, all_poses: np.ndarray, configs, reps: Calla
 
 
 def run(batch_sizes: Sequence[int] | None = None, repeats: int | None = None, quick: bool = False,
-        out: Callable[[str], object] | None = print, scene: str = "packaged_food") -> list[dict]:
+        out: Callable[[str], object] | None = print, scene: str = "packaged_food",
+        renderers: Sequence[str] = RENDERERS) -> list[dict]:
     """Benchmark depth rendering of a scene; prints a table through ``out`` and returns its rows.
 
     Args:
       scene: a name of :data:`SCENES` (the default scene, or scanned meshes: ``"ycb"``).
+      renderers: which of :data:`RENDERERS` to time beside MuJoCo C: ``"jax"`` (the ray caster)
+        and ``"warp"`` (MuJoCo Warp's BVH renderer, where it can run).
       batch_sizes: JAX batch sizes to time (each compiles once, outside the timing). ``None``:
         (1, 256), the 256 capped at :data:`CPU_BATCH_CAP` on a CPU-only JAX; (1, 4) in quick mode.
       repeats: timed calls per configuration (median reported); ``None`` picks 10 for MuJoCo
@@ -209,6 +214,9 @@ def run(batch_sizes: Sequence[int] | None = None, repeats: int | None = None, qu
     say = out if out is not None else (lambda *_: None)
     if repeats is not None and (isinstance(repeats, bool) or int(repeats) != repeats or repeats < 1):
         raise ValueError(f"repeats: expected an integer >= 1 or None, got {repeats!r}")
+    renderers = tuple(renderers)
+    if not renderers or not set(renderers) <= set(RENDERERS):
+        raise ValueError(f"renderers: expected some of {list(RENDERERS)}, got {list(renderers)!r}")
     on_cpu = jax.default_backend() == "cpu"
     if batch_sizes is None:
         asked = QUICK_BATCH_SIZES if quick else DEFAULT_BATCH_SIZES
@@ -252,8 +260,8 @@ def run(batch_sizes: Sequence[int] | None = None, repeats: int | None = None, qu
     say(f"  mujoco batch 1: {1e3 * mj_s:.1f} ms/frame")
 
     tests = w * h * triangles
-    jax_configs = configs
-    if on_cpu and batch_sizes is None and tests > CPU_TESTS_PER_FRAME:
+    jax_configs = configs if "jax" in renderers else []
+    if jax_configs and on_cpu and batch_sizes is None and tests > CPU_TESTS_PER_FRAME:
         say(f"  jax: not run on a CPU-only JAX ({tests:.1e} ray-triangle tests a frame; --batch-sizes runs it)")
         jax_configs = []
     all_poses = jittered_poses(scene.poses, max(b for b, _ in configs), seed=0)
@@ -270,7 +278,8 @@ def run(batch_sizes: Sequence[int] | None = None, repeats: int | None = None, qu
                          **common_row))
         say(f"  jax    batch {b}: {1e3 * per_frame:.2f} ms/frame (first call {compile_s:.1f} s)")
 
-    rows += _warp_rows(scene, camera, all_poses, configs, reps, mj_s, common_row, say)
+    if "warp" in renderers:
+        rows += _warp_rows(scene, camera, all_poses, configs, reps, mj_s, common_row, say)
     say(format_table(rows))
     return rows
 
