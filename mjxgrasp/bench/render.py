@@ -174,16 +174,24 @@ def _warp_rows(scene: Scene, camera, all_poses: np.ndarray, configs, reps: Calla
 
         call()
         compile_s = time.perf_counter() - t0
-        n_reps = reps("jax_small" if b <= 4 else "jax_large")
-        per_frame = median_seconds(call, n_reps) / b
         device = renderer.device.name if renderer.device.is_cuda else cpu_label()
-        note = f"batch capped at {b} on CPU ({b_asked} asked)" if b != b_asked else ""
-        rows.append(dict(backend="warp", device=device, batch=b, requested_batch=b_asked,
-                         ms_per_frame=1e3 * per_frame, frames_per_s=1.0 / per_frame,
-                         speedup_vs_mujoco=mj_s / per_frame, repeats=n_reps, compile_s=compile_s,
-                         note=("MuJoCo Warp BVH renderer" + (f"; {note}" if note else "")), **common_row))
-        say(f"  warp   batch {b}: {1e3 * per_frame:.2f} ms/frame (first call {compile_s:.1f} s)")
+        rows.append(_timed_row("warp", device, b, b_asked, call, compile_s, reps, mj_s, common_row, say,
+                               note="MuJoCo Warp BVH renderer"))
     return rows
+
+
+def _timed_row(backend: str, device: str, b: int, b_asked: int, call: Callable[[], object], compile_s: float,
+               reps: Callable[[str], int], mj_s: float, common_row: dict, say, note: str = "") -> dict:
+    """The row of a batched renderer whose ``call`` draws ``b`` frames and waits for them (its
+    first call, ``compile_s`` seconds, already made): the median of the timed calls per frame,
+    against MuJoCo C's ``mj_s`` seconds a frame; printed through ``say``."""
+    n_reps = reps("jax_small" if b <= 4 else "jax_large")
+    per_frame = median_seconds(call, n_reps) / b
+    capped = f"batch capped at {b} on CPU ({b_asked} asked)" if b != b_asked else ""
+    say(f"  {backend:6s} batch {b}: {1e3 * per_frame:.2f} ms/frame (first call {compile_s:.1f} s)")
+    return dict(backend=backend, device=device, batch=b, requested_batch=b_asked, ms_per_frame=1e3 * per_frame,
+                frames_per_s=1.0 / per_frame, speedup_vs_mujoco=mj_s / per_frame, repeats=n_reps,
+                compile_s=compile_s, note="; ".join(x for x in (note, capped) if x), **common_row)
 
 
 def run(batch_sizes: Sequence[int] | None = None, repeats: int | None = None, quick: bool = False,
@@ -269,14 +277,7 @@ def run(batch_sizes: Sequence[int] | None = None, repeats: int | None = None, qu
         inputs = device_inputs(camera, all_poses[:b])
         call = lambda: jax.block_until_ready(render_jax(scene, camera, inputs))  # noqa: E731
         compile_s = timed_first_call(call)
-        n_reps = reps("jax_small" if b <= 4 else "jax_large")
-        per_frame = median_seconds(call, n_reps) / b
-        note = f"batch capped at {b} on CPU ({b_asked} asked)" if b != b_asked else ""
-        rows.append(dict(backend="jax", device=device, batch=b, requested_batch=b_asked,
-                         ms_per_frame=1e3 * per_frame, frames_per_s=1.0 / per_frame,
-                         speedup_vs_mujoco=mj_s / per_frame, repeats=n_reps, compile_s=compile_s, note=note,
-                         **common_row))
-        say(f"  jax    batch {b}: {1e3 * per_frame:.2f} ms/frame (first call {compile_s:.1f} s)")
+        rows.append(_timed_row("jax", device, b, b_asked, call, compile_s, reps, mj_s, common_row, say))
 
     if "warp" in renderers:
         rows += _warp_rows(scene, camera, all_poses, configs, reps, mj_s, common_row, say)

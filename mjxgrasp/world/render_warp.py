@@ -100,7 +100,7 @@ class WarpDepthRenderer:
         self.batch = int_at_least("batch", batch, 1)
         self.width, self.height = camera.width, camera.height
         self.n_objects = len(scene.objects)
-        model, self._camera_id = _model_with_camera(scene, camera)
+        model, camera_id = _model_with_camera(scene, camera)
         data = mujoco.MjData(model)
         mujoco.mj_forward(model, data)
         self._qpos0 = np.asarray(data.qpos, np.float32)
@@ -115,7 +115,11 @@ class WarpDepthRenderer:
             self.rc = mjw.create_render_context(
                 model, nworld=self.batch, cam_res=(self.width, self.height), render_rgb=False,
                 render_depth=True, render_seg=True, use_textures=False, use_shadows=False,
-                enabled_geom_groups=groups, cam_active=[self._camera_id])
+                enabled_geom_groups=groups, cam_active=[camera_id])
+        # the one active camera's pixels in the render buffers (read once: each read is a device copy)
+        n = self.width * self.height
+        depth_start, seg_start = int(self.rc.depth_adr.numpy()[0]), int(self.rc.seg_adr.numpy()[0])
+        self._depth_pixels, self._seg_pixels = slice(depth_start, depth_start + n), slice(seg_start, seg_start + n)
         self._graph = None
 
     def _frame(self) -> None:
@@ -152,10 +156,7 @@ class WarpDepthRenderer:
         """Depth (B, H, W) float32 metres along the optical axis (0: no hit) and geom ids
         (B, H, W) int32 (-1: no hit) of B states (B, n, 7) of the scene's objects."""
         self.render_device(object_poses)
-        n = self.width * self.height
-        start = int(self.rc.depth_adr.numpy()[0])
-        depth = self.rc.depth_data.numpy()[:, start:start + n].reshape(self.batch, self.height, self.width)
-        start = int(self.rc.seg_adr.numpy()[0])
-        geom = self.rc.seg_data.numpy()[:, start:start + n, 0].reshape(self.batch, self.height, self.width)
-        hit = depth > 0
-        return np.where(hit, depth, 0.0).astype(np.float32), np.where(hit, geom, -1).astype(np.int32)
+        shape = (self.batch, self.height, self.width)
+        depth = self.rc.depth_data.numpy()[:, self._depth_pixels].reshape(shape).astype(np.float32)
+        geom = self.rc.seg_data.numpy()[:, self._seg_pixels, 0].reshape(shape)
+        return depth, np.where(depth > 0, geom, -1).astype(np.int32)
