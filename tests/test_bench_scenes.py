@@ -13,14 +13,17 @@ from mjxgrasp.bench import scenes  # noqa: E402
 def test_quick_scenes_benchmark_rows_and_labels():
     lines = []
     rows = scenes.run(batch_sizes=(1,), quick=True, baseline_scenes=1, out=lines.append)
-    base, worlds = rows
+    base, full, worlds = rows
     assert (base["engine"], base["scenes"], base["ratio"]) == ("per scene", 1, 1.0)
+    assert (full["engine"], full["scenes"], full["trials"], full["share_of_full"]) == (
+        "full batch", 1, scenes.QUICK_FULL_BATCH, 1.0)
     assert (worlds["engine"], worlds["scenes"], worlds["groups"]) == ("worlds", 1, 1)
     assert worlds["trials"] == base["trials"] == 2 * 2                  # 2 candidates x (1 + 1 copy)
     assert worlds["agreement"] == 1.0
     for r in rows:
         assert r["trials_per_s"] == pytest.approx(r["trials"] / r["seconds"])
-    assert worlds["ratio"] == pytest.approx(worlds["trials_per_s"] / base["trials_per_s"])
+        assert r["ratio"] == pytest.approx(r["trials_per_s"] / base["trials_per_s"])
+        assert r["share_of_full"] == pytest.approx(r["trials_per_s"] / full["trials_per_s"])
     assert lines[-1].splitlines()[0].startswith("engine")
 
 
@@ -35,3 +38,5 @@ def test_trays_carry_their_candidates_and_copies():
 def test_bad_scene_counts_are_named():
     with pytest.raises(ValueError, match="batch_sizes"):
         scenes.run(batch_sizes=(0,), quick=True, out=None)
+    with pytest.raises(ValueError, match=r"^max_batch: expected None or a positive number of trials, got 0"):
+        scenes.run(batch_sizes=(1,), quick=True, max_batch=0, out=None)

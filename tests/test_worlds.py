@@ -110,6 +110,8 @@ def test_bad_inputs_name_the_argument(scenes):
         run_trials_worlds(scenes[:2], g, JAW, CONFIG, scales=[np.ones((2, 3)), np.ones((3, 3))])
     with pytest.raises(ValueError, match=r"^batch_size: expected None or a positive integer, got 0"):
         run_trials_worlds(scenes[:2], g, JAW, CONFIG, batch_size=0)
+    with pytest.raises(ValueError, match=r"^max_batch_size: expected an integer >= 1, got 0"):
+        run_trials_worlds(scenes[:2], g, JAW, CONFIG, max_batch_size=0)
     with pytest.raises(ValueError, match=r"^scenes: expected a non-empty sequence of mjxgrasp.Scene"):
         WorldSet.of([], JAW, CONFIG)
 
@@ -126,6 +128,14 @@ def test_batches_are_as_few_as_the_cap_allows_and_evenly_filled(monkeypatch, bac
         assert per <= size < per + quantum, (n, size)                       # padding under an eighth of the cap
         assert size == cap or size % quantum == 0 or size & (size - 1) == 0, (n, size)
     assert balanced_batch_size(27824 if backend == "gpu" else 40) == (14336 if backend == "gpu" else 20)
+
+
+def test_a_larger_cap_gives_fewer_larger_batches():
+    assert balanced_batch_size(27824, cap=32768) == 28672          # one batch, padded to an eighth of the cap
+    assert balanced_batch_size(54208, cap=32768) == 28672          # two of 28,672, not 32,768 + 21,440 padded
+    assert balanced_batch_size(5, cap=4) == 3                      # two batches of 3, not 4 + 1
+    with pytest.raises(ValueError, match=r"^cap: expected an integer >= 1, got 0"):
+        balanced_batch_size(10, cap=0)
 
 
 def test_cup_trials_seal_on_each_scene_s_own_geometry():

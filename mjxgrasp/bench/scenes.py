@@ -3,23 +3,30 @@ against one MJX call per scene.
 
 The trials: N distinct packaged-food trays (:meth:`mjxgrasp.Scene.packaged_food`, 6 objects,
 seeds 0 .. N-1), each with the suction heuristic's :data:`CANDIDATES` best candidates on its
-overhead camera (no depth noise, computed on the CPU) and :data:`COPIES` robustness copies of
-each (:class:`mjxgrasp.Perturbation` defaults, seed 0), in the default suction trial: a
-labelling job's work. Measured, rollouts only (the scenes and candidates are made before, their
-seconds reported apart):
+overhead camera (no depth noise, computed on JAX's default device, as a labelling job's
+preparing thread does) and :data:`COPIES` robustness copies of each
+(:class:`mjxgrasp.Perturbation` defaults, seed 0), in the default suction trial: a labelling
+job's work. Measured, rollouts only (the scenes and candidates are made before, their seconds
+reported apart):
 
 * per scene: :func:`mjxgrasp.trials.mjx_engine.run_trials_mjx` on MuJoCo Warp, one call per
   scene as a labelling job's unit makes it, on the first ``baseline_scenes`` scenes (second
   calls timed; each scene's first call compiles its own program): the baseline, ratio 1.0;
+* full batch: the first tray's trials repeated to one full MuJoCo Warp batch
+  (:func:`~mjxgrasp.trials.mjx_engine.default_batch_size`'s cap, 16,384 on a GPU) in one
+  ``run_trials_mjx`` call, second call timed: the single-scene saturated rate the world engine
+  is held to (its ``vs full batch`` column);
 * worlds: :func:`mjxgrasp.trials.worlds_engine.run_trials_worlds` on every scene, the scenes
   grouped by structure (:func:`mjxgrasp.trials.worlds.group_by_structure`), each group's trials
-  in shared batches: the first call (compiling) and the second, timed;
+  in shared batches of at most ``max_batch`` trials: the first call (compiling) and the second,
+  timed;
 * labels: the world engine's against the per-scene runs' on the baseline scenes (the same
   trials), as the fraction of equal labels and reasons.
 
 On a CPU-only JAX the default is 2 scenes of 2 candidates and 1 copy (MuJoCo Warp on a CPU runs a
 few trials a second); ``quick``: 3 trays of 2 products, 2 candidates and 1 copy each, in the short
-trial of :func:`mjxgrasp.bench.rollout.small_trials` (a smoke run).
+trial of :func:`mjxgrasp.bench.rollout.small_trials`, and a "full batch" of :data:`QUICK_FULL_BATCH`
+trials (a smoke run).
 """
 
 from __future__ import annotations
@@ -39,6 +46,7 @@ CANDIDATES = 16
 COPIES = 15
 DEFAULT_SCENES = 1000
 CPU_SCENES = 2
+QUICK_FULL_BATCH = 4
 
 
 def scene_trials(n_scenes: int, candidates: int = CANDIDATES, copies: int = COPIES, objects: int = 6):
@@ -51,8 +59,7 @@ def scene_trials(n_scenes: int, candidates: int = CANDIDATES, copies: int = COPI
     scenes, grasps, scales = [], [], []
     for seed in range(n_scenes):
         scene = mg.Scene.packaged_food(objects, seed=seed)
-        with jax.default_device(jax.devices("cpu")[0]):
-            base = scene_suction_grasps(scene, cup, candidates, seed=seed, noise=False).compact()
+        base = scene_suction_grasps(scene, cup, candidates, seed=seed, noise=False).compact()
         copied, factors = mg.Perturbation(n=copies).draw(base, seed)
         scenes.append(scene)
         grasps.append(mg.GraspSet.concatenate([base, copied]))
@@ -73,6 +80,7 @@ COLUMNS = (
     Column("s", 8, ">", lambda r: f"{r['seconds']:.2f}"),
     Column("trials/s", 9, ">", lambda r: f"{r['trials_per_s']:.1f}"),
     Column("vs per scene", 12, ">", lambda r: ratio_cell(r["ratio"])),
+    Column("vs full batch", 13, ">", lambda r: f"{100 * r['share_of_full']:.0f}%"),
     Column("first call s", 12, ">", lambda r: f"{r['first_call_s']:.1f}"),
     Column("note", 0, "<", lambda r: r["note"]),
 )
@@ -83,23 +91,33 @@ def format_table(rows: Sequence[dict]) -> str:
     return common.format_table(rows, COLUMNS)
 
 
+def _full_batch(grasps, scales, size: int):
+    """One scene's valid trials repeated (cyclically) to ``size`` rows: ``(grasps, scales)``."""
+    valid = np.flatnonzero(grasps.valid)
+    rows = valid[np.arange(size) % len(valid)]
+    return grasps.take(rows), scales[rows]
+
+
 def run(batch_sizes: Sequence[int] | None = None, quick: bool = False, baseline_scenes: int = 8,
-        out: Callable[[str], object] | None = print) -> list[dict]:
+        max_batch: int | None = None, out: Callable[[str], object] | None = print) -> list[dict]:
     """Benchmark trials across scenes; prints a table through ``out`` and returns its rows.
 
     Args:
       batch_sizes: numbers of scenes N to measure (default 1,000; on a CPU-only JAX or quick: 2).
       quick: the CPU size (a smoke run).
       baseline_scenes: scenes run one call each for the baseline and the label check (at most N).
+      max_batch: the world engine's largest device batch (``run_trials_worlds(max_batch_size=)``;
+        default its own, 16,384 on a GPU).
       out: a ``print``-like function, or None for silence.
 
     Returns:
-      One dict per row: ``engine`` ("per scene" / "worlds"), ``device``, ``scenes``, ``trials``,
-      ``seconds``, ``trials_per_s``, ``ratio`` (to the per-scene rate), ``first_call_s``, ``groups``
-      (worlds: structure groups), ``agreement`` (worlds: fraction of labels as the per-scene runs'
-      on the baseline scenes), ``note``.
+      One dict per row: ``engine`` ("per scene" / "full batch" / "worlds"), ``device``, ``scenes``,
+      ``trials``, ``seconds``, ``trials_per_s``, ``ratio`` (to the per-scene rate),
+      ``share_of_full`` (to the full batch's rate), ``first_call_s``, ``groups`` (worlds: structure
+      groups), ``agreement`` (worlds: fraction of labels as the per-scene runs' on the baseline
+      scenes), ``note``.
     """
-    from ..trials.mjx_engine import run_trials_mjx
+    from ..trials.mjx_engine import default_batch_size, run_trials_mjx
     from ..trials.protocol import SUCTION_CONFIG
     from ..trials.worlds import group_by_structure
     from .rollout import _small_config
@@ -111,12 +129,31 @@ def run(batch_sizes: Sequence[int] | None = None, quick: bool = False, baseline_
     sizes = [int(n) for n in (batch_sizes or ((3,) if quick else (CPU_SCENES,) if small else (DEFAULT_SCENES,)))]
     if not sizes or min(sizes) < 1:
         raise ValueError(f"batch_sizes: expected positive numbers of scenes, got {batch_sizes!r}")
+    if max_batch is not None and (isinstance(max_batch, bool) or int(max_batch) != max_batch or max_batch < 1):
+        raise ValueError(f"max_batch: expected None or a positive number of trials, got {max_batch!r}")
     candidates, copies = (2, 1) if small else (CANDIDATES, COPIES)
     objects, config = (2, _small_config()) if quick else (6, SUCTION_CONFIG)
+    full_size = QUICK_FULL_BATCH if quick else default_batch_size(1 << 30, "warp")
     cup = mg.SuctionCup()
     say(f"scenes benchmark: packaged-food trays of {objects}, {candidates} suction candidates x {copies + 1} (copies) "
         f"each, {config.duration:.2f} s trials; jax {jax.__version__} on {device_name()}; CPU {cpu_name() or 'unknown'}")
     rows = []
+
+    def timed(call):
+        """(first call s, second call s, second call's result)."""
+        t0 = time.perf_counter()
+        call()
+        first = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        result = call()
+        return first, time.perf_counter() - t0, result
+
+    def row(engine, scenes, trials, seconds, first, base_rate, full_rate, **extra):
+        rate = trials / seconds
+        return dict(engine=engine, device=device_name(), scenes=scenes, trials=trials, seconds=seconds,
+                    trials_per_s=rate, ratio=rate / base_rate, share_of_full=rate / (full_rate or rate),
+                    first_call_s=first, **extra)
+
     for n in sizes:
         t0 = time.perf_counter()
         scenes, grasps, scales = scene_trials(n, candidates, copies, objects)
@@ -125,40 +162,37 @@ def run(batch_sizes: Sequence[int] | None = None, quick: bool = False, baseline_
         k = min(baseline_scenes, n)
         per_scene, t_first, t_run = [], 0.0, 0.0
         for s, g, f in zip(scenes[:k], grasps[:k], scales[:k]):
-            t0 = time.perf_counter()
-            run_trials_mjx(s, g, cup, config, scales=f, impl="warp")
-            t_first += time.perf_counter() - t0
-            t0 = time.perf_counter()
-            per_scene.append(run_trials_mjx(s, g, cup, config, scales=f, impl="warp"))
-            t_run += time.perf_counter() - t0
+            first, sec, outcome = timed(lambda: run_trials_mjx(s, g, cup, config, scales=f, impl="warp"))
+            per_scene.append(outcome)
+            t_first, t_run = t_first + first, t_run + sec
         base_trials = sum(len(g) for g in grasps[:k])
         base_rate = base_trials / t_run
-        rows.append(dict(engine="per scene", device=device_name(), scenes=k, trials=base_trials, seconds=t_run,
-                         trials_per_s=base_rate, ratio=1.0, first_call_s=t_first, groups=k, agreement=1.0,
-                         note=f"one run_trials_mjx (warp) per scene; scenes and candidates made in {made:.1f} s"))
+        full_g, full_f = _full_batch(grasps[0], scales[0], full_size)
+        first, sec, _ = timed(lambda: run_trials_mjx(scenes[0], full_g, cup, config, scales=full_f, impl="warp",
+                                                     batch_size=full_size))
+        full_rate = full_size / sec
+        rows.append(row("per scene", k, base_trials, t_run, t_first, base_rate, full_rate, groups=k, agreement=1.0,
+                        note=f"one run_trials_mjx (warp) per scene; scenes and candidates made in {made:.1f} s"))
+        rows.append(row("full batch", 1, full_size, sec, first, base_rate, full_rate, groups=1, agreement=1.0,
+                        note="the first scene's trials repeated to one batch: the single-scene saturated rate"))
         groups = group_by_structure(scenes, cup, config)
 
         def worlds():
             out = [None] * n
             for group in groups:
                 for i, o in zip(group, run_trials_worlds([scenes[i] for i in group], [grasps[i] for i in group], cup,
-                                                         config, scales=[scales[i] for i in group])):
+                                                         config, scales=[scales[i] for i in group],
+                                                         max_batch_size=max_batch)):
                     out[i] = o
             return out
 
-        t0 = time.perf_counter()
-        worlds()
-        first = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        outs = worlds()
-        sec = time.perf_counter() - t0
+        first, sec, outs = timed(worlds)
         same, compared = _agreement(outs[:k], per_scene)
-        rate = trials / sec
-        rows.append(dict(engine="worlds", device=device_name(), scenes=n, trials=trials, seconds=sec,
-                         trials_per_s=rate, ratio=rate / base_rate, first_call_s=first, groups=len(groups),
-                         agreement=same / compared,
-                         note=f"{len(groups)} structure groups; labels as per scene on {same}/{compared}"))
-        say(f"  {n} scenes: per scene {base_rate:.1f} trials/s ({k} scenes), worlds {rate:.1f} trials/s, "
-            f"labels as per scene on {same}/{compared}")
+        rows.append(row("worlds", n, trials, sec, first, base_rate, full_rate, groups=len(groups),
+                        agreement=same / compared,
+                        note=f"{len(groups)} structure groups; labels as per scene on {same}/{compared}"))
+        say(f"  {n} scenes: per scene {base_rate:.1f} trials/s ({k} scenes), one scene's full batch "
+            f"{full_rate:.1f} trials/s, worlds {rows[-1]['trials_per_s']:.1f} trials/s "
+            f"({100 * rows[-1]['share_of_full']:.0f}% of the full batch), labels as per scene on {same}/{compared}")
     say(format_table(rows))
     return rows

@@ -32,7 +32,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._checks import fail
+from .._checks import fail, int_at_least
 from ..kernels.precision import full_precision
 from ..outcomes import Outcomes
 from ..progress import progress
@@ -271,24 +271,25 @@ def _stacked_geometry(world_set: WorldSet):
     return arrays, jnp.asarray(np.stack([g.geom_object for g in per_world]))
 
 
-def balanced_batch_size(n: int) -> int:
+def balanced_batch_size(n: int, cap: int | None = None) -> int:
     """Trials per device batch for ``n`` trials of one world set: the fewest batches of at most
-    :func:`~mjxgrasp.trials.mjx_engine.default_batch_size`'s cap on ``"warp"`` (16,384 on a GPU),
-    of equal size rounded up to the smaller of the next power of two and the next multiple of an
-    eighth of the cap (a few distinct sizes, each compiled once).
+    ``cap`` trials (default :func:`~mjxgrasp.trials.mjx_engine.default_batch_size`'s cap on
+    ``"warp"``: 16,384 on a GPU), of equal size rounded up to the smaller of the next power of two
+    and the next multiple of an eighth of the cap (a few distinct sizes, each compiled once).
 
     A world set's trials rarely fill whole batches, and a padded trial costs about what a real
     one does (on an H100 a step took about 4.4 ms plus 0.31 us per world, BENCHMARKS.md): 27,824
     trials run as two batches of 14,336, not of 16,384 (the second one 11,440 trials and padding:
     12% fewer simulated worlds), 18,528 as two of 10,240, not of 16,384 (38% fewer).
     """
-    cap = default_batch_size(1 << 30, "warp")
+    cap = default_batch_size(1 << 30, "warp") if cap is None else int_at_least("cap", cap, 1)
     per = -(-n // -(-max(n, 1) // cap))
     quantum = max(1, cap // 8)
     return int(min(cap, 1 << max(0, int(np.ceil(np.log2(per)))), -(-per // quantum) * quantum))
 
 
-def run_trials_worlds(scenes, grasps, gripper, config=None, *, scales=None, batch_size: int | None = None):
+def run_trials_worlds(scenes, grasps, gripper, config=None, *, scales=None, batch_size: int | None = None,
+                      max_batch_size: int | None = None):
     """Run the trials of several scenes of one structure in shared MuJoCo Warp batches (module docstring).
 
     Args:
@@ -302,6 +303,9 @@ def run_trials_worlds(scenes, grasps, gripper, config=None, *, scales=None, batc
       scales: None or W (N_w, 3) arrays of per-trial factors on friction, object mass and vacuum.
       batch_size: trials per device batch (the last one padded); default
         :func:`balanced_batch_size` of all the trials.
+      max_batch_size: the largest batch :func:`balanced_batch_size` may choose (default the
+        MuJoCo Warp cap of :func:`~mjxgrasp.trials.mjx_engine.default_batch_size`; larger batches
+        amortise the per-step fixed cost, and need room on the device beside JAX's pool).
 
     Returns:
       W :class:`~mjxgrasp.outcomes.Outcomes`, engine ``"mjx-warp-worlds"``.
@@ -315,6 +319,8 @@ def run_trials_worlds(scenes, grasps, gripper, config=None, *, scales=None, batc
                for w, (s, g) in enumerate(zip(scenes, grasps))]
     config = checked[0][0]
     check_batch_size(batch_size)
+    if max_batch_size is not None:
+        int_at_least("max_batch_size", max_batch_size, 1)
     rows = [np.flatnonzero(g.valid) for g in grasps]
     outs = [unsimulated(s, len(g), None) for s, g in zip(scenes, grasps)]
     scenes, orders = zip(*(canonical(s) for s in scenes))
@@ -326,7 +332,7 @@ def run_trials_worlds(scenes, grasps, gripper, config=None, *, scales=None, batc
         (g.position[r], g.rotation[r], s[r], lift_directions(config, g.rotation[r]))
         for g, r, (_, s) in zip(grasps, rows, checked)))]
     engine = _engine(tuple(scenes), gripper, config)
-    bs = int(batch_size or balanced_batch_size(n))
+    bs = int(batch_size or balanced_batch_size(n, max_batch_size))
     parts = []
     with progress(n, "trials") as bar:
         for start in range(0, n, bs):
