@@ -468,33 +468,43 @@ def suction_image(depth: jax.Array, intrinsics: jax.Array, mask: jax.Array, para
     """
     h, w = depth.shape
     depth = jnp.asarray(depth, jnp.float32)
-    observed = observed_mask(depth)
-    filled = inpaint(depth)
-    normals, points = normals_from_depth(filled, intrinsics, normal_window)
-    q = quality_map(normals, observed, params.c, A, T)
-    density = box_mean(observed.astype(jnp.float32), A)
-    s = score_map(q, centring_region(q, params.floor, observed, density, mask))
-    eligible = (mask & observed & (density >= CANDIDATE_OBSERVED_FRACTION) & (q >= params.floor)
-                & local_maxima(s, A))
-    flat = jnp.where(eligible, s, -jnp.inf).reshape(-1)
-    flat = jnp.pad(flat, (0, max(0, max_candidates - h * w)), constant_values=-jnp.inf)  # tiny images
-    top_score, idx = top_k_exact(flat, max_candidates)
-    idx = jnp.minimum(idx, h * w - 1)
-    valid = jnp.isfinite(top_score)
-    row, col = idx // w, idx % w
-    pos, surface = points[row, col], points[..., 2]
-    nrm = jax.vmap(footprint_normal, in_axes=(0, 0, None, None, None))(
-        pos, normals[row, col], surface, intrinsics, params.cup_radius)
+    stage = jax.named_scope                          # stage names in profiles (bench suction --profile)
+    with stage("inpaint"):
+        observed = observed_mask(depth)
+        filled = inpaint(depth)
+    with stage("normals"):
+        normals, points = normals_from_depth(filled, intrinsics, normal_window)
+    with stage("quality"):
+        q = quality_map(normals, observed, params.c, A, T)
+    with stage("density"):
+        density = box_mean(observed.astype(jnp.float32), A)
+    with stage("score"):
+        s = score_map(q, centring_region(q, params.floor, observed, density, mask))
+    with stage("candidates"):
+        eligible = (mask & observed & (density >= CANDIDATE_OBSERVED_FRACTION) & (q >= params.floor)
+                    & local_maxima(s, A))
+        flat = jnp.where(eligible, s, -jnp.inf).reshape(-1)
+        flat = jnp.pad(flat, (0, max(0, max_candidates - h * w)), constant_values=-jnp.inf)  # tiny images
+        top_score, idx = top_k_exact(flat, max_candidates)
+        idx = jnp.minimum(idx, h * w - 1)
+        valid = jnp.isfinite(top_score)
+        row, col = idx // w, idx % w
+        pos, surface = points[row, col], points[..., 2]
+    with stage("footprint"):
+        nrm = jax.vmap(footprint_normal, in_axes=(0, 0, None, None, None))(
+            pos, normals[row, col], surface, intrinsics, params.cup_radius)
 
     if cone is not None:
         valid = valid & (nrm @ cone[:3] >= cone[3])
     if ray_check_enabled:
-        usable = density >= RIM_OBSERVED_FRACTION
-        ok = jax.vmap(ray_check, in_axes=(0, 0, None, None, None, None))(
-            pos, nrm, surface, usable, intrinsics, params)
+        with stage("ray_check"):
+            usable = density >= RIM_OBSERVED_FRACTION
+            ok = jax.vmap(ray_check, in_axes=(0, 0, None, None, None, None))(
+                pos, nrm, surface, usable, intrinsics, params)
         valid = valid & ok
     if prune:
-        valid = prune_by_distance(pos, valid, 2.0 * params.cup_radius)
+        with stage("prune"):
+            valid = prune_by_distance(pos, valid, 2.0 * params.cup_radius)
 
     ranked = jnp.where(valid, top_score, -jnp.inf)
     best, order = jax.lax.top_k(ranked, top_k)

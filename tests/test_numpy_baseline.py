@@ -129,11 +129,23 @@ def test_bad_input_names_the_argument():
         ns.suction_image_numpy(depth, [500.0, 500.0], np.ones((20, 30), bool), max_candidates=64)
 
 
-def test_bench_smoke():
+def test_bench_smoke(tmp_path, capsys):
+    import gzip
+    import json
+
+    from mjxgrasp import cli
     from mjxgrasp.bench import suction as bench
 
     lines = []
-    rows = bench.run(quick=True, batch_sizes=(1, 2), out=lines.append)
+    rows = bench.run(quick=True, batch_sizes=(1, 2), out=lines.append, profile=tmp_path / "profile")
+    for config in ("batch1", "batch1-no-ray", "batch2"):             # one trace per JAX configuration
+        (trace,) = (tmp_path / "profile" / config).rglob("perfetto_trace.json.gz")
+        assert json.load(gzip.open(trace))["traceEvents"]
+    assert cli.main(["bench", "render", "--profile", str(tmp_path), "--quick"]) == 2
+    assert cli.main(["bench", "suction", "--max-batch", "8", "--quick"]) == 2
+    err = capsys.readouterr().err
+    assert "--profile: only for 'bench suction', given for 'bench render'" in err
+    assert "--max-batch: only for 'bench scenes', given for 'bench suction'" in err
     assert {(r["backend"], r["batch"], r["ray_check"]) for r in rows} == {
         ("numpy", 1, True), ("jax", 1, True), ("jax", 1, False), ("jax", 2, True)}
     for r in rows:

@@ -9,6 +9,13 @@ wall time per image of
   batch 1 also without the ray check;
 * the NumPy baseline (:func:`mjxgrasp.bench.numpy_suction.suction_image_numpy`), one image at a time.
 
+With ``profile`` (``--profile DIR``), :data:`PROFILED_CALLS` more calls of each JAX configuration
+run after its timing inside ``jax.profiler.trace`` (with a Perfetto trace), one folder per
+configuration (``DIR/batch64``, ``DIR/batch1-no-ray``): open ``perfetto_trace.json.gz`` in
+ui.perfetto.dev or the folder in TensorBoard / XProf. The heuristic's stages are named scopes
+(``inpaint``, ``normals``, ``quality``, ``density``, ``score``, ``candidates``, ``footprint``,
+``ray_check``, ``prune``), so a kernel's op name tells its stage. The timed calls are never traced.
+
 Needs only numpy and jax (no mujoco, no rerun).
 """
 
@@ -17,6 +24,7 @@ from __future__ import annotations
 import json
 import os
 from importlib import resources
+from pathlib import Path
 from typing import Callable, Sequence
 
 import jax
@@ -34,6 +42,7 @@ __all__ = ["scene_batch", "run", "format_table"]
 
 DEFAULT_REPEATS = {"jax_small": 10, "jax_large": 3, "numpy": 3}   # batch <= 4 counts as small
 QUICK_SHRINK = 4                                                   # quick mode: images 4x smaller a side
+PROFILED_CALLS = 3
 
 
 def scene_batch(n: int, width: int = 640, height: int = 480, seed: int = 0):
@@ -75,7 +84,8 @@ def format_table(rows: Sequence[dict]) -> str:
 
 
 def run(batch_sizes: Sequence[int] = (1, 64), repeats: int | None = None, width: int = 640, height: int = 480,
-        ray_check: bool = True, out: Callable[[str], object] | None = print, quick: bool = False) -> list[dict]:
+        ray_check: bool = True, out: Callable[[str], object] | None = print, quick: bool = False,
+        profile: str | os.PathLike | None = None) -> list[dict]:
     """Benchmark the suction heuristic; prints a table through ``out`` and returns its rows.
 
     Args:
@@ -88,6 +98,7 @@ def run(batch_sizes: Sequence[int] = (1, 64), repeats: int | None = None, width:
         JAX batch-1 row without it is added when True).
       out: a ``print``-like function for progress and the table, or None for silence.
       quick: smoke-test mode: one timed call each and images 4x smaller a side.
+      profile: None, or a folder for a profiler trace of each JAX configuration (module docstring).
 
     Returns:
       One dict per configuration: ``backend`` ("jax" / "numpy"), ``device``, ``batch``,
@@ -144,6 +155,12 @@ def run(batch_sizes: Sequence[int] = (1, 64), repeats: int | None = None, width:
                          images_per_s=1.0 / per_image, speedup_vs_numpy=np_s / per_image, repeats=n_reps,
                          compile_s=compile_s, width=width, height=height))
         say(f"  jax    batch {b} ray_check={rc}: {1e3 * per_image:.2f} ms/image (first call {compile_s:.1f} s)")
+        if profile is not None:
+            trace = Path(profile) / f"batch{b}{'' if rc else '-no-ray'}"
+            with jax.profiler.trace(str(trace), create_perfetto_trace=True):
+                for _ in range(PROFILED_CALLS):
+                    call()
+            say(f"         profile of {PROFILED_CALLS} calls: {trace}")
 
     say(format_table(rows))
     return rows
