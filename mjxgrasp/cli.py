@@ -768,7 +768,8 @@ def build_parser() -> argparse.ArgumentParser:
                        help="suction: write a jax.profiler trace of each JAX configuration under DIR "
                             "(Perfetto / TensorBoard; the heuristic's stages are named scopes)")
     bench.add_argument("--max-batch", type=int, default=None,
-                       help="scenes: the world engine's largest device batch in trials (default 16,384 on a GPU)")
+                       help="scenes: the world engine's largest device batch in trials, and the full-batch row's size "
+                            "(default 16,384 on a GPU)")
     bench.add_argument("--quick", action="store_true", help="few repeats (a smoke run)")
     bench.add_argument("--json", help="also write the rows as JSON")
     bench.set_defaults(func=_cmd_bench)

@@ -35,6 +35,14 @@ def test_trays_carry_their_candidates_and_copies():
         assert f.shape == (len(g), 3) and np.all(f[:base] == 1) and not np.all(f[base:] == 1)
 
 
+def test_the_full_batch_is_measured_at_the_world_engines_cap():
+    from mjxgrasp.trials.mjx_engine import default_batch_size
+
+    assert scenes.full_batch_size(True, 32768) == scenes.QUICK_FULL_BATCH
+    assert scenes.full_batch_size(False, 32768) == 32768
+    assert scenes.full_batch_size(False, None) == default_batch_size(1 << 30, "warp")
+
+
 def test_bad_scene_counts_are_named():
     with pytest.raises(ValueError, match="batch_sizes"):
         scenes.run(batch_sizes=(0,), quick=True, out=None)

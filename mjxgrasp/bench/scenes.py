@@ -12,10 +12,11 @@ reported apart):
 * per scene: :func:`mjxgrasp.trials.mjx_engine.run_trials_mjx` on MuJoCo Warp, one call per
   scene as a labelling job's unit makes it, on the first ``baseline_scenes`` scenes (second
   calls timed; each scene's first call compiles its own program): the baseline, ratio 1.0;
-* full batch: the first tray's trials repeated to one full MuJoCo Warp batch
-  (:func:`~mjxgrasp.trials.mjx_engine.default_batch_size`'s cap, 16,384 on a GPU) in one
-  ``run_trials_mjx`` call, second call timed: the single-scene saturated rate the world engine
-  is held to (its ``vs full batch`` column);
+* full batch: the first tray's trials repeated to one full MuJoCo Warp batch of the world
+  engine's largest size (``max_batch``, default
+  :func:`~mjxgrasp.trials.mjx_engine.default_batch_size`'s cap, 16,384 on a GPU) in one
+  ``run_trials_mjx`` call, second call timed: the single-scene saturated rate at the same cap,
+  the one the world engine is held to (its ``vs full batch`` column);
 * worlds: :func:`mjxgrasp.trials.worlds_engine.run_trials_worlds` on every scene, the scenes
   grouped by structure (:func:`mjxgrasp.trials.worlds.group_by_structure`), each group's trials
   in shared batches of at most ``max_batch`` trials: the first call (compiling) and the second,
@@ -40,7 +41,7 @@ import numpy as np
 from . import common
 from .common import Column, cpu_name, device_name, ratio_cell
 
-__all__ = ["CANDIDATES", "COPIES", "scene_trials", "run", "format_table"]
+__all__ = ["CANDIDATES", "COPIES", "scene_trials", "full_batch_size", "run", "format_table"]
 
 CANDIDATES = 16
 COPIES = 15
@@ -91,6 +92,17 @@ def format_table(rows: Sequence[dict]) -> str:
     return common.format_table(rows, COLUMNS)
 
 
+def full_batch_size(quick: bool, max_batch: int | None) -> int:
+    """Trials of the "full batch" row: :data:`QUICK_FULL_BATCH` in a quick run, else the world
+    engine's largest batch (``max_batch``, default the MuJoCo Warp cap of
+    :func:`~mjxgrasp.trials.mjx_engine.default_batch_size`), so both are measured at one cap."""
+    from ..trials.mjx_engine import default_batch_size
+
+    if quick:
+        return QUICK_FULL_BATCH
+    return int(max_batch) if max_batch is not None else default_batch_size(1 << 30, "warp")
+
+
 def _full_batch(grasps, scales, size: int):
     """One scene's valid trials repeated (cyclically) to ``size`` rows: ``(grasps, scales)``."""
     valid = np.flatnonzero(grasps.valid)
@@ -117,7 +129,7 @@ def run(batch_sizes: Sequence[int] | None = None, quick: bool = False, baseline_
       groups), ``agreement`` (worlds: fraction of labels as the per-scene runs' on the baseline
       scenes), ``note``.
     """
-    from ..trials.mjx_engine import default_batch_size, run_trials_mjx
+    from ..trials.mjx_engine import run_trials_mjx
     from ..trials.protocol import SUCTION_CONFIG
     from ..trials.worlds import group_by_structure
     from .rollout import _small_config
@@ -133,7 +145,7 @@ def run(batch_sizes: Sequence[int] | None = None, quick: bool = False, baseline_
         raise ValueError(f"max_batch: expected None or a positive number of trials, got {max_batch!r}")
     candidates, copies = (2, 1) if small else (CANDIDATES, COPIES)
     objects, config = (2, _small_config()) if quick else (6, SUCTION_CONFIG)
-    full_size = QUICK_FULL_BATCH if quick else default_batch_size(1 << 30, "warp")
+    full_size = full_batch_size(quick, max_batch)
     cup = mg.SuctionCup()
     say(f"scenes benchmark: packaged-food trays of {objects}, {candidates} suction candidates x {copies + 1} (copies) "
         f"each, {config.duration:.2f} s trials; jax {jax.__version__} on {device_name()}; CPU {cpu_name() or 'unknown'}")
