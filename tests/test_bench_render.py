@@ -37,7 +37,8 @@ def test_bench_render_smoke():
     lines = []
     rows = bench.run(quick=True, out=lines.append)
     warp = [("warp", 1), ("warp", 4)] if _warp_rows_expected() else []
-    assert [(r["backend"], r["batch"]) for r in rows] == [("mujoco", 1), ("jax", 1), ("jax", 4)] + warp
+    assert [(r["backend"], r["batch"]) for r in rows] == [("mujoco", 1)] * 2 + [("jax", 1), ("jax", 4)] + warp
+    assert "cores" in rows[0]["note"] and "1 thread" in rows[1]["note"]
     _check_rows(rows, 160, 120)
     assert all(r["repeats"] == 1 for r in rows)
     assert any("ms/frame" in line for line in lines) and any("mujoco" in line for line in lines)
@@ -52,7 +53,7 @@ def test_default_big_batch_capped_on_cpu_only(monkeypatch):
     big = [r for r in rows if r["backend"] == "jax"][-1]
     assert (big["batch"], big["requested_batch"]) == (2, 3) and "capped" in big["note"]
     rows = bench.run(batch_sizes=(3,), repeats=1, quick=True, out=None)   # explicit sizes: no cap
-    assert [(r["batch"], "capped" in r["note"]) for r in rows[1:]] == [(3, False)] * (len(rows) - 1)
+    assert [(r["batch"], "capped" in r["note"]) for r in rows[2:]] == [(3, False)] * (len(rows) - 2)
 
 
 def test_jittered_poses_are_a_seeded_batch_near_the_settled_state():
@@ -116,15 +117,15 @@ def test_heavy_mesh_scenes_skip_the_jax_rows_on_a_cpu_unless_asked(monkeypatch):
     lines = []
     warp = ["warp"] if _warp_rows_expected() else []                     # a BVH: no guard
     rows = bench.run(quick=True, out=lines.append)
-    assert [r["backend"] for r in rows] == ["mujoco"] + warp * 2
+    assert [r["backend"] for r in rows] == ["mujoco"] * 2 + warp * 2
     assert any("not run on a CPU-only JAX" in x for x in lines)
     rows = bench.run(batch_sizes=(1,), quick=True, out=None)            # explicit sizes run it
-    assert [r["backend"] for r in rows] == ["mujoco", "jax"] + warp
+    assert [r["backend"] for r in rows] == ["mujoco"] * 2 + ["jax"] + warp
 
 
 def test_renderers_pick_the_rows_and_bad_ones_are_named(capsys):
     rows = bench.run(quick=True, renderers=("jax",), out=None)
-    assert [r["backend"] for r in rows] == ["mujoco", "jax", "jax"]
+    assert [r["backend"] for r in rows] == ["mujoco", "mujoco", "jax", "jax"]
     with pytest.raises(ValueError, match=r"^renderers: expected some of \['jax', 'warp'\], got \['opengl'\]"):
         bench.run(quick=True, renderers=("opengl",), out=None)
     with pytest.raises(ValueError, match=r"^renderers: expected some of"):

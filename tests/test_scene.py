@@ -249,6 +249,22 @@ def test_batched_rendering_follows_object_poses(food):
         assert np.abs(depth[b] - ref_depth).max() < 1e-4
 
 
+def test_mujoco_rays_on_several_threads_give_the_same_frame(food):
+    camera = food.default_camera("d435")                            # 640 x 480: up to 18 blocks of rays
+    model, data = food.render_model
+    depth, geom = render.render_depth_mujoco(model, data, camera, render.RENDER_GROUPS, threads=1)
+    assert (depth > 0).all() and len(np.unique(geom)) > len(food.objects)    # the tray, its walls, the products
+    for threads in (3, 64, None):                                   # 64: one block per 16,384 rays at most
+        d, g = render.render_depth_mujoco(model, data, camera, render.RENDER_GROUPS, threads=threads)
+        np.testing.assert_array_equal(d, depth)
+        np.testing.assert_array_equal(g, geom)
+    tilted = camera.with_pose(look_at(camera.pose[:3, 3], (0.05, 0.0, 0.0), up=(0, 1, 0)))
+    assert not np.array_equal(render.render_depth_mujoco(model, data, tilted, render.RENDER_GROUPS)[0], depth)
+    for bad in (0, 2.5, True):
+        with pytest.raises(ValueError, match=r"^threads: expected an integer >= 1"):
+            render.render_depth_mujoco(model, data, camera, render.RENDER_GROUPS, threads=bad)
+
+
 def test_mesh_objects_render_in_both_engines(box_mesh_file):
     carton = mg.Object.from_mesh(box_mesh_file, scale=0.001)
     scene = mg.Scene.from_objects([carton], support="table", seed=0)

@@ -8,7 +8,8 @@ objects, seed 0, on its tray: primitives and prism hulls) or ``"ycb"`` (5 scanne
 and CoACD, the test extra). Measured, as median wall time per frame:
 
 * MuJoCo C rays on the CPU (:func:`mjxgrasp.world.render.render_depth_mujoco`, ``mj_multiRay``,
-  one frame at a time, pixel rays built with NumPy in the call): the baseline, ratio 1.0;
+  one frame at a time, its pixels split over every core this process may use): the baseline,
+  ratio 1.0; then the same on one thread (its ratio below 1 where there are several cores);
 * JAX ray casting (the jitted, vmapped renderer of :func:`mjxgrasp.world.render.render_depth_batch`)
   at each batch size: B different scene states, the settled object poses and B - 1 copies
   jittered by up to 3 mm and 3 degrees (seeded), seen by the overhead camera. Compiled before
@@ -40,6 +41,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..workers import default_workers
 from ..world import render as mr
 from ..world.render import RENDER_GROUPS
 from ..world.scene import Scene
@@ -212,7 +214,8 @@ def run(batch_sizes: Sequence[int] | None = None, repeats: int | None = None, qu
       out: a ``print``-like function for progress and the table, or None for silence.
 
     Returns:
-      One dict per configuration: ``backend`` ("mujoco" / "jax" / "warp"), ``device``, ``batch``,
+      One dict per configuration (the first two MuJoCo C's on every core, then on one thread):
+      ``backend`` ("mujoco" / "jax" / "warp"), ``device``, ``batch``,
       ``requested_batch`` (the batch asked for, before any CPU cap), ``ms_per_frame``,
       ``frames_per_s``, ``speedup_vs_mujoco`` (MuJoCo time per frame over this one's),
       ``repeats``, ``compile_s`` (first JAX call: compilation and one run; 0 for MuJoCo),
@@ -256,16 +259,20 @@ def run(batch_sizes: Sequence[int] | None = None, repeats: int | None = None, qu
     common_row = dict(width=w, height=h, scene=name, triangles=triangles)
     rows = []
 
-    # MuJoCo C baseline: one frame at a time, on the CPU.
+    # MuJoCo C baseline: one frame at a time on the CPU's cores; then on one thread.
     model, data = scene.render_model
     n_reps = reps("mujoco")
-    mj_call = lambda: mr.render_depth_mujoco(model, data, camera, RENDER_GROUPS)  # noqa: E731
-    mj_call()                                                    # warm up (first-touch allocations)
-    mj_s = median_seconds(mj_call, n_reps)
-    rows.append(dict(backend="mujoco", device=cpu_label(), batch=1, requested_batch=1, ms_per_frame=1e3 * mj_s,
-                     frames_per_s=1.0 / mj_s, speedup_vs_mujoco=1.0, repeats=n_reps, compile_s=0.0,
-                     note="mj_multiRay, one frame at a time", **common_row))
-    say(f"  mujoco batch 1: {1e3 * mj_s:.1f} ms/frame")
+    mj_s = None
+    for threads in (None, 1):
+        mj_call = lambda: mr.render_depth_mujoco(model, data, camera, RENDER_GROUPS, threads)  # noqa: E731
+        mj_call()                                                # warm up (first-touch allocations)
+        seconds = median_seconds(mj_call, n_reps)
+        mj_s = mj_s or seconds
+        where = "1 thread" if threads else f"the process's {default_workers()} cores"
+        rows.append(dict(backend="mujoco", device=cpu_label(), batch=1, requested_batch=1, ms_per_frame=1e3 * seconds,
+                         frames_per_s=1.0 / seconds, speedup_vs_mujoco=mj_s / seconds, repeats=n_reps, compile_s=0.0,
+                         note=f"mj_multiRay on {where}, one frame at a time", **common_row))
+        say(f"  mujoco batch 1, {where}: {1e3 * seconds:.1f} ms/frame")
 
     tests = w * h * triangles
     jax_configs = configs if "jax" in renderers else []

@@ -13,12 +13,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._checks import fail
+from .._checks import fail, int_at_least
 from ..camera import Camera
 from ..kernels import raycast as kr
 from ..kernels.precision import full_precision
 
-__all__ = ["RENDER_GROUPS", "depth_and_geoms", "render_depth_mujoco", "SceneGeometry", "scene_geometry", "place", "render_arrays",
+__all__ = ["RENDER_GROUPS", "MIN_RAYS_PER_THREAD", "depth_and_geoms", "render_depth_mujoco", "SceneGeometry", "scene_geometry", "place", "render_arrays",
            "render_depth_batch"]
 
 #: Geom groups depth cameras see (MuJoCo's ``geomgroup`` flags): 0 primitives and supports, 2 visual meshes
@@ -29,27 +29,71 @@ SLOW_CPU_TESTS = 2e9    # ray-triangle tests beyond which the JAX engine on a CP
 _MJ_TYPES = {0: "plane", 2: "sphere", 3: "capsule", 4: "ellipsoid", 5: "cylinder", 6: "box", 7: "mesh"}
 
 
-def _pixel_dirs(camera: Camera) -> np.ndarray:
-    v, u = np.mgrid[0:camera.height, 0:camera.width].astype(np.float64)
-    local = np.stack([(u - camera.cx) / camera.fx, (v - camera.cy) / camera.fy, np.ones_like(u)], -1)
-    return local.reshape(-1, 3) @ camera.pose[:3, :3].T
+#: Rays per thread below which :func:`render_depth_mujoco` does not split a frame further (a
+#: thread and its copy of the data cost about a millisecond; 640x480 is 307,200 rays).
+MIN_RAYS_PER_THREAD = 16384
 
 
-def render_depth_mujoco(model, data, camera: Camera, groups) -> tuple[np.ndarray, np.ndarray]:
-    """MuJoCo C ``mj_multiRay`` from the camera centre through every pixel.
+@functools.lru_cache(maxsize=16)
+def _unit_rays(width: int, height: int, fx: float, fy: float, cx: float, cy: float,
+               rotation: bytes) -> tuple[np.ndarray, np.ndarray]:
+    """A camera's pixel rays in the world frame: unit directions (H * W * 3,) flat, row-major, and
+    the length (H * W,) of each pixel's ray at unit depth; cached per intrinsics and orientation."""
+    v, u = np.mgrid[0:height, 0:width].astype(np.float64)
+    local = np.stack([(u - cx) / fx, (v - cy) / fy, np.ones_like(u)], -1).reshape(-1, 3)
+    dirs = local @ np.frombuffer(rotation, np.float64).reshape(3, 3).T
+    norms = np.linalg.norm(dirs, axis=1)
+    unit = np.ascontiguousarray((dirs / norms[:, None]).reshape(-1))
+    unit.flags.writeable = norms.flags.writeable = False
+    return unit, norms
+
+
+def render_depth_mujoco(model, data, camera: Camera, groups,
+                        threads: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """MuJoCo C ``mj_multiRay`` from the camera centre through every pixel, on several threads.
+
+    Args:
+      model, data: the scene's render model and its state (``Scene.render_model``).
+      camera: a posed :class:`Camera`.
+      groups: the geom groups seen (:data:`RENDER_GROUPS`).
+      threads: threads casting the rays (contiguous blocks of pixels, each on its own copy of
+        ``data``: ``mj_multiRay`` works on the data's stack); default every core this process
+        may use, at most one per :data:`MIN_RAYS_PER_THREAD` rays. MuJoCo releases Python's
+        lock while it casts, and each ray is independent: the frame is the same at any count.
 
     Returns ``(depth (H, W) float32 metres, 0 = no hit; geom (H, W) int32, -1 = no hit)``.
     """
+    import copy
+    from concurrent.futures import ThreadPoolExecutor
+
     import mujoco
 
-    dirs = _pixel_dirs(camera)
-    norms = np.linalg.norm(dirs, axis=1)
-    unit = dirs / norms[:, None]
-    n = len(unit)
+    from ..workers import default_workers
+
+    if threads is not None:
+        int_at_least("threads", threads, 1)
+    rotation = np.ascontiguousarray(camera.pose[:3, :3], np.float64).tobytes()
+    unit, norms = _unit_rays(camera.width, camera.height, float(camera.fx), float(camera.fy), float(camera.cx),
+                             float(camera.cy), rotation)
+    n = len(norms)
     geom = np.zeros(n, np.int32)
     dist = np.zeros(n)
-    mujoco.mj_multiRay(model, data, camera.pose[:3, 3].astype(np.float64), unit.reshape(-1),
-                       np.asarray(groups, np.uint8), 1, -1, geom, dist, None, n, 1e3)
+    origin = camera.pose[:3, 3].astype(np.float64)
+    flags = np.asarray(groups, np.uint8)
+    parts = max(1, min(threads or default_workers(), n // MIN_RAYS_PER_THREAD))
+    bounds = np.linspace(0, n, parts + 1).astype(int)
+
+    def cast(i: int) -> None:
+        lo, hi = bounds[i], bounds[i + 1]
+        own = data if parts == 1 else copy.copy(data)
+        mujoco.mj_multiRay(model, own, origin, unit[3 * lo:3 * hi], flags, 1, -1, geom[lo:hi], dist[lo:hi], None,
+                           hi - lo, 1e3)
+
+    if parts == 1:
+        cast(0)
+    else:
+        with ThreadPoolExecutor(parts) as pool:
+            list(pool.map(cast, range(parts)))
     hit = dist >= 0
     depth = np.where(hit, dist / norms, 0.0)        # distance along the unit ray -> optical-axis depth
     shape = (camera.height, camera.width)
