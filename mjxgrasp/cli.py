@@ -545,6 +545,7 @@ _BENCH_OPTIONS = (
     ("--impls", "impls", {"rollout": "impls", "render": "renderers"}),
     ("--profile", "profile_dir", {"suction": "profile"}),
     ("--max-batch", "max_batch", {"scenes": "max_batch"}),
+    ("--baseline-scenes", "baseline_scenes", {"scenes": "baseline_scenes"}),
     ("--scene", "scene", {"render": "scene"}),
 )
 
@@ -770,6 +771,9 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--max-batch", type=int, default=None,
                        help="scenes: the world engine's largest device batch in trials, and the full-batch row's size "
                             "(default 16,384 on a GPU)")
+    bench.add_argument("--baseline-scenes", type=int, default=None,
+                       help="scenes: trays run one MJX call each for the baseline and the label check "
+                            "(default 8; each compiles its own program)")
     bench.add_argument("--quick", action="store_true", help="few repeats (a smoke run)")
     bench.add_argument("--json", help="also write the rows as JSON")
     bench.set_defaults(func=_cmd_bench)

@@ -48,3 +48,15 @@ def test_bad_scene_counts_are_named():
         scenes.run(batch_sizes=(0,), quick=True, out=None)
     with pytest.raises(ValueError, match=r"^max_batch: expected None or a positive number of trials, got 0"):
         scenes.run(batch_sizes=(1,), quick=True, max_batch=0, out=None)
+    for bad in (0, 1.5, None):
+        with pytest.raises(ValueError, match=r"^baseline_scenes: expected a positive number of scenes, got "):
+            scenes.run(batch_sizes=(1,), quick=True, baseline_scenes=bad, out=None)
+
+
+def test_the_command_passes_baseline_scenes_and_names_bad_ones(capsys):
+    from mjxgrasp import cli
+
+    assert cli.main(["bench", "scenes", "--quick", "--baseline-scenes", "0"]) == 2
+    assert "baseline_scenes: expected a positive number of scenes, got 0" in capsys.readouterr().err
+    assert cli.main(["bench", "render", "--quick", "--baseline-scenes", "2"]) == 2
+    assert "--baseline-scenes: only for 'bench scenes', given for 'bench render'" in capsys.readouterr().err
