@@ -38,7 +38,7 @@ def test_bench_render_smoke():
     rows = bench.run(quick=True, out=lines.append)
     warp = [("warp", 1), ("warp", 4)] if _warp_rows_expected() else []
     assert [(r["backend"], r["batch"]) for r in rows] == [("mujoco", 1)] * 2 + [("jax", 1), ("jax", 4)] + warp
-    assert "cores" in rows[0]["note"] and "1 thread" in rows[1]["note"]
+    assert "cores" in rows[0]["note"] and "on 1 thread," in rows[1]["note"]
     _check_rows(rows, 160, 120)
     assert all(r["repeats"] == 1 for r in rows)
     assert any("ms/frame" in line for line in lines) and any("mujoco" in line for line in lines)

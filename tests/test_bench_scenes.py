@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import jax
 import numpy as np
 import pytest
 
@@ -40,16 +41,18 @@ def test_the_full_batch_is_measured_at_the_world_engines_cap():
 
     assert scenes.full_batch_size(True, 32768) == scenes.QUICK_FULL_BATCH
     assert scenes.full_batch_size(False, 32768) == 32768
-    assert scenes.full_batch_size(False, None) == default_batch_size(1 << 30, "warp")
+    assert scenes.full_batch_size(False, None) == default_batch_size(1 << 30, "warp") == (
+        32 if jax.default_backend() == "cpu" else 16384)
 
 
 def test_bad_scene_counts_are_named():
     with pytest.raises(ValueError, match="batch_sizes"):
         scenes.run(batch_sizes=(0,), quick=True, out=None)
-    with pytest.raises(ValueError, match=r"^max_batch: expected None or a positive number of trials, got 0"):
-        scenes.run(batch_sizes=(1,), quick=True, max_batch=0, out=None)
+    for bad in (0, 8.0):                            # checked before anything runs
+        with pytest.raises(ValueError, match=r"^max_batch: expected an integer >= 1, got "):
+            scenes.run(batch_sizes=(1,), quick=True, max_batch=bad, out=None)
     for bad in (0, 1.5, None):
-        with pytest.raises(ValueError, match=r"^baseline_scenes: expected a positive number of scenes, got "):
+        with pytest.raises(ValueError, match=r"^baseline_scenes: expected an integer >= 1, got "):
             scenes.run(batch_sizes=(1,), quick=True, baseline_scenes=bad, out=None)
 
 
@@ -57,6 +60,6 @@ def test_the_command_passes_baseline_scenes_and_names_bad_ones(capsys):
     from mjxgrasp import cli
 
     assert cli.main(["bench", "scenes", "--quick", "--baseline-scenes", "0"]) == 2
-    assert "baseline_scenes: expected a positive number of scenes, got 0" in capsys.readouterr().err
+    assert "baseline_scenes: expected an integer >= 1, got 0" in capsys.readouterr().err
     assert cli.main(["bench", "render", "--quick", "--baseline-scenes", "2"]) == 2
     assert "--baseline-scenes: only for 'bench scenes', given for 'bench render'" in capsys.readouterr().err

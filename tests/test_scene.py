@@ -265,6 +265,17 @@ def test_mujoco_rays_on_several_threads_give_the_same_frame(food):
             render.render_depth_mujoco(model, data, camera, render.RENDER_GROUPS, threads=bad)
 
 
+def test_ray_threads_by_default_every_core_and_one_in_a_pool_worker():
+    from mjxgrasp.workers import default_workers, process_pool
+
+    cap = 640 * 480 // render.MIN_RAYS_PER_THREAD
+    assert render.ray_threads(640 * 480) == min(default_workers(), cap)
+    assert render.ray_threads(640 * 480, 64) == cap and render.ray_threads(160 * 120, 4) == 1
+    with process_pool(1) as pool:                     # the pool already spreads its work over the cores
+        assert pool.submit(render.ray_threads, 640 * 480).result() == 1
+        assert pool.submit(render.ray_threads, 640 * 480, 3).result() == 3
+
+
 def test_mesh_objects_render_in_both_engines(box_mesh_file):
     carton = mg.Object.from_mesh(box_mesh_file, scale=0.001)
     scene = mg.Scene.from_objects([carton], support="table", seed=0)

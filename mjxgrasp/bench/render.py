@@ -8,8 +8,9 @@ objects, seed 0, on its tray: primitives and prism hulls) or ``"ycb"`` (5 scanne
 and CoACD, the test extra). Measured, as median wall time per frame:
 
 * MuJoCo C rays on the CPU (:func:`mjxgrasp.world.render.render_depth_mujoco`, ``mj_multiRay``,
-  one frame at a time, its pixels split over every core this process may use): the baseline,
-  ratio 1.0; then the same on one thread (its ratio below 1 where there are several cores);
+  one frame at a time, its pixels split over the cores this process may use,
+  :func:`~mjxgrasp.world.render.ray_threads`): the baseline, ratio 1.0; then the same on one
+  thread (its ratio below 1 where the frame was split);
 * JAX ray casting (the jitted, vmapped renderer of :func:`mjxgrasp.world.render.render_depth_batch`)
   at each batch size: B different scene states, the settled object poses and B - 1 copies
   jittered by up to 3 mm and 3 degrees (seeded), seen by the overhead camera. Compiled before
@@ -33,7 +34,6 @@ Imports mujoco (the scene's render model), not rerun.
 
 from __future__ import annotations
 
-import os
 import time
 from typing import Callable, Sequence
 
@@ -255,7 +255,7 @@ def run(batch_sizes: Sequence[int] | None = None, repeats: int | None = None, qu
     triangles = scene.geometry.n_triangles
     say(f"render benchmark: {w}x{h} depth of {SCENES[name]}, {triangles} mesh triangles, overhead camera; "
         f"jax {jax.__version__} on {device}, mujoco {mujoco.__version__}; "
-        f"CPU {cpu_name() or 'unknown'}, {os.cpu_count()} cores")
+        f"CPU {cpu_name() or 'unknown'}, {default_workers()} cores for this process")
     common_row = dict(width=w, height=h, scene=name, triangles=triangles)
     rows = []
 
@@ -268,7 +268,8 @@ def run(batch_sizes: Sequence[int] | None = None, repeats: int | None = None, qu
         mj_call()                                                # warm up (first-touch allocations)
         seconds = median_seconds(mj_call, n_reps)
         mj_s = mj_s or seconds
-        where = "1 thread" if threads else f"the process's {default_workers()} cores"
+        k = mr.ray_threads(w * h, threads)
+        where = f"{k} thread{'s' if k > 1 else ''}" + ("" if threads else f" (the process's {default_workers()} cores)")
         rows.append(dict(backend="mujoco", device=cpu_label(), batch=1, requested_batch=1, ms_per_frame=1e3 * seconds,
                          frames_per_s=1.0 / seconds, speedup_vs_mujoco=mj_s / seconds, repeats=n_reps, compile_s=0.0,
                          note=f"mj_multiRay on {where}, one frame at a time", **common_row))

@@ -38,6 +38,7 @@ from typing import Callable, Sequence
 import jax
 import numpy as np
 
+from .._checks import int_at_least
 from . import common
 from .common import Column, cpu_name, device_name, ratio_cell
 
@@ -141,10 +142,9 @@ def run(batch_sizes: Sequence[int] | None = None, quick: bool = False, baseline_
     sizes = [int(n) for n in (batch_sizes or ((3,) if quick else (CPU_SCENES,) if small else (DEFAULT_SCENES,)))]
     if not sizes or min(sizes) < 1:
         raise ValueError(f"batch_sizes: expected positive numbers of scenes, got {batch_sizes!r}")
-    if max_batch is not None and (isinstance(max_batch, bool) or int(max_batch) != max_batch or max_batch < 1):
-        raise ValueError(f"max_batch: expected None or a positive number of trials, got {max_batch!r}")
-    if isinstance(baseline_scenes, bool) or not isinstance(baseline_scenes, int) or baseline_scenes < 1:
-        raise ValueError(f"baseline_scenes: expected a positive number of scenes, got {baseline_scenes!r}")
+    if max_batch is not None:
+        max_batch = int_at_least("max_batch", max_batch, 1)
+    baseline_scenes = int_at_least("baseline_scenes", baseline_scenes, 1)
     candidates, copies = (2, 1) if small else (CANDIDATES, COPIES)
     objects, config = (2, _small_config()) if quick else (6, SUCTION_CONFIG)
     full_size = full_batch_size(quick, max_batch)

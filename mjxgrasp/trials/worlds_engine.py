@@ -304,8 +304,10 @@ def run_trials_worlds(scenes, grasps, gripper, config=None, *, scales=None, batc
       batch_size: trials per device batch (the last one padded); default
         :func:`balanced_batch_size` of all the trials.
       max_batch_size: the largest batch :func:`balanced_batch_size` may choose (default the
-        MuJoCo Warp cap of :func:`~mjxgrasp.trials.mjx_engine.default_batch_size`; larger batches
-        amortise the per-step fixed cost, and need room on the device beside JAX's pool).
+        MuJoCo Warp cap of :func:`~mjxgrasp.trials.mjx_engine.default_batch_size`; not used where
+        ``batch_size`` is given). Larger batches amortise the per-step fixed cost and need room on
+        the device beside JAX's pool: it is not checked against the device's memory (MuJoCo Warp
+        fails to allocate where it does not fit).
 
     Returns:
       W :class:`~mjxgrasp.outcomes.Outcomes`, engine ``"mjx-warp-worlds"``.

@@ -7,6 +7,7 @@ meshes; not the convex collision hulls of meshes) and return depth along the opt
 from __future__ import annotations
 
 import functools
+import multiprocessing
 import warnings
 
 import jax
@@ -17,9 +18,10 @@ from .._checks import fail, int_at_least
 from ..camera import Camera
 from ..kernels import raycast as kr
 from ..kernels.precision import full_precision
+from ..workers import default_workers
 
-__all__ = ["RENDER_GROUPS", "MIN_RAYS_PER_THREAD", "depth_and_geoms", "render_depth_mujoco", "SceneGeometry", "scene_geometry", "place", "render_arrays",
-           "render_depth_batch"]
+__all__ = ["RENDER_GROUPS", "MIN_RAYS_PER_THREAD", "depth_and_geoms", "ray_threads", "render_depth_mujoco",
+           "SceneGeometry", "scene_geometry", "place", "render_arrays", "render_depth_batch"]
 
 #: Geom groups depth cameras see (MuJoCo's ``geomgroup`` flags): 0 primitives and supports, 2 visual meshes
 #: (group 3, the convex collision hulls of meshes, is not rendered).
@@ -48,6 +50,15 @@ def _unit_rays(width: int, height: int, fx: float, fy: float, cx: float, cy: flo
     return unit, norms
 
 
+def ray_threads(n_rays: int, threads: int | None = None) -> int:
+    """Threads :func:`render_depth_mujoco` casts ``n_rays`` rays on: ``threads``, by default every
+    core this process may use, or one in a worker process of a pool (``multiprocessing``: the
+    pool already spreads its work over the cores); at most one per :data:`MIN_RAYS_PER_THREAD` rays."""
+    if threads is None:
+        threads = default_workers() if multiprocessing.parent_process() is None else 1
+    return max(1, min(int_at_least("threads", threads, 1), n_rays // MIN_RAYS_PER_THREAD))
+
+
 def render_depth_mujoco(model, data, camera: Camera, groups,
                         threads: int | None = None) -> tuple[np.ndarray, np.ndarray]:
     """MuJoCo C ``mj_multiRay`` from the camera centre through every pixel, on several threads.
@@ -57,9 +68,9 @@ def render_depth_mujoco(model, data, camera: Camera, groups,
       camera: a posed :class:`Camera`.
       groups: the geom groups seen (:data:`RENDER_GROUPS`).
       threads: threads casting the rays (contiguous blocks of pixels, each on its own copy of
-        ``data``: ``mj_multiRay`` works on the data's stack); default every core this process
-        may use, at most one per :data:`MIN_RAYS_PER_THREAD` rays. MuJoCo releases Python's
-        lock while it casts, and each ray is independent: the frame is the same at any count.
+        ``data``: ``mj_multiRay`` works on the data's stack); default and cap as
+        :func:`ray_threads`. MuJoCo releases Python's lock while it casts, and each ray is
+        independent: the frame is the same at any count.
 
     Returns ``(depth (H, W) float32 metres, 0 = no hit; geom (H, W) int32, -1 = no hit)``.
     """
@@ -68,10 +79,6 @@ def render_depth_mujoco(model, data, camera: Camera, groups,
 
     import mujoco
 
-    from ..workers import default_workers
-
-    if threads is not None:
-        int_at_least("threads", threads, 1)
     rotation = np.ascontiguousarray(camera.pose[:3, :3], np.float64).tobytes()
     unit, norms = _unit_rays(camera.width, camera.height, float(camera.fx), float(camera.fy), float(camera.cx),
                              float(camera.cy), rotation)
@@ -80,7 +87,7 @@ def render_depth_mujoco(model, data, camera: Camera, groups,
     dist = np.zeros(n)
     origin = camera.pose[:3, 3].astype(np.float64)
     flags = np.asarray(groups, np.uint8)
-    parts = max(1, min(threads or default_workers(), n // MIN_RAYS_PER_THREAD))
+    parts = ray_threads(n, threads)
     bounds = np.linspace(0, n, parts + 1).astype(int)
 
     def cast(i: int) -> None:
