@@ -262,12 +262,13 @@ def run(batch_sizes: Sequence[int] | None = None, repeats: int | None = None, qu
     # MuJoCo C baseline: one frame at a time on the CPU's cores; then on one thread.
     model, data = scene.render_model
     n_reps = reps("mujoco")
-    mj_s = None
+    seconds_of = {}
     for threads in (None, 1):
         mj_call = lambda: mr.render_depth_mujoco(model, data, camera, RENDER_GROUPS, threads)  # noqa: E731
         mj_call()                                                # warm up (first-touch allocations)
-        seconds = median_seconds(mj_call, n_reps)
-        mj_s = mj_s or seconds
+        seconds_of[threads] = median_seconds(mj_call, n_reps)
+    mj_s = seconds_of[None]
+    for threads, seconds in seconds_of.items():
         k = mr.ray_threads(w * h, threads)
         where = f"{k} thread{'s' if k > 1 else ''}" + ("" if threads else f" (the process's {default_workers()} cores)")
         rows.append(dict(backend="mujoco", device=cpu_label(), batch=1, requested_batch=1, ms_per_frame=1e3 * seconds,

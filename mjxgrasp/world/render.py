@@ -6,9 +6,11 @@ meshes; not the convex collision hulls of meshes) and return depth along the opt
 
 from __future__ import annotations
 
+import copy
 import functools
 import multiprocessing
 import warnings
+from concurrent.futures import ThreadPoolExecutor
 
 import jax
 import jax.numpy as jnp
@@ -74,9 +76,6 @@ def render_depth_mujoco(model, data, camera: Camera, groups,
 
     Returns ``(depth (H, W) float32 metres, 0 = no hit; geom (H, W) int32, -1 = no hit)``.
     """
-    import copy
-    from concurrent.futures import ThreadPoolExecutor
-
     import mujoco
 
     rotation = np.ascontiguousarray(camera.pose[:3, :3], np.float64).tobytes()
@@ -98,7 +97,7 @@ def render_depth_mujoco(model, data, camera: Camera, groups,
 
     if parts == 1:
         cast(0)
-    else:
+    else:                   # a pool per call: no threads left alive when a worker pool forks this process
         with ThreadPoolExecutor(parts) as pool:
             list(pool.map(cast, range(parts)))
     hit = dist >= 0
