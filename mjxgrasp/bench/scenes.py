@@ -173,6 +173,7 @@ def run(batch_sizes: Sequence[int] | None = None, quick: bool = False, baseline_
         scenes, grasps, scales = scene_trials(n, candidates, copies, objects)
         made = time.perf_counter() - t0
         trials = sum(len(g) for g in grasps)
+        say(f"  {n} scenes, {trials} trials made in {made:.1f} s")
         k = min(baseline_scenes, n)
         per_scene, t_first, t_run = [], 0.0, 0.0
         for s, g, f in zip(scenes[:k], grasps[:k], scales[:k]):
@@ -185,6 +186,8 @@ def run(batch_sizes: Sequence[int] | None = None, quick: bool = False, baseline_
         first, sec, _ = timed(lambda: run_trials_mjx(scenes[0], full_g, cup, config, scales=full_f, impl="warp",
                                                      batch_size=full_size))
         full_rate = full_size / sec
+        say(f"  per scene {base_rate:.1f} trials/s ({k} scenes, first calls {t_first:.1f} s); full batch of "
+            f"{full_size} {full_rate:.1f} trials/s (first call {first:.1f} s)")
         rows.append(row("per scene", k, base_trials, t_run, t_first, base_rate, full_rate, groups=k, agreement=1.0,
                         note=f"one run_trials_mjx (warp) per scene; scenes and candidates made in {made:.1f} s"))
         rows.append(row("full batch", 1, full_size, sec, first, base_rate, full_rate, groups=1, agreement=1.0,
@@ -205,8 +208,7 @@ def run(batch_sizes: Sequence[int] | None = None, quick: bool = False, baseline_
         rows.append(row("worlds", n, trials, sec, first, base_rate, full_rate, groups=len(groups),
                         agreement=same / compared,
                         note=f"{len(groups)} structure groups; labels as per scene on {same}/{compared}"))
-        say(f"  {n} scenes: per scene {base_rate:.1f} trials/s ({k} scenes), one scene's full batch "
-            f"{full_rate:.1f} trials/s, worlds {rows[-1]['trials_per_s']:.1f} trials/s "
+        say(f"  {n} scenes: worlds {rows[-1]['trials_per_s']:.1f} trials/s (first call {first:.1f} s) "
             f"({100 * rows[-1]['share_of_full']:.0f}% of the full batch), labels as per scene on {same}/{compared}")
     say(format_table(rows))
     return rows
