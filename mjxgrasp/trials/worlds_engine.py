@@ -7,9 +7,13 @@ structure) share batches: trial ``i`` is world ``i`` of one MuJoCo Warp model wh
 fields (meshes, geom frames and sizes, masses and inertias, :mod:`mjxgrasp.trials.worlds`) are
 its scene's, times its perturbation scales (friction, object mass and inertia, as the MJX
 engine's ``scales``). The trial, the rules and the per-step work are the MJX engine's
-(:class:`~mjxgrasp.trials.mjx_steps.BatchSteps`, run on ``jax.numpy`` over arrays that alias
-MuJoCo Warp's data without copies); the step is ``mujoco_warp.step`` (on a GPU replayed from one
-captured CUDA graph per batch). Same model options as the MJX engine on MuJoCo Warp: Newton, the
+(:class:`~mjxgrasp.trials.mjx_steps.BatchSteps`, on ``jax.numpy``). A batch's whole trial is one
+jitted JAX program (a ``fori_loop`` over the steps) in which ``mujoco_warp.step`` is a JAX FFI
+call (``warp.jax_callable``) on JAX's own stream: it copies the fields the rules wrote into
+MuJoCo Warp's data, launches the step (on a GPU one CUDA graph captured per batch) and copies
+the fields the rules read out, so no step waits on the host. The program is compiled once per
+structure and batch size, shared by the world sets of that structure; the FFI call acts on the
+batch bound to its device for the run (one at a time per device). Same model options as the MJX engine on MuJoCo Warp: Newton, the
 MJX engine's line-search iterations, the solver loop ending once every trial has converged,
 sleeping on a GPU only, the same contact and constraint capacities.
 
@@ -25,7 +29,12 @@ touches, the engines' default).
 
 from __future__ import annotations
 
+import contextlib
 import copy
+import functools
+import inspect
+import math
+import threading
 from types import SimpleNamespace
 
 import jax
@@ -47,7 +56,7 @@ from .worlds import WorldSet, canonical, structure_key
 __all__ = ["balanced_batch_size", "run_trials_worlds"]
 
 #: Data fields the per-step functions read (MJX names: ``_impl`` ones are MuJoCo Warp's nested
-#: fields joined by ``__``), and those written before a step.
+#: fields joined by ``__``).
 _READ = ("qpos", "qvel", "xpos", "xquat", "xipos", "site_xpos", "site_xquat", "mocap_pos", "mocap_quat", "ctrl",
          "xfrc_applied")
 _READ_IMPL = ("contact__dist", "contact__worldid", "contact__efc_address", "contact__geom", "contact__includemargin",
@@ -61,17 +70,36 @@ def _field(d, name: str):
     return d
 
 
-def _flat_float(array):
-    """A flat float32 Warp view of a contiguous Warp array of float32 scalars, vectors, quaternions or matrices."""
+def _scalar(dtype):
+    """The Warp scalar type of a Warp scalar, vector, quaternion or matrix type."""
+    return getattr(dtype, "_wp_scalar_type_", dtype)
+
+
+def _flat(array):
+    """A flat Warp view (its scalar type) of a contiguous Warp array of scalars, vectors, quaternions or matrices."""
     import warp as wp
 
-    n = array.size * wp.types.type_size_in_bytes(array.dtype) // 4
-    return wp.array(ptr=array.ptr, dtype=wp.float32, shape=(n,), device=array.device, copy=False)
+    scalar = _scalar(array.dtype)
+    n = array.size * wp.types.type_size_in_bytes(array.dtype) // wp.types.type_size_in_bytes(scalar)
+    return wp.array(ptr=array.ptr, dtype=scalar, shape=(n,), device=array.device, copy=False)
+
+
+def _read_spec(d) -> tuple:
+    """((name, shape, dtype name), ...) of the read fields as JAX arrays (vector types as trailing axes)."""
+    import warp as wp
+
+    spec = []
+    for name in _READ + _READ_IMPL:
+        array = _field(d, name)
+        shape = tuple(array.shape) + tuple(getattr(array.dtype, "_shape_", ()))
+        spec.append((name, shape, "int32" if _scalar(array.dtype) == wp.int32 else "float32"))
+    return tuple(spec)
 
 
 class _Batch:
-    """One batch of B worlds on MuJoCo Warp: the model with per-world fields, its data, and the
-    JAX views of that data the per-step functions read."""
+    """One batch of B worlds on MuJoCo Warp: the model with per-world fields and its data, which
+    the trial program (:class:`_StepFunctions`) reads and writes only through :func:`_physics`
+    while the batch is bound to its device (:meth:`bound`)."""
 
     def __init__(self, world_set: WorldSet, impl_model, batch_size: int):
         import warp as wp
@@ -85,13 +113,14 @@ class _Batch:
         self.m.opt.warn_overflow = 0
         self.m.opt.graph_conditional = _solver_loop_conditional()
         self.d = mjw.make_data(impl_model, nworld=batch_size, **_warp_data_sizes(impl_model, batch_size))
-        self.views = {name: wp.to_jax(_field(self.d, name)) for name in _READ + _READ_IMPL}
-        self._written, self._copied = {}, None
+        self.read_spec = _read_spec(self.d)
+        self._flats = {}
         self.graph = None
         self.mjw, self.wp = mjw, wp
 
     def load(self, world: np.ndarray, scale: np.ndarray, object_body: np.ndarray) -> None:
-        """Set world i to scene ``world[i]`` with the scales ``scale[i]`` (friction, mass, -), at its initial state."""
+        """Set world i to scene ``world[i]`` with the scales ``scale[i]`` (friction, mass, -), at its
+        initial state; on a GPU, capture the step as a CUDA graph the first time. Returns once done."""
         for field, values in self.varying.items():
             per_trial = np.array(values[world if len(values) > 1 else np.zeros_like(world)])   # one row: shared
             if field == "geom_friction":
@@ -106,43 +135,99 @@ class _Batch:
         self.mjw.reset_data(self.m, self.d)
         qpos0 = self.varying.get("qpos0", np.asarray(self.world_set.model.qpos0)[None])
         self.d.qpos.assign(np.asarray(qpos0[world if len(qpos0) > 1 else np.zeros_like(world)], np.float32))
+        device = self.d.qpos.device
+        if self.graph is None and not device.is_cpu:
+            with self.wp.ScopedCapture(device=device) as capture:
+                self.mjw.step(self.m, self.d)
+            self.graph = capture.graph
+        self.wp.synchronize_device(device)
 
-    def write(self, fields: dict) -> None:
-        """Copy the per-step functions' new field values (JAX arrays) into the data, after JAX has
-        computed them. The copies go on Warp's stream, before the :meth:`forward` or :meth:`step`
-        that reads them; the JAX buffers are kept until that call has synchronised the device."""
-        flat = jax.block_until_ready({name: jnp.ravel(value) for name, value in fields.items()})
-        for name, value in flat.items():
-            if name not in self._written:
-                self._written[name] = _flat_float(_field(self.d, name))
-            self.wp.copy(self._written[name], self.wp.from_jax(value))
-        self._copied = flat
+    def flat(self, name: str):
+        if name not in self._flats:
+            self._flats[name] = _flat(_field(self.d, name))
+        return self._flats[name]
 
-    def _finish(self) -> None:
-        """Wait for Warp's stream (the JAX views read its results next), then free the copied buffers."""
-        self.wp.synchronize_device(self.d.qpos.device)
-        self._copied = None
-
-    def forward(self) -> None:
-        self.mjw.forward(self.m, self.d)
-        self._finish()
-
-    def step(self) -> None:
-        """One physics step of every world (a captured CUDA graph on a GPU)."""
+    def apply(self, op: str, written, inputs, read, outputs) -> None:
+        """:func:`_physics`'s work, on the current stream (JAX's, in its FFI call): copy ``inputs``
+        into the fields ``written``, run ``op`` ("read", "forward" or "step"), copy the fields
+        ``read`` into ``outputs`` (flat Warp arrays)."""
         wp = self.wp
-        if self.d.qpos.device.is_cpu:
-            self.mjw.step(self.m, self.d)
-        else:
+        for name, value in zip(written, inputs):
+            wp.copy(self.flat(name), value)
+        if op == "forward":
+            self.mjw.forward(self.m, self.d)
+        elif op == "step":
             if self.graph is None:
-                with wp.ScopedCapture(device=self.d.qpos.device) as capture:
-                    self.mjw.step(self.m, self.d)
-                self.graph = capture.graph
-            wp.capture_launch(self.graph)
-        self._finish()
+                self.mjw.step(self.m, self.d)
+            else:
+                wp.capture_launch(self.graph)
+        for name, value in zip(read, outputs):
+            wp.copy(value, self.flat(name))
+
+    @contextlib.contextmanager
+    def bound(self):
+        """Bind the batch to its device for a trial program's run (the program's :func:`_physics`
+        calls act on it); one bound batch per device at a time, other threads wait."""
+        key = str(self.d.qpos.device)
+        with _DEVICE_LOCKS.setdefault(key, threading.Lock()):
+            _BOUND[key] = self
+            try:
+                yield
+            finally:
+                del _BOUND[key]
+
+
+_BOUND: dict = {}            # Warp device name -> the _Batch a running trial program acts on
+_DEVICE_LOCKS: dict = {}     # Warp device name -> lock held while a batch is bound there
+_PHYSICS_CALLS: dict = {}    # (op, written names, read (name, dtype)) -> Warp's JAX FFI callable
+
+
+def _physics_call(op: str, written: tuple, read: tuple):
+    """The JAX FFI call (``warp.jax_callable``, no graph capture: it acts on the bound batch,
+    whose captured step it launches) of ``op`` writing the fields ``written`` (flat float32
+    inputs) and returning the fields ``read`` ((name, dtype name), flat outputs)."""
+    import warp as wp
+
+    key = (op, written, read)
+    if key not in _PHYSICS_CALLS:
+        n = len(written)
+
+        def physics(*arrays):
+            device = str(arrays[-1].device)
+            batch = _BOUND.get(device)
+            if batch is None:
+                raise RuntimeError(f"a world-engine trial program ran on {device} with no batch bound there")
+            batch.apply(op, written, arrays[:n], [name for name, _ in read], arrays[n:])
+
+        kinds = {"float32": wp.float32, "int32": wp.int32}
+        parameters = ([inspect.Parameter(f"in_{name}", inspect.Parameter.POSITIONAL_OR_KEYWORD,
+                                         annotation=wp.array(dtype=wp.float32)) for name in written]
+                      + [inspect.Parameter(f"out_{name}", inspect.Parameter.POSITIONAL_OR_KEYWORD,
+                                           annotation=wp.array(dtype=kinds[dtype])) for name, dtype in read])
+        physics.__signature__ = inspect.Signature(parameters)
+        physics.__annotations__ = {p.name: p.annotation for p in parameters}
+        _PHYSICS_CALLS[key] = wp.jax_callable(physics, num_outputs=len(read), graph_mode=wp.JaxCallableGraphMode.NONE,
+                                              vmap_method=None, has_side_effect=True)
+    return _PHYSICS_CALLS[key]
+
+
+def _physics(op: str, written: dict, read_spec: tuple) -> dict:
+    """Inside a trial program: write the fields ``written`` (name -> JAX array) into the bound
+    batch's data, run ``op`` on it and return its read fields (``read_spec``, :func:`_read_spec`)
+    as JAX arrays. Empty fields are neither written nor copied (zeros of their shape)."""
+    names = tuple(name for name, value in written.items() if value.size)
+    copied = tuple((name, shape, dtype) for name, shape, dtype in read_spec if math.prod(shape))
+    call = _physics_call(op, names, tuple((name, dtype) for name, _, dtype in copied))
+    outputs = call(*(jnp.ravel(written[name]).astype(jnp.float32) for name in names),
+                   output_dims={f"out_{name}": (math.prod(shape),) for name, shape, _ in copied})
+    outputs = outputs if isinstance(outputs, (list, tuple)) else [outputs]
+    fields = {name: jnp.zeros(shape, dtype) for name, shape, dtype in read_spec}
+    fields.update({name: out.reshape(shape) for (name, shape, _), out in zip(copied, outputs)})
+    return fields
 
 
 def _namespace(views: dict):
-    """An ``mjx.Data``-like namespace over the views (MuJoCo Warp's fields under ``_impl``), with
+    """An ``mjx.Data``-like namespace over the read fields (MuJoCo Warp's under ``_impl``), with
     ``site_xmat`` from MuJoCo Warp's site quaternions as ``mjx.step`` makes it (MJX's
     ``support.sync_warp_xmat``)."""
     from mujoco.mjx._src import math as mjx_math
@@ -153,40 +238,38 @@ def _namespace(views: dict):
 
 
 class _StepFunctions:
-    """The jitted per-step functions of one trial layout, schedule and gripper (shared by every
-    world set of one structure: :func:`_step_functions`), on the JAX views of a batch's data."""
+    """The trial program of one trial layout, schedule and gripper (shared by every world set of
+    one structure: :func:`_step_functions`): the whole trial of a bound batch in one jitted JAX
+    program, a ``fori_loop`` over the steps in which the rules run on JAX and MuJoCo Warp steps
+    the batch through :func:`_physics` on JAX's stream (no host round trip per step)."""
 
     def __init__(self, layout, schedule, rules):
         steps = BatchSteps(layout, schedule, rules)
 
-        @jax.jit
+        @functools.partial(jax.jit, static_argnames=("read_spec",))
         @full_precision
-        def start(views, position, rotation):
-            return steps.start(_namespace(views), position, rotation)
+        def trial(position, rotation, max_pull, lift_dir, world, geometry, read_spec):
+            """(rules' final state, risen (B,), overflow bits (B,)) of the bound batch's trials."""
+            def physics(op, written):
+                return _physics(op, written, read_spec)
 
-        @jax.jit
-        @full_precision
-        def first(views):
-            return steps.first_state(_namespace(views))
+            fields = physics("read", {})
+            fields = physics("forward", steps.start(_namespace(fields), position, rotation))
+            state, start_pos, held_q = steps.first_state(_namespace(fields))
+            per_world = None if geometry is None else (*jax.tree_util.tree_map(lambda a: a[world], geometry), True)
 
-        @jax.jit
-        @full_precision
-        def before(views, state, k, position, rotation, max_pull, held_q):
-            return steps.before(_namespace(views), state, k, position, rotation, max_pull, held_q)
+            def step(k, carry):
+                fields, state, overflow = carry
+                fields = physics("step", steps.before(_namespace(fields), state, k, position, rotation, max_pull,
+                                                      held_q))
+                state = steps.after(_namespace(fields), state, k, per_world)
+                return fields, state, overflow | fields["overflow"]
 
-        @jax.jit
-        @full_precision
-        def after(views, state, k, overflow, geometry, world):
-            geometry = None if geometry is None else (*jax.tree_util.tree_map(lambda a: a[world], geometry), True)
-            d = _namespace(views)
-            return steps.after(d, state, k, geometry), overflow | d._impl.overflow
+            fields, state, overflow = jax.lax.fori_loop(0, schedule.n_steps, step,
+                                                        (fields, state, jnp.zeros(len(world), jnp.int32)))
+            return state, steps.risen(_namespace(fields), state, start_pos, lift_dir), overflow
 
-        @jax.jit
-        def final(views, state, start_pos, lift_dir):
-            return steps.risen(_namespace(views), state, start_pos, lift_dir)
-
-        self.steps = steps
-        self.start, self.first, self.before, self.after, self.final = start, first, before, after, final
+        self.steps, self.trial = steps, trial
 
 
 def _bounded(store: dict, key, make, size: int = 4):
@@ -237,21 +320,12 @@ class _Engine:
         """One batch of trials (arrays with leading axis B): (rules' final state, risen, overflow bits)."""
         batch = self.batch(len(world))
         batch.load(world, scale, self.layout.object_body)
-        views = batch.views
-        position, rotation = jnp.asarray(position, jnp.float32), jnp.asarray(rotation, jnp.float32)
-        lift_dir = jnp.asarray(lift_dir, jnp.float32)
-        max_pull = jnp.asarray(self.functions.steps.max_pull(scale), jnp.float32)
-        world_j = jnp.asarray(world, jnp.int32)
-        batch.write(self.functions.start(views, position, rotation))
-        batch.forward()
-        state, start_pos, held_q = self.functions.first(views)
-        overflow = jnp.zeros(len(world), jnp.int32)
-        for k in range(self.schedule.n_steps):
-            k = jnp.int32(k)
-            batch.write(self.functions.before(views, state, k, position, rotation, max_pull, held_q))
-            batch.step()
-            state, overflow = self.functions.after(views, state, k, overflow, self.geometry, world_j)
-        return jax.device_get((state, self.functions.final(views, state, start_pos, lift_dir), overflow))
+        inputs = [jnp.asarray(a, jnp.float32) for a in (position, rotation, self.functions.steps.max_pull(scale),
+                                                          lift_dir)]
+        with batch.bound():
+            result = jax.block_until_ready(self.functions.trial(*inputs, jnp.asarray(world, jnp.int32), self.geometry,
+                                                                read_spec=batch.read_spec))
+        return jax.device_get(result)
 
 
 def _stacked_geometry(world_set: WorldSet):
