@@ -14,13 +14,15 @@ from mjxgrasp.bench import scenes  # noqa: E402
 def test_quick_scenes_benchmark_rows_and_labels():
     lines = []
     rows = scenes.run(batch_sizes=(1,), quick=True, baseline_scenes=1, out=lines.append)
-    base, full, worlds = rows
+    base, full, one, worlds = rows
     assert (base["engine"], base["scenes"], base["ratio"]) == ("per scene", 1, 1.0)
     assert (full["engine"], full["scenes"], full["trials"], full["share_of_full"]) == (
         "full batch", 1, scenes.QUICK_FULL_BATCH, 1.0)
+    assert (one["engine"], one["scenes"], one["trials"]) == ("worlds, full batch", 1, scenes.QUICK_FULL_BATCH)
     assert (worlds["engine"], worlds["scenes"], worlds["groups"]) == ("worlds", 1, 1)
     assert worlds["trials"] == base["trials"] == 2 * 2                  # 2 candidates x (1 + 1 copy)
     assert worlds["agreement"] == 1.0
+    assert base["repeat"] == worlds["repeat"] == 1.0 and full["repeat"] is None   # MuJoCo Warp on a CPU repeats
     for r in rows:
         assert r["trials_per_s"] == pytest.approx(r["trials"] / r["seconds"])
         assert r["ratio"] == pytest.approx(r["trials_per_s"] / base["trials_per_s"])

@@ -116,6 +116,31 @@ def test_bad_inputs_name_the_argument(scenes):
         WorldSet.of([], JAW, CONFIG)
 
 
+def test_threads_sharing_a_batch_run_one_at_a_time(scenes, worlds):
+    """Two threads run the same scenes (one engine, one batch of 8) with their grasps in other
+    orders: each gets its own trials' labels, as run alone (the batch is loaded and run under its
+    device's lock)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    orders = ([0, 1], [1, 0])
+    with ThreadPoolExecutor(2) as pool:
+        runs = list(pool.map(lambda o: run_trials_worlds(scenes, [_top_grasps(s).take(o) for s in scenes], JAW,
+                                                         CONFIG, batch_size=8), orders))
+    for order, outs in zip(orders, runs):
+        for out, alone in zip(outs, worlds):
+            np.testing.assert_array_equal(out.label, alone.label[order])
+            np.testing.assert_allclose(out.final_pose, alone.final_pose[order], atol=1e-6)
+
+
+def test_a_trial_program_runs_only_on_a_bound_batch():
+    import jax
+
+    from mjxgrasp.trials.worlds_engine import _physics
+
+    with pytest.raises(Exception, match="world-engine trial program ran on .* with no batch bound there"):
+        jax.block_until_ready(jax.jit(lambda: _physics("read", {}, (("nacon", (1,), "int32"),)))())
+
+
 @pytest.mark.parametrize("backend, cap", [("gpu", 16384), ("cpu", 32)])
 def test_batches_are_as_few_as_the_cap_allows_and_evenly_filled(monkeypatch, backend, cap):
     monkeypatch.setattr(mjx_engine.jax, "default_backend", lambda: backend)

@@ -17,12 +17,16 @@ reported apart):
   :func:`~mjxgrasp.trials.mjx_engine.default_batch_size`'s cap, 16,384 on a GPU) in one
   ``run_trials_mjx`` call, second call timed: the single-scene saturated rate at the same cap,
   the one the world engine is held to (its ``vs full batch`` column);
+* worlds, full batch: the same trials on the world engine (one world set of one scene, one
+  batch): the engine's own cost at equal work, apart from what many scenes add (padding, the
+  solver iterations of diverse worlds, building the world sets);
 * worlds: :func:`mjxgrasp.trials.worlds_engine.run_trials_worlds` on every scene, the scenes
   grouped by structure (:func:`mjxgrasp.trials.worlds.group_by_structure`), each group's trials
   in shared batches of at most ``max_batch`` trials: the first call (compiling) and the second,
   timed;
 * labels: the world engine's against the per-scene runs' on the baseline scenes (the same
-  trials), as the fraction of equal labels and reasons.
+  trials), as the fraction of equal labels and reasons; and each engine's second call against
+  its first (``repeat``): MuJoCo Warp's run-to-run repeatability, what the agreement is held to.
 
 On a CPU-only JAX the default is 2 scenes of 2 candidates and 1 copy (MuJoCo Warp on a CPU runs a
 few trials a second); ``quick``: 3 trays of 2 products, 2 candidates and 1 copy each, in the short
@@ -75,7 +79,7 @@ def _agreement(a, b) -> tuple[int, int]:
 
 
 COLUMNS = (
-    Column("engine", 10, "<", lambda r: r["engine"]),
+    Column("engine", 18, "<", lambda r: r["engine"]),
     Column("device", 22, "<", lambda r: r["device"][:22]),
     Column("scenes", 6, ">", lambda r: str(r["scenes"])),
     Column("trials", 7, ">", lambda r: str(r["trials"])),
@@ -124,11 +128,13 @@ def run(batch_sizes: Sequence[int] | None = None, quick: bool = False, baseline_
       out: a ``print``-like function, or None for silence.
 
     Returns:
-      One dict per row: ``engine`` ("per scene" / "full batch" / "worlds"), ``device``, ``scenes``,
+      One dict per row: ``engine`` ("per scene" / "full batch" / "worlds, full batch" / "worlds"), ``device``, ``scenes``,
       ``trials``, ``seconds``, ``trials_per_s``, ``ratio`` (to the per-scene rate),
       ``share_of_full`` (to the full batch's rate), ``first_call_s``, ``groups`` (worlds: structure
       groups), ``agreement`` (worlds: fraction of labels as the per-scene runs' on the baseline
-      scenes), ``note``.
+      scenes), ``repeat`` (per scene and worlds: fraction of the second call's labels and reasons
+      as the first call's, MuJoCo Warp's run-to-run repeatability; None for the full batch),
+      ``note``.
     """
     from ..trials.mjx_engine import run_trials_mjx
     from ..trials.protocol import SUCTION_CONFIG
@@ -154,13 +160,13 @@ def run(batch_sizes: Sequence[int] | None = None, quick: bool = False, baseline_
     rows = []
 
     def timed(call):
-        """(first call s, second call s, second call's result)."""
+        """(first call s, second call s, second call's result, first call's result)."""
         t0 = time.perf_counter()
-        call()
+        earlier = call()
         first = time.perf_counter() - t0
         t0 = time.perf_counter()
         result = call()
-        return first, time.perf_counter() - t0, result
+        return first, time.perf_counter() - t0, result, earlier
 
     def row(engine, scenes, trials, seconds, first, base_rate, full_rate, **extra):
         rate = trials / seconds
@@ -175,23 +181,33 @@ def run(batch_sizes: Sequence[int] | None = None, quick: bool = False, baseline_
         trials = sum(len(g) for g in grasps)
         say(f"  {n} scenes, {trials} trials made in {made:.1f} s")
         k = min(baseline_scenes, n)
-        per_scene, t_first, t_run = [], 0.0, 0.0
+        per_scene, per_scene_first, t_first, t_run = [], [], 0.0, 0.0
         for s, g, f in zip(scenes[:k], grasps[:k], scales[:k]):
-            first, sec, outcome = timed(lambda: run_trials_mjx(s, g, cup, config, scales=f, impl="warp"))
+            first, sec, outcome, earlier = timed(lambda: run_trials_mjx(s, g, cup, config, scales=f, impl="warp"))
             per_scene.append(outcome)
+            per_scene_first.append(earlier)
             t_first, t_run = t_first + first, t_run + sec
         base_trials = sum(len(g) for g in grasps[:k])
         base_rate = base_trials / t_run
         full_g, full_f = _full_batch(grasps[0], scales[0], full_size)
-        first, sec, _ = timed(lambda: run_trials_mjx(scenes[0], full_g, cup, config, scales=full_f, impl="warp",
+        first, sec, _, _ = timed(lambda: run_trials_mjx(scenes[0], full_g, cup, config, scales=full_f, impl="warp",
                                                      batch_size=full_size))
         full_rate = full_size / sec
         say(f"  per scene {base_rate:.1f} trials/s ({k} scenes, first calls {t_first:.1f} s); full batch of "
             f"{full_size} {full_rate:.1f} trials/s (first call {first:.1f} s)")
+        repeat = _agreement(per_scene_first, per_scene)
         rows.append(row("per scene", k, base_trials, t_run, t_first, base_rate, full_rate, groups=k, agreement=1.0,
-                        note=f"one run_trials_mjx (warp) per scene; scenes and candidates made in {made:.1f} s"))
+                        repeat=repeat[0] / repeat[1],
+                        note=f"one run_trials_mjx (warp) per scene; scenes and candidates made in {made:.1f} s; "
+                             f"second call's labels as the first's on {repeat[0]}/{repeat[1]}"))
         rows.append(row("full batch", 1, full_size, sec, first, base_rate, full_rate, groups=1, agreement=1.0,
+                        repeat=None,
                         note="the first scene's trials repeated to one batch: the single-scene saturated rate"))
+        first, sec, _, _ = timed(lambda: run_trials_worlds([scenes[0]], [full_g], cup, config, scales=[full_f],
+                                                           batch_size=full_size))
+        rows.append(row("worlds, full batch", 1, full_size, sec, first, base_rate, full_rate, groups=1, agreement=1.0,
+                        repeat=None, note="the full batch's trials on the world engine: its own cost at equal work"))
+        say(f"  the full batch on the world engine: {rows[-1]['trials_per_s']:.1f} trials/s (first call {first:.1f} s)")
         groups = group_by_structure(scenes, cup, config)
 
         def worlds():
@@ -203,11 +219,13 @@ def run(batch_sizes: Sequence[int] | None = None, quick: bool = False, baseline_
                     out[i] = o
             return out
 
-        first, sec, outs = timed(worlds)
+        first, sec, outs, earlier = timed(worlds)
         same, compared = _agreement(outs[:k], per_scene)
+        repeat = _agreement(earlier, outs)
         rows.append(row("worlds", n, trials, sec, first, base_rate, full_rate, groups=len(groups),
-                        agreement=same / compared,
-                        note=f"{len(groups)} structure groups; labels as per scene on {same}/{compared}"))
+                        agreement=same / compared, repeat=repeat[0] / repeat[1],
+                        note=f"{len(groups)} structure groups; labels as per scene on {same}/{compared}; second "
+                             f"call's labels as the first's on {repeat[0]}/{repeat[1]}"))
         say(f"  {n} scenes: worlds {rows[-1]['trials_per_s']:.1f} trials/s (first call {first:.1f} s) "
             f"({100 * rows[-1]['share_of_full']:.0f}% of the full batch), labels as per scene on {same}/{compared}")
     say(format_table(rows))

@@ -13,9 +13,10 @@ call (``warp.jax_callable``) on JAX's own stream: it copies the fields the rules
 MuJoCo Warp's data, launches the step (on a GPU one CUDA graph captured per batch) and copies
 the fields the rules read out, so no step waits on the host. The program is compiled once per
 structure and batch size, shared by the world sets of that structure; the FFI call acts on the
-batch bound to its device for the run (one at a time per device). Same model options as the MJX engine on MuJoCo Warp: Newton, the
-MJX engine's line-search iterations, the solver loop ending once every trial has converged,
-sleeping on a GPU only, the same contact and constraint capacities.
+batch bound to its device for the run (one at a time per device). Same model options as the
+MJX engine on MuJoCo Warp: Newton, the MJX engine's line-search iterations, the solver loop
+ending once every trial has converged, sleeping on a GPU only, the same contact and constraint
+capacities.
 
 Memory: MuJoCo Warp allocates the batch's model and data itself, beside JAX's pool (which takes
 75% of a GPU by default, ``XLA_PYTHON_CLIENT_MEM_FRACTION``): the rest of the card must hold them.
@@ -167,7 +168,8 @@ class _Batch:
     @contextlib.contextmanager
     def bound(self):
         """Bind the batch to its device for a trial program's run (the program's :func:`_physics`
-        calls act on it); one bound batch per device at a time, other threads wait."""
+        calls act on it); one bound batch per device at a time, other threads wait (load the
+        batch inside: two threads may share one)."""
         key = str(self.d.qpos.device)
         with _DEVICE_LOCKS.setdefault(key, threading.Lock()):
             _BOUND[key] = self
@@ -319,10 +321,10 @@ class _Engine:
     def run(self, world, position, rotation, scale, lift_dir):
         """One batch of trials (arrays with leading axis B): (rules' final state, risen, overflow bits)."""
         batch = self.batch(len(world))
-        batch.load(world, scale, self.layout.object_body)
         inputs = [jnp.asarray(a, jnp.float32) for a in (position, rotation, self.functions.steps.max_pull(scale),
                                                           lift_dir)]
         with batch.bound():
+            batch.load(world, scale, self.layout.object_body)
             result = jax.block_until_ready(self.functions.trial(*inputs, jnp.asarray(world, jnp.int32), self.geometry,
                                                                 read_spec=batch.read_spec))
         return jax.device_get(result)
