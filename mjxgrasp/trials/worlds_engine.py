@@ -144,6 +144,7 @@ class _Batch:
         self.wp.synchronize_device(device)
 
     def flat(self, name: str):
+        """The flat view (:func:`_flat`) of one of the data's fields, made once."""
         if name not in self._flats:
             self._flats[name] = _flat(_field(self.d, name))
         return self._flats[name]
