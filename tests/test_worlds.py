@@ -132,6 +132,26 @@ def test_threads_sharing_a_batch_run_one_at_a_time(scenes, worlds):
             np.testing.assert_allclose(out.final_pose, alone.final_pose[order], atol=1e-6)
 
 
+def test_a_batch_that_cannot_fit_is_refused_before_it_is_allocated(monkeypatch, scenes, worlds):
+    """A new batch whose data and per-world fields exceed what Warp's device can hold is refused,
+    naming the argument that chose its size; a batch already allocated (the fixture's 8) still runs."""
+    from mjxgrasp.trials import worlds_engine
+
+    engine = worlds_engine._engine(tuple(scenes), JAW, CONFIG)
+    per_world, shared = engine.world_bytes
+    assert per_world > 0 and shared >= 0
+    room = int(worlds_engine.WARP_MEMORY_FACTOR * (shared + per_world * 10.5))      # room for 10 worlds
+    monkeypatch.setattr(worlds_engine, "_warp_memory", lambda: (room, "the test's device"))
+    grasps = [_top_grasps(s) for s in scenes]
+    with pytest.raises(ValueError, match=r"^batch_size: expected a batch that fits the .* GB of the test's device: "
+                                         r"at most about 10 trials .*, got 16 \(about .* GB\)"):
+        run_trials_worlds(scenes, grasps, JAW, CONFIG, batch_size=16)
+    fourfold = [mg.GraspSet.concatenate([g] * 4) for g in grasps]            # 24 trials: one batch of 24
+    with pytest.raises(ValueError, match=r"^max_batch_size: expected a batch that fits .* at most about 10 trials"):
+        run_trials_worlds(scenes, fourfold, JAW, CONFIG, max_batch_size=32)
+    assert [o.names for o in run_trials_worlds(scenes, grasps, JAW, CONFIG, batch_size=8)] == [o.names for o in worlds]
+
+
 def test_a_trial_program_runs_only_on_a_bound_batch():
     import jax
 

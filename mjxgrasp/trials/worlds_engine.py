@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import contextlib
 import copy
+import dataclasses
 import functools
 import inspect
 import math
@@ -43,6 +44,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._checks import fail, int_at_least
+from ..devices import device_memory
 from ..kernels.precision import full_precision
 from ..outcomes import Outcomes
 from ..progress import progress
@@ -275,6 +277,43 @@ class _StepFunctions:
         self.steps, self.trial = steps, trial
 
 
+#: A batch's MuJoCo Warp data and per-world model fields are estimated as this many times the
+#: bytes of their arrays (allocator rounding, the captured graph): a lower bound of what it takes
+#: (MuJoCo Warp's own temporaries are not counted); a batch whose estimate exceeds what Warp's
+#: device can hold beside JAX's pool (:func:`_warp_memory`) is refused before anything is
+#: allocated (:meth:`_Engine.check_memory`).
+WARP_MEMORY_FACTOR = 1.25
+
+
+def _warp_bytes(struct) -> int:
+    """Bytes of the Warp arrays of a MuJoCo Warp ``Data`` (its nested structs included)."""
+    import warp as wp
+
+    total = 0
+    for field in dataclasses.fields(struct):
+        value = getattr(struct, field.name)
+        if isinstance(value, wp.array):
+            total += value.capacity or 0
+        elif dataclasses.is_dataclass(value) and not isinstance(value, type):
+            total += _warp_bytes(value)
+    return total
+
+
+def _warp_memory() -> tuple[int, str]:
+    """(bytes, what they are) that MuJoCo Warp's batches can have on Warp's default device: a GPU's
+    memory less JAX's pool (``device_memory``, which JAX takes up front), or the host's memory.
+    An upper bound (batches already allocated are not subtracted): it refuses only batches that
+    could not fit at all."""
+    import warp as wp
+
+    device = wp.get_device()
+    if device.is_cpu:
+        return int(device.total_memory), "host memory"
+    jax_pool, _ = device_memory()
+    return int(device.total_memory) - (jax_pool if jax.default_backend() == "gpu" else 0), \
+        f"{device.name} memory beside JAX's pool"
+
+
 def _bounded(store: dict, key, make, size: int = 4):
     """``store[key]``, made by ``make()`` the first time; the oldest entry goes past ``size`` entries."""
     if key not in store:
@@ -313,6 +352,33 @@ class _Engine:
                                                              functions, size=8)
         self.geometry = _stacked_geometry(world_set) if self.layout.suction else None
         self._batches = {}
+
+    @functools.cached_property
+    def world_bytes(self) -> tuple[int, int]:
+        """(bytes per world, bytes shared by a batch) of a batch's data (measured once, on data
+        made for one and two worlds: its contact list grows with the batch) and per-world model
+        fields (float32 or int32 values of the scene-varying and per-trial scaled fields)."""
+        from mujoco.mjx.third_party import mujoco_warp as mjw
+
+        one, two = (_warp_bytes(mjw.make_data(self.impl_model, nworld=b, **_warp_data_sizes(self.impl_model, b)))
+                    for b in (1, 2))
+        fields = set(self.world_set.varying) | {"geom_friction", "body_mass", "body_inertia"}
+        per_world_fields = 4 * sum(np.asarray(getattr(self.impl_model, f)).size for f in fields)
+        return two - one + per_world_fields, 2 * one - two
+
+    def check_memory(self, size: int, argument: str) -> None:
+        """Refuse a new batch of ``size`` worlds that would not fit Warp's device
+        (:data:`WARP_MEMORY_FACTOR`), naming ``argument``, the one that chose the size."""
+        if size in self._batches:
+            return
+        per_world, shared = self.world_bytes
+        need = WARP_MEMORY_FACTOR * (shared + per_world * size)
+        have, where = _warp_memory()
+        if need > have:
+            fits = max(0, int((have / WARP_MEMORY_FACTOR - shared) // per_world))
+            fail(argument, f"a batch that fits the {have / 1e9:.1f} GB of {where}: at most about {fits:,} trials "
+                 f"(about {WARP_MEMORY_FACTOR * per_world / 1e3:.0f} kB a world)",
+                 f"{size:,} (about {need / 1e9:,.1f} GB)")
 
     def batch(self, size: int) -> _Batch:
         if size not in self._batches:
@@ -383,8 +449,10 @@ def run_trials_worlds(scenes, grasps, gripper, config=None, *, scales=None, batc
       max_batch_size: the largest batch :func:`balanced_batch_size` may choose (default the
         MuJoCo Warp cap of :func:`~mjxgrasp.trials.mjx_engine.default_batch_size`; not used where
         ``batch_size`` is given). Larger batches amortise the per-step fixed cost and need room on
-        the device beside JAX's pool: it is not checked against the device's memory (MuJoCo Warp
-        fails to allocate where it does not fit).
+        the device beside JAX's pool: a new batch that could not fit there at all is refused
+        before it is allocated, with an error naming ``batch_size`` or ``max_batch_size``
+        (:data:`WARP_MEMORY_FACTOR`; one that passes may still fail to allocate where other
+        batches or MuJoCo Warp's temporaries take the room).
 
     Returns:
       W :class:`~mjxgrasp.outcomes.Outcomes`, engine ``"mjx-warp-worlds"``.
@@ -412,6 +480,7 @@ def run_trials_worlds(scenes, grasps, gripper, config=None, *, scales=None, batc
         for g, r, (_, s) in zip(grasps, rows, checked)))]
     engine = _engine(tuple(scenes), gripper, config)
     bs = int(batch_size or balanced_batch_size(n, max_batch_size))
+    engine.check_memory(bs, "batch_size" if batch_size else "max_batch_size")
     parts = []
     with progress(n, "trials") as bar:
         for start in range(0, n, bs):
