@@ -18,7 +18,8 @@ def test_quick_scenes_benchmark_rows_and_labels():
     assert (base["engine"], base["scenes"], base["ratio"]) == ("per scene", 1, 1.0)
     assert (full["engine"], full["scenes"], full["trials"], full["share_of_full"]) == (
         "full batch", 1, scenes.QUICK_FULL_BATCH, 1.0)
-    assert (one["engine"], one["scenes"], one["trials"]) == ("worlds, full batch", 1, scenes.QUICK_FULL_BATCH)
+    assert (one["engine"], one["scenes"], one["trials"], one["agreement"]) == (
+        "worlds, full batch", 1, scenes.QUICK_FULL_BATCH, 1.0)                 # the MJX full batch's labels
     assert (worlds["engine"], worlds["scenes"], worlds["groups"]) == ("worlds", 1, 1)
     assert worlds["trials"] == base["trials"] == 2 * 2                  # 2 candidates x (1 + 1 copy)
     assert worlds["agreement"] == 1.0

@@ -73,8 +73,9 @@ def test_a_labelling_job_on_mjx_agrees_with_the_c_engine(tmp_path):
 
 @pytest.mark.skipif("warp" not in available_impls(), reason="needs warp-lang")
 def test_the_world_engine_on_a_gpu_gives_the_per_scene_labels():
-    """Trays of one structure in one MuJoCo Warp batch on the GPU (a captured step, JAX views of
-    Warp's data) label as each tray's own MJX warp run, up to Warp's run-to-run repeatability."""
+    """Trays of one structure in one MuJoCo Warp batch on the GPU (the trial as one JAX program, its
+    captured step launched from an FFI call) label as each tray's own MJX warp run, up to Warp's
+    run-to-run repeatability; on the last GPU (``jax.default_device``) as on the first."""
     from mjxgrasp.bench.scenes import scene_trials
     from mjxgrasp.trials.protocol import SUCTION_CONFIG
     from mjxgrasp.trials.worlds import group_by_structure
@@ -85,6 +86,10 @@ def test_the_world_engine_on_a_gpu_gives_the_per_scene_labels():
     group = max(group_by_structure(trays, cup, SUCTION_CONFIG.for_gripper(cup)), key=len)
     outs = run_trials_worlds([trays[i] for i in group], [grasps[i] for i in group], cup, SUCTION_CONFIG,
                              scales=[scales[i] for i in group])
+    with jax.default_device(jax.devices()[-1]):
+        last = run_trials_worlds([trays[i] for i in group], [grasps[i] for i in group], cup, SUCTION_CONFIG,
+                                 scales=[scales[i] for i in group])
+    assert np.mean(np.concatenate([a.label == b.label for a, b in zip(outs, last)])) >= 0.99
     same = total = 0
     for i, out in zip(group, outs):
         ref = run_trials_mjx(trays[i], grasps[i], cup, SUCTION_CONFIG, scales=scales[i], impl="warp")

@@ -141,7 +141,7 @@ def test_a_batch_that_cannot_fit_is_refused_before_it_is_allocated(monkeypatch, 
     per_world, shared = engine.world_bytes
     assert per_world > 0 and shared >= 0
     room = int(worlds_engine.WARP_MEMORY_FACTOR * (shared + per_world * 10.5))      # room for 10 worlds
-    monkeypatch.setattr(worlds_engine, "_warp_memory", lambda: (room, "the test's device"))
+    monkeypatch.setattr(worlds_engine, "_warp_memory", lambda device: (room, "the test's device"))
     grasps = [_top_grasps(s) for s in scenes]
     with pytest.raises(ValueError, match=r"^batch_size: expected a batch that fits the .* GB of the test's device: "
                                          r"at most about 10 trials .*, got 16 \(about .* GB\)"):
@@ -154,11 +154,29 @@ def test_a_batch_that_cannot_fit_is_refused_before_it_is_allocated(monkeypatch, 
 
 def test_a_trial_program_runs_only_on_a_bound_batch():
     import jax
+    import jax.numpy as jnp
 
     from mjxgrasp.trials.worlds_engine import _physics
 
-    with pytest.raises(Exception, match="world-engine trial program ran on .* with no batch bound there"):
-        jax.block_until_ready(jax.jit(lambda: _physics("read", {}, (("nacon", (1,), "int32"),)))())
+    with pytest.raises(RuntimeError, match="world-engine trial program ran on .* with no batch bound there"):
+        jax.block_until_ready(jax.jit(lambda: _physics("read", {}, (("nacon", (1,), "int32"),),
+                                                       jnp.zeros(1, jnp.int32)))())
+
+
+def test_a_failed_step_leaves_no_batch_bound_and_the_next_run_whole(monkeypatch, scenes, worlds):
+    from mjxgrasp.trials import worlds_engine
+
+    def broken(self, op, *args):
+        raise ValueError("the test's broken step")
+
+    grasps = [_top_grasps(s) for s in scenes]
+    with monkeypatch.context() as patch:
+        patch.setattr(worlds_engine._Batch, "apply", broken)
+        with pytest.raises(RuntimeError, match="the test's broken step"):
+            run_trials_worlds(scenes, grasps, JAW, CONFIG, batch_size=8)
+    assert worlds_engine._BOUND == {} and not any(lock.locked() for lock in worlds_engine._DEVICE_LOCKS.values())
+    outs = run_trials_worlds(scenes, grasps, JAW, CONFIG, batch_size=8)
+    assert [o.names for o in outs] == [o.names for o in worlds]
 
 
 @pytest.mark.parametrize("backend, cap", [("gpu", 16384), ("cpu", 32)])

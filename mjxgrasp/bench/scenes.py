@@ -128,13 +128,14 @@ def run(batch_sizes: Sequence[int] | None = None, quick: bool = False, baseline_
       out: a ``print``-like function, or None for silence.
 
     Returns:
-      One dict per row: ``engine`` ("per scene" / "full batch" / "worlds, full batch" / "worlds"), ``device``, ``scenes``,
-      ``trials``, ``seconds``, ``trials_per_s``, ``ratio`` (to the per-scene rate),
-      ``share_of_full`` (to the full batch's rate), ``first_call_s``, ``groups`` (worlds: structure
-      groups), ``agreement`` (worlds: fraction of labels as the per-scene runs' on the baseline
-      scenes), ``repeat`` (per scene and worlds: fraction of the second call's labels and reasons
-      as the first call's, MuJoCo Warp's run-to-run repeatability; None for the full batch),
-      ``note``.
+      One dict per row: ``engine`` ("per scene" / "full batch" / "worlds, full batch" / "worlds"),
+      ``device``, ``scenes``, ``trials``, ``seconds``, ``trials_per_s``, ``ratio`` (to the per-scene
+      rate), ``share_of_full`` (to the full batch's rate), ``first_call_s``, ``groups`` (worlds:
+      structure groups), ``agreement`` (worlds: fraction of labels and reasons as the per-scene
+      runs' on the baseline scenes; worlds, full batch: as the full batch's; 1.0 for the two
+      references), ``repeat`` (per scene and worlds: fraction of the second call's labels and
+      reasons as the first call's, MuJoCo Warp's run-to-run repeatability; None for the two full
+      batches), ``note``.
     """
     from ..trials.mjx_engine import run_trials_mjx
     from ..trials.protocol import SUCTION_CONFIG
@@ -155,8 +156,9 @@ def run(batch_sizes: Sequence[int] | None = None, quick: bool = False, baseline_
     objects, config = (2, _small_config()) if quick else (6, SUCTION_CONFIG)
     full_size = full_batch_size(quick, max_batch)
     cup = mg.SuctionCup()
-    say(f"scenes benchmark: packaged-food trays of {objects}, {candidates} suction candidates x {copies + 1} (copies) "
-        f"each, {config.duration:.2f} s trials; jax {jax.__version__} on {device_name()}; CPU {cpu_name() or 'unknown'}")
+    say(f"scenes benchmark: packaged-food trays of {objects}, {candidates} suction candidates x {copies + 1} "
+        f"(copies) each, {config.duration:.2f} s trials; jax {jax.__version__} on {device_name()}; "
+        f"CPU {cpu_name() or 'unknown'}")
     rows = []
 
     def timed(call):
@@ -190,8 +192,8 @@ def run(batch_sizes: Sequence[int] | None = None, quick: bool = False, baseline_
         base_trials = sum(len(g) for g in grasps[:k])
         base_rate = base_trials / t_run
         full_g, full_f = _full_batch(grasps[0], scales[0], full_size)
-        first, sec, _, _ = timed(lambda: run_trials_mjx(scenes[0], full_g, cup, config, scales=full_f, impl="warp",
-                                                     batch_size=full_size))
+        first, sec, full_out, _ = timed(lambda: run_trials_mjx(scenes[0], full_g, cup, config, scales=full_f,
+                                                               impl="warp", batch_size=full_size))
         full_rate = full_size / sec
         say(f"  per scene {base_rate:.1f} trials/s ({k} scenes, first calls {t_first:.1f} s); full batch of "
             f"{full_size} {full_rate:.1f} trials/s (first call {first:.1f} s)")
@@ -203,10 +205,13 @@ def run(batch_sizes: Sequence[int] | None = None, quick: bool = False, baseline_
         rows.append(row("full batch", 1, full_size, sec, first, base_rate, full_rate, groups=1, agreement=1.0,
                         repeat=None,
                         note="the first scene's trials repeated to one batch: the single-scene saturated rate"))
-        first, sec, _, _ = timed(lambda: run_trials_worlds([scenes[0]], [full_g], cup, config, scales=[full_f],
-                                                           batch_size=full_size))
-        rows.append(row("worlds, full batch", 1, full_size, sec, first, base_rate, full_rate, groups=1, agreement=1.0,
-                        repeat=None, note="the full batch's trials on the world engine: its own cost at equal work"))
+        first, sec, worlds_full, _ = timed(lambda: run_trials_worlds([scenes[0]], [full_g], cup, config,
+                                                                     scales=[full_f], batch_size=full_size))
+        same, compared = _agreement(worlds_full, [full_out])
+        rows.append(row("worlds, full batch", 1, full_size, sec, first, base_rate, full_rate, groups=1,
+                        agreement=same / compared, repeat=None,
+                        note=f"the full batch's trials on the world engine: its own cost at equal work; labels as "
+                             f"the full batch's on {same}/{compared}"))
         say(f"  the full batch on the world engine: {rows[-1]['trials_per_s']:.1f} trials/s (first call {first:.1f} s)")
         groups = group_by_structure(scenes, cup, config)
 

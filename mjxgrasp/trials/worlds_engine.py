@@ -11,9 +11,12 @@ engine's ``scales``). The trial, the rules and the per-step work are the MJX eng
 jitted JAX program (a ``fori_loop`` over the steps) in which ``mujoco_warp.step`` is a JAX FFI
 call (``warp.jax_callable``) on JAX's own stream: it copies the fields the rules wrote into
 MuJoCo Warp's data, launches the step (on a GPU one CUDA graph captured per batch) and copies
-the fields the rules read out, so no step waits on the host. The program is compiled once per
-structure and batch size, shared by the world sets of that structure; the FFI call acts on the
-batch bound to its device for the run (one at a time per device). Same model options as the
+the fields the rules read out. The device never waits for the host between steps: the host
+runs each step's FFI callback (about two dozen copies and a graph launch) ahead of the device.
+The program is shared by the world sets of one structure and compiled once per batch size and
+shape of the cup's seal geometry (number of scenes, longest triangle list; a jaw has none); the
+FFI call acts on the batch bound to its device for the run (one at a time per device, the
+thread's JAX device and the Warp device of the same card). Same model options as the
 MJX engine on MuJoCo Warp: Newton, the MJX engine's line-search iterations, the solver loop
 ending once every trial has converged, sleeping on a GPU only, the same contact and constraint
 capacities.
@@ -82,6 +85,8 @@ def _flat(array):
     """A flat Warp view (its scalar type) of a contiguous Warp array of scalars, vectors, quaternions or matrices."""
     import warp as wp
 
+    if not array.is_contiguous:
+        raise TypeError(f"a MuJoCo Warp field of shape {array.shape} is not contiguous: it cannot be copied flat")
     scalar = _scalar(array.dtype)
     n = array.size * wp.types.type_size_in_bytes(array.dtype) // wp.types.type_size_in_bytes(scalar)
     return wp.array(ptr=array.ptr, dtype=scalar, shape=(n,), device=array.device, copy=False)
@@ -91,11 +96,14 @@ def _read_spec(d) -> tuple:
     """((name, shape, dtype name), ...) of the read fields as JAX arrays (vector types as trailing axes)."""
     import warp as wp
 
+    kinds = {wp.float32: "float32", wp.int32: "int32"}
     spec = []
     for name in _READ + _READ_IMPL:
         array = _field(d, name)
+        if _scalar(array.dtype) not in kinds:
+            raise TypeError(f"MuJoCo Warp's {name} holds {array.dtype}, not float32 or int32 values")
         shape = tuple(array.shape) + tuple(getattr(array.dtype, "_shape_", ()))
-        spec.append((name, shape, "int32" if _scalar(array.dtype) == wp.int32 else "float32"))
+        spec.append((name, shape, kinds[_scalar(array.dtype)]))
     return tuple(spec)
 
 
@@ -104,8 +112,16 @@ class _Batch:
     the trial program (:class:`_StepFunctions`) reads and writes only through :func:`_physics`
     while the batch is bound to its device (:meth:`bound`)."""
 
-    def __init__(self, world_set: WorldSet, impl_model, batch_size: int):
+    def __init__(self, world_set: WorldSet, impl_model, batch_size: int, device):
         import warp as wp
+        from mujoco.mjx.third_party import mujoco_warp as mjw
+
+        with wp.ScopedDevice(device):
+            self._make(world_set, impl_model, batch_size)
+        self.device, self.graph, self._flats = device, None, {}
+        self.mjw, self.wp = mjw, wp
+
+    def _make(self, world_set: WorldSet, impl_model, batch_size: int) -> None:
         from mujoco.mjx.third_party import mujoco_warp as mjw
 
         self.world_set = world_set
@@ -117,13 +133,14 @@ class _Batch:
         self.m.opt.graph_conditional = _solver_loop_conditional()
         self.d = mjw.make_data(impl_model, nworld=batch_size, **_warp_data_sizes(impl_model, batch_size))
         self.read_spec = _read_spec(self.d)
-        self._flats = {}
-        self.graph = None
-        self.mjw, self.wp = mjw, wp
 
     def load(self, world: np.ndarray, scale: np.ndarray, object_body: np.ndarray) -> None:
         """Set world i to scene ``world[i]`` with the scales ``scale[i]`` (friction, mass, -), at its
         initial state; on a GPU, capture the step as a CUDA graph the first time. Returns once done."""
+        with self.wp.ScopedDevice(self.device):
+            self._load(world, scale, object_body)
+
+    def _load(self, world: np.ndarray, scale: np.ndarray, object_body: np.ndarray) -> None:
         for field, values in self.varying.items():
             per_trial = np.array(values[world if len(values) > 1 else np.zeros_like(world)])   # one row: shared
             if field == "geom_friction":
@@ -138,12 +155,11 @@ class _Batch:
         self.mjw.reset_data(self.m, self.d)
         qpos0 = self.varying.get("qpos0", np.asarray(self.world_set.model.qpos0)[None])
         self.d.qpos.assign(np.asarray(qpos0[world if len(qpos0) > 1 else np.zeros_like(world)], np.float32))
-        device = self.d.qpos.device
-        if self.graph is None and not device.is_cpu:
-            with self.wp.ScopedCapture(device=device) as capture:
+        if self.graph is None and not self.device.is_cpu:
+            with self.wp.ScopedCapture(device=self.device) as capture:
                 self.mjw.step(self.m, self.d)
             self.graph = capture.graph
-        self.wp.synchronize_device(device)
+        self.wp.synchronize_device(self.device)
 
     def flat(self, name: str):
         """The flat view (:func:`_flat`) of one of the data's fields, made once."""
@@ -152,7 +168,7 @@ class _Batch:
         return self._flats[name]
 
     def apply(self, op: str, written, inputs, read, outputs) -> None:
-        """:func:`_physics`'s work, on the current stream (JAX's, in its FFI call): copy ``inputs``
+        """:func:`_physics`'s work, on the current device and stream (JAX's, in its FFI call): copy ``inputs``
         into the fields ``written``, run ``op`` ("read", "forward" or "step"), copy the fields
         ``read`` into ``outputs`` (flat Warp arrays)."""
         wp = self.wp
@@ -171,26 +187,47 @@ class _Batch:
     @contextlib.contextmanager
     def bound(self):
         """Bind the batch to its device for a trial program's run (the program's :func:`_physics`
-        calls act on it); one bound batch per device at a time, other threads wait (load the
-        batch inside: two threads may share one)."""
-        key = str(self.d.qpos.device)
-        with _DEVICE_LOCKS.setdefault(key, threading.Lock()):
-            _BOUND[key] = self
-            try:
-                yield
-            finally:
-                del _BOUND[key]
+        calls act on it), with the device's lock held (:func:`_device_lock`)."""
+        key = str(self.device)
+        _BOUND[key] = self
+        try:
+            yield
+        finally:
+            del _BOUND[key]
 
 
 _BOUND: dict = {}            # Warp device name -> the _Batch a running trial program acts on
-_DEVICE_LOCKS: dict = {}     # Warp device name -> lock held while a batch is bound there
+_DEVICE_LOCKS: dict = {}     # Warp device name -> lock held while a batch is made, loaded or run there
+
+
+def _device_lock(device) -> threading.Lock:
+    """The lock of a Warp device: one thread at a time makes, loads and runs batches there (a
+    step's graph capture records any work on the device's stream; a bound batch is the device's)."""
+    return _DEVICE_LOCKS.setdefault(str(device), threading.Lock())
+
+
+def _warp_device(jax_device):
+    """The Warp device of a JAX device (the same card, or the host)."""
+    import warp as wp
+
+    return wp.device_from_jax(jax_device)
+
+
+def _jax_device():
+    """The JAX device this thread's computations run on (``jax.default_device`` or the first device)."""
+    device = jax.config.jax_default_device
+    if device is None:
+        return jax.devices()[0]
+    return jax.devices(device)[0] if isinstance(device, str) else device
 _PHYSICS_CALLS: dict = {}    # (op, written names, read (name, dtype)) -> Warp's JAX FFI callable
 
 
 def _physics_call(op: str, written: tuple, read: tuple):
     """The JAX FFI call (``warp.jax_callable``, no graph capture: it acts on the bound batch,
     whose captured step it launches) of ``op`` writing the fields ``written`` (flat float32
-    inputs) and returning the fields ``read`` ((name, dtype name), flat outputs)."""
+    inputs) and returning the fields ``read`` ((name, dtype name), flat outputs). Its first input
+    is an order token (int32, unread): the previous call's output, so that the calls of a program
+    are ordered by data, not only by the loop around them."""
     import warp as wp
 
     key = (op, written, read)
@@ -202,13 +239,15 @@ def _physics_call(op: str, written: tuple, read: tuple):
             batch = _BOUND.get(device)
             if batch is None:
                 raise RuntimeError(f"a world-engine trial program ran on {device} with no batch bound there")
-            batch.apply(op, written, arrays[:n], [name for name, _ in read], arrays[n:])
+            batch.apply(op, written, arrays[1:n + 1], [name for name, _ in read], arrays[n + 1:])
 
         kinds = {"float32": wp.float32, "int32": wp.int32}
-        parameters = ([inspect.Parameter(f"in_{name}", inspect.Parameter.POSITIONAL_OR_KEYWORD,
-                                         annotation=wp.array(dtype=wp.float32)) for name in written]
-                      + [inspect.Parameter(f"out_{name}", inspect.Parameter.POSITIONAL_OR_KEYWORD,
-                                           annotation=wp.array(dtype=kinds[dtype])) for name, dtype in read])
+        positional = inspect.Parameter.POSITIONAL_OR_KEYWORD
+        parameters = ([inspect.Parameter("order", positional, annotation=wp.array(dtype=wp.int32))]
+                      + [inspect.Parameter(f"in_{name}", positional, annotation=wp.array(dtype=wp.float32))
+                         for name in written]
+                      + [inspect.Parameter(f"out_{name}", positional, annotation=wp.array(dtype=kinds[dtype]))
+                         for name, dtype in read])
         physics.__signature__ = inspect.Signature(parameters)
         physics.__annotations__ = {p.name: p.annotation for p in parameters}
         _PHYSICS_CALLS[key] = wp.jax_callable(physics, num_outputs=len(read), graph_mode=wp.JaxCallableGraphMode.NONE,
@@ -216,14 +255,16 @@ def _physics_call(op: str, written: tuple, read: tuple):
     return _PHYSICS_CALLS[key]
 
 
-def _physics(op: str, written: dict, read_spec: tuple) -> dict:
+def _physics(op: str, written: dict, read_spec: tuple, order) -> dict:
     """Inside a trial program: write the fields ``written`` (name -> JAX array) into the bound
     batch's data, run ``op`` on it and return its read fields (``read_spec``, :func:`_read_spec`)
-    as JAX arrays. Empty fields are neither written nor copied (zeros of their shape)."""
+    as JAX arrays, after the call that made ``order`` (an int32 array: the previous call's
+    ``nacon``). Empty fields are neither written nor copied (zeros of their shape)."""
     names = tuple(name for name, value in written.items() if value.size)
     copied = tuple((name, shape, dtype) for name, shape, dtype in read_spec if math.prod(shape))
     call = _physics_call(op, names, tuple((name, dtype) for name, _, dtype in copied))
-    outputs = call(*(jnp.ravel(written[name]).astype(jnp.float32) for name in names),
+    flat = [jnp.ravel(written[name]).astype(jnp.float32) for name in names]
+    outputs = call(jnp.ravel(order).astype(jnp.int32), *flat,
                    output_dims={f"out_{name}": (math.prod(shape),) for name, shape, _ in copied})
     outputs = outputs if isinstance(outputs, (list, tuple)) else [outputs]
     fields = {name: jnp.zeros(shape, dtype) for name, shape, dtype in read_spec}
@@ -231,20 +272,20 @@ def _physics(op: str, written: dict, read_spec: tuple) -> dict:
     return fields
 
 
-def _namespace(views: dict):
+def _namespace(fields: dict):
     """An ``mjx.Data``-like namespace over the read fields (MuJoCo Warp's under ``_impl``), with
     ``site_xmat`` from MuJoCo Warp's site quaternions as ``mjx.step`` makes it (MJX's
     ``support.sync_warp_xmat``)."""
     from mujoco.mjx._src import math as mjx_math
 
-    site_xmat = jax.vmap(jax.vmap(mjx_math.quat_to_mat))(views["site_xquat"])
-    return SimpleNamespace(**{k: views[k] for k in _READ}, site_xmat=site_xmat,
-                           _impl=SimpleNamespace(**{k: views[k] for k in _READ_IMPL}))
+    site_xmat = jax.vmap(jax.vmap(mjx_math.quat_to_mat))(fields["site_xquat"])
+    return SimpleNamespace(**{k: fields[k] for k in _READ}, site_xmat=site_xmat,
+                           _impl=SimpleNamespace(**{k: fields[k] for k in _READ_IMPL}))
 
 
 class _StepFunctions:
     """The trial program of one trial layout, schedule and gripper (shared by every world set of
-    one structure: :func:`_step_functions`): the whole trial of a bound batch in one jitted JAX
+    one structure: ``_FUNCTIONS``): the whole trial of a bound batch in one jitted JAX
     program, a ``fori_loop`` over the steps in which the rules run on JAX and MuJoCo Warp steps
     the batch through :func:`_physics` on JAX's stream (no host round trip per step)."""
 
@@ -255,18 +296,18 @@ class _StepFunctions:
         @full_precision
         def trial(position, rotation, max_pull, lift_dir, world, geometry, read_spec):
             """(rules' final state, risen (B,), overflow bits (B,)) of the bound batch's trials."""
-            def physics(op, written):
-                return _physics(op, written, read_spec)
+            def physics(op, written, after):
+                return _physics(op, written, read_spec, after["nacon"])
 
-            fields = physics("read", {})
-            fields = physics("forward", steps.start(_namespace(fields), position, rotation))
+            fields = physics("read", {}, {"nacon": jnp.zeros(1, jnp.int32)})
+            fields = physics("forward", steps.start(_namespace(fields), position, rotation), fields)
             state, start_pos, held_q = steps.first_state(_namespace(fields))
             per_world = None if geometry is None else (*jax.tree_util.tree_map(lambda a: a[world], geometry), True)
 
             def step(k, carry):
                 fields, state, overflow = carry
                 fields = physics("step", steps.before(_namespace(fields), state, k, position, rotation, max_pull,
-                                                      held_q))
+                                                      held_q), fields)
                 state = steps.after(_namespace(fields), state, k, per_world)
                 return fields, state, overflow | fields["overflow"]
 
@@ -299,14 +340,11 @@ def _warp_bytes(struct) -> int:
     return total
 
 
-def _warp_memory() -> tuple[int, str]:
-    """(bytes, what they are) that MuJoCo Warp's batches can have on Warp's default device: a GPU's
+def _warp_memory(device) -> tuple[int, str]:
+    """(bytes, what they are) that MuJoCo Warp's batches can have on the Warp ``device``: a GPU's
     memory less JAX's pool (``device_memory``, which JAX takes up front), or the host's memory.
     An upper bound (batches already allocated are not subtracted): it refuses only batches that
     could not fit at all."""
-    import warp as wp
-
-    device = wp.get_device()
     if device.is_cpu:
         return int(device.total_memory), "host memory"
     jax_pool, _ = device_memory()
@@ -366,34 +404,47 @@ class _Engine:
         per_world_fields = 4 * sum(np.asarray(getattr(self.impl_model, f)).size for f in fields)
         return two - one + per_world_fields, 2 * one - two
 
-    def check_memory(self, size: int, argument: str) -> None:
-        """Refuse a new batch of ``size`` worlds that would not fit Warp's device
+    def check_memory(self, size: int, device, argument: str) -> None:
+        """Refuse a new batch of ``size`` worlds that would not fit the Warp ``device``
         (:data:`WARP_MEMORY_FACTOR`), naming ``argument``, the one that chose the size."""
-        if size in self._batches:
+        if (str(device), size) in self._batches:
             return
         per_world, shared = self.world_bytes
         need = WARP_MEMORY_FACTOR * (shared + per_world * size)
-        have, where = _warp_memory()
+        have, where = _warp_memory(device)
         if need > have:
             fits = max(0, int((have / WARP_MEMORY_FACTOR - shared) // per_world))
             fail(argument, f"a batch that fits the {have / 1e9:.1f} GB of {where}: at most about {fits:,} trials "
                  f"(about {WARP_MEMORY_FACTOR * per_world / 1e3:.0f} kB a world)",
                  f"{size:,} (about {need / 1e9:,.1f} GB)")
 
-    def batch(self, size: int) -> _Batch:
-        if size not in self._batches:
-            self._batches[size] = _Batch(self.world_set, self.impl_model, size)
-        return self._batches[size]
+    def batch(self, size: int, device) -> _Batch:
+        """The batch of ``size`` worlds on Warp's ``device``, made the first time (under the device's lock)."""
+        key = (str(device), size)
+        if key not in self._batches:
+            self._batches[key] = _Batch(self.world_set, self.impl_model, size, device)
+        return self._batches[key]
 
     def run(self, world, position, rotation, scale, lift_dir):
-        """One batch of trials (arrays with leading axis B): (rules' final state, risen, overflow bits)."""
-        batch = self.batch(len(world))
-        inputs = [jnp.asarray(a, jnp.float32) for a in (position, rotation, self.functions.steps.max_pull(scale),
-                                                          lift_dir)]
-        with batch.bound():
+        """One batch of trials (arrays with leading axis B) on this thread's JAX device (and the Warp
+        device that is the same card): (rules' final state, risen, overflow bits)."""
+        jax_device = _jax_device()
+        device = _warp_device(jax_device)
+        inputs = jax.device_put([np.asarray(a, np.float32) for a in (
+            position, rotation, self.functions.steps.max_pull(scale), lift_dir)] + [np.asarray(world, np.int32)],
+            jax_device)
+        geometry = jax.device_put(self.geometry, jax_device)
+        with _device_lock(device):
+            batch = self.batch(len(world), device)
             batch.load(world, scale, self.layout.object_body)
-            result = jax.block_until_ready(self.functions.trial(*inputs, jnp.asarray(world, jnp.int32), self.geometry,
-                                                                read_spec=batch.read_spec))
+            with batch.bound():
+                result = self.functions.trial(*inputs, geometry, read_spec=batch.read_spec)
+                try:
+                    jax.block_until_ready(result)
+                except BaseException:               # interrupted or failed: the program ends before the unbinding
+                    with contextlib.suppress(BaseException):
+                        jax.block_until_ready(result)
+                    raise
         return jax.device_get(result)
 
 
@@ -421,7 +472,7 @@ def balanced_batch_size(n: int, cap: int | None = None) -> int:
     and the next multiple of an eighth of the cap (a few distinct sizes, each compiled once).
 
     A world set's trials rarely fill whole batches, and a padded trial costs about what a real
-    one does (on an H100 a step took about 4.4 ms plus 0.31 us per world, BENCHMARKS.md): 27,824
+    one does (on an H100 a step took about 1.4 ms plus 0.37 us per world, BENCHMARKS.md): 27,824
     trials run as two batches of 14,336, not of 16,384 (the second one 11,440 trials and padding:
     12% fewer simulated worlds), 18,528 as two of 10,240, not of 16,384 (38% fewer).
     """
@@ -480,7 +531,7 @@ def run_trials_worlds(scenes, grasps, gripper, config=None, *, scales=None, batc
         for g, r, (_, s) in zip(grasps, rows, checked)))]
     engine = _engine(tuple(scenes), gripper, config)
     bs = int(batch_size or balanced_batch_size(n, max_batch_size))
-    engine.check_memory(bs, "batch_size" if batch_size else "max_batch_size")
+    engine.check_memory(bs, _warp_device(_jax_device()), "batch_size" if batch_size else "max_batch_size")
     parts = []
     with progress(n, "trials") as bar:
         for start in range(0, n, bs):
