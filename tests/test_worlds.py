@@ -218,6 +218,34 @@ def test_cup_trials_seal_on_each_scene_s_own_geometry():
                                                                   ["dropped", "invalid: unsealed"]]
 
 
+def test_seal_geometry_sizes_are_rounded_up_to_a_few_per_octave():
+    from mjxgrasp.trials.worlds_engine import _rounded_up
+
+    assert [_rounded_up(n, 1) for n in (1, 2, 3, 4, 5, 9)] == [1, 2, 4, 4, 8, 16]
+    sizes = [_rounded_up(n, 4) for n in range(1, 2049)]
+    assert all(n <= m <= 1.25 * n for n, m in zip(range(1, 2049), sizes))
+    assert len(set(sizes[1024:])) == 4                     # 1,025 .. 2,048: 1,280, 1,536, 1,792, 2,048
+
+
+def test_cup_world_sets_of_three_and_four_scenes_share_one_trial_program():
+    """The seal geometry is padded to four scenes in both sets (a power of two), so the second set
+    reuses the first's compiled program; the scenes they share get the same labels."""
+    from mjxgrasp.trials.worlds_engine import trace_count
+
+    cup = mg.SuctionCup()
+    boxes = [mg.Scene((mg.Object.box(size, mass=mass),), "table", np.array([[0, 0, size[2], 1, 0, 0, 0]]))
+             for size, mass in [((0.03, 0.025, 0.02), 0.2), ((0.025, 0.03, 0.03), 3.0), ((0.03, 0.03, 0.025), 0.3),
+                                ((0.028, 0.024, 0.022), 0.25)]]
+    config = TrialConfig(shake=(), settle_time=0.01, clearance=0.01, close_time=0.1, lift_height=0.03,
+                         lift_speed=0.3, hold_time=0.05, press=0.002)
+    grasps = [_grasps([[0.0, 0.0, 2 * s.objects[0].size[2]]], np.diag([1.0, -1.0, -1.0])) for s in boxes]
+    three = run_trials_worlds(boxes[:3], grasps[:3], cup, config, batch_size=4)
+    traced = trace_count()
+    four = run_trials_worlds(boxes, grasps, cup, config, batch_size=4)
+    assert trace_count() == traced
+    assert [o.names for o in four[:3]] == [o.names for o in three] == [["held"], ["dropped"], ["held"]]
+
+
 def test_trays_of_the_same_objects_in_other_orders_share_a_batch_and_keep_their_indices():
     cup = mg.SuctionCup()
     box, can = mg.Object.box((0.03, 0.025, 0.02), mass=0.2, name="box"), mg.Object.cylinder(0.03, 0.025, mass=0.15,

@@ -14,12 +14,12 @@ MuJoCo Warp's data, launches the step (on a GPU one CUDA graph captured per batc
 the fields the rules read out. The device never waits for the host between steps: the host
 runs each step's FFI callback (about two dozen copies and a graph launch) ahead of the device.
 The program is shared by the world sets of one structure and compiled once per batch size and
-shape of the cup's seal geometry (number of scenes, longest triangle list; a jaw has none); the
-FFI call acts on the batch bound to its device for the run (one at a time per device, the
-thread's JAX device and the Warp device of the same card). Same model options as the
-MJX engine on MuJoCo Warp: Newton, the MJX engine's line-search iterations, the solver loop
-ending once every trial has converged, sleeping on a GPU only, the same contact and constraint
-capacities.
+shape of the cup's seal geometry (scenes per set rounded up to a power of two, the longest
+triangle list to a quarter octave; a jaw has none); the FFI call acts on the batch bound to its
+device for the run (one at a time per device, the thread's JAX device and the Warp device of
+the same card). Same model options as the MJX engine on MuJoCo Warp: Newton, the MJX engine's
+line-search iterations, the solver loop ending once every trial has converged, sleeping on a
+GPU only, the same contact and constraint capacities.
 
 Memory: MuJoCo Warp allocates the batch's model and data itself, beside JAX's pool (which takes
 75% of a GPU by default, ``XLA_PYTHON_CLIENT_MEM_FRACTION``): the rest of the card must hold them.
@@ -59,7 +59,7 @@ from .model import lift_directions
 from .rules import Schedule, gripper_rules, outcome_fields
 from .worlds import WorldSet, canonical, structure_key
 
-__all__ = ["balanced_batch_size", "run_trials_worlds"]
+__all__ = ["balanced_batch_size", "run_trials_worlds", "trace_count"]
 
 #: Data fields the per-step functions read (MJX names: ``_impl`` ones are MuJoCo Warp's nested
 #: fields joined by ``__``).
@@ -196,6 +196,7 @@ class _Batch:
             del _BOUND[key]
 
 
+_TRACES = [0]                # trial programs traced (compiled) in this process: trace_count()
 _BOUND: dict = {}            # Warp device name -> the _Batch a running trial program acts on
 _DEVICE_LOCKS: dict = {}     # Warp device name -> lock held while a batch is made, loaded or run there
 
@@ -204,6 +205,11 @@ def _device_lock(device) -> threading.Lock:
     """The lock of a Warp device: one thread at a time makes, loads and runs batches there (a
     step's graph capture records any work on the device's stream; a bound batch is the device's)."""
     return _DEVICE_LOCKS.setdefault(str(device), threading.Lock())
+
+
+def trace_count() -> int:
+    """How many times a world-engine trial program has been traced (compiled) in this process."""
+    return _TRACES[0]
 
 
 def _warp_device(jax_device):
@@ -296,6 +302,7 @@ class _StepFunctions:
         @full_precision
         def trial(position, rotation, max_pull, lift_dir, world, geometry, read_spec):
             """(rules' final state, risen (B,), overflow bits (B,)) of the bound batch's trials."""
+            _TRACES[0] += 1
             def physics(op, written, after):
                 return _physics(op, written, read_spec, after["nacon"])
 
@@ -448,17 +455,29 @@ class _Engine:
         return jax.device_get(result)
 
 
+def _rounded_up(n: int, parts: int) -> int:
+    """``n`` rounded up to one of ``parts`` sizes per octave (1: the next power of two; 4: the next
+    multiple of a quarter of the power of two below, at most 25% more)."""
+    if n <= parts:
+        return max(n, 1)
+    quantum = 1 << max(0, n.bit_length() - 1 - (parts.bit_length() - 1))
+    return -(-n // quantum) * quantum
+
+
 def _stacked_geometry(world_set: WorldSet):
-    """The scenes' render geometry for the cup's seal rays, one scene per leading index (W, ...):
-    mesh triangle lists padded to the longest (padding triangles not valid)."""
+    """The scenes' render geometry for the cup's seal rays, one scene per leading index (W', ...):
+    mesh triangle lists padded to a quarter-octave size above the longest (padding triangles not
+    valid), and the scenes to the next power of two (copies of the first, never indexed), so that
+    world sets of one structure share a few shapes of the trial program (:class:`_StepFunctions`)."""
     per_world = [s.geometry for s in world_set.scenes]
+    per_world += per_world[:1] * (_rounded_up(len(per_world), 1) - len(per_world))
     arrays = {}
     for kind, entry in per_world[0].arrays.items():
         arrays[kind] = {}
         for key in entry:
             values = [g.arrays[kind][key] for g in per_world]
             if key in ("triangles", "valid"):
-                t_max = max(v.shape[1] for v in values)
+                t_max = _rounded_up(max(v.shape[1] for v in values), 4)
                 values = [np.concatenate([v, np.zeros((v.shape[0], t_max - v.shape[1]) + v.shape[2:], v.dtype)], 1)
                           for v in values]
             arrays[kind][key] = jnp.asarray(np.stack(values))
