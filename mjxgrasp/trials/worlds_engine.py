@@ -69,6 +69,10 @@ _READ_IMPL = ("contact__dist", "contact__worldid", "contact__efc_address", "cont
               "nacon", "efc__force", "overflow")
 
 
+#: Model fields every batch holds per world, scaled by each trial's perturbation (friction, object mass and inertia).
+_SCALED = ("geom_friction", "body_mass", "body_inertia")
+
+
 def _field(d, name: str):
     """The MuJoCo Warp array of an MJX-style field name (``contact__dist``: ``d.contact.dist``)."""
     for part in name.split("__"):
@@ -96,14 +100,13 @@ def _read_spec(d) -> tuple:
     """((name, shape, dtype name), ...) of the read fields as JAX arrays (vector types as trailing axes)."""
     import warp as wp
 
-    kinds = {wp.float32: "float32", wp.int32: "int32"}
     spec = []
     for name in _READ + _READ_IMPL:
         array = _field(d, name)
-        if _scalar(array.dtype) not in kinds:
+        if _scalar(array.dtype) not in (wp.float32, wp.int32):
             raise TypeError(f"MuJoCo Warp's {name} holds {array.dtype}, not float32 or int32 values")
         shape = tuple(array.shape) + tuple(getattr(array.dtype, "_shape_", ()))
-        spec.append((name, shape, kinds[_scalar(array.dtype)]))
+        spec.append((name, shape, "int32" if _scalar(array.dtype) == wp.int32 else "float32"))
     return tuple(spec)
 
 
@@ -116,31 +119,21 @@ class _Batch:
         import warp as wp
         from mujoco.mjx.third_party import mujoco_warp as mjw
 
-        with wp.ScopedDevice(device):
-            self._make(world_set, impl_model, batch_size)
-        self.device, self.graph, self._flats = device, None, {}
+        self.world_set, self.device, self.graph, self._flats = world_set, device, None, {}
         self.mjw, self.wp = mjw, wp
-
-    def _make(self, world_set: WorldSet, impl_model, batch_size: int) -> None:
-        from mujoco.mjx.third_party import mujoco_warp as mjw
-
-        self.world_set = world_set
         self.varying = dict(world_set.varying)
-        for field in ("geom_friction", "body_mass", "body_inertia"):        # scaled per trial
+        for field in _SCALED:
             self.varying.setdefault(field, np.asarray(getattr(impl_model, field))[None])
-        self.m = mjw.put_model(impl_model, batch_sizes={f: batch_size for f in self.varying})
-        self.m.opt.warn_overflow = 0
-        self.m.opt.graph_conditional = _solver_loop_conditional()
-        self.d = mjw.make_data(impl_model, nworld=batch_size, **_warp_data_sizes(impl_model, batch_size))
+        with wp.ScopedDevice(device):
+            self.m = mjw.put_model(impl_model, batch_sizes={f: batch_size for f in self.varying})
+            self.m.opt.warn_overflow = 0
+            self.m.opt.graph_conditional = _solver_loop_conditional()
+            self.d = mjw.make_data(impl_model, nworld=batch_size, **_warp_data_sizes(impl_model, batch_size))
         self.read_spec = _read_spec(self.d)
 
     def load(self, world: np.ndarray, scale: np.ndarray, object_body: np.ndarray) -> None:
         """Set world i to scene ``world[i]`` with the scales ``scale[i]`` (friction, mass, -), at its
         initial state; on a GPU, capture the step as a CUDA graph the first time. Returns once done."""
-        with self.wp.ScopedDevice(self.device):
-            self._load(world, scale, object_body)
-
-    def _load(self, world: np.ndarray, scale: np.ndarray, object_body: np.ndarray) -> None:
         for field, values in self.varying.items():
             per_trial = np.array(values[world if len(values) > 1 else np.zeros_like(world)])   # one row: shared
             if field == "geom_friction":
@@ -152,13 +145,14 @@ class _Batch:
             target = getattr(self.m, field)
             layout = target.numpy()
             target.assign(per_trial.reshape(layout.shape).astype(layout.dtype))
-        self.mjw.reset_data(self.m, self.d)
         qpos0 = self.varying.get("qpos0", np.asarray(self.world_set.model.qpos0)[None])
-        self.d.qpos.assign(np.asarray(qpos0[world if len(qpos0) > 1 else np.zeros_like(world)], np.float32))
-        if self.graph is None and not self.device.is_cpu:
-            with self.wp.ScopedCapture(device=self.device) as capture:
-                self.mjw.step(self.m, self.d)
-            self.graph = capture.graph
+        with self.wp.ScopedDevice(self.device):
+            self.mjw.reset_data(self.m, self.d)
+            self.d.qpos.assign(np.asarray(qpos0[world if len(qpos0) > 1 else np.zeros_like(world)], np.float32))
+            if self.graph is None and not self.device.is_cpu:
+                with self.wp.ScopedCapture(device=self.device) as capture:
+                    self.mjw.step(self.m, self.d)
+                self.graph = capture.graph
         self.wp.synchronize_device(self.device)
 
     def flat(self, name: str):
@@ -199,6 +193,7 @@ class _Batch:
 _TRACES = [0]                # trial programs traced (compiled) in this process: trace_count()
 _BOUND: dict = {}            # Warp device name -> the _Batch a running trial program acts on
 _DEVICE_LOCKS: dict = {}     # Warp device name -> lock held while a batch is made, loaded or run there
+_PHYSICS_CALLS: dict = {}    # (op, written names, read (name, dtype)) -> Warp's JAX FFI callable
 
 
 def _device_lock(device) -> threading.Lock:
@@ -225,7 +220,6 @@ def _jax_device():
     if device is None:
         return jax.devices()[0]
     return jax.devices(device)[0] if isinstance(device, str) else device
-_PHYSICS_CALLS: dict = {}    # (op, written names, read (name, dtype)) -> Warp's JAX FFI callable
 
 
 def _physics_call(op: str, written: tuple, read: tuple):
@@ -238,21 +232,20 @@ def _physics_call(op: str, written: tuple, read: tuple):
 
     key = (op, written, read)
     if key not in _PHYSICS_CALLS:
-        n = len(written)
+        n, read_names = len(written), [name for name, _ in read]
 
         def physics(*arrays):
             device = str(arrays[-1].device)
             batch = _BOUND.get(device)
             if batch is None:
                 raise RuntimeError(f"a world-engine trial program ran on {device} with no batch bound there")
-            batch.apply(op, written, arrays[1:n + 1], [name for name, _ in read], arrays[n + 1:])
+            batch.apply(op, written, arrays[1:n + 1], read_names, arrays[n + 1:])
 
-        kinds = {"float32": wp.float32, "int32": wp.int32}
         positional = inspect.Parameter.POSITIONAL_OR_KEYWORD
         parameters = ([inspect.Parameter("order", positional, annotation=wp.array(dtype=wp.int32))]
                       + [inspect.Parameter(f"in_{name}", positional, annotation=wp.array(dtype=wp.float32))
                          for name in written]
-                      + [inspect.Parameter(f"out_{name}", positional, annotation=wp.array(dtype=kinds[dtype]))
+                      + [inspect.Parameter(f"out_{name}", positional, annotation=wp.array(dtype=getattr(wp, dtype)))
                          for name, dtype in read])
         physics.__signature__ = inspect.Signature(parameters)
         physics.__annotations__ = {p.name: p.annotation for p in parameters}
@@ -407,7 +400,7 @@ class _Engine:
 
         one, two = (_warp_bytes(mjw.make_data(self.impl_model, nworld=b, **_warp_data_sizes(self.impl_model, b)))
                     for b in (1, 2))
-        fields = set(self.world_set.varying) | {"geom_friction", "body_mass", "body_inertia"}
+        fields = set(self.world_set.varying) | set(_SCALED)
         per_world_fields = 4 * sum(np.asarray(getattr(self.impl_model, f)).size for f in fields)
         return two - one + per_world_fields, 2 * one - two
 
