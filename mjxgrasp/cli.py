@@ -546,8 +546,16 @@ _BENCH_OPTIONS = (
     ("--profile", "profile_dir", {"suction": "profile"}),
     ("--max-batch", "max_batch", {"scenes": "max_batch"}),
     ("--baseline-scenes", "baseline_scenes", {"scenes": "baseline_scenes"}),
+    ("--prefetch", "prefetch", {"scenes": "prefetch"}),
     ("--scene", "scene", {"render": "scene"}),
 )
+
+
+def _on_off(value: str) -> bool:
+    """An "on" / "off" option's value as a bool."""
+    if value not in ("on", "off"):
+        raise argparse.ArgumentTypeError(f"expected on or off, got {value!r}")
+    return value == "on"
 
 
 def _cmd_bench(args) -> None:
@@ -774,6 +782,9 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--baseline-scenes", type=int, default=None,
                        help="scenes: trays run one MJX call each for the baseline and the label check "
                             "(default 8; each compiles its own program)")
+    bench.add_argument("--prefetch", type=_on_off, default=None, metavar="{on,off}",
+                       help="scenes: build each next world set on a host thread while the current one steps "
+                            "(default on)")
     bench.add_argument("--quick", action="store_true", help="few repeats (a smoke run)")
     bench.add_argument("--json", help="also write the rows as JSON")
     bench.set_defaults(func=_cmd_bench)

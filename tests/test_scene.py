@@ -124,6 +124,17 @@ def test_packaged_food_is_deterministic(food):
     assert not np.allclose(other.poses[:, :2], food.poses[:, :2])
 
 
+def test_a_reordered_scene_is_the_scene_built_in_that_order(food):
+    order = np.array([2, 0, 1] + list(range(3, len(food.objects))))
+    reordered = food.reordered(order)
+    built = mg.Scene([food.objects[i] for i in order], food.support, food.poses[order], food.seed)   # checked
+    assert reordered.to_mjcf() == built.to_mjcf() and reordered.objects[0] is food.objects[2]
+    np.testing.assert_array_equal(reordered.poses, food.poses[order])
+    for bad in ([0, 0] + list(range(2, len(food.objects))), [0, 1], [[0]]):
+        with pytest.raises(ValueError, match=r"^order: expected a permutation of 0 \.\. 5, got "):
+            food.reordered(bad)
+
+
 def test_settled_scene_rests_without_interpenetration(food):
     model = food.model()
     data = mujoco.MjData(model)

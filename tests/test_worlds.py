@@ -24,7 +24,7 @@ from mjxgrasp.trials.mujoco_engine import run_trials  # noqa: E402
 from mjxgrasp.trials.worlds import WorldSet, group_by_structure, structure_key  # noqa: E402
 from mjxgrasp.trials.model import prepared_model  # noqa: E402
 from mjxgrasp.trials import mjx_engine  # noqa: E402
-from mjxgrasp.trials.worlds_engine import balanced_batch_size, run_trials_worlds  # noqa: E402
+from mjxgrasp.trials.worlds_engine import batch_plan, run_trials_worlds  # noqa: E402
 
 JAW = mg.ParallelJaw(force=20.0, pad_friction=0.3)        # 2 mu F = 12 N: 0.3 kg held, 3 kg dropped
 CONFIG = TrialConfig(shake=(), settle_time=0.01, clearance=0.01, close_time=0.5, lift_height=0.03, lift_speed=0.3,
@@ -180,25 +180,27 @@ def test_a_failed_step_leaves_no_batch_bound_and_the_next_run_whole(monkeypatch,
 
 
 @pytest.mark.parametrize("backend, cap", [("gpu", 16384), ("cpu", 32)])
-def test_batches_are_as_few_as_the_cap_allows_and_evenly_filled(monkeypatch, backend, cap):
+def test_batches_are_as_few_as_the_cap_allows_and_little_padded(monkeypatch, backend, cap):
     monkeypatch.setattr(mjx_engine.jax, "default_backend", lambda: backend)
     quantum = cap // 8
-    for n in [1, 2, 3, 7, 100, 2144, 7856, 9264, 16383, 16384, 16385, 18528, 27824, 50000, 108000, 1_000_000]:
-        size = balanced_batch_size(n)
-        batches = -(-n // size)
-        assert size <= cap and batches == -(-n // cap), (n, size)           # no more batches than full ones need
-        per = -(-n // batches)
-        assert per <= size < per + quantum, (n, size)                       # padding under an eighth of the cap
-        assert size == cap or size % quantum == 0 or size & (size - 1) == 0, (n, size)
-    assert balanced_batch_size(27824 if backend == "gpu" else 40) == (14336 if backend == "gpu" else 20)
+    for n in [1, 2, 3, 7, 100, 2144, 7856, 9264, 16383, 16384, 16385, 18528, 27824, 50000, 71952, 108000, 1_000_000]:
+        sizes = batch_plan(n)
+        assert len(sizes) == -(-n // cap) and max(sizes) <= cap, (n, sizes)     # no more batches than full ones need
+        assert n <= sum(sizes) < n + len(sizes) * quantum, (n, sizes)          # under an eighth of the cap each
+        assert all(s == cap or s % quantum == 0 or s & (s - 1) == 0 for s in sizes), (n, sizes)
+        assert len(set(sizes)) == 1 or set(sizes[:-1]) == {cap}, (n, sizes)    # equal, or full ones and a last
+        per = -(-n // len(sizes))
+        assert sum(sizes) <= len(sizes) * min(cap, per + quantum), (n, sizes)   # never more than equal batches
 
 
-def test_a_larger_cap_gives_fewer_larger_batches():
-    assert balanced_batch_size(27824, cap=32768) == 28672          # one batch, padded to an eighth of the cap
-    assert balanced_batch_size(54208, cap=32768) == 28672          # two of 28,672, not 32,768 + 21,440 padded
-    assert balanced_batch_size(5, cap=4) == 3                      # two batches of 3, not 4 + 1
+def test_the_plan_of_fewer_worlds_is_chosen():
+    assert batch_plan(27824, cap=16384) == (14336, 14336)          # equal (28,672 worlds either way)
+    assert batch_plan(71952, cap=16384) == (16384,) * 4 + (8192,)  # 73,728 worlds, not 5 x 16,384
+    assert batch_plan(27824, cap=32768) == (28672,)                # one batch, padded to an eighth of the cap
+    assert batch_plan(54208, cap=32768) == (28672, 28672)          # not 32,768 + 21,440 padded to 24,576: a tie
+    assert batch_plan(5, cap=4) == (4, 1)                          # five worlds, not two batches of 3
     with pytest.raises(ValueError, match=r"^cap: expected an integer >= 1, got 0"):
-        balanced_batch_size(10, cap=0)
+        batch_plan(10, cap=0)
 
 
 def test_cup_trials_seal_on_each_scene_s_own_geometry():
@@ -261,3 +263,115 @@ def test_trays_of_the_same_objects_in_other_orders_share_a_batch_and_keep_their_
     assert [o.names for o in outs] == [["held", "held"], ["held", "held"]]
     assert outs[0].object.tolist() == [0, 1] and outs[1].object.tolist() == [1, 0]     # box, can in each tray's order
     np.testing.assert_allclose(outs[0].final_pose[:, :2], outs[1].final_pose[:, :2] * [-1, 1], atol=2e-3)
+
+
+def test_a_plan_of_a_full_batch_and_a_smaller_last_one_keeps_every_trial(monkeypatch, scenes, worlds):
+    """Nine trials under a cap of 8 run as batches of 8 and 1 (batch_plan), each trial with its own labels."""
+    from mjxgrasp.trials import worlds_engine
+
+    sizes = []
+    run = worlds_engine._Engine.run
+    monkeypatch.setattr(worlds_engine._Engine, "run", lambda self, world, *a: sizes.append(len(world)) or
+                        run(self, world, *a))
+    first = _top_grasps(scenes[0])
+    grasps = [mg.GraspSet.concatenate([first, first, first.take([0])])] + [_top_grasps(s) for s in scenes[1:]]
+    outs = run_trials_worlds(scenes, grasps, JAW, CONFIG, max_batch_size=8)
+    assert sizes == [8, 1]
+    assert outs[0].names == worlds[0].names * 2 + worlds[0].names[:1]
+    assert [o.names for o in outs[1:]] == [o.names for o in worlds[1:]]
+
+
+@pytest.fixture(scope="module")
+def box_scene():
+    """A one-box tray of another structure than the mesh scenes (a box primitive)."""
+    return mg.Scene.from_objects([mg.Object.box((0.02, 0.02, 0.02), mass=0.1)], "table", seed=0, settle=False)
+
+
+@pytest.mark.parametrize("prefetch", [True, False])
+def test_scenes_of_several_structures_run_across_in_their_order(monkeypatch, scenes, worlds, box_scene, prefetch):
+    """run_trials_across groups the scenes, gives each its own labels in the given order, and with
+    prefetch builds the second group's world set on its builder thread while the first one steps."""
+    import threading
+
+    from mjxgrasp.trials import worlds_engine
+    from mjxgrasp.trials.worlds_runner import run_trials_across
+
+    built = {}                                   # scenes in the world set -> the thread that built it
+    of = worlds_engine.WorldSet.of
+    monkeypatch.setattr(worlds_engine.WorldSet, "of",
+                        lambda *a: built.setdefault(len(a[0]), threading.current_thread().name) and of(*a))
+    worlds_engine.forget_world_sets()
+    mixed = [scenes[0], box_scene, scenes[1], scenes[2]]
+    outs = run_trials_across(mixed, [_top_grasps(s) for s in mixed], JAW, CONFIG, prefetch=prefetch)
+    assert [o.names for o in (outs[0], outs[2], outs[3])] == [o.names for o in worlds]
+    assert outs[1].names == run_trials(box_scene, _top_grasps(box_scene), JAW, CONFIG).names
+    assert sorted(built) == [1, 3] and built[3] == threading.current_thread().name     # the first group's here
+    assert built[1].startswith("mjxgrasp-world-sets") == prefetch
+
+
+def test_bad_inputs_to_run_across_name_the_argument(scenes):
+    from mjxgrasp.trials.worlds_runner import run_trials_across
+
+    g = [_top_grasps(s) for s in scenes[:2]]
+    with pytest.raises(ValueError, match=r"^grasps: expected one GraspSet per scene \(2\), got 1"):
+        run_trials_across(scenes[:2], g[:1], JAW, CONFIG)
+    with pytest.raises(ValueError, match=r"^scales: expected None or one \(N, 3\) array per scene \(2\), got 1"):
+        run_trials_across(scenes[:2], g, JAW, CONFIG, scales=[np.ones((2, 3))])
+    with pytest.raises(ValueError, match=r"^prefetch: expected True or False, got 'yes'"):
+        run_trials_across(scenes[:2], g, JAW, CONFIG, prefetch="yes")
+    with pytest.raises(ValueError, match=r"^config: expected an mjxgrasp.trials.protocol.TrialConfig, got dict"):
+        run_trials_across(scenes[:2], g, JAW, {})
+    assert run_trials_across([], [], JAW, CONFIG) == []
+
+
+def test_a_world_set_asked_for_by_two_threads_is_built_once_and_a_failed_one_is_not_kept(monkeypatch, scenes):
+    import threading
+    import time
+
+    from mjxgrasp.trials import worlds_engine
+
+    calls = []
+    of = worlds_engine.WorldSet.of
+
+    def slow(*a):
+        calls.append(1)
+        time.sleep(0.2)                      # the second thread asks while the first builds
+        return of(*a)
+
+    worlds_engine.forget_world_sets()
+    monkeypatch.setattr(worlds_engine.WorldSet, "of", slow)
+    threads = [threading.Thread(target=worlds_engine.prepare_world_set, args=(scenes[:2], JAW, CONFIG))
+               for _ in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert len(calls) == 1 and len(worlds_engine._ENGINES) == 1
+
+    def broken(*a):
+        calls.append(1)
+        raise RuntimeError("the test's broken build")
+
+    monkeypatch.setattr(worlds_engine.WorldSet, "of", broken)
+    for _ in range(2):                       # not kept: built (and failing) again
+        with pytest.raises(RuntimeError, match="the test's broken build"):
+            worlds_engine.prepare_world_set(scenes[1:], JAW, CONFIG)
+    assert len(calls) == 3 and len(worlds_engine._ENGINES) == 1
+    worlds_engine.forget_world_sets()
+    assert worlds_engine._ENGINES == {}
+
+
+def test_grouping_and_building_a_world_set_compile_each_scene_once(monkeypatch, scenes):
+    from mjxgrasp.trials import worlds, worlds_engine
+
+    compiled = []
+    prepared = worlds.prepared_model
+    monkeypatch.setattr(worlds, "prepared_model", lambda *a: compiled.append(1) or prepared(*a))
+    worlds_engine.forget_world_sets()
+    config = CONFIG.for_gripper(JAW)
+    assert group_by_structure(scenes, JAW, config) == [[0, 1, 2]]
+    WorldSet.of(scenes, JAW, config)
+    assert len(compiled) == 3
+    worlds_engine.forget_world_sets()                 # forgotten: compiled again
+    WorldSet.of(scenes[:1], JAW, config)
+    assert len(compiled) == 4

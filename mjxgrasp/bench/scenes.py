@@ -20,10 +20,12 @@ reported apart):
 * worlds, full batch: the same trials on the world engine (one world set of one scene, one
   batch): the engine's own cost at equal work, apart from what many scenes add (padding, the
   solver iterations of diverse worlds, building the world sets);
-* worlds: :func:`mjxgrasp.trials.worlds_engine.run_trials_worlds` on every scene, the scenes
+* worlds: :func:`mjxgrasp.trials.worlds_runner.run_trials_across` on every scene: the scenes
   grouped by structure (:func:`mjxgrasp.trials.worlds.group_by_structure`), each group's trials
-  in shared batches of at most ``max_batch`` trials: the first call (compiling) and the second,
-  timed;
+  in shared batches of at most ``max_batch`` trials, the next group's world set built while one
+  steps (``prefetch``): the first call (compiling) and the second, timed. Each call starts with
+  no world set or scene model kept (:func:`~mjxgrasp.trials.worlds_engine.forget_world_sets`), so
+  both count grouping and building the world sets, as a job's call on new scenes does;
 * labels: the world engine's against the per-scene runs' on the baseline scenes (the same
   trials), as the fraction of equal labels and reasons; and each engine's second call against
   its first (``repeat``): MuJoCo Warp's run-to-run repeatability, what the agreement is held to.
@@ -116,7 +118,7 @@ def _full_batch(grasps, scales, size: int):
 
 
 def run(batch_sizes: Sequence[int] | None = None, quick: bool = False, baseline_scenes: int = 8,
-        max_batch: int | None = None, out: Callable[[str], object] | None = print) -> list[dict]:
+        max_batch: int | None = None, prefetch: bool = True, out: Callable[[str], object] | None = print) -> list[dict]:
     """Benchmark trials across scenes; prints a table through ``out`` and returns its rows.
 
     Args:
@@ -125,6 +127,8 @@ def run(batch_sizes: Sequence[int] | None = None, quick: bool = False, baseline_
       baseline_scenes: scenes run one call each for the baseline and the label check (at most N).
       max_batch: the world engine's largest device batch (``run_trials_worlds(max_batch_size=)``;
         default its own, 16,384 on a GPU).
+      prefetch: the world engine builds each next world set while the current one steps
+        (``run_trials_across(prefetch=)``).
       out: a ``print``-like function, or None for silence.
 
     Returns:
@@ -141,7 +145,8 @@ def run(batch_sizes: Sequence[int] | None = None, quick: bool = False, baseline_
     from ..trials.protocol import SUCTION_CONFIG
     from ..trials.worlds import group_by_structure
     from .rollout import _small_config
-    from ..trials.worlds_engine import run_trials_worlds
+    from ..trials.worlds_engine import forget_world_sets, run_trials_worlds
+    from ..trials.worlds_runner import run_trials_across
     import mjxgrasp as mg
 
     say = out if out is not None else (lambda *_: None)
@@ -216,20 +221,16 @@ def run(batch_sizes: Sequence[int] | None = None, quick: bool = False, baseline_
         groups = group_by_structure(scenes, cup, config)
 
         def worlds():
-            out = [None] * n
-            for group in groups:
-                for i, o in zip(group, run_trials_worlds([scenes[i] for i in group], [grasps[i] for i in group], cup,
-                                                         config, scales=[scales[i] for i in group],
-                                                         max_batch_size=max_batch)):
-                    out[i] = o
-            return out
+            forget_world_sets()                   # each call builds its world sets, as a job does
+            return run_trials_across(scenes, grasps, cup, config, scales=scales, max_batch_size=max_batch,
+                                     prefetch=prefetch)
 
         first, sec, outs, earlier = timed(worlds)
         same, compared = _agreement(outs[:k], per_scene)
         repeat = _agreement(earlier, outs)
         rows.append(row("worlds", n, trials, sec, first, base_rate, full_rate, groups=len(groups),
                         agreement=same / compared, repeat=repeat[0] / repeat[1],
-                        note=f"{len(groups)} structure groups; labels as per scene on {same}/{compared}; second "
+                        note=f"{len(groups)} structure groups (world sets built {'ahead' if prefetch else 'in turn'}); labels as per scene on {same}/{compared}; second "
                              f"call's labels as the first's on {repeat[0]}/{repeat[1]}"))
         say(f"  {n} scenes: worlds {rows[-1]['trials_per_s']:.1f} trials/s (first call {first:.1f} s) "
             f"({100 * rows[-1]['share_of_full']:.0f}% of the full batch), labels as per scene on {same}/{compared}")

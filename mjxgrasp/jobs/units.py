@@ -159,15 +159,15 @@ def label_unit(prepared: Prepared, config: JobConfig, *, backend: str | None = N
 def label_units(prepared: list, config: JobConfig) -> list[UnitResult]:
     """Label several prepared units together on the world engine (MuJoCo Warp,
     :mod:`mjxgrasp.trials.worlds_engine`): the units of one gripper whose scenes have one structure
-    share device batches. Each unit's trials are :func:`label_unit`'s (its candidates and
+    share device batches (:func:`mjxgrasp.trials.worlds_runner.run_trials_across`: each next structure's
+    world set is built while one steps). Each unit's trials are :func:`label_unit`'s (its candidates and
     ``config.perturb`` copies drawn with the seed ``config.seed`` plus its index, the config's trial),
     so its labels are the ones :func:`label_unit` gives on MJX with MuJoCo Warp, up to MuJoCo Warp's
     run-to-run repeatability; nothing is recorded step by step (a unit to record goes through
-    :func:`label_unit`). A unit's ``rollouts`` seconds are its share (by trials) of its group's."""
+    :func:`label_unit`). A unit's ``rollouts`` seconds are its share (by trials) of its gripper's run."""
     import mjxgrasp as mg
     from ..trials.evaluate import nominal_outcomes, with_copies
-    from ..trials.worlds import group_by_structure
-    from ..trials.worlds_engine import run_trials_worlds
+    from ..trials.worlds_runner import run_trials_across
 
     trial = config.trial_config()
     perturb = mg.Perturbation(n=config.perturb) if config.perturb else None
@@ -181,17 +181,15 @@ def label_units(prepared: list, config: JobConfig) -> list[UnitResult]:
             by_gripper.setdefault(p.unit.gripper, []).append(p)
     for members in by_gripper.values():
         gripper = members[0].gripper
-        for group in group_by_structure([p.scene for p in members], gripper, trial.for_gripper(gripper)):
-            units = [members[i] for i in group]
-            trials = [with_copies(p.grasps, perturb, config.seed + p.unit.index) for p in units]
-            t0 = time.perf_counter()
-            outs = run_trials_worlds([p.scene for p in units], [t[0] for t in trials], gripper, trial,
-                                     scales=None if perturb is None else [t[1] for t in trials])
-            seconds = time.perf_counter() - t0
-            total = sum(len(t[0]) for t in trials)
-            for p, (batch, _), out in zip(units, trials, outs):
-                results[p.unit.index] = UnitResult(p.unit, p.scene, p.grasps, nominal_outcomes(out, p.grasps, perturb),
-                                                   {**p.stages, "rollouts": seconds * len(batch) / total})
+        trials = [with_copies(p.grasps, perturb, config.seed + p.unit.index) for p in members]
+        t0 = time.perf_counter()
+        outs = run_trials_across([p.scene for p in members], [t[0] for t in trials], gripper, trial,
+                                 scales=None if perturb is None else [t[1] for t in trials])
+        seconds = time.perf_counter() - t0
+        total = sum(len(t[0]) for t in trials)
+        for p, (batch, _), out in zip(members, trials, outs):
+            results[p.unit.index] = UnitResult(p.unit, p.scene, p.grasps, nominal_outcomes(out, p.grasps, perturb),
+                                               {**p.stages, "rollouts": seconds * len(batch) / total})
     return [results[p.unit.index] for p in prepared]
 
 

@@ -11,7 +11,7 @@ from ..outcomes import INVALID, NO_CONTACT
 from ..world.scene import Scene
 from .protocol import TrialConfig
 
-__all__ = ["check_batch_size", "check_scales", "check_trial_args", "checked_inputs", "unsimulated"]
+__all__ = ["check_batch_size", "check_scales", "check_trial_args", "checked_inputs", "trial_config", "unsimulated"]
 
 
 def check_trial_args(scene, grasps, config, object_index) -> None:
@@ -49,13 +49,21 @@ def check_batch_size(batch_size) -> None:
         fail("batch_size", "None or a positive integer", repr(batch_size))
 
 
+def trial_config(gripper, config) -> TrialConfig:
+    """The trial of ``config`` (default ``TrialConfig()``) for ``gripper`` (its default shake and
+    press filled in), both checked (ValueError naming the argument)."""
+    check_gripper(gripper)
+    config = TrialConfig() if config is None else config
+    if not isinstance(config, TrialConfig):
+        fail("config", "an mjxgrasp.trials.protocol.TrialConfig", type(config).__name__)
+    return config.for_gripper(gripper)
+
+
 def checked_inputs(scene, grasps, gripper, config, object_index, scales):
     """The argument checks and defaults every engine's ``run_trials`` shares: returns
-    ``(config, scales)`` with the gripper's default trial and (N, 3) scales filled in."""
-    check_gripper(gripper)
-    config = TrialConfig() if config is None else config           # the gripper's default trial, below
+    ``(config, scales)`` with the gripper's default trial (:func:`trial_config`) and (N, 3) scales filled in."""
+    config = trial_config(gripper, config)
     check_trial_args(scene, grasps, config, object_index)
-    config = config.for_gripper(gripper)
     return config, check_scales(scales, len(grasps))
 
 

@@ -34,6 +34,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import hashlib
+import threading
 import xml.etree.ElementTree as ET
 from functools import lru_cache
 
@@ -44,7 +45,7 @@ from ..world.scene import Scene
 from .model import GRIPPER_NAME, TrialLayout, merged_document, prepare, prepared_model
 from .protocol import TrialConfig
 
-__all__ = ["WorldSet", "batchable_fields", "canonical", "group_by_structure", "structure_key"]
+__all__ = ["WorldSet", "batchable_fields", "canonical", "checked_scenes", "forget_trial_models", "group_by_structure", "structure_key"]
 
 #: Compiled-model arrays that MuJoCo Warp's step does not read, left out of the structure test.
 _UNREAD = ("name_", "names", "bvh_", "mesh_", "oct_", "text_", "paths")
@@ -100,7 +101,36 @@ def canonical(scene: Scene) -> tuple[Scene, np.ndarray]:
     order = np.array(sorted(range(len(scene.objects)), key=lambda i: _object_kind(scene.objects[i])), np.int64)
     if np.array_equal(order, np.arange(len(order))):
         return scene, order
-    return Scene([scene.objects[i] for i in order], scene.support, scene.poses[order], scene.seed), order
+    return scene.reordered(order), order
+
+
+#: Scenes whose compiled trial models :func:`_trial_model` keeps (about 0.1 MB each for a tray of six).
+TRIAL_MODELS_KEPT = 1024
+_TRIAL_MODELS: dict = {}    # (scene MJCF, gripper, config) -> (prepared model, names, structure key)
+_TRIAL_MODELS_LOCK = threading.Lock()
+
+
+def _trial_model(scene: Scene, gripper, config: TrialConfig) -> tuple:
+    """(prepared trial model, names, :func:`structure_key`) of a scene, compiled once for the last
+    :data:`TRIAL_MODELS_KEPT` scenes: grouping a job's scenes and building their world sets
+    compile each scene once. The model is shared: read it, never change it. Thread-safe."""
+    key = (scene.to_mjcf(), gripper, config)
+    with _TRIAL_MODELS_LOCK:
+        kept = _TRIAL_MODELS.get(key)
+    if kept is None:
+        model, names = prepared_model(scene, gripper, config)
+        kept = (model, names, structure_key(model))
+        with _TRIAL_MODELS_LOCK:
+            while len(_TRIAL_MODELS) >= TRIAL_MODELS_KEPT:
+                _TRIAL_MODELS.pop(next(iter(_TRIAL_MODELS)))
+            _TRIAL_MODELS[key] = kept
+    return kept
+
+
+def forget_trial_models() -> None:
+    """Drop the scene trial models :func:`_trial_model` keeps."""
+    with _TRIAL_MODELS_LOCK:
+        _TRIAL_MODELS.clear()
 
 
 def group_by_structure(scenes, gripper, config: TrialConfig) -> list[list[int]]:
@@ -109,8 +139,17 @@ def group_by_structure(scenes, gripper, config: TrialConfig) -> list[list[int]]:
     the groups in the order of their first scene."""
     groups: dict[str, list[int]] = {}
     for i, scene in enumerate(scenes):
-        groups.setdefault(structure_key(prepared_model(canonical(scene)[0], gripper, config)[0]), []).append(i)
+        groups.setdefault(_trial_model(canonical(scene)[0], gripper, config)[2], []).append(i)
     return list(groups.values())
+
+
+def checked_scenes(scenes) -> tuple:
+    """``scenes`` as a tuple, checked to be a non-empty sequence of :class:`mjxgrasp.Scene` (ValueError naming it)."""
+    scenes = tuple(scenes)
+    if not scenes or not all(isinstance(s, Scene) for s in scenes):
+        fail("scenes", "a non-empty sequence of mjxgrasp.Scene",
+             repr([type(s).__name__ for s in scenes]) if scenes else "none")
+    return scenes
 
 
 def _mesh_key(element: ET.Element) -> str:
@@ -149,12 +188,9 @@ class WorldSet:
         """The world set of ``scenes`` (a non-empty sequence of :class:`mjxgrasp.Scene` of one structure)."""
         import mujoco
 
-        scenes = tuple(scenes)
-        if not scenes or not all(isinstance(s, Scene) for s in scenes):
-            fail("scenes", "a non-empty sequence of mjxgrasp.Scene",
-                 repr([type(s).__name__ for s in scenes]) if scenes else "none")
-        models = [prepared_model(s, gripper, config) for s in scenes]
-        keys = [structure_key(m) for m, _ in models]
+        scenes = checked_scenes(scenes)
+        compiled = [_trial_model(s, gripper, config) for s in scenes]
+        models, keys = [(m, names) for m, names, _ in compiled], [k for _, _, k in compiled]
         other = next((i for i, k in enumerate(keys) if k != keys[0]), None)
         if other is not None:
             fail("scenes", "scenes whose trial models have one structure (trials.worlds.group_by_structure splits "

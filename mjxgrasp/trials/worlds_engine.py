@@ -33,6 +33,7 @@ touches, the engines' default).
 
 from __future__ import annotations
 
+import concurrent.futures
 import contextlib
 import copy
 import dataclasses
@@ -51,15 +52,15 @@ from ..devices import device_memory
 from ..kernels.precision import full_precision
 from ..outcomes import Outcomes
 from ..progress import progress
-from .inputs import check_batch_size, checked_inputs, unsimulated
+from .inputs import check_batch_size, checked_inputs, trial_config, unsimulated
 from .mjx_engine import (LS_ITERATIONS, SOLVERS, _configure_warp, _sleeps, _solver_loop_conditional, _warp_data_sizes,
                          default_batch_size, joined, padded, warn_dropped)
 from .mjx_steps import BatchSteps
 from .model import lift_directions
 from .rules import Schedule, gripper_rules, outcome_fields
-from .worlds import WorldSet, canonical, structure_key
+from .worlds import WorldSet, canonical, checked_scenes, forget_trial_models, structure_key
 
-__all__ = ["balanced_batch_size", "run_trials_worlds", "trace_count"]
+__all__ = ["batch_plan", "forget_world_sets", "prepare_world_set", "run_trials_worlds", "trace_count"]
 
 #: Data fields the per-step functions read (MJX names: ``_impl`` ones are MuJoCo Warp's nested
 #: fields joined by ``__``).
@@ -362,7 +363,7 @@ def _bounded(store: dict, key, make, size: int = 4):
 
 
 _FUNCTIONS: dict = {}     # (structure, gripper, config) -> (schedule, rules, _StepFunctions)
-_ENGINES: dict = {}       # (scene MJCFs, gripper, config) -> _Engine
+_ENGINES: dict = {}       # (scene MJCFs, gripper, config) -> Future of an _Engine
 
 
 class _Engine:
@@ -389,7 +390,7 @@ class _Engine:
         self.schedule, self.rules, self.functions = _bounded(_FUNCTIONS, (structure_key(model), gripper, config),
                                                              functions, size=8)
         self.geometry = _stacked_geometry(world_set) if self.layout.suction else None
-        self._batches = {}
+        self._batches, self._geometry_on = {}, {}
 
     @functools.cached_property
     def world_bytes(self) -> tuple[int, int]:
@@ -433,7 +434,9 @@ class _Engine:
         inputs = jax.device_put([np.asarray(a, np.float32) for a in (
             position, rotation, self.functions.steps.max_pull(scale), lift_dir)] + [np.asarray(world, np.int32)],
             jax_device)
-        geometry = jax.device_put(self.geometry, jax_device)
+        if str(jax_device) not in self._geometry_on:
+            self._geometry_on[str(jax_device)] = jax.device_put(self.geometry, jax_device)
+        geometry = self._geometry_on[str(jax_device)]
         with _device_lock(device):
             batch = self.batch(len(world), device)
             batch.load(world, scale, self.layout.object_body)
@@ -458,7 +461,7 @@ def _rounded_up(n: int, parts: int) -> int:
 
 
 def _stacked_geometry(world_set: WorldSet):
-    """The scenes' render geometry for the cup's seal rays, one scene per leading index (W', ...):
+    """The scenes' render geometry for the cup's seal rays (NumPy, on the host), one scene per leading index (W', ...):
     mesh triangle lists padded to a quarter-octave size above the longest (padding triangles not
     valid), and the scenes to the next power of two (copies of the first, never indexed), so that
     world sets of one structure share a few shapes of the trial program (:class:`_StepFunctions`)."""
@@ -473,25 +476,35 @@ def _stacked_geometry(world_set: WorldSet):
                 t_max = _rounded_up(max(v.shape[1] for v in values), 4)
                 values = [np.concatenate([v, np.zeros((v.shape[0], t_max - v.shape[1]) + v.shape[2:], v.dtype)], 1)
                           for v in values]
-            arrays[kind][key] = jnp.asarray(np.stack(values))
-    return arrays, jnp.asarray(np.stack([g.geom_object for g in per_world]))
+            arrays[kind][key] = np.stack(values)
+    return arrays, np.stack([g.geom_object for g in per_world])
 
 
-def balanced_batch_size(n: int, cap: int | None = None) -> int:
-    """Trials per device batch for ``n`` trials of one world set: the fewest batches of at most
+def batch_plan(n: int, cap: int | None = None) -> tuple[int, ...]:
+    """The device batches' sizes for ``n`` trials of one world set: the fewest batches of at most
     ``cap`` trials (default :func:`~mjxgrasp.trials.mjx_engine.default_batch_size`'s cap on
-    ``"warp"``: 16,384 on a GPU), of equal size rounded up to the smaller of the next power of two
-    and the next multiple of an eighth of the cap (a few distinct sizes, each compiled once).
+    ``"warp"``: 16,384 on a GPU), each size rounded up to the smaller of the next power of two and
+    the next multiple of an eighth of the cap (a few distinct sizes, each compiled once): of the
+    two plans "equal batches" and "full batches and one smaller last batch", the one that
+    simulates fewer worlds (equal batches where both do).
 
-    A world set's trials rarely fill whole batches, and a padded trial costs about what a real
-    one does (on an H100 a step took about 1.4 ms plus 0.37 us per world, BENCHMARKS.md): 27,824
-    trials run as two batches of 14,336, not of 16,384 (the second one 11,440 trials and padding:
-    12% fewer simulated worlds), 18,528 as two of 10,240, not of 16,384 (38% fewer).
+    A padded trial costs about what a real one does, and a step's cost is about a fixed part per
+    batch plus a part per world (on an H100 1.4 ms plus 0.37 us per world, BENCHMARKS.md), so at
+    one number of batches the fewer worlds the better: 27,824 trials run as two batches of 14,336
+    (not 16,384 and 11,440 trials padded to 16,384), 71,952 as four of 16,384 and one of 8,192
+    (73,728 worlds; five equal batches would be five of 16,384: 81,920).
     """
     cap = default_batch_size(1 << 30, "warp") if cap is None else int_at_least("cap", cap, 1)
-    per = -(-n // -(-max(n, 1) // cap))
+    n = max(int(n), 1)
+    batches = -(-n // cap)
     quantum = max(1, cap // 8)
-    return int(min(cap, 1 << max(0, int(np.ceil(np.log2(per)))), -(-per // quantum) * quantum))
+
+    def rounded(k: int) -> int:
+        return int(min(cap, 1 << max(0, int(np.ceil(np.log2(k)))), -(-k // quantum) * quantum))
+
+    equal = (rounded(-(-n // batches)),) * batches
+    last = (cap,) * (batches - 1) + (rounded(n - (batches - 1) * cap),)
+    return last if sum(last) < sum(equal) else equal
 
 
 def run_trials_worlds(scenes, grasps, gripper, config=None, *, scales=None, batch_size: int | None = None,
@@ -507,9 +520,9 @@ def run_trials_worlds(scenes, grasps, gripper, config=None, *, scales=None, batc
       gripper: a :class:`mjxgrasp.ParallelJaw` or :class:`mjxgrasp.SuctionCup`.
       config: the trial; default as the other engines'.
       scales: None or W (N_w, 3) arrays of per-trial factors on friction, object mass and vacuum.
-      batch_size: trials per device batch (the last one padded); default
-        :func:`balanced_batch_size` of all the trials.
-      max_batch_size: the largest batch :func:`balanced_batch_size` may choose (default the
+      batch_size: trials per device batch (the last one padded); default the batches of
+        :func:`batch_plan` for all the trials.
+      max_batch_size: the largest batch :func:`batch_plan` may choose (default the
         MuJoCo Warp cap of :func:`~mjxgrasp.trials.mjx_engine.default_batch_size`; not used where
         ``batch_size`` is given). Larger batches amortise the per-step fixed cost and need room on
         the device beside JAX's pool: a new batch that could not fit there at all is refused
@@ -542,15 +555,17 @@ def run_trials_worlds(scenes, grasps, gripper, config=None, *, scales=None, batc
         (g.position[r], g.rotation[r], s[r], lift_directions(config, g.rotation[r]))
         for g, r, (_, s) in zip(grasps, rows, checked)))]
     engine = _engine(tuple(scenes), gripper, config)
-    bs = int(batch_size or balanced_batch_size(n, max_batch_size))
-    engine.check_memory(bs, _warp_device(_jax_device()), "batch_size" if batch_size else "max_batch_size")
-    parts = []
+    sizes = (int(batch_size),) * -(-n // batch_size) if batch_size else batch_plan(n, max_batch_size)
+    for size in sorted(set(sizes)):
+        engine.check_memory(size, _warp_device(_jax_device()), "batch_size" if batch_size else "max_batch_size")
+    parts, start = [], 0
     with progress(n, "trials") as bar:
-        for start in range(0, n, bs):
-            chunk = [world[start:start + bs]] + [a[start:start + bs] for a in inputs]
+        for size in sizes:
+            chunk = [world[start:start + size]] + [a[start:start + size] for a in inputs]
             k = len(chunk[0])
-            parts.append((*engine.run(*padded(chunk, bs)), k))
+            parts.append((*engine.run(*padded(chunk, size)), k))
             bar.update(k)
+            start += size
     state, rise, overflow = joined(parts)
     warn_dropped(overflow)
     fields = outcome_fields(engine.schedule, engine.rules, state, rise)
@@ -564,8 +579,48 @@ def run_trials_worlds(scenes, grasps, gripper, config=None, *, scales=None, batc
     return [Outcomes(**o, engine="mjx-warp-worlds") for o in outs]
 
 
+_ENGINES_LOCK = threading.Lock()
+
+
+def prepare_world_set(scenes, gripper, config=None) -> None:
+    """Build the world set of ``scenes`` (one structure, in their canonical object order) and its
+    engine on the host ahead of :func:`run_trials_worlds` on the same scenes, gripper and config,
+    which then starts stepping at once: a job's next world set can be built on another thread
+    while the device steps the current one (:func:`mjxgrasp.trials.worlds_runner.run_trials_across`).
+    Nothing is allocated on a device; the engine cache (:func:`_engine`) keeps the last two."""
+    config = trial_config(gripper, config)
+    _engine(tuple(canonical(s)[0] for s in checked_scenes(scenes)), gripper, config)
+
+
+def forget_world_sets() -> None:
+    """Drop the kept engines (their device batches are freed once no run holds them) and the kept
+    scene trial models (:func:`mjxgrasp.trials.worlds._trial_model`): the next run builds its
+    world sets from scratch, as a job does for scenes it has not seen. The compiled trial
+    programs and MuJoCo Warp's kernels stay."""
+    with _ENGINES_LOCK:
+        _ENGINES.clear()
+    forget_trial_models()
+
+
 def _engine(scenes: tuple, gripper, config) -> _Engine:
     """The engine of a world set, kept for the last two (scene MJCFs, gripper, config): each holds its
-    batches' model and data on the device."""
-    return _bounded(_ENGINES, (tuple(s.to_mjcf() for s in scenes), gripper, config),
-                    lambda: _Engine(WorldSet.of(scenes, gripper, config), gripper, config), size=2)
+    batches' model and data on the device. Thread-safe: an engine being built by one thread is
+    waited for by another that asks for it (built once); one that failed to build is not kept."""
+    key = (tuple(s.to_mjcf() for s in scenes), gripper, config)
+    with _ENGINES_LOCK:
+        entry, building = _ENGINES.get(key), False
+        if entry is None:
+            while len(_ENGINES) >= 2:
+                _ENGINES.pop(next(iter(_ENGINES)))
+            entry = _ENGINES[key] = concurrent.futures.Future()
+            building = True
+    if building:
+        try:
+            entry.set_result(_Engine(WorldSet.of(scenes, gripper, config), gripper, config))
+        except BaseException as error:
+            with _ENGINES_LOCK:
+                if _ENGINES.get(key) is entry:
+                    del _ENGINES[key]
+            entry.set_exception(error)
+            raise
+    return entry.result()

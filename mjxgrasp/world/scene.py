@@ -342,6 +342,19 @@ class Scene:
         poses[:, 3:] /= np.linalg.norm(poses[:, 3:], axis=1, keepdims=True)
         return Scene(self.objects, self.support, poses, self.seed)
 
+    def reordered(self, order) -> "Scene":
+        """The same scene with its objects in ``order`` (a permutation of 0 .. n-1: object k of
+        the result is this scene's object ``order[k]``, at its pose). The state is this scene's,
+        so it is not checked again (no interpenetration test, no compile)."""
+        order = np.asarray(order)
+        if order.shape != (len(self.objects),) or not np.array_equal(np.sort(order), np.arange(len(self.objects))):
+            fail("order", f"a permutation of 0 .. {len(self.objects) - 1}", repr(order.tolist()))
+        scene = object.__new__(Scene)
+        for name, value in (("objects", tuple(self.objects[i] for i in order)), ("support", self.support),
+                            ("poses", self.poses[order]), ("seed", self.seed)):
+            object.__setattr__(scene, name, value)
+        return scene
+
     # ---- models -------------------------------------------------------------------------
     @cached_property
     def _collision_model(self):

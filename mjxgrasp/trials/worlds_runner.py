@@ -1,0 +1,61 @@
+"""Trials of many scenes of any structures on the world engine, the next world set built ahead.
+
+:func:`run_trials_across` is what a labelling job does with a list of scenes: it groups them by
+structure (:func:`mjxgrasp.trials.worlds.group_by_structure`), and runs each group's trials in
+shared MuJoCo Warp batches (:func:`mjxgrasp.trials.worlds_engine.run_trials_worlds`). Building a
+group's world set is host work (every scene's trial model, the shared model with all their
+meshes, the per-world fields: about 10 ms a scene); with ``prefetch`` a host thread builds the
+next group's (:func:`~mjxgrasp.trials.worlds_engine.prepare_world_set`) while the device steps
+the current one, so the device waits for it only where a group steps in less time than the next
+takes to build. The labels are the same either way: the world set is the same.
+"""
+
+from __future__ import annotations
+
+from concurrent.futures import ThreadPoolExecutor
+
+from .._checks import fail
+from .inputs import trial_config
+from .worlds import group_by_structure
+from .worlds_engine import prepare_world_set, run_trials_worlds
+
+__all__ = ["run_trials_across"]
+
+
+def run_trials_across(scenes, grasps, gripper, config=None, *, scales=None, max_batch_size: int | None = None,
+                      prefetch: bool = True):
+    """Run the trials of scenes of any structures on the world engine (module docstring).
+
+    Args:
+      scenes: W :class:`mjxgrasp.Scene`, any structures (grouped here).
+      grasps: W :class:`mjxgrasp.GraspSet`, scene w's grasps (world frame).
+      gripper: a :class:`mjxgrasp.ParallelJaw` or :class:`mjxgrasp.SuctionCup`.
+      config: the trial (default as the other engines').
+      scales: None or W (N_w, 3) arrays of per-trial factors on friction, object mass and vacuum.
+      max_batch_size: each group's largest device batch (``run_trials_worlds``'s).
+      prefetch: build each next group's world set on a host thread while the current one steps
+        (False: one after the other, on the calling thread).
+
+    Returns:
+      W :class:`~mjxgrasp.outcomes.Outcomes` in the order of ``scenes``, engine ``"mjx-warp-worlds"``.
+    """
+    scenes, grasps = list(scenes), list(grasps)
+    if len(grasps) != len(scenes):
+        fail("grasps", f"one GraspSet per scene ({len(scenes)})", f"{len(grasps)}")
+    if scales is not None and len(scales) != len(scenes):
+        fail("scales", f"None or one (N, 3) array per scene ({len(scenes)})", f"{len(scales)}")
+    if not isinstance(prefetch, bool):
+        fail("prefetch", "True or False", repr(prefetch))
+    config = trial_config(gripper, config)
+    groups = group_by_structure(scenes, gripper, config) if scenes else []
+    outs = [None] * len(scenes)
+    with ThreadPoolExecutor(1, thread_name_prefix="mjxgrasp-world-sets") as builder:
+        for g, group in enumerate(groups):
+            if prefetch and g + 1 < len(groups):
+                builder.submit(prepare_world_set, [scenes[i] for i in groups[g + 1]], gripper, config)
+            results = run_trials_worlds([scenes[i] for i in group], [grasps[i] for i in group], gripper, config,
+                                        scales=None if scales is None else [scales[i] for i in group],
+                                        max_batch_size=max_batch_size)
+            for i, out in zip(group, results):
+                outs[i] = out
+    return outs
