@@ -306,7 +306,11 @@ def test_units_in_shared_world_batches_give_the_per_unit_rows(tmp_path):
     """Two units whose scenes have one structure (a block drawn from a one-file folder) labelled
     together on the world engine give the rows of one unit at a time on MJX (MuJoCo Warp)."""
     pytest.importorskip("warp")
+    import threading
+
     import trimesh
+
+    from mjxgrasp.trials import worlds
 
     folder = tmp_path / "meshes"
     folder.mkdir()
@@ -318,7 +322,14 @@ def test_units_in_shared_world_batches_give_the_per_unit_rows(tmp_path):
               "trial": {"settle_time": 0.01, "clearance": 0.01, "close_time": 0.5, "lift_height": 0.03,
                         "lift_speed": 0.3, "hold_time": 0.05}}
     one = label(config, tmp_path / "one", backend="mjx")
-    shared = label(config, tmp_path / "shared", backend="mjx", scenes_per_batch=2)
+    compiled = []                                       # the threads that compiled a scene's trial model for it
+    prepared = worlds.prepared_model
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(worlds, "prepared_model", lambda *a: compiled.append(threading.current_thread().name)
+                      or prepared(*a))
+        worlds.forget_trial_models()
+        shared = label(config, tmp_path / "shared", backend="mjx", scenes_per_batch=2)
+    assert len(compiled) == 2 and all(name.startswith("mjxgrasp-prepare-") for name in compiled)
     columns = ["unit", "rank", "label", "reason", "robustness", "copies_held"]
     assert shared.table().select(columns).equals(one.table().select(columns))
     np.testing.assert_allclose(shared.table()["final_z"].to_numpy(), one.table()["final_z"].to_numpy(), atol=1e-4)

@@ -367,11 +367,13 @@ def test_grouping_and_building_a_world_set_compile_each_scene_once(monkeypatch, 
     compiled = []
     prepared = worlds.prepared_model
     monkeypatch.setattr(worlds, "prepared_model", lambda *a: compiled.append(1) or prepared(*a))
-    worlds_engine.forget_world_sets()
+    worlds.forget_trial_models()
     config = CONFIG.for_gripper(JAW)
     assert group_by_structure(scenes, JAW, config) == [[0, 1, 2]]
     WorldSet.of(scenes, JAW, config)
+    worlds_engine.forget_world_sets()                 # the engines only: the models stay
+    WorldSet.of(scenes[1:], JAW, config)
     assert len(compiled) == 3
-    worlds_engine.forget_world_sets()                 # forgotten: compiled again
+    worlds.forget_trial_models()                      # forgotten: compiled again
     WorldSet.of(scenes[:1], JAW, config)
     assert len(compiled) == 4

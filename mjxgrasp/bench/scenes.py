@@ -6,8 +6,9 @@ seeds 0 .. N-1), each with the suction heuristic's :data:`CANDIDATES` best candi
 overhead camera (no depth noise, computed on JAX's default device, as a labelling job's
 preparing thread does) and :data:`COPIES` robustness copies of each
 (:class:`mjxgrasp.Perturbation` defaults, seed 0), in the default suction trial: a labelling
-job's work. Measured, rollouts only (the scenes and candidates are made before, their seconds
-reported apart):
+job's work. Measured, rollouts only: the scenes and candidates are made before, and each
+scene's trial model compiled and its structure found (:func:`mjxgrasp.trials.worlds.scene_structure`,
+what a labelling job's preparing thread does for the world engine), their seconds reported apart:
 
 * per scene: :func:`mjxgrasp.trials.mjx_engine.run_trials_mjx` on MuJoCo Warp, one call per
   scene as a labelling job's unit makes it, on the first ``baseline_scenes`` scenes (second
@@ -24,8 +25,8 @@ reported apart):
   grouped by structure (:func:`mjxgrasp.trials.worlds.group_by_structure`), each group's trials
   in shared batches of at most ``max_batch`` trials, the next group's world set built while one
   steps (``prefetch``): the first call (compiling) and the second, timed. Each call starts with
-  no world set or scene model kept (:func:`~mjxgrasp.trials.worlds_engine.forget_world_sets`), so
-  both count grouping and building the world sets, as a job's call on new scenes does;
+  no world set kept (:func:`~mjxgrasp.trials.worlds_engine.forget_world_sets`), so both count
+  grouping the scenes and building their world sets, as a job's call on new scenes does;
 * labels: the world engine's against the per-scene runs' on the baseline scenes (the same
   trials), as the fraction of equal labels and reasons; and each engine's second call against
   its first (``repeat``): MuJoCo Warp's run-to-run repeatability, what the agreement is held to.
@@ -135,7 +136,8 @@ def run(batch_sizes: Sequence[int] | None = None, quick: bool = False, baseline_
       One dict per row: ``engine`` ("per scene" / "full batch" / "worlds, full batch" / "worlds"),
       ``device``, ``scenes``, ``trials``, ``seconds``, ``trials_per_s``, ``ratio`` (to the per-scene
       rate), ``share_of_full`` (to the full batch's rate), ``first_call_s``, ``groups`` (worlds:
-      structure groups), ``agreement`` (worlds: fraction of labels and reasons as the per-scene
+      structure groups), ``structures_s`` (worlds only: seconds of compiling the scenes' trial
+      models and grouping them, before the timed calls), ``agreement`` (worlds: fraction of labels and reasons as the per-scene
       runs' on the baseline scenes; worlds, full batch: as the full batch's; 1.0 for the two
       references), ``repeat`` (per scene and worlds: fraction of the second call's labels and
       reasons as the first call's, MuJoCo Warp's run-to-run repeatability; None for the two full
@@ -145,6 +147,7 @@ def run(batch_sizes: Sequence[int] | None = None, quick: bool = False, baseline_
     from ..trials.protocol import SUCTION_CONFIG
     from ..trials.worlds import group_by_structure
     from .rollout import _small_config
+    from ..trials.inputs import trial_config
     from ..trials.worlds_engine import forget_world_sets, run_trials_worlds
     from ..trials.worlds_runner import run_trials_across
     import mjxgrasp as mg
@@ -185,8 +188,12 @@ def run(batch_sizes: Sequence[int] | None = None, quick: bool = False, baseline_
         t0 = time.perf_counter()
         scenes, grasps, scales = scene_trials(n, candidates, copies, objects)
         made = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        groups = group_by_structure(scenes, cup, trial_config(cup, config))   # compiles each scene's trial model
+        structured = time.perf_counter() - t0
         trials = sum(len(g) for g in grasps)
-        say(f"  {n} scenes, {trials} trials made in {made:.1f} s")
+        say(f"  {n} scenes, {trials} trials made in {made:.1f} s; their trial models compiled and grouped in "
+            f"{structured:.1f} s")
         k = min(baseline_scenes, n)
         per_scene, per_scene_first, t_first, t_run = [], [], 0.0, 0.0
         for s, g, f in zip(scenes[:k], grasps[:k], scales[:k]):
@@ -218,7 +225,6 @@ def run(batch_sizes: Sequence[int] | None = None, quick: bool = False, baseline_
                         note=f"the full batch's trials on the world engine: its own cost at equal work; labels as "
                              f"the full batch's on {same}/{compared}"))
         say(f"  the full batch on the world engine: {rows[-1]['trials_per_s']:.1f} trials/s (first call {first:.1f} s)")
-        groups = group_by_structure(scenes, cup, config)
 
         def worlds():
             forget_world_sets()                   # each call builds its world sets, as a job does
@@ -229,9 +235,10 @@ def run(batch_sizes: Sequence[int] | None = None, quick: bool = False, baseline_
         same, compared = _agreement(outs[:k], per_scene)
         repeat = _agreement(earlier, outs)
         rows.append(row("worlds", n, trials, sec, first, base_rate, full_rate, groups=len(groups),
-                        agreement=same / compared, repeat=repeat[0] / repeat[1],
-                        note=f"{len(groups)} structure groups (world sets built {'ahead' if prefetch else 'in turn'}); labels as per scene on {same}/{compared}; second "
-                             f"call's labels as the first's on {repeat[0]}/{repeat[1]}"))
+                        agreement=same / compared, repeat=repeat[0] / repeat[1], structures_s=structured,
+                        note=f"{len(groups)} structure groups, world sets built {'ahead' if prefetch else 'in turn'} "
+                             f"(scene trial models compiled before, in {structured:.1f} s); labels as per scene on "
+                             f"{same}/{compared}; second call's labels as the first's on {repeat[0]}/{repeat[1]}"))
         say(f"  {n} scenes: worlds {rows[-1]['trials_per_s']:.1f} trials/s (first call {first:.1f} s) "
             f"({100 * rows[-1]['share_of_full']:.0f}% of the full batch), labels as per scene on {same}/{compared}")
     say(format_table(rows))

@@ -51,12 +51,12 @@ def _failed(unit: Unit, e: Exception, device: str) -> UnitOutput:
     return UnitOutput(unit, error=f"{type(e).__name__}: {e}", device=device)
 
 
-def prepare(unit: Unit, config: JobConfig, device: str = ""):
-    """:func:`mjxgrasp.jobs.units.prepare_unit`, or the unit's failure as a :class:`UnitOutput`."""
+def prepare(unit: Unit, config: JobConfig, device: str = "", structure: bool = False):
+    """:func:`mjxgrasp.jobs.units.prepare_unit` (``structure``: its), or the unit's failure as a :class:`UnitOutput`."""
     from .units import prepare_unit
 
     try:
-        return prepare_unit(unit, config)
+        return prepare_unit(unit, config, structure=structure)
     except _UNIT_ERRORS as e:
         return _failed(unit, e, device)
 
@@ -168,7 +168,7 @@ class LocalExecutor:
                         ready.put(None)
                         return
                     with FORK_GUARD.section():                    # no fork of a C-engine pool meanwhile
-                        prepared = prepare(unit, config, str(device))
+                        prepared = prepare(unit, config, str(device), structure=self.scenes_per_batch > 1)
                     ready.put(prepared)
 
         @guarded
@@ -182,8 +182,9 @@ class LocalExecutor:
 
         for device in self.devices:
             ready: queue.Queue = queue.Queue(maxsize=self.scenes_per_batch)   # a batch of units prepared ahead
-            for target in (preparer, runner):
-                threading.Thread(target=target, args=(device, ready), daemon=True).start()
+            for role, target in (("prepare", preparer), ("run", runner)):
+                threading.Thread(target=target, args=(device, ready), name=f"mjxgrasp-{role}-{device}",
+                                 daemon=True).start()
         for _ in range(len(units)):
             item = done.get()
             if isinstance(item, BaseException):

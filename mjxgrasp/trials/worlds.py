@@ -45,7 +45,7 @@ from ..world.scene import Scene
 from .model import GRIPPER_NAME, TrialLayout, merged_document, prepare, prepared_model
 from .protocol import TrialConfig
 
-__all__ = ["WorldSet", "batchable_fields", "canonical", "checked_scenes", "forget_trial_models", "group_by_structure", "structure_key"]
+__all__ = ["WorldSet", "batchable_fields", "canonical", "checked_scenes", "forget_trial_models", "group_by_structure", "scene_structure", "structure_key"]
 
 #: Compiled-model arrays that MuJoCo Warp's step does not read, left out of the structure test.
 _UNREAD = ("name_", "names", "bvh_", "mesh_", "oct_", "text_", "paths")
@@ -105,7 +105,7 @@ def canonical(scene: Scene) -> tuple[Scene, np.ndarray]:
 
 
 #: Scenes whose compiled trial models :func:`_trial_model` keeps (about 0.1 MB each for a tray of six).
-TRIAL_MODELS_KEPT = 1024
+TRIAL_MODELS_KEPT = 2048
 _TRIAL_MODELS: dict = {}    # (scene MJCF, gripper, config) -> (prepared model, names, structure key)
 _TRIAL_MODELS_LOCK = threading.Lock()
 
@@ -133,13 +133,20 @@ def forget_trial_models() -> None:
         _TRIAL_MODELS.clear()
 
 
+def scene_structure(scene: Scene, gripper, config: TrialConfig) -> str:
+    """The :func:`structure_key` of the scene's trial model with its objects in the canonical order
+    (:func:`canonical`), the model compiled once and kept (:data:`TRIAL_MODELS_KEPT` scenes): a
+    job's preparing thread calls it for each scene it makes, so that grouping them and building
+    their world sets on the device's thread find the models compiled."""
+    return _trial_model(canonical(scene)[0], gripper, config)[2]
+
+
 def group_by_structure(scenes, gripper, config: TrialConfig) -> list[list[int]]:
-    """Indices of ``scenes`` grouped by the structure of their trial models with the objects in the
-    canonical order (:func:`canonical`, :func:`structure_key`), each group in the scenes' order,
-    the groups in the order of their first scene."""
+    """Indices of ``scenes`` grouped by the structure of their trial models (:func:`scene_structure`),
+    each group in the scenes' order, the groups in the order of their first scene."""
     groups: dict[str, list[int]] = {}
     for i, scene in enumerate(scenes):
-        groups.setdefault(_trial_model(canonical(scene)[0], gripper, config)[2], []).append(i)
+        groups.setdefault(scene_structure(scene, gripper, config), []).append(i)
     return list(groups.values())
 
 

@@ -58,7 +58,7 @@ from .mjx_engine import (LS_ITERATIONS, SOLVERS, _configure_warp, _sleeps, _solv
 from .mjx_steps import BatchSteps
 from .model import lift_directions
 from .rules import Schedule, gripper_rules, outcome_fields
-from .worlds import WorldSet, canonical, checked_scenes, forget_trial_models, structure_key
+from .worlds import WorldSet, canonical, checked_scenes, structure_key
 
 __all__ = ["batch_plan", "forget_world_sets", "prepare_world_set", "run_trials_worlds", "trace_count"]
 
@@ -593,13 +593,12 @@ def prepare_world_set(scenes, gripper, config=None) -> None:
 
 
 def forget_world_sets() -> None:
-    """Drop the kept engines (their device batches are freed once no run holds them) and the kept
-    scene trial models (:func:`mjxgrasp.trials.worlds._trial_model`): the next run builds its
-    world sets from scratch, as a job does for scenes it has not seen. The compiled trial
-    programs and MuJoCo Warp's kernels stay."""
+    """Drop the kept engines (their device batches are freed once no run holds them): the next run
+    builds its world sets anew, as a job does for scenes it has not run. The scenes' compiled trial
+    models (:func:`mjxgrasp.trials.worlds.scene_structure`; :func:`~mjxgrasp.trials.worlds.forget_trial_models`
+    drops them), the compiled trial programs and MuJoCo Warp's kernels stay."""
     with _ENGINES_LOCK:
         _ENGINES.clear()
-    forget_trial_models()
 
 
 def _engine(scenes: tuple, gripper, config) -> _Engine:
