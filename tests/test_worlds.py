@@ -377,3 +377,18 @@ def test_grouping_and_building_a_world_set_compile_each_scene_once(monkeypatch, 
     worlds.forget_trial_models()                      # forgotten: compiled again
     WorldSet.of(scenes[:1], JAW, config)
     assert len(compiled) == 4
+
+
+def test_a_scene_s_canonical_order_is_made_once_and_forgotten_with_it():
+    import gc
+
+    from mjxgrasp.trials import worlds
+
+    tray = mg.Scene.packaged_food(4, seed=1)
+    first, order = worlds.canonical(tray)
+    assert worlds.canonical(tray)[0] is first and sorted(order) == list(range(4))
+    assert [o.name for o in first.objects] == [tray.objects[i].name for i in order]
+    kept = len(worlds._CANONICAL)
+    del tray, first
+    gc.collect()
+    assert len(worlds._CANONICAL) == kept - 1

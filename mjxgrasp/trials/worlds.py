@@ -35,6 +35,7 @@ import copy
 import dataclasses
 import hashlib
 import threading
+import weakref
 import xml.etree.ElementTree as ET
 from functools import lru_cache
 
@@ -93,15 +94,20 @@ def _object_kind(obj) -> tuple:
     return (obj.shape, len(obj.mesh.hulls) if obj.mesh is not None else 0)
 
 
+_CANONICAL: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()   # Scene -> (reordered copy or None, order)
+
+
 def canonical(scene: Scene) -> tuple[Scene, np.ndarray]:
     """The scene with its objects in the canonical order (sorted by :func:`_object_kind`, ties in
-    the scene's order) and ``order`` (n,): canonical object k is the scene's object ``order[k]``.
+    the scene's order) and ``order`` (n,): canonical object k is the scene's object ``order[k]``;
+    made once per Scene while it lives (its MJCF, a world set's key, then made once too).
     Trays of the same kinds of objects in other orders then have one structure; the physics is
     the same scene's (the same objects at the same poses; MuJoCo's bodies in another order)."""
-    order = np.array(sorted(range(len(scene.objects)), key=lambda i: _object_kind(scene.objects[i])), np.int64)
-    if np.array_equal(order, np.arange(len(order))):
-        return scene, order
-    return scene.reordered(order), order
+    if scene not in _CANONICAL:              # kept as long as the scene lives: never a reference to it
+        order = np.array(sorted(range(len(scene.objects)), key=lambda i: _object_kind(scene.objects[i])), np.int64)
+        _CANONICAL[scene] = (None if np.array_equal(order, np.arange(len(order))) else scene.reordered(order), order)
+    reordered, order = _CANONICAL[scene]
+    return (scene if reordered is None else reordered), order
 
 
 #: Scenes whose compiled trial models :func:`_trial_model` keeps (about 0.1 MB each for a tray of six).
