@@ -143,12 +143,15 @@ def test_a_batch_that_cannot_fit_is_refused_before_it_is_allocated(monkeypatch, 
     room = int(worlds_engine.WARP_MEMORY_FACTOR * (shared + per_world * 10.5))      # room for 10 worlds
     monkeypatch.setattr(worlds_engine, "_warp_memory", lambda device: (room, "the test's device"))
     grasps = [_top_grasps(s) for s in scenes]
-    with pytest.raises(ValueError, match=r"^batch_size: expected a batch that fits the .* GB of the test's device: "
+    with pytest.raises(ValueError, match=r"^batch_size: expected batches that fit the .* GB of the test's device: "
                                          r"at most about 10 trials .*, got 16 \(about .* GB\)"):
         run_trials_worlds(scenes, grasps, JAW, CONFIG, batch_size=16)
     fourfold = [mg.GraspSet.concatenate([g] * 4) for g in grasps]            # 24 trials: one batch of 24
-    with pytest.raises(ValueError, match=r"^max_batch_size: expected a batch that fits .* at most about 10 trials"):
+    with pytest.raises(ValueError, match=r"^max_batch_size: expected batches that fit .* at most about 10 trials"):
         run_trials_worlds(scenes, fourfold, JAW, CONFIG, max_batch_size=32)
+    eleven = [mg.GraspSet.concatenate([grasps[0]] * 3), mg.GraspSet.concatenate([grasps[1]] * 2), grasps[2].take([0])]
+    with pytest.raises(ValueError, match=r"^max_batch_size: expected batches .* got 5 \+ 6 \(about"):
+        run_trials_worlds(scenes, eleven, JAW, CONFIG, max_batch_size=6)   # 6 + 5: each fits, not both at once
     assert [o.names for o in run_trials_worlds(scenes, grasps, JAW, CONFIG, batch_size=8)] == [o.names for o in worlds]
 
 
@@ -384,11 +387,70 @@ def test_a_scene_s_canonical_order_is_made_once_and_forgotten_with_it():
 
     from mjxgrasp.trials import worlds
 
+    import weakref
+
     tray = mg.Scene.packaged_food(4, seed=1)
     first, order = worlds.canonical(tray)
     assert worlds.canonical(tray)[0] is first and sorted(order) == list(range(4))
     assert [o.name for o in first.objects] == [tray.objects[i].name for i in order]
-    kept = len(worlds._CANONICAL)
+    assert tray in worlds._CANONICAL
+    alive = weakref.ref(tray)
     del tray, first
     gc.collect()
-    assert len(worlds._CANONICAL) == kept - 1
+    assert alive() is None                       # the cache did not keep it
+
+
+def test_each_world_set_is_built_once_and_handed_to_its_group_s_run(monkeypatch):
+    """Five structure groups (trays of 1 to 5 boxes): each group after the first gets the world set
+    its builder thread made (built once, however the engine cache evicts), the first its own."""
+    from mjxgrasp.trials import worlds_engine, worlds_runner
+
+    trays = [mg.Scene.from_objects([mg.Object.box((0.02, 0.02, 0.02), mass=0.1)] * k, "table", seed=k, settle=False)
+             for k in range(1, 6)]
+    built, handed = [], []
+
+    class Engine:                                 # the world set, not built: its key only
+        def __init__(self, world_set, gripper, config, key):
+            built.append(len(world_set))
+            self.key = key
+
+    def run(scenes, grasps, gripper, config, *, scales, max_batch_size, world_set):
+        handed.append(None if world_set is None else len(world_set.key[0]))
+        assert world_set is None or world_set.key == worlds_engine._engine_key(
+            tuple(worlds.canonical(s)[0] for s in scenes), gripper, config)
+        return [len(s.objects) for s in scenes]
+
+    from mjxgrasp.trials import worlds
+    monkeypatch.setattr(worlds_engine.WorldSet, "of", lambda scenes, *a: scenes)
+    monkeypatch.setattr(worlds_engine, "_Engine", Engine)
+    monkeypatch.setattr(worlds_runner, "run_trials_worlds", run)
+    worlds_engine.forget_world_sets()
+    order = [2, 0, 4, 1, 3, 0]                    # six trays, five structures, the first twice
+    outs = worlds_runner.run_trials_across([trays[k] for k in order], [_top_grasps(trays[k]) for k in order],
+                                           JAW, CONFIG)
+    assert outs == [k + 1 for k in order]
+    assert handed == [None, 2, 1, 1, 1] and sorted(built) == [1, 1, 1, 2]
+
+
+def test_kept_scene_models_stay_under_their_byte_bound(monkeypatch, scenes):
+    """With room for about two of the mesh scenes' models, the least recently used goes first and
+    is compiled again when asked for."""
+    from mjxgrasp.trials import worlds
+
+    config = CONFIG.for_gripper(JAW)
+    worlds.forget_trial_models()
+    size = worlds._trial_model(scenes[0], JAW, config)[0].nbuffer
+    monkeypatch.setattr(worlds, "TRIAL_MODEL_BYTES", int(2.5 * size))
+    compiled = []
+    prepared = worlds.prepared_model
+    monkeypatch.setattr(worlds, "prepared_model", lambda *a: compiled.append(a[0]) or prepared(*a))
+    worlds._trial_model(scenes[1], JAW, config)
+    worlds._trial_model(scenes[0], JAW, config)           # used again: now the most recent
+    worlds._trial_model(scenes[2], JAW, config)           # the third: scenes[1]'s model goes
+    assert len(worlds._TRIAL_MODELS) == 2 and worlds._KEPT_BYTES[0] <= 2.5 * size
+    worlds._trial_model(scenes[0], JAW, config)
+    assert compiled == [scenes[1], scenes[2]]
+    worlds._trial_model(scenes[1], JAW, config)
+    assert compiled == [scenes[1], scenes[2], scenes[1]]
+    worlds.forget_trial_models()
+    assert worlds._TRIAL_MODELS == {} and worlds._KEPT_BYTES[0] == 0

@@ -168,7 +168,8 @@ class LocalExecutor:
                         ready.put(None)
                         return
                     with FORK_GUARD.section():                    # no fork of a C-engine pool meanwhile
-                        prepared = prepare(unit, config, str(device), structure=self.scenes_per_batch > 1)
+                        prepared = prepare(unit, config, str(device), structure=self.scenes_per_batch > 1
+                                           and unit.index >= config.recordings)   # labelled with others
                     ready.put(prepared)
 
         @guarded

@@ -123,21 +123,22 @@ class Prepared:
 
 def prepare_unit(unit: Unit, config: JobConfig, *, structure: bool = False) -> Prepared:
     """Build the unit's scene and propose its candidates (rendering and the candidate kernels run on
-    JAX's default device); with ``structure`` (units labelled together on the world engine,
-    :func:`label_units`) also compile the scene's trial model and find its structure
-    (:func:`mjxgrasp.trials.worlds.scene_structure`, counted in the ``scene`` stage), so that the
-    device's thread finds it compiled."""
+    JAX's default device); with ``structure`` (a unit to be labelled with others on the world
+    engine, :func:`label_units`) and candidates to label, also compile the scene's trial model
+    and find its structure (:func:`mjxgrasp.trials.worlds.scene_structure`, counted in the
+    ``scene`` stage), so that the device's thread finds it compiled."""
     from ..trials.inputs import trial_config
     from ..trials.worlds import scene_structure
 
     t0 = time.perf_counter()
     scene = unit.build_scene()
-    gripper = unit.gripper.build()
-    if structure:
-        scene_structure(scene, gripper, trial_config(gripper, config.trial_config()))
     t1 = time.perf_counter()
+    gripper = unit.gripper.build()
     grasps = _candidates(unit, scene, gripper, config)
-    return Prepared(unit, scene, gripper, grasps, {"scene": t1 - t0, "candidates": time.perf_counter() - t1})
+    t2 = time.perf_counter()
+    if structure and len(grasps):
+        scene_structure(scene, gripper, trial_config(gripper, config.trial_config()))
+    return Prepared(unit, scene, gripper, grasps, {"scene": t1 - t0 + time.perf_counter() - t2, "candidates": t2 - t1})
 
 
 def label_unit(prepared: Prepared, config: JobConfig, *, backend: str | None = None, workers: int | None = None,

@@ -110,26 +110,34 @@ def canonical(scene: Scene) -> tuple[Scene, np.ndarray]:
     return (scene if reordered is None else reordered), order
 
 
-#: Scenes whose compiled trial models :func:`_trial_model` keeps (about 0.1 MB each for a tray of six).
-TRIAL_MODELS_KEPT = 2048
-_TRIAL_MODELS: dict = {}    # (scene MJCF, gripper, config) -> (prepared model, names, structure key)
+#: Bytes of compiled scene trial models :func:`_trial_model` keeps (their ``nbuffer``): about a
+#: tray of six primitives is 0.08 MB, one of four 20,000-triangle meshes about 37 MB.
+TRIAL_MODEL_BYTES = 1 << 30
+_TRIAL_MODELS: dict = {}    # (MJCF digest, gripper, config) -> (prepared model, names, structure key), oldest use first
 _TRIAL_MODELS_LOCK = threading.Lock()
+_KEPT_BYTES = [0]           # their nbuffer, in all
 
 
 def _trial_model(scene: Scene, gripper, config: TrialConfig) -> tuple:
-    """(prepared trial model, names, :func:`structure_key`) of a scene, compiled once for the last
-    :data:`TRIAL_MODELS_KEPT` scenes: grouping a job's scenes and building their world sets
-    compile each scene once. The model is shared: read it, never change it. Thread-safe."""
-    key = (scene.to_mjcf(), gripper, config)
+    """(prepared trial model, names, :func:`structure_key`) of a scene, compiled once and kept
+    while the kept models' bytes stay under :data:`TRIAL_MODEL_BYTES` (the least recently used
+    dropped first; a dropped one is compiled again when asked for): grouping a job's scenes and
+    building their world sets compile each scene once. The model is shared: read it, never
+    change it. Thread-safe."""
+    key = (hashlib.sha256(scene.to_mjcf().encode()).hexdigest(), gripper, config)
     with _TRIAL_MODELS_LOCK:
-        kept = _TRIAL_MODELS.get(key)
+        kept = _TRIAL_MODELS.pop(key, None)
+        if kept is not None:
+            _TRIAL_MODELS[key] = kept                # the most recently used last
     if kept is None:
         model, names = prepared_model(scene, gripper, config)
         kept = (model, names, structure_key(model))
         with _TRIAL_MODELS_LOCK:
-            while len(_TRIAL_MODELS) >= TRIAL_MODELS_KEPT:
-                _TRIAL_MODELS.pop(next(iter(_TRIAL_MODELS)))
-            _TRIAL_MODELS[key] = kept
+            if key not in _TRIAL_MODELS:             # another thread may have compiled it meanwhile
+                _TRIAL_MODELS[key] = kept
+                _KEPT_BYTES[0] += model.nbuffer
+            while _KEPT_BYTES[0] > TRIAL_MODEL_BYTES and len(_TRIAL_MODELS) > 1:
+                _KEPT_BYTES[0] -= _TRIAL_MODELS.pop(next(iter(_TRIAL_MODELS)))[0].nbuffer
     return kept
 
 
@@ -137,11 +145,12 @@ def forget_trial_models() -> None:
     """Drop the scene trial models :func:`_trial_model` keeps."""
     with _TRIAL_MODELS_LOCK:
         _TRIAL_MODELS.clear()
+        _KEPT_BYTES[0] = 0
 
 
 def scene_structure(scene: Scene, gripper, config: TrialConfig) -> str:
     """The :func:`structure_key` of the scene's trial model with its objects in the canonical order
-    (:func:`canonical`), the model compiled once and kept (:data:`TRIAL_MODELS_KEPT` scenes): a
+    (:func:`canonical`), the model compiled once and kept (:data:`TRIAL_MODEL_BYTES`): a
     job's preparing thread calls it for each scene it makes, so that grouping them and building
     their world sets on the device's thread find the models compiled."""
     return _trial_model(canonical(scene)[0], gripper, config)[2]

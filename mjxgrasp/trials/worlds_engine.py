@@ -40,6 +40,7 @@ import dataclasses
 import functools
 import inspect
 import math
+import sys
 import threading
 from types import SimpleNamespace
 
@@ -354,12 +355,17 @@ def _warp_memory(device) -> tuple[int, str]:
 
 
 def _bounded(store: dict, key, make, size: int = 4):
-    """``store[key]``, made by ``make()`` the first time; the oldest entry goes past ``size`` entries."""
-    if key not in store:
-        if len(store) >= size:
-            store.pop(next(iter(store)))
-        store[key] = make()
-    return store[key]
+    """``store[key]``, made by ``make()`` the first time; the oldest entry goes past ``size`` entries.
+    One thread at a time (a world set may be built on a builder thread beside a run)."""
+    with _BOUNDED_LOCK:
+        if key not in store:
+            while len(store) >= size:
+                store.pop(next(iter(store)))
+            store[key] = make()
+        return store[key]
+
+
+_BOUNDED_LOCK = threading.Lock()
 
 
 _FUNCTIONS: dict = {}     # (structure, gripper, config) -> (schedule, rules, _StepFunctions)
@@ -369,7 +375,7 @@ _ENGINES: dict = {}       # (scene MJCFs, gripper, config) -> Future of an _Engi
 class _Engine:
     """A world set's shared model on MuJoCo Warp, its batches, and its structure's step functions."""
 
-    def __init__(self, world_set: WorldSet, gripper, config):
+    def __init__(self, world_set: WorldSet, gripper, config, key: tuple):
         import mujoco
 
         _configure_warp()
@@ -379,7 +385,7 @@ class _Engine:
         impl_model.opt.ls_iterations = LS_ITERATIONS
         if not _sleeps("warp"):
             impl_model.opt.enableflags &= ~int(mujoco.mjtEnableBit.mjENBL_SLEEP)
-        self.impl_model, self.world_set = impl_model, world_set
+        self.impl_model, self.world_set, self.key = impl_model, world_set, key
         self.layout = world_set.layout
 
         def functions():                          # compiled once for every world set of this structure
@@ -405,19 +411,21 @@ class _Engine:
         per_world_fields = 4 * sum(np.asarray(getattr(self.impl_model, f)).size for f in fields)
         return two - one + per_world_fields, 2 * one - two
 
-    def check_memory(self, size: int, device, argument: str) -> None:
-        """Refuse a new batch of ``size`` worlds that would not fit the Warp ``device``
-        (:data:`WARP_MEMORY_FACTOR`), naming ``argument``, the one that chose the size."""
-        if (str(device), size) in self._batches:
+    def check_memory(self, sizes, device, argument: str) -> None:
+        """Refuse the new batches of ``sizes`` worlds (a run's distinct sizes, all allocated
+        together) that would not fit the Warp ``device`` (:data:`WARP_MEMORY_FACTOR`), naming
+        ``argument``, the one that chose the sizes. Batches already made are not counted again."""
+        new = sorted(size for size in set(sizes) if (str(device), size) not in self._batches)
+        if not new:
             return
         per_world, shared = self.world_bytes
-        need = WARP_MEMORY_FACTOR * (shared + per_world * size)
+        need = WARP_MEMORY_FACTOR * sum(shared + per_world * size for size in new)
         have, where = _warp_memory(device)
         if need > have:
             fits = max(0, int((have / WARP_MEMORY_FACTOR - shared) // per_world))
-            fail(argument, f"a batch that fits the {have / 1e9:.1f} GB of {where}: at most about {fits:,} trials "
+            fail(argument, f"batches that fit the {have / 1e9:.1f} GB of {where}: at most about {fits:,} trials "
                  f"(about {WARP_MEMORY_FACTOR * per_world / 1e3:.0f} kB a world)",
-                 f"{size:,} (about {need / 1e9:,.1f} GB)")
+                 f"{' + '.join(f'{size:,}' for size in new)} (about {need / 1e9:,.1f} GB)")
 
     def batch(self, size: int, device) -> _Batch:
         """The batch of ``size`` worlds on Warp's ``device``, made the first time (under the device's lock)."""
@@ -508,7 +516,7 @@ def batch_plan(n: int, cap: int | None = None) -> tuple[int, ...]:
 
 
 def run_trials_worlds(scenes, grasps, gripper, config=None, *, scales=None, batch_size: int | None = None,
-                      max_batch_size: int | None = None):
+                      max_batch_size: int | None = None, world_set=None):
     """Run the trials of several scenes of one structure in shared MuJoCo Warp batches (module docstring).
 
     Args:
@@ -529,6 +537,8 @@ def run_trials_worlds(scenes, grasps, gripper, config=None, *, scales=None, batc
         before it is allocated, with an error naming ``batch_size`` or ``max_batch_size``
         (:data:`WARP_MEMORY_FACTOR`; one that passes may still fail to allocate where other
         batches or MuJoCo Warp's temporaries take the room).
+      world_set: None, or :func:`prepare_world_set`'s result for these scenes, gripper and config
+        (built ahead, on any thread); else the world set is found in the engine cache or built here.
 
     Returns:
       W :class:`~mjxgrasp.outcomes.Outcomes`, engine ``"mjx-warp-worlds"``.
@@ -554,10 +564,15 @@ def run_trials_worlds(scenes, grasps, gripper, config=None, *, scales=None, batc
     inputs = [np.concatenate(parts).astype(np.float32) for parts in zip(*(
         (g.position[r], g.rotation[r], s[r], lift_directions(config, g.rotation[r]))
         for g, r, (_, s) in zip(grasps, rows, checked)))]
-    engine = _engine(tuple(scenes), gripper, config)
+    if world_set is None:
+        engine = _engine(tuple(scenes), gripper, config)
+    elif getattr(world_set, "key", None) != _engine_key(tuple(scenes), gripper, config):
+        fail("world_set", "None or prepare_world_set's result for these scenes, gripper and config",
+             f"{type(world_set).__name__} of other scenes or settings")
+    else:
+        engine = world_set
     sizes = (int(batch_size),) * -(-n // batch_size) if batch_size else batch_plan(n, max_batch_size)
-    for size in sorted(set(sizes)):
-        engine.check_memory(size, _warp_device(_jax_device()), "batch_size" if batch_size else "max_batch_size")
+    engine.check_memory(sizes, _warp_device(_jax_device()), "batch_size" if batch_size else "max_batch_size")
     parts, start = [], 0
     with progress(n, "trials") as bar:
         for size in sizes:
@@ -582,14 +597,16 @@ def run_trials_worlds(scenes, grasps, gripper, config=None, *, scales=None, batc
 _ENGINES_LOCK = threading.Lock()
 
 
-def prepare_world_set(scenes, gripper, config=None) -> None:
-    """Build the world set of ``scenes`` (one structure, in their canonical object order) and its
-    engine on the host ahead of :func:`run_trials_worlds` on the same scenes, gripper and config,
-    which then starts stepping at once: a job's next world set can be built on another thread
-    while the device steps the current one (:func:`mjxgrasp.trials.worlds_runner.run_trials_across`).
-    Nothing is allocated on a device; the engine cache (:func:`_engine`) keeps the last two."""
+def prepare_world_set(scenes, gripper, config=None):
+    """Build the world set of ``scenes`` (one structure) and its engine on the host, ahead of
+    :func:`run_trials_worlds` on the same scenes, gripper and config: pass the result as its
+    ``world_set`` and the run starts stepping at once. A job's next world set can so be built on
+    another thread while the device steps the current one
+    (:func:`mjxgrasp.trials.worlds_runner.run_trials_across`). No batch is allocated on a device
+    (the structure's step functions, made once per structure, may put a few constants on JAX's
+    default device); the engine cache (:func:`_engine`) keeps the last two, the caller keeps this one."""
     config = trial_config(gripper, config)
-    _engine(tuple(canonical(s)[0] for s in checked_scenes(scenes)), gripper, config)
+    return _engine(tuple(canonical(s)[0] for s in checked_scenes(scenes)), gripper, config)
 
 
 def forget_world_sets() -> None:
@@ -601,11 +618,17 @@ def forget_world_sets() -> None:
         _ENGINES.clear()
 
 
+def _engine_key(scenes: tuple, gripper, config) -> tuple:
+    """The engine cache's key of canonical ``scenes``: (their MJCFs, gripper, config)."""
+    return tuple(s.to_mjcf() for s in scenes), gripper, config
+
+
 def _engine(scenes: tuple, gripper, config) -> _Engine:
     """The engine of a world set, kept for the last two (scene MJCFs, gripper, config): each holds its
     batches' model and data on the device. Thread-safe: an engine being built by one thread is
-    waited for by another that asks for it (built once); one that failed to build is not kept."""
-    key = (tuple(s.to_mjcf() for s in scenes), gripper, config)
+    waited for by another that asks for it (built once); one whose build failed or was
+    interrupted is not kept, and those waiting for it get its error."""
+    key = _engine_key(scenes, gripper, config)
     with _ENGINES_LOCK:
         entry, building = _ENGINES.get(key), False
         if entry is None:
@@ -615,11 +638,11 @@ def _engine(scenes: tuple, gripper, config) -> _Engine:
             building = True
     if building:
         try:
-            entry.set_result(_Engine(WorldSet.of(scenes, gripper, config), gripper, config))
-        except BaseException as error:
-            with _ENGINES_LOCK:
-                if _ENGINES.get(key) is entry:
-                    del _ENGINES[key]
-            entry.set_exception(error)
-            raise
+            entry.set_result(_Engine(WorldSet.of(scenes, gripper, config), gripper, config, key))
+        finally:
+            if not entry.done():                   # failed or interrupted: dropped, the waiters told why
+                with _ENGINES_LOCK:
+                    if _ENGINES.get(key) is entry:
+                        del _ENGINES[key]
+                entry.set_exception(sys.exc_info()[1] or RuntimeError("the world set's build was interrupted"))
     return entry.result()

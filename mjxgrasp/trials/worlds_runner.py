@@ -6,8 +6,9 @@ shared MuJoCo Warp batches (:func:`mjxgrasp.trials.worlds_engine.run_trials_worl
 group's world set is host work (every scene's trial model, the shared model with all their
 meshes, the per-world fields: about 10 ms a scene); with ``prefetch`` a host thread builds the
 next group's (:func:`~mjxgrasp.trials.worlds_engine.prepare_world_set`) while the device steps
-the current one, so the device waits for it only where a group steps in less time than the next
-takes to build. The labels are the same either way: the world set is the same.
+the current one and hands it to that group's run, so the device waits for it only where a group
+steps in less time than the next takes to build. The labels are the same either way: the world
+set is the same.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from concurrent.futures import ThreadPoolExecutor
 
 from .._checks import fail
 from .inputs import trial_config
-from .worlds import group_by_structure
+from .worlds import checked_scenes, group_by_structure
 from .worlds_engine import prepare_world_set, run_trials_worlds
 
 __all__ = ["run_trials_across"]
@@ -40,6 +41,8 @@ def run_trials_across(scenes, grasps, gripper, config=None, *, scales=None, max_
       W :class:`~mjxgrasp.outcomes.Outcomes` in the order of ``scenes``, engine ``"mjx-warp-worlds"``.
     """
     scenes, grasps = list(scenes), list(grasps)
+    if scenes:
+        checked_scenes(scenes)
     if len(grasps) != len(scenes):
         fail("grasps", f"one GraspSet per scene ({len(scenes)})", f"{len(grasps)}")
     if scales is not None and len(scales) != len(scenes):
@@ -49,13 +52,18 @@ def run_trials_across(scenes, grasps, gripper, config=None, *, scales=None, max_
     config = trial_config(gripper, config)
     groups = group_by_structure(scenes, gripper, config) if scenes else []
     outs = [None] * len(scenes)
-    with ThreadPoolExecutor(1, thread_name_prefix="mjxgrasp-world-sets") as builder:
+    builder = ThreadPoolExecutor(1, thread_name_prefix="mjxgrasp-world-sets")
+    try:
+        ahead = None                               # the Future of this group's world set, built while the last one ran
         for g, group in enumerate(groups):
-            if prefetch and g + 1 < len(groups):
-                builder.submit(prepare_world_set, [scenes[i] for i in groups[g + 1]], gripper, config)
+            world_set = None if ahead is None else ahead.result()
+            ahead = (builder.submit(prepare_world_set, [scenes[i] for i in groups[g + 1]], gripper, config)
+                     if prefetch and g + 1 < len(groups) else None)
             results = run_trials_worlds([scenes[i] for i in group], [grasps[i] for i in group], gripper, config,
                                         scales=None if scales is None else [scales[i] for i in group],
-                                        max_batch_size=max_batch_size)
+                                        max_batch_size=max_batch_size, world_set=world_set)
             for i, out in zip(group, results):
                 outs[i] = out
+    finally:                                       # on an error or interrupt the build queued is dropped
+        builder.shutdown(wait=False, cancel_futures=True)
     return outs

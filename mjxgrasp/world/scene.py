@@ -347,7 +347,8 @@ class Scene:
         the result is this scene's object ``order[k]``, at its pose). The state is this scene's,
         so it is not checked again (no interpenetration test, no compile)."""
         order = np.asarray(order)
-        if order.shape != (len(self.objects),) or not np.array_equal(np.sort(order), np.arange(len(self.objects))):
+        if (order.dtype.kind not in "iu" or order.shape != (len(self.objects),)
+                or not np.array_equal(np.sort(order), np.arange(len(self.objects)))):
             fail("order", f"a permutation of 0 .. {len(self.objects) - 1}", repr(order.tolist()))
         scene = object.__new__(Scene)
         for name, value in (("objects", tuple(self.objects[i] for i in order)), ("support", self.support),
