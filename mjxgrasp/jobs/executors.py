@@ -52,7 +52,7 @@ def _failed(unit: Unit, e: Exception, device: str) -> UnitOutput:
 
 
 def prepare(unit: Unit, config: JobConfig, device: str = "", structure: bool = False):
-    """:func:`mjxgrasp.jobs.units.prepare_unit` (``structure``: its), or the unit's failure as a :class:`UnitOutput`."""
+    """:func:`mjxgrasp.jobs.units.prepare_unit` (with its ``structure``), or the unit's failure as a :class:`UnitOutput`."""
     from .units import prepare_unit
 
     try:

@@ -3,8 +3,10 @@
 :func:`run_trials_across` is what a labelling job does with a list of scenes: it groups them by
 structure (:func:`mjxgrasp.trials.worlds.group_by_structure`), and runs each group's trials in
 shared MuJoCo Warp batches (:func:`mjxgrasp.trials.worlds_engine.run_trials_worlds`). Building a
-group's world set is host work (every scene's trial model, the shared model with all their
-meshes, the per-world fields: about 10 ms a scene); with ``prefetch`` a host thread builds the
+group's world set is host work (the shared model with all its scenes' meshes and the per-world
+fields, from each scene's trial model: on a 2-core development CPU about 3 ms a tray whose model
+:func:`~mjxgrasp.trials.worlds.scene_structure` compiled before, as a job's preparing thread
+does, about 14 ms with the compile); with ``prefetch`` a host thread builds the
 next group's (:func:`~mjxgrasp.trials.worlds_engine.prepare_world_set`) while the device steps
 the current one and hands it to that group's run, so the device waits for it only where a group
 steps in less time than the next takes to build. The labels are the same either way: the world
