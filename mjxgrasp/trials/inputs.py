@@ -11,7 +11,8 @@ from ..outcomes import INVALID, NO_CONTACT
 from ..world.scene import Scene
 from .protocol import TrialConfig
 
-__all__ = ["check_batch_size", "check_scales", "check_trial_args", "checked_inputs", "trial_config", "unsimulated"]
+__all__ = ["check_batch_size", "check_per_scene", "check_scales", "check_trial_args", "checked_inputs", "trial_config",
+           "unsimulated"]
 
 
 def check_trial_args(scene, grasps, config, object_index) -> None:
@@ -47,6 +48,14 @@ def check_batch_size(batch_size) -> None:
     if batch_size is not None and (isinstance(batch_size, bool) or not isinstance(batch_size, (int, np.integer))
                                    or batch_size < 1):
         fail("batch_size", "None or a positive integer", repr(batch_size))
+
+
+def check_per_scene(scenes, grasps, scales) -> None:
+    """The runs of several scenes' checks: one grasp set, and None or one scales array, per scene."""
+    if len(grasps) != len(scenes):
+        fail("grasps", f"one GraspSet per scene ({len(scenes)})", f"{len(grasps)}")
+    if scales is not None and len(scales) != len(scenes):
+        fail("scales", f"None or one (N, 3) array per scene ({len(scenes)})", f"{len(scales)}")
 
 
 def trial_config(gripper, config) -> TrialConfig:

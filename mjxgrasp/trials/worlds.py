@@ -46,7 +46,8 @@ from ..world.scene import Scene
 from .model import GRIPPER_NAME, TrialLayout, merged_document, prepare, prepared_model
 from .protocol import TrialConfig
 
-__all__ = ["WorldSet", "batchable_fields", "canonical", "checked_scenes", "forget_trial_models", "group_by_structure", "scene_structure", "structure_key"]
+__all__ = ["WorldSet", "batchable_fields", "canonical", "checked_scenes", "forget_trial_models", "group_by_structure",
+           "scene_structure", "structure_key"]
 
 #: Compiled-model arrays that MuJoCo Warp's step does not read, left out of the structure test.
 _UNREAD = ("name_", "names", "bvh_", "mesh_", "oct_", "text_", "paths")

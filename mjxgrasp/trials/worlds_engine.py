@@ -53,7 +53,7 @@ from ..devices import device_memory
 from ..kernels.precision import full_precision
 from ..outcomes import Outcomes
 from ..progress import progress
-from .inputs import check_batch_size, checked_inputs, trial_config, unsimulated
+from .inputs import check_batch_size, check_per_scene, checked_inputs, trial_config, unsimulated
 from .mjx_engine import (LS_ITERATIONS, SOLVERS, _configure_warp, _sleeps, _solver_loop_conditional, _warp_data_sizes,
                          default_batch_size, joined, padded, warn_dropped)
 from .mjx_steps import BatchSteps
@@ -544,10 +544,7 @@ def run_trials_worlds(scenes, grasps, gripper, config=None, *, scales=None, batc
       W :class:`~mjxgrasp.outcomes.Outcomes`, engine ``"mjx-warp-worlds"``.
     """
     scenes, grasps = list(scenes), list(grasps)
-    if len(grasps) != len(scenes):
-        fail("grasps", f"one GraspSet per scene ({len(scenes)})", f"{len(grasps)}")
-    if scales is not None and len(scales) != len(scenes):
-        fail("scales", f"None or one (N, 3) array per scene ({len(scenes)})", f"{len(scales)}")
+    check_per_scene(scenes, grasps, scales)
     checked = [checked_inputs(s, g, gripper, config, None, None if scales is None else scales[w])
                for w, (s, g) in enumerate(zip(scenes, grasps))]
     config = checked[0][0]

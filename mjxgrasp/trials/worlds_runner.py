@@ -18,7 +18,7 @@ from __future__ import annotations
 from concurrent.futures import ThreadPoolExecutor
 
 from .._checks import fail
-from .inputs import trial_config
+from .inputs import check_per_scene, trial_config
 from .worlds import checked_scenes, group_by_structure
 from .worlds_engine import prepare_world_set, run_trials_worlds
 
@@ -45,10 +45,7 @@ def run_trials_across(scenes, grasps, gripper, config=None, *, scales=None, max_
     scenes, grasps = list(scenes), list(grasps)
     if scenes:
         checked_scenes(scenes)
-    if len(grasps) != len(scenes):
-        fail("grasps", f"one GraspSet per scene ({len(scenes)})", f"{len(grasps)}")
-    if scales is not None and len(scales) != len(scenes):
-        fail("scales", f"None or one (N, 3) array per scene ({len(scenes)})", f"{len(scales)}")
+    check_per_scene(scenes, grasps, scales)
     if not isinstance(prefetch, bool):
         fail("prefetch", "True or False", repr(prefetch))
     config = trial_config(gripper, config)
