@@ -129,6 +129,7 @@ def test_a_reordered_scene_is_the_scene_built_in_that_order(food):
     reordered = food.reordered(order)
     built = mg.Scene([food.objects[i] for i in order], food.support, food.poses[order], food.seed)   # checked
     assert reordered.to_mjcf() == built.to_mjcf() and reordered.objects[0] is food.objects[2]
+    assert reordered.mjcf_digest == built.mjcf_digest != food.mjcf_digest      # equal MJCF, equal key
     np.testing.assert_array_equal(reordered.poses, food.poses[order])
     for bad in ([0, 0] + list(range(2, len(food.objects))), [0, 1], [[0]], [float(i) for i in order]):
         with pytest.raises(ValueError, match=r"^order: expected a permutation of 0 \.\. 5, got "):

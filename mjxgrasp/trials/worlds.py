@@ -125,7 +125,7 @@ def _trial_model(scene: Scene, gripper, config: TrialConfig) -> tuple:
     dropped first; a dropped one is compiled again when asked for): grouping a job's scenes and
     building their world sets compile each scene once. The model is shared: read it, never
     change it. Thread-safe."""
-    key = (hashlib.sha256(scene.to_mjcf().encode()).hexdigest(), gripper, config)
+    key = (scene.mjcf_digest, gripper, config)
     with _TRIAL_MODELS_LOCK:
         kept = _TRIAL_MODELS.pop(key, None)
         if kept is not None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import hashlib
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from functools import cached_property
@@ -372,6 +373,13 @@ class Scene:
         """The scene as an MJCF string; the objects' body poses are the settled ones (made once per
         Scene: every model of the scene, the trial models included, starts from this string)."""
         return self._mjcf
+
+    @cached_property
+    def mjcf_digest(self) -> str:
+        """The SHA-256 hex digest of :meth:`to_mjcf`, made once per Scene: a key of what is compiled
+        from the MJCF (equal digests, equal models) that costs no rehashing of a mesh scene's
+        megabytes each time it is looked up."""
+        return hashlib.sha256(self.to_mjcf().encode()).hexdigest()
 
     @cached_property
     def _mjcf(self) -> str:
