@@ -359,10 +359,16 @@ def _bounded(store: dict, key, make, size: int = 4):
     One thread at a time (a world set may be built on a builder thread beside a run)."""
     with _BOUNDED_LOCK:
         if key not in store:
-            while len(store) >= size:
-                store.pop(next(iter(store)))
+            _make_room(store, size)
             store[key] = make()
         return store[key]
+
+
+def _make_room(store: dict, size: int) -> None:
+    """Drop ``store``'s oldest entries (first inserted first) until one more fits in ``size``; the
+    caller holds the store's lock."""
+    while len(store) >= size:
+        store.pop(next(iter(store)))
 
 
 _BOUNDED_LOCK = threading.Lock()
@@ -629,8 +635,7 @@ def _engine(scenes: tuple, gripper, config) -> _Engine:
     with _ENGINES_LOCK:
         entry, building = _ENGINES.get(key), False
         if entry is None:
-            while len(_ENGINES) >= 2:
-                _ENGINES.pop(next(iter(_ENGINES)))
+            _make_room(_ENGINES, 2)
             entry = _ENGINES[key] = concurrent.futures.Future()
             building = True
     if building:
