@@ -23,6 +23,9 @@ def test_quick_scenes_benchmark_rows_and_labels():
     assert (worlds["engine"], worlds["scenes"], worlds["groups"]) == ("worlds", 1, 1)
     assert worlds["trials"] == base["trials"] == 2 * 2                  # 2 candidates x (1 + 1 copy)
     assert worlds["agreement"] == 1.0
+    (group,) = worlds["group_runs"]                                     # the timed call's one group
+    assert (group["scenes"], group["trials"]) == (1, worlds["trials"]) and 0 < group["seconds"] <= worlds["seconds"]
+    assert group["waited_s"] == 0 and any(line.startswith("    group 1: 1 scenes, 4 trials in") for line in lines)
     assert base["repeat"] == worlds["repeat"] == 1.0 and full["repeat"] is None   # MuJoCo Warp on a CPU repeats
     for r in rows:
         assert r["trials_per_s"] == pytest.approx(r["trials"] / r["seconds"])

@@ -322,6 +322,8 @@ def test_bad_inputs_to_run_across_name_the_argument(scenes):
         run_trials_across(scenes[:2], g, JAW, CONFIG, scales=[np.ones((2, 3))])
     with pytest.raises(ValueError, match=r"^prefetch: expected True or False, got 'yes'"):
         run_trials_across(scenes[:2], g, JAW, CONFIG, prefetch="yes")
+    with pytest.raises(ValueError, match=r"^on_group: expected None or a function of a GroupRun, got list"):
+        run_trials_across(scenes[:2], g, JAW, CONFIG, on_group=[])
     with pytest.raises(ValueError, match=r"^config: expected an mjxgrasp.trials.protocol.TrialConfig, got dict"):
         run_trials_across(scenes[:2], g, JAW, {})
     assert run_trials_across([], [], JAW, CONFIG) == []
@@ -426,10 +428,14 @@ def test_each_world_set_is_built_once_and_handed_to_its_group_s_run(monkeypatch)
     monkeypatch.setattr(worlds_runner, "run_trials_worlds", run)
     worlds_engine.forget_world_sets()
     order = [2, 0, 4, 1, 3, 0]                    # six trays, five structures, the first twice
-    outs = worlds_runner.run_trials_across([trays[k] for k in order], [_top_grasps(trays[k]) for k in order],
-                                           JAW, CONFIG)
+    grasps = [_top_grasps(trays[k]) for k in order]
+    runs = []
+    outs = worlds_runner.run_trials_across([trays[k] for k in order], grasps, JAW, CONFIG, on_group=runs.append)
     assert outs == [k + 1 for k in order]
     assert handed == [None, 2, 1, 1, 1] and sorted(built) == [1, 1, 1, 2]
+    assert [(r.index, r.scenes) for r in runs] == [(0, (0,)), (1, (1, 5)), (2, (2,)), (3, (3,)), (4, (4,))]
+    assert [r.trials for r in runs] == [sum(len(grasps[i]) for i in r.scenes) for r in runs]
+    assert runs[0].waited == 0 and all(r.seconds >= 0 and r.waited >= 0 for r in runs)
 
 
 def test_kept_scene_models_stay_under_their_byte_bound(monkeypatch, scenes):

@@ -137,7 +137,9 @@ def run(batch_sizes: Sequence[int] | None = None, quick: bool = False, baseline_
       ``device``, ``scenes``, ``trials``, ``seconds``, ``trials_per_s``, ``ratio`` (to the per-scene
       rate), ``share_of_full`` (to the full batch's rate), ``first_call_s``, ``groups`` (worlds:
       structure groups), ``structures_s`` (worlds only: seconds of compiling the scenes' trial
-      models and grouping them, before the timed calls), ``agreement`` (worlds: fraction of labels and reasons as the per-scene
+      models and grouping them, before the timed calls), ``group_runs`` (worlds only: per structure
+      group of the timed call, its ``scenes``, ``trials``, ``seconds`` of its run and ``waited_s`` for
+      its world set, :class:`~mjxgrasp.trials.worlds_runner.GroupRun`), ``agreement`` (worlds: fraction of labels and reasons as the per-scene
       runs' on the baseline scenes; worlds, full batch: as the full batch's; 1.0 for the two
       references), ``repeat`` (per scene and worlds: fraction of the second call's labels and
       reasons as the first call's, MuJoCo Warp's run-to-run repeatability; None for the two full
@@ -226,20 +228,28 @@ def run(batch_sizes: Sequence[int] | None = None, quick: bool = False, baseline_
                              f"the full batch's on {same}/{compared}"))
         say(f"  the full batch on the world engine: {rows[-1]['trials_per_s']:.1f} trials/s (first call {first:.1f} s)")
 
+        group_runs = []                           # the last call's: the timed one
+
         def worlds():
             forget_world_sets()                   # each call builds its world sets, as a job does
+            group_runs.clear()
             return run_trials_across(scenes, grasps, cup, config, scales=scales, max_batch_size=max_batch,
-                                     prefetch=prefetch)
+                                     prefetch=prefetch, on_group=group_runs.append)
 
         first, sec, outs, earlier = timed(worlds)
         same, compared = _agreement(outs[:k], per_scene)
         repeat = _agreement(earlier, outs)
         rows.append(row("worlds", n, trials, sec, first, base_rate, full_rate, groups=len(groups),
                         agreement=same / compared, repeat=repeat[0] / repeat[1], structures_s=structured,
+                        group_runs=[{"scenes": len(r.scenes), "trials": r.trials, "seconds": r.seconds,
+                                     "waited_s": r.waited} for r in group_runs],
                         note=f"{len(groups)} structure groups, world sets built {'ahead' if prefetch else 'in turn'} "
                              f"(scene trial models compiled before, in {structured:.1f} s); labels as per scene on "
                              f"{same}/{compared}; second call's labels as the first's on {repeat[0]}/{repeat[1]}"))
         say(f"  {n} scenes: worlds {rows[-1]['trials_per_s']:.1f} trials/s (first call {first:.1f} s) "
             f"({100 * rows[-1]['share_of_full']:.0f}% of the full batch), labels as per scene on {same}/{compared}")
+        for r in group_runs:
+            say(f"    group {r.index + 1}: {len(r.scenes)} scenes, {r.trials} trials in {r.seconds:.2f} s "
+                f"({r.trials / r.seconds:.1f} trials/s), {r.waited:.2f} s waited for its world set before")
     say(format_table(rows))
     return rows

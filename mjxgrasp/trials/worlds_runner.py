@@ -15,18 +15,39 @@ set is the same.
 
 from __future__ import annotations
 
+import time
 from concurrent.futures import ThreadPoolExecutor
+from typing import NamedTuple
 
 from .._checks import fail
 from .inputs import check_per_scene, trial_config
 from .worlds import checked_scenes, group_by_structure
 from .worlds_engine import prepare_world_set, run_trials_worlds
 
-__all__ = ["run_trials_across"]
+__all__ = ["GroupRun", "run_trials_across"]
+
+
+class GroupRun(NamedTuple):
+    """How one structure group of a :func:`run_trials_across` call ran (its ``on_group`` gets it).
+
+    Attributes:
+      index: the group's place in the call, 0 first.
+      scenes: indices into the call's scenes of the group's scenes.
+      trials: the group's trials.
+      seconds: wall time of its run (``run_trials_worlds``: batches made, stepped, labelled).
+      waited: seconds the call waited for the group's world set from the builder thread before the
+        run (0 for the first group and without prefetch: those build inside their run).
+    """
+
+    index: int
+    scenes: tuple
+    trials: int
+    seconds: float
+    waited: float
 
 
 def run_trials_across(scenes, grasps, gripper, config=None, *, scales=None, max_batch_size: int | None = None,
-                      prefetch: bool = True):
+                      prefetch: bool = True, on_group=None):
     """Run the trials of scenes of any structures on the world engine (module docstring).
 
     Args:
@@ -38,6 +59,8 @@ def run_trials_across(scenes, grasps, gripper, config=None, *, scales=None, max_
       max_batch_size: each group's largest device batch (``run_trials_worlds``'s).
       prefetch: build each next group's world set on a host thread while the current one steps
         (False: one after the other, on the calling thread).
+      on_group: None, or a function called with a :class:`GroupRun` after each group has run
+        (where a run's time goes, e.g. for ``mjxgrasp bench scenes``).
 
     Returns:
       W :class:`~mjxgrasp.outcomes.Outcomes` in the order of ``scenes``, engine ``"mjx-warp-worlds"``.
@@ -48,6 +71,8 @@ def run_trials_across(scenes, grasps, gripper, config=None, *, scales=None, max_
     check_per_scene(scenes, grasps, scales)
     if not isinstance(prefetch, bool):
         fail("prefetch", "True or False", repr(prefetch))
+    if on_group is not None and not callable(on_group):
+        fail("on_group", "None or a function of a GroupRun", type(on_group).__name__)
     config = trial_config(gripper, config)
     groups = group_by_structure(scenes, gripper, config) if scenes else []
     outs = [None] * len(scenes)
@@ -55,7 +80,10 @@ def run_trials_across(scenes, grasps, gripper, config=None, *, scales=None, max_
     try:
         ahead = None                               # the Future of this group's world set, built while the last one ran
         for g, group in enumerate(groups):
+            t0 = time.perf_counter()
             world_set = None if ahead is None else ahead.result()
+            t1 = time.perf_counter()
+            waited = 0.0 if ahead is None else t1 - t0
             ahead = (builder.submit(prepare_world_set, [scenes[i] for i in groups[g + 1]], gripper, config)
                      if prefetch and g + 1 < len(groups) else None)
             results = run_trials_worlds([scenes[i] for i in group], [grasps[i] for i in group], gripper, config,
@@ -63,6 +91,9 @@ def run_trials_across(scenes, grasps, gripper, config=None, *, scales=None, max_
                                         max_batch_size=max_batch_size, world_set=world_set)
             for i, out in zip(group, results):
                 outs[i] = out
+            if on_group is not None:
+                on_group(GroupRun(g, tuple(group), sum(len(grasps[i]) for i in group), time.perf_counter() - t1,
+                                  waited))
     finally:                                       # on an error or interrupt the build queued is dropped
         builder.shutdown(wait=False, cancel_futures=True)
     return outs
