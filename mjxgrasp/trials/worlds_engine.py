@@ -375,7 +375,7 @@ _BOUNDED_LOCK = threading.Lock()
 
 
 _FUNCTIONS: dict = {}     # (structure, gripper, config) -> (schedule, rules, _StepFunctions)
-_ENGINES: dict = {}       # (scene MJCFs, gripper, config) -> Future of an _Engine
+_ENGINES: dict = {}       # (scene MJCF digests, gripper, config) -> Future of an _Engine
 
 
 class _Engine:
@@ -622,12 +622,13 @@ def forget_world_sets() -> None:
 
 
 def _engine_key(scenes: tuple, gripper, config) -> tuple:
-    """The engine cache's key of canonical ``scenes``: (their MJCFs, gripper, config)."""
-    return tuple(s.to_mjcf() for s in scenes), gripper, config
+    """The engine cache's key of canonical ``scenes``: (their MJCF digests, gripper, config), as the
+    scene trial models' cache keys them (:attr:`mjxgrasp.Scene.mjcf_digest`)."""
+    return tuple(s.mjcf_digest for s in scenes), gripper, config
 
 
 def _engine(scenes: tuple, gripper, config) -> _Engine:
-    """The engine of a world set, kept for the last two (scene MJCFs, gripper, config): each holds its
+    """The engine of a world set, kept for the last two (scene MJCF digests, gripper, config): each holds its
     batches' model and data on the device. Thread-safe: an engine being built by one thread is
     waited for by another that asks for it (built once); one whose build failed or was
     interrupted is not kept, and those waiting for it get its error."""
