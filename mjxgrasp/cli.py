@@ -548,6 +548,8 @@ _BENCH_OPTIONS = (
     ("--baseline-scenes", "baseline_scenes", {"scenes": "baseline_scenes"}),
     ("--prefetch", "prefetch", {"scenes": "prefetch"}),
     ("--scene", "scene", {"render": "scene"}),
+    ("--fix-neighbours", "fix_neighbours", {"rollout": "fix_neighbours"}),
+    ("--agreement-trials", "agreement_trials", {"rollout": "agreement_trials"}),
 )
 
 
@@ -785,6 +787,12 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--prefetch", type=_on_off, default=None, metavar="{on,off}",
                        help="scenes: build each next world set on a host thread while the current one steps "
                             "(default on)")
+    bench.add_argument("--fix-neighbours", action="store_const", const=True, default=None,
+                       help="rollout: also the trials with the neighbours fixed on the world engine (MuJoCo Warp), "
+                            "their labels compared with MuJoCo C's on the full model")
+    bench.add_argument("--agreement-trials", type=int, default=None,
+                       help="rollout: trials whose labels are compared with MuJoCo C's (default 512; at most the "
+                            "smallest batch size; C runs at least as many)")
     bench.add_argument("--quick", action="store_true", help="few repeats (a smoke run)")
     bench.add_argument("--json", help="also write the rows as JSON")
     bench.set_defaults(func=_cmd_bench)

@@ -166,10 +166,10 @@ def test_settled_scene_rests_in_the_trial_model():
     data = mujoco.MjData(model)
     data.mocap_pos[layout.mocap] = data.qpos[layout.wrist_qadr:layout.wrist_qadr + 3]
     mujoco.mj_forward(model, data)
-    start = np.array([data.qpos[a:a + 3] for a in layout.object_qadr])
+    start = layout.object_pose(np, data.qpos[None], data.xpos[None], data.xquat[None])[0, :, :3]
     for _ in range(750):                                                      # 1.5 s
         mujoco.mj_step(model, data)
-    moved = np.linalg.norm(np.array([data.qpos[a:a + 3] for a in layout.object_qadr]) - start, axis=1)
+    moved = np.linalg.norm(layout.object_pose(np, data.qpos[None], data.xpos[None], data.xquat[None])[0, :, :3] - start, axis=1)
     assert moved.max() < 1e-4, moved
 
 

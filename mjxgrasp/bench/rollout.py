@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import os
 import time
+from dataclasses import replace
 from typing import Callable, Sequence
 
 import jax
@@ -45,6 +46,8 @@ QUICK_BATCH_SIZES = (4,)
 #: Default MJX trial counts on a CPU-only JAX (MJX steps the default scene at ~60 steps/s per
 #: trial on a CPU core: 1,024 trials would take hours there).
 CPU_BATCH_SIZES = (8,)
+#: The ``impl`` of the rows with the neighbours fixed (:func:`run`'s ``fix_neighbours``).
+FIXED_IMPL = "warp-fixed"
 #: Distinct candidates of the standard set before robustness copies.
 BASE_CANDIDATES = 128
 
@@ -107,7 +110,7 @@ def agreement(c_outcomes, mjx_outcomes) -> float:
 
 COLUMNS = (
     Column("backend", 7, "<", lambda r: r["backend"]),
-    Column("impl", 4, "<", lambda r: r.get("impl", "-")),
+    Column("impl", 10, "<", lambda r: r.get("impl", "-")),
     Column("device", 22, "<", lambda r: r["device"][:22]),
     Column("trials", 6, ">", lambda r: str(r["trials"])),
     Column("s", 8, ">", lambda r: f"{r['seconds']:.2f}"),
@@ -125,7 +128,7 @@ def format_table(rows: Sequence[dict]) -> str:
 
 
 def run(batch_sizes: Sequence[int] | None = None, c_trials: int | None = None, agreement_trials: int = 512,
-        quick: bool = False, impls: Sequence[str] | None = None,
+        quick: bool = False, impls: Sequence[str] | None = None, fix_neighbours: bool = False,
         out: Callable[[str], object] | None = print) -> list[dict]:
     """Benchmark trials of the standard set; prints a table through ``out`` and returns its rows.
 
@@ -138,6 +141,10 @@ def run(batch_sizes: Sequence[int] | None = None, c_trials: int | None = None, a
       quick: the small set of :func:`small_trials` (a smoke run).
       impls: MJX implementations to measure (default: :func:`~mjxgrasp.trials.mjx_engine.available_impls`,
         ``"jax"`` and, where warp-lang is installed, ``"warp"``).
+      fix_neighbours: also rows of impl :data:`FIXED_IMPL`: the trials with the neighbours fixed
+        (``TrialConfig.fix_neighbours``) on the world engine (MuJoCo Warp), which runs the targets'
+        parts of the scene in shared batches; their labels are compared with MuJoCo C's on the
+        full model, the criterion of the change.
       out: a ``print``-like function, or None for silence.
 
     Returns:
@@ -150,7 +157,7 @@ def run(batch_sizes: Sequence[int] | None = None, c_trials: int | None = None, a
       ``agreement`` (fraction), ``agreement_trials`` and ``disagreements`` (row, both names);
       the MuJoCo row's note sums them up per implementation.
     """
-    from ..trials.mjx_engine import available_impls, default_batch_size, run_trials_mjx
+    from ..trials.mjx_engine import available_impls, default_batch_size, run_trials_mjx, warp_unavailable
     from ..trials.mujoco_engine import run_trials
 
     say = out if out is not None else (lambda *_: None)
@@ -163,6 +170,8 @@ def run(batch_sizes: Sequence[int] | None = None, c_trials: int | None = None, a
     if not set(impls) <= set(available_impls()):
         raise ValueError(f"impls: expected some of {available_impls()} (the MJX implementations installed), "
                          f"got {impls!r}")
+    if fix_neighbours and "warp" not in available_impls():
+        raise ValueError(f"fix_neighbours: expected MuJoCo Warp for the world engine, got {warp_unavailable()}")
     cores = os.cpu_count() or 1
     n_c = int(c_trials or (4 if quick else 32 * cores))
     n_agree = min(4 if quick else int(agreement_trials), min(sizes))
@@ -190,20 +199,29 @@ def run(batch_sizes: Sequence[int] | None = None, c_trials: int | None = None, a
     rows = [dict(backend="mujoco", device=cpu_label(), trials=n_cr, seconds=c_s, trials_per_s=c_rate,
                  trials_per_s_2s=c_rate * per_2s, speedup_vs_mujoco=1.0, first_call_s=0.0,
                  sim_seconds=config.duration, note="")]
-    for impl in impls:
+    runners = [(impl, "chunks of {}", lambda g, s, impl=impl: run_trials_mjx(scene, g, cup, config, scales=s,
+                                                                                impl=impl)) for impl in impls]
+    if fix_neighbours:
+        from ..trials.worlds_runner import run_trials_across
+
+        fixed = replace(config, fix_neighbours=True)
+        runners.append((FIXED_IMPL, "the world engine, neighbours fixed",
+                        lambda g, s: run_trials_across([scene], [g], cup, fixed, scales=[s])[0]))
+    for impl, note, call in runners:
         for b in sizes:
             g, s = first(b)
             t0 = time.perf_counter()
-            x_out = run_trials_mjx(scene, g, cup, config, scales=s, impl=impl)
+            x_out = call(g, s)
             first_s = time.perf_counter() - t0
             t0 = time.perf_counter()
-            run_trials_mjx(scene, g, cup, config, scales=s, impl=impl)
+            call(g, s)
             sec = time.perf_counter() - t0
             agree = agreement(c_out.take(np.arange(n_agree)), x_out.take(np.arange(n_agree)))
             differ = [dict(row=i, mujoco=c, mjx=x) for i, (c, x) in enumerate(zip(c_names, x_out.names)) if c != x]
+            chunks = note.format(default_batch_size(b, impl)) if impl in impls else note
             rows.append(dict(backend="mjx", impl=impl, device=device, trials=b, seconds=sec, trials_per_s=b / sec,
                              trials_per_s_2s=b / sec * per_2s, speedup_vs_mujoco=(b / sec) / c_rate, first_call_s=first_s,
-                             sim_seconds=config.duration, note=f"chunks of {default_batch_size(b, impl)}; labels as "
+                             sim_seconds=config.duration, note=f"{chunks}; labels as "
                              f"mujoco on {100 * agree:.1f}% of {n_agree}", agreement=agree,
                              agreement_trials=n_agree, disagreements=differ))
             say(f"  mjx ({impl}) batch {b}: {sec:.1f} s (first call {first_s:.1f} s), labels agree on "

@@ -85,6 +85,7 @@ from ..world.scene import Scene
 from .protocol import TrialConfig
 from .inputs import check_batch_size, checked_inputs, unsimulated
 from .model import MJX_MAX_CONTACTS, TrialLayout, lift_directions, prepared_model
+from .neighbours import run_by_target
 from .trace import TraceSteps, check_record, with_traces
 from .rules import Schedule, TrialState, gripper_rules, outcome_fields
 
@@ -408,6 +409,9 @@ def run_trials_mjx(scene: Scene, grasps: GraspSet, gripper, config: TrialConfig 
     n = len(grasps)
     impl = _check_impl(impl)
     check_batch_size(batch_size)
+    if config.fix_neighbours:
+        return run_by_target(run_trials_mjx, scene, grasps, gripper, config, object_index=object_index, scales=scales,
+                             record=None if record is None else recorded, batch_size=batch_size, impl=impl)
     out = unsimulated(scene, n, object_index)
     rows = np.flatnonzero(grasps.valid)
     if len(rows) == 0:

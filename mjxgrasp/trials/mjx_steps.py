@@ -50,7 +50,6 @@ class BatchSteps:
         self.obj_body = jnp.asarray(layout.object_body)
         self.object_q = jnp.asarray(layout.object_q)
         self.object_v = jnp.asarray(layout.object_v)
-        self.object_lin = jnp.asarray(layout.object_lin)
         self.finger_dofs = None if layout.suction else jnp.asarray(layout.finger_dofs)
         self.pulled = jnp.asarray(np.append(layout.object_body, layout.cup_body)) if layout.suction else None
 
@@ -61,8 +60,7 @@ class BatchSteps:
     def risen(self, d, state, start, lift_dir):
         """(B,) how far each trial's object rose along ``lift_dir`` (B, 3) from ``start`` (B, n, 3)
         to its position in the final states ``d`` (:func:`~mjxgrasp.trials.rules.risen`), m."""
-        b = d.qpos.shape[0]
-        return risen(jnp, state, start, d.qpos[:, self.object_q].reshape(b, -1, 7), lift_dir)
+        return risen(jnp, state, start, self.layout.object_pose(jnp, d.qpos, d.xpos, d.xquat), lift_dir)
 
     def observe(self, d) -> Observation:
         """The rules' :class:`~mjxgrasp.trials.rules.Observation` of a batch of states ``d``."""
@@ -70,13 +68,13 @@ class BatchSteps:
         rows = contact_rows(d, self.efc_address)
         stats = contact_stats(rows, layout.geom_gripper, layout.geom_pad, layout.geom_object, self.rules.pads, b,
                               self.schedule.n_objects)
-        velocity = d.qvel[:, self.object_lin].reshape(b, -1, 3)
+        velocity = layout.object_velocity(jnp, d.qvel)
         opening = (jnp.zeros(b, d.qvel.dtype) if self.finger_dofs is None
                    else jnp.sum(d.qvel[:, self.finger_dofs], axis=1))
         return Observation(
             finite=jnp.all(jnp.isfinite(d.qpos), axis=1) & jnp.all(jnp.isfinite(d.qvel), axis=1),
             object_speed=jnp.sqrt(jnp.max(jnp.sum(velocity * velocity, axis=2), axis=1)),
-            object_pos=d.xpos[:, self.obj_body], object_pose=d.qpos[:, self.object_q].reshape(b, -1, 7),
+            object_pos=d.xpos[:, self.obj_body], object_pose=layout.object_pose(jnp, d.qpos, d.xpos, d.xquat),
             tcp_pos=d.site_xpos[:, layout.tcp], tcp_rot=d.site_xmat[:, layout.tcp].reshape(b, 3, 3),
             opening_rate=opening, pad_counts=stats.pad_counts, force=stats.force, n_active=stats.n_active,
             gripper_other=stats.gripper_other)

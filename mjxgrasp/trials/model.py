@@ -176,19 +176,48 @@ class TrialLayout:
             self.geom_pad[model.geom(names["left_pad"]).id] = PAD_LEFT
             self.geom_pad[model.geom(names["right_pad"]).id] = PAD_RIGHT
         self.geom_object = np.full(model.ngeom, -1, np.int32)
-        self.object_qadr = np.zeros(n_objects, np.int64)
-        self.object_vadr = np.zeros(n_objects, np.int64)
         self.object_body = np.zeros(n_objects, np.int64)
         for i, body_name in enumerate(names["objects"]):
-            body = model.body(body_name).id
-            self.object_body[i] = body
-            self.geom_object[model.geom_bodyid == body] = i
-            jnt = model.body_jntadr[body]
-            self.object_qadr[i], self.object_vadr[i] = model.jnt_qposadr[jnt], model.jnt_dofadr[jnt]
-        self.object_q = np.concatenate([np.arange(a, a + 7) for a in self.object_qadr]).astype(np.int64)
-        self.object_v = np.concatenate([np.arange(a, a + 6) for a in self.object_vadr]).astype(np.int64)
-        self.object_lin = np.concatenate([np.arange(a, a + 3) for a in self.object_vadr]).astype(np.int64)
+            self.object_body[i] = model.body(body_name).id
+            self.geom_object[model.geom_bodyid == self.object_body[i]] = i
+        joint = model.body_jntadr[self.object_body]
+        #: (n,) bool: the object has a free joint (else it is fixed in place, :attr:`mjxgrasp.Scene.fixed`)
+        self.object_free = joint >= 0
+        free_q, free_v = model.jnt_qposadr[joint[self.object_free]], model.jnt_dofadr[joint[self.object_free]]
+        # qpos / qvel indices of the free objects, in object order: 7 / 6 / 3 (linear) each
+        self.object_q = _runs(free_q, 7)
+        self.object_v = _runs(free_v, 6)
+        self.object_lin = _runs(free_v, 3)
+        self.n_free = int(self.object_free.sum())
+        # object k's row among [free objects' rows, every object's body row] (object_pose, object_velocity)
+        self._gather = np.where(self.object_free, np.cumsum(self.object_free) - 1,
+                                self.n_free + np.arange(n_objects)).astype(np.int64)
         self.badqacc = int(mujoco.mjtWarning.mjWARN_BADQACC)
+
+    def object_pose(self, xp, qpos, xpos, xquat):
+        """(B, n, 7) every object's position and quaternion: a free object's from its joint
+        (``qpos`` (B, nq)), a fixed one's from its body (``xpos`` (B, nbody, 3), ``xquat`` (B, nbody, 4)),
+        which never moves. ``xp`` is ``numpy`` or ``jax.numpy``."""
+        b = qpos.shape[0]
+        free = qpos[:, self.object_q].reshape(b, self.n_free, 7)
+        if self.object_free.all():
+            return free
+        body = xp.concatenate([xpos[:, self.object_body], xquat[:, self.object_body]], axis=2)
+        return xp.concatenate([free, body], axis=1)[:, self._gather]
+
+    def object_velocity(self, xp, qvel):
+        """(B, n, 3) every object's linear velocity (m/s) from ``qvel`` (B, nv); zero for a fixed one."""
+        b = qvel.shape[0]
+        free = qvel[:, self.object_lin].reshape(b, self.n_free, 3)
+        if self.object_free.all():
+            return free
+        rest = xp.zeros((b, len(self.object_body), 3), qvel.dtype)
+        return xp.concatenate([free, rest], axis=1)[:, self._gather]
+
+
+def _runs(starts, length: int) -> np.ndarray:
+    """(len(starts) * length,) int64: ``start, start + 1, ..., start + length - 1`` for each start."""
+    return (np.asarray(starts, np.int64)[:, None] + np.arange(length)).reshape(-1)
 
 
 def classify_contacts(geom_gripper, geom_pad, geom_object, geom, xp=np):

@@ -63,6 +63,7 @@ from ..world.scene import Scene
 from .protocol import DEFAULT_CONFIG, SUCTION_CONFIG, TrialConfig, wrist_target
 from .inputs import checked_inputs, unsimulated
 from .model import TrialLayout, classify_contacts, lift_directions, prepared_model
+from .neighbours import run_by_target
 from .trace import MujocoRecorder, check_record, with_traces
 from .rules import (MAX_OBJECT_SPEED, Observation, PullKinematics, Schedule, gripper_rules, initial_state,
                           outcome_fields, risen, update)
@@ -184,6 +185,7 @@ class _Block:
         self.pads = shared.rules.pads
         self.qpos, self.qvel = np.zeros((b, model.nq)), np.zeros((b, model.nv))
         self.xpos, self.xipos = np.zeros((b, model.nbody, 3)), np.zeros((b, model.nbody, 3))
+        self.xquat = np.zeros((b, model.nbody, 4))
         self.site_xpos, self.site_xmat = np.zeros((b, model.nsite, 3)), np.zeros((b, model.nsite, 9))
         self.warnings = np.zeros(b, np.int64)
         self.warnings0 = np.zeros(b, np.int64)                # bad-acceleration warnings after the first forward pass
@@ -200,7 +202,7 @@ class _Block:
 
         layout, data = self.layout, self.datas[i]
         self.qpos[i], self.qvel[i] = data.qpos, data.qvel
-        self.xpos[i], self.xipos[i] = data.xpos, data.xipos
+        self.xpos[i], self.xipos[i], self.xquat[i] = data.xpos, data.xipos, data.xquat
         self.site_xpos[i], self.site_xmat[i] = data.site_xpos, data.site_xmat
         self.warnings[i] = data.warning[layout.badqacc].number
         self.ncon[i] = data.ncon
@@ -221,12 +223,12 @@ class _Block:
     def observation(self) -> Observation:
         """The rules' observation of every trial of the block, from the rows last observed."""
         layout = self.layout
-        velocity = self.qvel[:, layout.object_lin].reshape(len(self.qvel), -1, 3)
+        velocity = layout.object_velocity(np, self.qvel)
         finite = np.isfinite(self.qpos.sum(axis=1) + self.qvel.sum(axis=1)) & (self.warnings == self.warnings0)
         return Observation(
             finite=finite, object_speed=np.sqrt(np.max(np.sum(velocity * velocity, axis=2), axis=1)),
-            object_pos=self.xpos[:, layout.object_body], object_pose=self.qpos[:, layout.object_q].reshape(
-                len(self.qpos), -1, 7), tcp_pos=self.site_xpos[:, layout.tcp],
+            object_pos=self.xpos[:, layout.object_body],
+            object_pose=layout.object_pose(np, self.qpos, self.xpos, self.xquat), tcp_pos=self.site_xpos[:, layout.tcp],
             tcp_rot=self.site_xmat[:, layout.tcp].reshape(-1, 3, 3),
             opening_rate=(np.zeros(len(self.qvel)) if layout.suction else self.qvel[:, layout.finger_dofs].sum(axis=1)),
             pad_counts=self.pad_counts, force=self.force, n_active=self.ncon, gripper_other=self.gripper_other)
@@ -338,6 +340,10 @@ def run_trials(scene: Scene, grasps: GraspSet, gripper, config: TrialConfig | No
         workers = default_workers()
     if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
         fail("workers", "None or an integer >= 1", repr(workers))
+    config, _ = checked_inputs(scene, grasps, gripper, config, object_index, scales)
+    if config.fix_neighbours:
+        return run_by_target(run_trials, scene, grasps, gripper, config, object_index=object_index, scales=scales,
+                             record=None if record is None else check_record(record, grasps), workers=workers)
     plan = plan_trials(scene, grasps, gripper, config, object_index=object_index, scales=scales, record=record,
                        blocks_at_least=workers)
     if not plan.blocks:
@@ -381,6 +387,9 @@ def plan_trials(scene: Scene, grasps: GraspSet, gripper, config: TrialConfig | N
     model, the wrist targets (JAX), the schedule, and the trials split into blocks of about
     ``_BLOCK_TRIALS``, at least ``blocks_at_least`` (one per worker)."""
     config, scales = checked_inputs(scene, grasps, gripper, config, object_index, scales)
+    if config.fix_neighbours:
+        fail("config", "a trial with fix_neighbours=False (a plan runs one model: run_trials splits the trials "
+             "by target)", "fix_neighbours=True")
     recorded = check_record(record, grasps)
     rows = np.flatnonzero(grasps.valid)
     if not len(rows):

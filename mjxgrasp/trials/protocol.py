@@ -134,6 +134,15 @@ class TrialConfig:
         and without it (``BENCHMARKS.md``). Off in free-floating mode (nothing rests there: the
         objects are held, then fall). The MJX engine keeps it on MuJoCo Warp on a GPU only
         (:mod:`mjxgrasp.trials.mjx_engine`, "sleeping").
+      fix_neighbours: every trial runs with the objects other than the one it grasps fixed in
+        place (:attr:`mjxgrasp.Scene.fixed`; :mod:`mjxgrasp.trials.neighbours`): the grasped
+        object is ``object_index``, else the first object the approach ray meets. Neighbours
+        then cost no degrees of freedom and no resting contacts (43 degrees of freedom become 13
+        on a tray of five neighbours). It changes the physics where the gripper pushes a
+        neighbour, which can then not give way: measured against MuJoCo C on the full model,
+        the same labels on 2,048 of 2,048 suction trials of the standard set and 664 of 664 on
+        12 other trays, but 803 of 816 (98.4%) jaw trials on box faces (``BENCHMARKS.md``). Off
+        by default; not with ``free_floating``.
     """
 
     timestep: float = 0.002
@@ -153,10 +162,14 @@ class TrialConfig:
     sleep: bool = True
     release: str = "closed"
     gravity: bool = True
+    fix_neighbours: bool = False
 
     def __post_init__(self):
-        for name in ("free_floating", "sleep", "gravity"):
+        for name in ("free_floating", "sleep", "gravity", "fix_neighbours"):
             object.__setattr__(self, name, flag(name, getattr(self, name)))
+        if self.fix_neighbours and self.free_floating:
+            fail("fix_neighbours", "False with free_floating=True (free-floating objects have no neighbours at rest)",
+                 "True")
         if self.release not in RELEASES:
             fail("release", f"one of {RELEASES}", repr(self.release))
         for name, default in (("release", "closed"), ("gravity", True)):
@@ -164,7 +177,8 @@ class TrialConfig:
                 fail(name, f"{default!r} unless free_floating=True (on a support objects rest and fall)",
                      repr(getattr(self, name)))
         for f in fields(self):
-            if f.name not in ("shake", "free_floating", "press", "sleep", "close_time", "release", "gravity"):
+            if f.name not in ("shake", "free_floating", "press", "sleep", "close_time", "release", "gravity",
+                              "fix_neighbours"):
                 object.__setattr__(self, f.name, positive_number(f.name, getattr(self, f.name)))
         if self.close_time is not None:
             object.__setattr__(self, "close_time", positive_number("close_time", self.close_time))

@@ -173,7 +173,7 @@ class Observation(NamedTuple):
     finite: object         #: (B,) bool, finite positions and velocities (and, on MuJoCo C, no bad-acceleration reset)
     object_speed: object   #: (B,) largest linear speed of an object, m/s
     object_pos: object     #: (B, n, 3) objects' body positions (kinematics), m
-    object_pose: object    #: (B, n, 7) objects' positions and quaternions (qpos)
+    object_pose: object    #: (B, n, 7) objects' positions and quaternions (a free one's joint, a fixed one's body)
     tcp_pos: object        #: (B, 3) the TCP site, m
     tcp_rot: object        #: (B, 3, 3) the TCP site's rotation
     opening_rate: object   #: (B,) a jaw's opening rate (the finger joints' velocities summed), m/s; 0 for a cup

@@ -99,13 +99,14 @@ _CANONICAL: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()   # Scene 
 
 
 def canonical(scene: Scene) -> tuple[Scene, np.ndarray]:
-    """The scene with its objects in the canonical order (sorted by :func:`_object_kind`, ties in
-    the scene's order) and ``order`` (n,): canonical object k is the scene's object ``order[k]``;
-    made once per Scene while it lives (its MJCF, a world set's key, then made once too).
+    """The scene with its objects in the canonical order (free objects before fixed ones, each
+    sorted by :func:`_object_kind`, ties in the scene's order) and ``order`` (n,): canonical
+    object k is the scene's object ``order[k]``; made once per Scene while it lives (its MJCF, a world set's key, then made once too).
     Trays of the same kinds of objects in other orders then have one structure; the physics is
     the same scene's (the same objects at the same poses; MuJoCo's bodies in another order)."""
     if scene not in _CANONICAL:              # kept as long as the scene lives: never a reference to it
-        order = np.array(sorted(range(len(scene.objects)), key=lambda i: _object_kind(scene.objects[i])), np.int64)
+        kind = [(fixed, _object_kind(obj)) for fixed, obj in zip(scene.fixed, scene.objects)]
+        order = np.array(sorted(range(len(kind)), key=kind.__getitem__), np.int64)
         _CANONICAL[scene] = (None if np.array_equal(order, np.arange(len(order))) else scene.reordered(order), order)
     reordered, order = _CANONICAL[scene]
     return (scene if reordered is None else reordered), order

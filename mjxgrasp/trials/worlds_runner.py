@@ -16,11 +16,15 @@ set is the same.
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 from concurrent.futures import ThreadPoolExecutor
 from typing import NamedTuple
 
+import numpy as np
+
 from .._checks import fail
-from .inputs import check_per_scene, trial_config
+from .inputs import check_per_scene, check_scales, check_trial_args, trial_config
+from .neighbours import merged_outcomes, target_parts
 from .worlds import checked_scenes, group_by_structure
 from .worlds_engine import prepare_world_set, run_trials_worlds
 
@@ -62,6 +66,10 @@ def run_trials_across(scenes, grasps, gripper, config=None, *, scales=None, max_
       on_group: None, or a function called with a :class:`GroupRun` after each group has run
         (where a run's time goes, e.g. for ``mjxgrasp bench scenes``).
 
+    With ``config.fix_neighbours`` the scenes' trials run as their targets' parts
+    (:mod:`mjxgrasp.trials.neighbours`), grouped by structure with the parts of every scene; a
+    :class:`GroupRun`'s ``scenes`` are then the scenes that have parts in the group.
+
     Returns:
       W :class:`~mjxgrasp.outcomes.Outcomes` in the order of ``scenes``, engine ``"mjx-warp-worlds"``.
     """
@@ -74,6 +82,8 @@ def run_trials_across(scenes, grasps, gripper, config=None, *, scales=None, max_
     if on_group is not None and not callable(on_group):
         fail("on_group", "None or a function of a GroupRun", type(on_group).__name__)
     config = trial_config(gripper, config)
+    if config.fix_neighbours:
+        return _across_parts(scenes, grasps, gripper, config, scales, max_batch_size, prefetch, on_group)
     groups = group_by_structure(scenes, gripper, config) if scenes else []
     outs = [None] * len(scenes)
     builder = ThreadPoolExecutor(1, thread_name_prefix="mjxgrasp-world-sets")
@@ -97,3 +107,29 @@ def run_trials_across(scenes, grasps, gripper, config=None, *, scales=None, max_
     finally:                                       # on an error or interrupt the build queued is dropped
         builder.shutdown(wait=False, cancel_futures=True)
     return outs
+
+
+def _across_parts(scenes, grasps, gripper, config, scales, max_batch_size, prefetch, on_group):
+    """:func:`run_trials_across` with ``config.fix_neighbours``: every scene's trials split into
+    its targets' parts, all the parts run together, the results merged per scene."""
+    for w, (scene, g) in enumerate(zip(scenes, grasps)):
+        check_trial_args(scene, g, config, None)
+        if scales is not None:
+            check_scales(scales[w], len(g))
+    parts = [target_parts(scene, g, config) for scene, g in zip(scenes, grasps)]
+    owner = [w for w, p in enumerate(parts) for _ in p]
+    flat = [part for p in parts for part in p]
+
+    def to_scenes(run: GroupRun):
+        on_group(run._replace(scenes=tuple(sorted({owner[i] for i in run.scenes}))))
+
+    outs = run_trials_across([p.scene for p in flat], [grasps[w].take(p.rows) for w, p in zip(owner, flat)], gripper,
+                             replace(config, fix_neighbours=False),
+                             scales=None if scales is None else [np.asarray(scales[w])[p.rows] for w, p in zip(owner, flat)],
+                             max_batch_size=max_batch_size, prefetch=prefetch,
+                             on_group=None if on_group is None else to_scenes)
+    merged, k = [], 0
+    for w, p in enumerate(parts):
+        merged.append(merged_outcomes(p, outs[k:k + len(p)], len(grasps[w])))
+        k += len(p)
+    return merged

@@ -71,10 +71,11 @@ def _fmt(values) -> str:
     return " ".join(f"{float(v):.9g}" for v in np.asarray(values).reshape(-1))
 
 
-def _object_xml(obj: Object, index: int, pose: np.ndarray, assets: ET.Element) -> ET.Element:
-    """The MJCF body of one object (free joint) at ``pose`` (7,)."""
+def _object_xml(obj: Object, index: int, pose: np.ndarray, assets: ET.Element, fixed: bool) -> ET.Element:
+    """The MJCF body of one object at ``pose`` (7,): with a free joint, or none where ``fixed``."""
     body = ET.Element("body", name=f"object{index}_{obj.name}", pos=_fmt(pose[:3]), quat=_fmt(pose[3:]))
-    ET.SubElement(body, "freejoint", name=f"object{index}_joint")
+    if not fixed:
+        ET.SubElement(body, "freejoint", name=f"object{index}_joint")
     friction = f"{obj.friction:.6g} 0.005 0.0001"
     rgba = _fmt(obj.rgba)
     if obj.shape != "mesh":
@@ -124,6 +125,18 @@ def _checked_poses(poses, objects) -> np.ndarray:
              ", ".join(f"norm {norm[i]:.3g} for object {_object_label(objects, i)}" for i in off))
     arr[:, 3:] /= norm[:, None]
     return arr
+
+
+def _checked_fixed(fixed, n: int) -> tuple:
+    """``fixed`` as a tuple of n bools (an empty sequence: none fixed); a ValueError naming it otherwise."""
+    expected = f"an empty sequence or {n} bools, one per object"
+    if not isinstance(fixed, (list, tuple, np.ndarray)):
+        fail("fixed", expected, type(fixed).__name__)
+    if len(fixed) == 0:
+        return (False,) * n
+    if len(fixed) != n or not all(isinstance(f, (bool, np.bool_)) for f in fixed):
+        fail("fixed", expected, repr(list(fixed))[:80])
+    return tuple(bool(f) for f in fixed)
 
 
 def _object_of_geom(model, objects) -> np.ndarray:
@@ -198,7 +211,8 @@ class Scene:
     """Objects resting on a support. Build with :meth:`from_objects` or :meth:`packaged_food`.
 
     World frame: z up, metres; the support's top surface (table top, tray or bin floor) is
-    z = 0. Object ``i`` is the MJCF body ``object{i}_{name}`` with a free joint.
+    z = 0. Object ``i`` is the MJCF body ``object{i}_{name}`` with a free joint, unless it is
+    fixed (:meth:`with_fixed`).
 
     A Scene built directly, ``Scene(objects, support, poses)``, starts at ``poses`` as given
     (call :meth:`settled` to let it come to rest), and they must be a state that can happen: an
@@ -215,12 +229,17 @@ class Scene:
       support: "table", "tray" or "bin".
       poses: (n, 7) float64 settled poses, position (m) and unit quaternion (w, x, y, z).
       seed: the placement seed.
+      fixed: (n,) bools: objects fixed in place, bodies without a joint (MuJoCo welds them to
+        the world): they collide as before but never move, and cost the simulation no degrees
+        of freedom and no contacts with the support or with each other (:meth:`with_fixed`;
+        the trials' ``fix_neighbours``). Default none (an empty sequence is none).
     """
 
     objects: tuple
     support: str
     poses: np.ndarray
     seed: int = 0
+    fixed: tuple = ()
 
     def __post_init__(self):
         if not isinstance(self.objects, (list, tuple)):
@@ -230,6 +249,7 @@ class Scene:
         object.__setattr__(self, "objects", tuple(self.objects))
         object.__setattr__(self, "poses", _checked_poses(self.poses, self.objects))
         object.__setattr__(self, "seed", nonnegative_int("seed", self.seed))
+        object.__setattr__(self, "fixed", _checked_fixed(self.fixed, len(self.objects)))
         self._check_no_interpenetration()
 
     def _check_no_interpenetration(self) -> None:
@@ -319,11 +339,13 @@ class Scene:
         keep = np.setdiff1d(np.arange(n), drop)
         if not len(keep):
             fail("indices", f"fewer than all {n} objects (a scene keeps at least one)", repr(drop.tolist()))
-        return Scene([self.objects[i] for i in keep], self.support, self.poses[keep], self.seed).settled()
+        return Scene([self.objects[i] for i in keep], self.support, self.poses[keep], self.seed,
+                     tuple(self.fixed[i] for i in keep)).settled()
 
     def settled(self) -> "Scene":
         """The scene after simulating it (MuJoCo C) until all objects rest (at most 3 s), with the
-        collision shapes of the trial model (cylinders as prism hulls, :mod:`mjxgrasp.world.collision`)."""
+        collision shapes of the trial model (cylinders as prism hulls, :mod:`mjxgrasp.world.collision`);
+        fixed objects stay where they are."""
         import mujoco
 
         model = self._collision_model
@@ -333,7 +355,11 @@ class Scene:
             mujoco.mj_step(model, data)
             if step * model.opt.timestep > 0.2 and np.max(np.abs(data.qvel), initial=0.0) < SETTLED_SPEED:
                 break
-        poses = data.qpos.reshape(-1, 7).copy()
+        poses = self.poses.copy()                            # fixed objects keep theirs
+        for i, obj in enumerate(self.objects):
+            if not self.fixed[i]:
+                adr = model.jnt_qposadr[model.body_jntadr[model.body(f"object{i}_{obj.name}").id]]
+                poses[i] = data.qpos[adr:adr + 7]
         lost = ~np.all(np.isfinite(poses), axis=1) | ~(poses[:, 2] >= -FALLEN_DEPTH)
         if np.any(lost):
             which = ", ".join(f"{_object_label(self.objects, i)} (z = {poses[i, 2]:.3g} m)"
@@ -341,20 +367,33 @@ class Scene:
             fail("objects", f"objects that rest stably on the {self.support}",
                  f"objects that fell through it or diverged while settling: {which}")
         poses[:, 3:] /= np.linalg.norm(poses[:, 3:], axis=1, keepdims=True)
-        return Scene(self.objects, self.support, poses, self.seed)
+        return Scene(self.objects, self.support, poses, self.seed, self.fixed)
 
     def reordered(self, order) -> "Scene":
         """The same scene with its objects in ``order`` (a permutation of 0 .. n-1: object k of
-        the result is this scene's object ``order[k]``, at its pose). The state is this scene's,
-        so it is not checked again (no interpenetration test, no compile)."""
+        the result is this scene's object ``order[k]``, at its pose, fixed if it was). The state
+        is this scene's, so it is not checked again (no interpenetration test, no compile)."""
         order = np.asarray(order)
         if (order.dtype.kind not in "iu" or order.shape != (len(self.objects),)
                 or not np.array_equal(np.sort(order), np.arange(len(self.objects)))):
             fail("order", f"a permutation of 0 .. {len(self.objects) - 1}", repr(order.tolist()))
+        return self._same_state(objects=tuple(self.objects[i] for i in order), poses=self.poses[order],
+                                fixed=tuple(self.fixed[i] for i in order))
+
+    def with_fixed(self, indices) -> "Scene":
+        """The same scene with the objects ``indices`` fixed in place (the ``fixed`` attribute; the
+        others free, as they were or not). The state is this scene's, not checked again."""
+        n = len(self.objects)
+        fix = np.asarray(indices).reshape(-1)
+        if (fix.dtype.kind not in "iu" and fix.size) or np.any((fix < 0) | (fix >= n)):
+            fail("indices", f"object indices from 0 to {n - 1}", repr(np.asarray(indices).tolist()))
+        return self._same_state(fixed=tuple(bool(i in set(fix.tolist())) for i in range(n)))
+
+    def _same_state(self, **changes) -> "Scene":
+        """A copy with ``changes`` to its fields, made without the checks of a new state."""
         scene = object.__new__(Scene)
-        for name, value in (("objects", tuple(self.objects[i] for i in order)), ("support", self.support),
-                            ("poses", self.poses[order]), ("seed", self.seed)):
-            object.__setattr__(scene, name, value)
+        for name in ("objects", "support", "poses", "seed", "fixed"):
+            object.__setattr__(scene, name, changes.get(name, getattr(self, name)))
         return scene
 
     # ---- models -------------------------------------------------------------------------
@@ -396,8 +435,8 @@ class Scene:
         world = root.find("worldbody")
         for name, cam in self.cameras().items():
             world.append(_camera_xml(name, cam))
-        for i, (obj, pose) in enumerate(zip(self.objects, self.poses)):
-            world.append(_object_xml(obj, i, pose, assets))
+        for i, (obj, pose, fixed) in enumerate(zip(self.objects, self.poses, self.fixed)):
+            world.append(_object_xml(obj, i, pose, assets, fixed))
         if len(assets) == 0:
             root.remove(assets)
         ET.indent(root)
