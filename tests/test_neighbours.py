@@ -145,17 +145,29 @@ def test_bad_neighbour_settings_name_the_argument(two):
 
 
 def test_the_world_engine_runs_the_parts_of_every_scene_together(two, full_and_fixed):
-    """Two trays of the same box and can in other orders: the parts with a box target share one
-    structure group, those with a can target another; each tray gets the C engine's labels and
-    its own object indices; each group run names the trays it holds."""
+    """The tray, and the same box and can swapped over (mirrored in x, in the other order), with
+    the grasps mirrored: the parts with a box target share one structure group, those with a can
+    target another, each world with its own fixed neighbour where its scene has it (MuJoCo Warp
+    computes static geoms once, from world 0: WorldSet.static_poses); each tray gets the C
+    engine's labels in its own object indices; each group run names the trays it holds."""
     pytest.importorskip("warp")
+    from mjxgrasp.trials.worlds import WorldSet
     from mjxgrasp.trials.worlds_runner import run_trials_across
 
     scene, cup, grasps, scales, config = two
-    swapped = scene.reordered([1, 0])
+    mirror = np.diag([-1.0, 1.0, 1.0])
+    poses = scene.poses[::-1] * [-1, 1, 1, 1, 1, 1, 1]
+    swapped = mg.Scene(scene.objects[::-1], scene.support, poses)
+    rotation = mirror @ grasps.rotation @ mirror
+    mirrored = mg.GraspSet(grasps.position * [-1, 1, 1], rotation[:, :, 2], rotation, grasps.score, grasps.uv,
+                           grasps.valid)
+    fixed = replace(config, fix_neighbours=True)
+    parts = [scene.with_fixed([1]), swapped.reordered([1, 0]).with_fixed([1])]      # the box free, the can fixed
+    static = WorldSet.of(parts, cup, config).static_poses
+    assert static is not None and np.ptp(static[1][:, :, 0], axis=0).max() == pytest.approx(0.12, abs=1e-6)
     runs = []
-    outs = run_trials_across([scene, swapped], [grasps, grasps], cup, replace(config, fix_neighbours=True),
-                             scales=[scales, scales], on_group=runs.append)
+    outs = run_trials_across([scene, swapped], [grasps, mirrored], cup, fixed, scales=[scales, scales],
+                             on_group=runs.append)
     full = full_and_fixed[0]
     assert outs[0].names == outs[1].names == full.names
     np.testing.assert_array_equal(outs[0].object, full.object)

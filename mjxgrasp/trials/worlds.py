@@ -199,6 +199,12 @@ class WorldSet:
       layout: its :class:`~mjxgrasp.trials.model.TrialLayout`, valid in every world.
       varying: field name -> (W, ...) values per world of the batchable fields that differ between
         the scenes, ``geom_dataid`` (indices into the shared mesh list) among them where meshes differ.
+      static_poses: the poses of the static geoms (those of bodies welded to the world: the
+        support's and fixed objects', :attr:`mjxgrasp.Scene.fixed`) where they differ between the
+        scenes: ``(geoms (k,), geom_xpos (W, k, 3), geom_xquat (W, k, 4))``, from each scene's own
+        model's kinematics; else None. MuJoCo Warp computes static geoms' poses once, in
+        ``make_data``, from the shared model (world 0), and never again (mujoco_warp ``smooth.py``,
+        ``_geom_local_to_global``), so the world engine writes each world's own into its data.
     """
 
     scenes: tuple
@@ -206,6 +212,7 @@ class WorldSet:
     names: dict
     layout: TrialLayout
     varying: dict
+    static_poses: tuple | None = None
 
     @classmethod
     def of(cls, scenes, gripper, config: TrialConfig) -> "WorldSet":
@@ -244,7 +251,26 @@ class WorldSet:
         dataid = np.stack([_dataid(m, _meshes(d), name_of_key, model) for (m, _), d in zip(models, documents)])
         if not np.all(dataid == np.asarray(model.geom_dataid)[None]):
             varying["geom_dataid"] = dataid
-        return cls(scenes, model, names, TrialLayout(model, names, len(scenes[0].objects)), varying)
+        return cls(scenes, model, names, TrialLayout(model, names, len(scenes[0].objects)), varying,
+                   _static_poses(model, [m for m, _ in models]))
+
+
+def _static_poses(model, world_models) -> tuple | None:
+    """:attr:`WorldSet.static_poses` of the shared ``model`` from each world's own compiled model."""
+    import mujoco
+
+    body = np.asarray(model.geom_bodyid)
+    static = np.flatnonzero((np.asarray(model.body_weldid)[body] == 0)
+                            & (np.asarray(model.body_mocapid)[np.asarray(model.body_rootid)[body]] == -1))
+    poses = []
+    for m in world_models:
+        data = mujoco.MjData(m)
+        mujoco.mj_kinematics(m, data)
+        poses.append((data.geom_xpos[static].copy(), data.geom_xquat[static].copy()))
+    xpos, xquat = (np.stack(p) for p in zip(*poses))
+    if np.all(xpos == xpos[:1]) and np.all(xquat == xquat[:1]):
+        return None
+    return static, xpos, xquat
 
 
 def _dataid(world_model, world_meshes: dict, name_of_key: dict, model) -> np.ndarray:

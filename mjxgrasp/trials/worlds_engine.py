@@ -151,6 +151,12 @@ class _Batch:
         with self.wp.ScopedDevice(self.device):
             self.mjw.reset_data(self.m, self.d)
             self.d.qpos.assign(np.asarray(qpos0[world if len(qpos0) > 1 else np.zeros_like(world)], np.float32))
+            if self.world_set.static_poses is not None:            # each world's static geoms (WorldSet.static_poses)
+                geoms, *poses = self.world_set.static_poses
+                for target, values in zip((self.d.geom_xpos, self.d.geom_xquat), poses):
+                    full = target.numpy()
+                    full[:, geoms] = values[world]
+                    target.assign(full)
             if self.graph is None and not self.device.is_cpu:
                 with self.wp.ScopedCapture(device=self.device) as capture:
                     self.mjw.step(self.m, self.d)
