@@ -198,6 +198,7 @@ def test_a_full_grid_is_every_combination():
     ({"attempt": 3}, r"^config\.attempt: "),
     ({"methods": [{"kind": "suction", "wrench": 1}]}, r"^methods\[0\]\.wrench: expected true or false, got 1"),
     ({"methods": [{"kind": "random", "wrench": True}]}, r"^methods\[0\]\.wrench: expected no setting for kind = 'random'"),
+    ({"trial": {"fix_neighbours": True}}, r"^trial\.fix_neighbours: expected false in a picking evaluation"),
 ])
 def test_bad_configs_are_refused_by_name(changes, message):
     with pytest.raises(ValueError, match=message):

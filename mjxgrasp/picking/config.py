@@ -250,14 +250,17 @@ def config_from_dict(table: dict) -> PickingConfig:
         seen[m.name] = i
         if m.kind == "suction" and gripper.kind != "suction":
             fail("methods", f"methods that fit the {gripper.kind} gripper (the suction heuristic needs a cup)", repr(m.name))
+    trial = _trial(f.get("trial", {}))
+    if dict(trial).get("fix_neighbours"):
+        fail("trial.fix_neighbours", "false in a picking evaluation (its attempts run on the whole scene, whose "
+             "objects the picks move)", "true")
     mask = _choice("mask", f.get("mask", "objects"), MASKS)
     if mask == "support" and any(m.kind == "boxes" or (m.kind == "ranker" and gripper.kind != "suction") for m in methods):
         fail("mask", "objects for box-face methods (their point clouds are cut out by the segmentation)", repr(mask))
     return PickingConfig(scene, gripper, tuple(methods), _choice("protocol", f.get("protocol", "fresh"), PROTOCOLS),
                          _count("cycles", f.get("cycles", 100), 1, 10**6), _count("attempts", f.get("attempts", 3), 1, 10),
                          _count("candidates", f.get("candidates", 16), 1, 256), f.get("noise", True), mask,
-                         _count("recordings", f.get("recordings", 0), 0, 10**6), first_seed,
-                         _trial(f.get("trial", {})))
+                         _count("recordings", f.get("recordings", 0), 0, 10**6), first_seed, trial)
 
 
 def load_picking_config(config) -> PickingConfig:

@@ -136,13 +136,15 @@ class TrialConfig:
         (:mod:`mjxgrasp.trials.mjx_engine`, "sleeping").
       fix_neighbours: every trial runs with the objects other than the one it grasps fixed in
         place (:attr:`mjxgrasp.Scene.fixed`; :mod:`mjxgrasp.trials.neighbours`): the grasped
-        object is ``object_index``, else the first object the approach ray meets. Neighbours
-        then cost no degrees of freedom and no resting contacts (43 degrees of freedom become 13
-        on a tray of five neighbours). It changes the physics where the gripper pushes a
-        neighbour, which can then not give way: measured against MuJoCo C on the full model,
-        the same labels on 2,048 of 2,048 suction trials of the standard set and 664 of 664 on
-        12 other trays, but 803 of 816 (98.4%) jaw trials on box faces (``BENCHMARKS.md``). Off
-        by default; not with ``free_floating``.
+        object is ``object_index``, else the first object the approach ray meets (else the
+        nearest). Neighbours then cost no degrees of freedom and no resting contacts (43 degrees
+        of freedom become 13 on a tray of six objects with the cup). It changes the physics where
+        the gripper or the grasped object pushes a neighbour, which can then not give way.
+        Measured against MuJoCo C on the full model (``BENCHMARKS.md``): the same labels on all
+        2,048 suction trials of the standard set, but on 195 of 204 (95.6%) Franka-jaw grasps
+        on box faces of 16 trays, where a finger closing on a small pack meets a neighbour that
+        the full model pushes aside. Off by default; for cups, not for jaws in clutter; not with
+        ``free_floating``.
     """
 
     timestep: float = 0.002
