@@ -108,3 +108,5 @@ def test_bad_inputs_name_the_argument(food, overhead):
         WarpDepthRenderer(food, camera, batch=0)
     with pytest.raises(ValueError, match="^camera: expected a Camera with a pose"):
         WarpDepthRenderer(food, dataclasses.replace(camera, pose=None), batch=1)
+    with pytest.raises(ValueError, match=r"^scene: expected a scene without fixed objects.*\[0\] fixed"):
+        WarpDepthRenderer(food.with_fixed([0]), camera, batch=1)

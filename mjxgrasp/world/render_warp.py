@@ -97,6 +97,9 @@ class WarpDepthRenderer:
         from ..trials.mjx_engine import _configure_warp
 
         _configure_warp()
+        if any(scene.fixed):
+            fail("scene", "a scene without fixed objects (each frame sets every object's pose)",
+                 f"objects {[i for i, f in enumerate(scene.fixed) if f]} fixed")
         self.batch = int_at_least("batch", batch, 1)
         self.width, self.height = camera.width, camera.height
         self.n_objects = len(scene.objects)
