@@ -33,6 +33,8 @@ def test_quick_rollout_benchmark_rows_and_agreement():
 def test_bad_impl_is_named():
     with pytest.raises(ValueError, match="impl"):
         rollout.run(quick=True, impls=["torch"], out=None)
+    with pytest.raises(ValueError, match="^agreement_trials: expected"):
+        rollout.run(quick=True, agreement_trials=0, out=None)
 
 
 def test_small_set_is_copy_major_and_sized():

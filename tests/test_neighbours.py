@@ -142,6 +142,12 @@ def test_bad_neighbour_settings_name_the_argument(two):
         plan_trials(scene, grasps, cup, replace(config, fix_neighbours=True))
     with pytest.raises(ValueError, match="grasps"):
         run_trials(scene, "grasps", cup, replace(config, fix_neighbours=True))
+    from mjxgrasp.trials.worlds_engine import prepare_world_set, run_trials_worlds
+
+    with pytest.raises(ValueError, match="^config: expected a trial with fix_neighbours=False.*run_trials_across"):
+        run_trials_worlds([scene], [grasps], cup, replace(config, fix_neighbours=True))
+    with pytest.raises(ValueError, match="^config: expected a trial with fix_neighbours=False"):
+        prepare_world_set([scene], cup, replace(config, fix_neighbours=True))
 
 
 def test_the_world_engine_runs_the_parts_of_every_scene_together(two, full_and_fixed):
@@ -174,3 +180,36 @@ def test_the_world_engine_runs_the_parts_of_every_scene_together(two, full_and_f
     np.testing.assert_array_equal(outs[1].object, np.where(full.object >= 0, 1 - full.object, -1))
     assert len(runs) == 2 and all(r.scenes == (0, 1) for r in runs)
     assert sum(r.trials for r in runs) == 2 * len(grasps)
+
+
+def test_three_objects_map_back_through_their_parts():
+    """Box, can and a second box in a row; cup grasps straight down on each (targets 2, 0, 1, and
+    a padding row): the outcomes' objects, labels and lifted positions are the full model's, so
+    each part's object order (e.g. [2, 0, 1]) maps back, not its inverse."""
+    scene = mg.Scene((mg.Object.box((0.03, 0.025, 0.02), mass=0.2, name="box"),
+                      mg.Object.cylinder(0.03, 0.025, mass=0.15, name="can"),
+                      mg.Object.box((0.025, 0.025, 0.015), mass=0.1, name="brick")), "table",
+                     np.array([[-0.1, 0, 0.02, 1, 0, 0, 0], [0.0, 0, 0.025, 1, 0, 0, 0], [0.1, 0, 0.015, 1, 0, 0, 0]]))
+    _, cup, _, _, config = small_trials(1)
+    config = config.for_gripper(cup)
+    grasps = _grasps([[0.1, 0.0, 0.03], [-0.1, 0.0, 0.04], [0.0, 0.0, 0.05], [0.0, 0.0, 0.05]], DOWN,
+                     valid=[True, True, True, False])
+    parts = target_parts(scene, grasps, replace(config, fix_neighbours=True))
+    assert [p.objects.tolist() for p in parts] == [[0, 1, 2], [1, 0, 2], [2, 0, 1]]
+    full = run_trials(scene, grasps, cup, config)
+    fixed = run_trials(scene, grasps, cup, replace(config, fix_neighbours=True))
+    assert full.object.tolist() == [2, 0, 1, -1] and fixed.object.tolist() == full.object.tolist()
+    assert fixed.names == full.names and full.counts()["held"] == 3
+    np.testing.assert_allclose(fixed.final_pose[:, :3], full.final_pose[:, :3], atol=1e-3)
+    one = run_trials(scene, grasps, cup, replace(config, fix_neighbours=True), object_index=1)
+    np.testing.assert_array_equal(one.final_pose[3], scene.poses[1])          # padding: object_index's pose
+
+
+def test_fixed_objects_that_overlap_are_refused_and_fixed_scenes_are_not_split(two):
+    box = mg.Object.box((0.02, 0.02, 0.02))
+    with pytest.raises(ValueError, match="^poses: expected objects that do not interpenetrate"):
+        mg.Scene((box, box.with_name("other")), "table",
+                 np.array([[0, 0, 0.02, 1, 0, 0, 0], [0.03, 0, 0.02, 1, 0, 0, 0]]), fixed=(True, True))
+    scene, cup, grasps, _, config = two
+    with pytest.raises(ValueError, match=r"^scene: expected a scene without fixed objects.*\[1\] fixed"):
+        run_trials(scene.with_fixed([1]), grasps, cup, replace(config, fix_neighbours=True))

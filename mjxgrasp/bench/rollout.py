@@ -37,6 +37,7 @@ import jax
 import numpy as np
 
 from . import common
+from .._checks import int_at_least
 from .common import Column, cpu_label, cpu_name, device_name, ratio_cell
 
 __all__ = ["DEFAULT_BATCH_SIZES", "standard_trials", "small_trials", "agreement", "run", "format_table"]
@@ -170,6 +171,7 @@ def run(batch_sizes: Sequence[int] | None = None, c_trials: int | None = None, a
     if not set(impls) <= set(available_impls()):
         raise ValueError(f"impls: expected some of {available_impls()} (the MJX implementations installed), "
                          f"got {impls!r}")
+    int_at_least("agreement_trials", agreement_trials, 1)
     if fix_neighbours and "warp" not in available_impls():
         raise ValueError(f"fix_neighbours: expected MuJoCo Warp for the world engine, got {warp_unavailable()}")
     cores = os.cpu_count() or 1

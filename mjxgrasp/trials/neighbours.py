@@ -19,6 +19,7 @@ reference's, and replays on the scene's trial model (:mod:`mjxgrasp.review.viewe
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import replace
 from typing import NamedTuple
 
@@ -72,18 +73,17 @@ def approach_targets(scene: Scene, grasps: GraspSet, clearance: float) -> np.nda
     return target
 
 
-_PARTS: dict = {}   # (scene's MJCF digest, target) -> part scene: a scene's parts made once
+_PARTS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()   # Scene -> {target: part scene}
 
 
 def _part_scene(scene: Scene, target: int) -> tuple[Scene, np.ndarray]:
-    """(the scene with ``target`` first and the others fixed, its object order)."""
+    """(the scene with ``target`` first and the others fixed, its object order); made once per
+    scene and target while the scene lives (its MJCF and world sets' keys then made once too)."""
     order = np.array([target] + [i for i in range(len(scene.objects)) if i != target], np.int64)
-    key = (scene.mjcf_digest, target)
-    if key not in _PARTS:
-        if len(_PARTS) >= 4096:                     # a job's scenes pass by: keep the recent ones
-            _PARTS.pop(next(iter(_PARTS)))
-        _PARTS[key] = scene.reordered(order).with_fixed(np.arange(1, len(order)))
-    return _PARTS[key], order
+    parts = _PARTS.setdefault(scene, {})
+    if target not in parts:
+        parts[target] = scene.reordered(order).with_fixed(np.arange(1, len(order)))
+    return parts[target], order
 
 
 def target_parts(scene: Scene, grasps: GraspSet, config: TrialConfig, *, object_index: int | None = None,
@@ -92,6 +92,9 @@ def target_parts(scene: Scene, grasps: GraspSet, config: TrialConfig, *, object_
     rows, which are not simulated, with the first), then the scene itself for the rows of
     ``record`` (if any; all rows where every row is padding)."""
     n = len(grasps)
+    if any(scene.fixed):
+        fail("scene", "a scene without fixed objects with fix_neighbours (each trial fixes all but its target)",
+             f"objects {[i for i, f in enumerate(scene.fixed) if f]} fixed")
     if object_index is not None:
         target = np.where(grasps.valid, int(object_index), -1)
     else:
@@ -115,8 +118,8 @@ def target_parts(scene: Scene, grasps: GraspSet, config: TrialConfig, *, object_
 def merged_outcomes(parts: list, outs: list, n: int) -> Outcomes:
     """The N trials' :class:`~mjxgrasp.outcomes.Outcomes` from their parts' (``outs[p]`` has
     ``len(parts[p].rows)`` rows): rows in the trials' order, object indices in the scene's, a
-    target's trial without an object (-1) at the scene's object 0's start pose (where the
-    part's object 0 is another: :attr:`mjxgrasp.Outcomes.final_pose`); the traces (of the scene's own part) renumbered to their rows."""
+    target's trial without an object (-1) at the pose :attr:`mjxgrasp.Outcomes.final_pose` gives
+    it on the full model (``object_index``'s, else the scene's object 0's start pose); the traces (of the scene's own part) renumbered to their rows."""
     fields = {}
     for name in ("label", "reason", "time_held", "slip", "peak_force", "final_pose", "object"):
         first = np.asarray(getattr(outs[0], name))
@@ -127,7 +130,7 @@ def merged_outcomes(parts: list, outs: list, n: int) -> Outcomes:
             fields[name][part.rows] = getattr(out, name)
         obj = np.asarray(out.object)
         fields["object"][part.rows] = np.where(obj >= 0, part.objects[np.maximum(obj, 0)], -1)
-        if part.objects[0] != 0:           # a target's trial without an object: object 0 of the scene, not the part
+        if part.object_index is None and part.objects[0] != 0:    # no object: object 0 of the scene, not of the part
             fields["final_pose"][part.rows[obj < 0]] = part.scene.poses[int(np.flatnonzero(part.objects == 0)[0])]
         traces += [replace(t, index=int(part.rows[t.index])) for t in out.traces]
     engines = {out.engine for out in outs}

@@ -58,6 +58,7 @@ from .mjx_engine import (LS_ITERATIONS, SOLVERS, _configure_warp, _sleeps, _solv
                          default_batch_size, joined, padded, warn_dropped)
 from .mjx_steps import BatchSteps
 from .model import lift_directions
+from .protocol import TrialConfig
 from .rules import Schedule, gripper_rules, outcome_fields
 from .worlds import WorldSet, canonical, checked_scenes, structure_key
 
@@ -559,7 +560,7 @@ def run_trials_worlds(scenes, grasps, gripper, config=None, *, scales=None, batc
     check_per_scene(scenes, grasps, scales)
     checked = [checked_inputs(s, g, gripper, config, None, None if scales is None else scales[w])
                for w, (s, g) in enumerate(zip(scenes, grasps))]
-    config = checked[0][0]
+    config = _one_model_config(checked[0][0])
     check_batch_size(batch_size)
     if max_batch_size is not None:
         int_at_least("max_batch_size", max_batch_size, 1)
@@ -614,8 +615,17 @@ def prepare_world_set(scenes, gripper, config=None):
     (:func:`mjxgrasp.trials.worlds_runner.run_trials_across`). No batch is allocated on a device
     (the structure's step functions, made once per structure, may put a few constants on JAX's
     default device); the engine cache (:func:`_engine`) keeps the last two, the caller keeps this one."""
-    config = trial_config(gripper, config)
+    config = _one_model_config(trial_config(gripper, config))
     return _engine(tuple(canonical(s)[0] for s in checked_scenes(scenes)), gripper, config)
+
+
+def _one_model_config(config: TrialConfig) -> TrialConfig:
+    """``config``, refused (naming it) with ``fix_neighbours``: these scenes' worlds are run as
+    given; :func:`mjxgrasp.trials.worlds_runner.run_trials_across` splits trials into their targets' parts."""
+    if config.fix_neighbours:
+        fail("config", "a trial with fix_neighbours=False (run_trials_across splits the trials by target)",
+             "fix_neighbours=True")
+    return config
 
 
 def forget_world_sets() -> None:

@@ -112,10 +112,10 @@ def run_trials_across(scenes, grasps, gripper, config=None, *, scales=None, max_
 def _across_parts(scenes, grasps, gripper, config, scales, max_batch_size, prefetch, on_group):
     """:func:`run_trials_across` with ``config.fix_neighbours``: every scene's trials split into
     its targets' parts, all the parts run together, the results merged per scene."""
-    for w, (scene, g) in enumerate(zip(scenes, grasps)):
+    for scene, g in zip(scenes, grasps):
         check_trial_args(scene, g, config, None)
-        if scales is not None:
-            check_scales(scales[w], len(g))
+    if scales is not None:
+        scales = [check_scales(sc, len(g)) for sc, g in zip(scales, grasps)]
     parts = [target_parts(scene, g, config) for scene, g in zip(scenes, grasps)]
     owner = [w for w, p in enumerate(parts) for _ in p]
     flat = [part for p in parts for part in p]
@@ -125,7 +125,7 @@ def _across_parts(scenes, grasps, gripper, config, scales, max_batch_size, prefe
 
     outs = run_trials_across([p.scene for p in flat], [grasps[w].take(p.rows) for w, p in zip(owner, flat)], gripper,
                              replace(config, fix_neighbours=False),
-                             scales=None if scales is None else [np.asarray(scales[w])[p.rows] for w, p in zip(owner, flat)],
+                             scales=None if scales is None else [scales[w][p.rows] for w, p in zip(owner, flat)],
                              max_batch_size=max_batch_size, prefetch=prefetch,
                              on_group=None if on_group is None else to_scenes)
     merged, k = [], 0

@@ -253,11 +253,13 @@ class Scene:
         self._check_no_interpenetration()
 
     def _check_no_interpenetration(self) -> None:
-        """Fail on ``poses`` where contacts at the start (collision model, one ``mj_forward``)
-        are deeper than :data:`PENETRATION_TOL`, naming each pair and its deepest overlap."""
+        """Fail on ``poses`` where contacts at the start (collision model, every object free so that
+        fixed ones are checked too; one ``mj_forward``) are deeper than :data:`PENETRATION_TOL`,
+        naming each pair and its deepest overlap."""
         import mujoco
 
-        model = self._collision_model
+        free = self if not any(self.fixed) else self._same_state(fixed=(False,) * len(self.objects))
+        model = free._collision_model             # MuJoCo drops contacts between bodies welded to the world
         data = mujoco.MjData(model)
         mujoco.mj_forward(model, data)
         owner = _object_of_geom(model, self.objects)
