@@ -166,10 +166,13 @@ def test_settled_scene_rests_in_the_trial_model():
     data = mujoco.MjData(model)
     data.mocap_pos[layout.mocap] = data.qpos[layout.wrist_qadr:layout.wrist_qadr + 3]
     mujoco.mj_forward(model, data)
-    start = layout.object_pose(np, data.qpos[None], data.xpos[None], data.xquat[None])[0, :, :3]
+    def positions():
+        return layout.object_pose(np, data.qpos[None], data.xpos[None], data.xquat[None])[0, :, :3]
+
+    start = positions()
     for _ in range(750):                                                      # 1.5 s
         mujoco.mj_step(model, data)
-    moved = np.linalg.norm(layout.object_pose(np, data.qpos[None], data.xpos[None], data.xquat[None])[0, :, :3] - start, axis=1)
+    moved = np.linalg.norm(positions() - start, axis=1)
     assert moved.max() < 1e-4, moved
 
 

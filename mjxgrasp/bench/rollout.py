@@ -201,13 +201,13 @@ def run(batch_sizes: Sequence[int] | None = None, c_trials: int | None = None, a
     rows = [dict(backend="mujoco", device=cpu_label(), trials=n_cr, seconds=c_s, trials_per_s=c_rate,
                  trials_per_s_2s=c_rate * per_2s, speedup_vs_mujoco=1.0, first_call_s=0.0,
                  sim_seconds=config.duration, note="")]
-    runners = [(impl, "chunks of {}", lambda g, s, impl=impl: run_trials_mjx(scene, g, cup, config, scales=s,
-                                                                                impl=impl)) for impl in impls]
+    runners = [(impl, lambda b, impl=impl: f"chunks of {default_batch_size(b, impl)}",
+                lambda g, s, impl=impl: run_trials_mjx(scene, g, cup, config, scales=s, impl=impl)) for impl in impls]
     if fix_neighbours:
         from ..trials.worlds_runner import run_trials_across
 
         fixed = replace(config, fix_neighbours=True)
-        runners.append((FIXED_IMPL, "the world engine, neighbours fixed",
+        runners.append((FIXED_IMPL, lambda b: "the world engine, neighbours fixed",
                         lambda g, s: run_trials_across([scene], [g], cup, fixed, scales=[s])[0]))
     for impl, note, call in runners:
         for b in sizes:
@@ -220,10 +220,9 @@ def run(batch_sizes: Sequence[int] | None = None, c_trials: int | None = None, a
             sec = time.perf_counter() - t0
             agree = agreement(c_out.take(np.arange(n_agree)), x_out.take(np.arange(n_agree)))
             differ = [dict(row=i, mujoco=c, mjx=x) for i, (c, x) in enumerate(zip(c_names, x_out.names)) if c != x]
-            chunks = note.format(default_batch_size(b, impl)) if impl in impls else note
             rows.append(dict(backend="mjx", impl=impl, device=device, trials=b, seconds=sec, trials_per_s=b / sec,
                              trials_per_s_2s=b / sec * per_2s, speedup_vs_mujoco=(b / sec) / c_rate, first_call_s=first_s,
-                             sim_seconds=config.duration, note=f"{chunks}; labels as "
+                             sim_seconds=config.duration, note=f"{note(b)}; labels as "
                              f"mujoco on {100 * agree:.1f}% of {n_agree}", agreement=agree,
                              agreement_trials=n_agree, disagreements=differ))
             say(f"  mjx ({impl}) batch {b}: {sec:.1f} s (first call {first_s:.1f} s), labels agree on "

@@ -139,11 +139,11 @@ def run(batch_sizes: Sequence[int] | None = None, quick: bool = False, baseline_
       structure groups), ``structures_s`` (worlds only: seconds of compiling the scenes' trial
       models and grouping them, before the timed calls), ``group_runs`` (worlds only: per structure
       group of the timed call, its ``scenes``, ``trials``, ``seconds`` of its run and ``waited_s`` for
-      its world set, :class:`~mjxgrasp.trials.worlds_runner.GroupRun`), ``agreement`` (worlds: fraction of labels and reasons as the per-scene
-      runs' on the baseline scenes; worlds, full batch: as the full batch's; 1.0 for the two
-      references), ``repeat`` (per scene and worlds: fraction of the second call's labels and
-      reasons as the first call's, MuJoCo Warp's run-to-run repeatability; None for the two full
-      batches), ``note``.
+      its world set, :class:`~mjxgrasp.trials.worlds_runner.GroupRun`), ``agreement`` (worlds:
+      fraction of labels and reasons as the per-scene runs' on the baseline scenes; worlds, full
+      batch: as the full batch's; 1.0 for the two references), ``repeat`` (per scene and worlds:
+      fraction of the second call's labels and reasons as the first call's, MuJoCo Warp's
+      run-to-run repeatability; None for the two full batches), ``note``.
     """
     from ..trials.mjx_engine import run_trials_mjx
     from ..trials.protocol import SUCTION_CONFIG

@@ -11,8 +11,8 @@ from ..outcomes import INVALID, NO_CONTACT
 from ..world.scene import Scene
 from .protocol import TrialConfig
 
-__all__ = ["check_batch_size", "check_per_scene", "check_scales", "check_trial_args", "checked_inputs", "trial_config",
-           "unsimulated"]
+__all__ = ["check_batch_size", "check_per_scene", "check_scales", "check_trial_args", "checked_inputs", "one_model",
+           "trial_config", "unsimulated"]
 
 
 def check_trial_args(scene, grasps, config, object_index) -> None:
@@ -30,6 +30,16 @@ def check_trial_args(scene, grasps, config, object_index) -> None:
     if object_index is not None and (isinstance(object_index, bool) or not isinstance(object_index, (int, np.integer))
                                      or not 0 <= object_index < len(scene.objects)):
         fail("object_index", f"None or an index from 0 to {len(scene.objects) - 1}", repr(object_index))
+
+
+def one_model(config: TrialConfig, splitter: str) -> TrialConfig:
+    """``config`` for a runner of one trial model per scene: refused (naming it) with
+    ``fix_neighbours``, which ``splitter`` (the function to call instead) applies by splitting the
+    trials into their targets' parts (:mod:`mjxgrasp.trials.neighbours`)."""
+    if config.fix_neighbours:
+        fail("config", f"a trial with fix_neighbours=False (it needs one model per target: {splitter} splits the "
+             "trials by target)", "fix_neighbours=True")
+    return config
 
 
 def check_scales(scales, n: int) -> np.ndarray:

@@ -61,7 +61,7 @@ from ..world.render import RENDER_GROUPS
 from ..workers import default_workers, process_pool
 from ..world.scene import Scene
 from .protocol import DEFAULT_CONFIG, SUCTION_CONFIG, TrialConfig, wrist_target
-from .inputs import checked_inputs, unsimulated
+from .inputs import checked_inputs, one_model, unsimulated
 from .model import TrialLayout, classify_contacts, lift_directions, prepared_model
 from .neighbours import run_by_target
 from .trace import MujocoRecorder, check_record, with_traces
@@ -387,9 +387,7 @@ def plan_trials(scene: Scene, grasps: GraspSet, gripper, config: TrialConfig | N
     model, the wrist targets (JAX), the schedule, and the trials split into blocks of about
     ``_BLOCK_TRIALS``, at least ``blocks_at_least`` (one per worker)."""
     config, scales = checked_inputs(scene, grasps, gripper, config, object_index, scales)
-    if config.fix_neighbours:
-        fail("config", "a trial with fix_neighbours=False (a plan runs one model: run_trials splits the trials "
-             "by target)", "fix_neighbours=True")
+    one_model(config, "run_trials")
     recorded = check_record(record, grasps)
     rows = np.flatnonzero(grasps.valid)
     if not len(rows):

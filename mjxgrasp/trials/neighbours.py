@@ -119,7 +119,8 @@ def merged_outcomes(parts: list, outs: list, n: int) -> Outcomes:
     """The N trials' :class:`~mjxgrasp.outcomes.Outcomes` from their parts' (``outs[p]`` has
     ``len(parts[p].rows)`` rows): rows in the trials' order, object indices in the scene's, a
     target's trial without an object (-1) at the pose :attr:`mjxgrasp.Outcomes.final_pose` gives
-    it on the full model (``object_index``'s, else the scene's object 0's start pose); the traces (of the scene's own part) renumbered to their rows."""
+    it on the full model (``object_index``'s, else the scene's object 0's start pose); the traces
+    (of the scene's own part) renumbered to their rows."""
     fields = {}
     for name in ("label", "reason", "time_held", "slip", "peak_force", "final_pose", "object"):
         first = np.asarray(getattr(outs[0], name))

@@ -101,7 +101,8 @@ _CANONICAL: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()   # Scene 
 def canonical(scene: Scene) -> tuple[Scene, np.ndarray]:
     """The scene with its objects in the canonical order (free objects before fixed ones, each
     sorted by :func:`_object_kind`, ties in the scene's order) and ``order`` (n,): canonical
-    object k is the scene's object ``order[k]``; made once per Scene while it lives (its MJCF, a world set's key, then made once too).
+    object k is the scene's object ``order[k]``; made once per Scene while it lives (its MJCF, a
+    world set's key, then made once too).
     Trays of the same kinds of objects in other orders then have one structure; the physics is
     the same scene's (the same objects at the same poses; MuJoCo's bodies in another order)."""
     if scene not in _CANONICAL:              # kept as long as the scene lives: never a reference to it

@@ -53,12 +53,11 @@ from ..devices import device_memory
 from ..kernels.precision import full_precision
 from ..outcomes import Outcomes
 from ..progress import progress
-from .inputs import check_batch_size, check_per_scene, checked_inputs, trial_config, unsimulated
+from .inputs import check_batch_size, check_per_scene, checked_inputs, one_model, trial_config, unsimulated
 from .mjx_engine import (LS_ITERATIONS, SOLVERS, _configure_warp, _sleeps, _solver_loop_conditional, _warp_data_sizes,
                          default_batch_size, joined, padded, warn_dropped)
 from .mjx_steps import BatchSteps
 from .model import lift_directions
-from .protocol import TrialConfig
 from .rules import Schedule, gripper_rules, outcome_fields
 from .worlds import WorldSet, canonical, checked_scenes, structure_key
 
@@ -560,7 +559,7 @@ def run_trials_worlds(scenes, grasps, gripper, config=None, *, scales=None, batc
     check_per_scene(scenes, grasps, scales)
     checked = [checked_inputs(s, g, gripper, config, None, None if scales is None else scales[w])
                for w, (s, g) in enumerate(zip(scenes, grasps))]
-    config = _one_model_config(checked[0][0])
+    config = one_model(checked[0][0], "run_trials_across")
     check_batch_size(batch_size)
     if max_batch_size is not None:
         int_at_least("max_batch_size", max_batch_size, 1)
@@ -615,17 +614,8 @@ def prepare_world_set(scenes, gripper, config=None):
     (:func:`mjxgrasp.trials.worlds_runner.run_trials_across`). No batch is allocated on a device
     (the structure's step functions, made once per structure, may put a few constants on JAX's
     default device); the engine cache (:func:`_engine`) keeps the last two, the caller keeps this one."""
-    config = _one_model_config(trial_config(gripper, config))
+    config = one_model(trial_config(gripper, config), "run_trials_across")
     return _engine(tuple(canonical(s)[0] for s in checked_scenes(scenes)), gripper, config)
-
-
-def _one_model_config(config: TrialConfig) -> TrialConfig:
-    """``config``, refused (naming it) with ``fix_neighbours``: these scenes' worlds are run as
-    given; :func:`mjxgrasp.trials.worlds_runner.run_trials_across` splits trials into their targets' parts."""
-    if config.fix_neighbours:
-        fail("config", "a trial with fix_neighbours=False (run_trials_across splits the trials by target)",
-             "fix_neighbours=True")
-    return config
 
 
 def forget_world_sets() -> None:

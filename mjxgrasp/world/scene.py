@@ -389,7 +389,8 @@ class Scene:
         fix = np.asarray(indices).reshape(-1)
         if (fix.dtype.kind not in "iu" and fix.size) or np.any((fix < 0) | (fix >= n)):
             fail("indices", f"object indices from 0 to {n - 1}", repr(np.asarray(indices).tolist()))
-        return self._same_state(fixed=tuple(bool(i in set(fix.tolist())) for i in range(n)))
+        fixed = set(fix.tolist())
+        return self._same_state(fixed=tuple(i in fixed for i in range(n)))
 
     def _same_state(self, **changes) -> "Scene":
         """A copy with ``changes`` to its fields, made without the checks of a new state."""
