@@ -544,7 +544,7 @@ def _cmd_dataset(args) -> None:
 _BENCH_OPTIONS = (
     ("--impls", "impls", {"rollout": "impls", "render": "renderers"}),
     ("--profile", "profile_dir", {"suction": "profile"}),
-    ("--max-batch", "max_batch", {"scenes": "max_batch"}),
+    ("--max-batch", "max_batch", {"scenes": "max_batch", "rollout": "max_batch"}),
     ("--baseline-scenes", "baseline_scenes", {"scenes": "baseline_scenes"}),
     ("--prefetch", "prefetch", {"scenes": "prefetch"}),
     ("--scene", "scene", {"render": "scene"}),
@@ -780,7 +780,8 @@ def build_parser() -> argparse.ArgumentParser:
                             "(Perfetto / TensorBoard; the heuristic's stages are named scopes)")
     bench.add_argument("--max-batch", type=int, default=None,
                        help="scenes: the world engine's largest device batch in trials, and the full-batch row's size "
-                            "(default 16,384 on a GPU)")
+                            "(default 16,384 on a GPU); rollout: the world engine's largest batch in the rows with "
+                            "the neighbours fixed (with --fix-neighbours)")
     bench.add_argument("--baseline-scenes", type=int, default=None,
                        help="scenes: trays run one MJX call each for the baseline and the label check "
                             "(default 8; each compiles its own program)")

@@ -130,7 +130,7 @@ def format_table(rows: Sequence[dict]) -> str:
 
 def run(batch_sizes: Sequence[int] | None = None, c_trials: int | None = None, agreement_trials: int = 512,
         quick: bool = False, impls: Sequence[str] | None = None, fix_neighbours: bool = False,
-        out: Callable[[str], object] | None = print) -> list[dict]:
+        max_batch: int | None = None, out: Callable[[str], object] | None = print) -> list[dict]:
     """Benchmark trials of the standard set; prints a table through ``out`` and returns its rows.
 
     Args:
@@ -146,6 +146,9 @@ def run(batch_sizes: Sequence[int] | None = None, c_trials: int | None = None, a
         (``TrialConfig.fix_neighbours``) on the world engine (MuJoCo Warp), which runs the targets'
         parts of the scene in shared batches; their labels are compared with MuJoCo C's on the
         full model, the criterion of the change.
+      max_batch: the world engine's largest device batch in the :data:`FIXED_IMPL` rows
+        (``run_trials_across(max_batch_size=)``; default its cap, 16,384 on a GPU); larger batches
+        amortise a step's fixed cost where the card's memory holds them. Only with ``fix_neighbours``.
       out: a ``print``-like function, or None for silence.
 
     Returns:
@@ -172,6 +175,11 @@ def run(batch_sizes: Sequence[int] | None = None, c_trials: int | None = None, a
         raise ValueError(f"impls: expected some of {available_impls()} (the MJX implementations installed), "
                          f"got {impls!r}")
     int_at_least("agreement_trials", agreement_trials, 1)
+    if max_batch is not None:
+        if not fix_neighbours:
+            raise ValueError(f"max_batch: expected None without fix_neighbours (it sizes the world engine's "
+                             f"batches), got {max_batch!r}")
+        max_batch = int_at_least("max_batch", max_batch, 1)
     if fix_neighbours and "warp" not in available_impls():
         raise ValueError(f"fix_neighbours: expected MuJoCo Warp for the world engine, got {warp_unavailable()}")
     cores = os.cpu_count() or 1
@@ -207,8 +215,10 @@ def run(batch_sizes: Sequence[int] | None = None, c_trials: int | None = None, a
         from ..trials.worlds_runner import run_trials_across
 
         fixed = replace(config, fix_neighbours=True)
-        runners.append((FIXED_IMPL, lambda b: "the world engine, neighbours fixed",
-                        lambda g, s: run_trials_across([scene], [g], cup, fixed, scales=[s])[0]))
+        cap = "" if max_batch is None else f", batches of at most {max_batch}"
+        runners.append((FIXED_IMPL, lambda b: f"the world engine, neighbours fixed{cap}",
+                        lambda g, s: run_trials_across([scene], [g], cup, fixed, scales=[s],
+                                                       max_batch_size=max_batch)[0]))
     for impl, note, call in runners:
         for b in sizes:
             g, s = first(b)
