@@ -145,7 +145,7 @@ def test_bench_smoke(tmp_path, capsys):
     assert cli.main(["bench", "suction", "--max-batch", "8", "--quick"]) == 2
     err = capsys.readouterr().err
     assert "--profile: only for 'bench suction', given for 'bench render'" in err
-    assert "--max-batch: only for 'bench scenes', given for 'bench suction'" in err
+    assert "--max-batch: only for 'bench scenes' and 'bench rollout', given for 'bench suction'" in err
     assert {(r["backend"], r["batch"], r["ray_check"]) for r in rows} == {
         ("numpy", 1, True), ("jax", 1, True), ("jax", 1, False), ("jax", 2, True)}
     for r in rows:
