@@ -24,6 +24,7 @@ __all__ = [
     "backproject",
     "project",
     "smoothed_depth_and_gradients",
+    "normal_planes",
     "normals_from_depth",
 ]
 
@@ -163,12 +164,39 @@ def smoothed_depth_and_gradients(depth: jax.Array, window: int):
     return z0, dz_du, dz_dv
 
 
+def normal_planes(depth: jax.Array, intrinsics: jax.Array, window: int = 7):
+    """:func:`normals_from_depth` as planes: the same values, each component its own (H, W) array.
+
+    The suction heuristic reads its normals and points a component at a time (neighbour dot
+    products, lookups at candidate pixels); the (H, W, 3) layout interleaves them, and the
+    compiled heuristic then held two transposes and two copies of whole (H, W, 3) images
+    (XLA on a CPU, jax 0.10.2) that the planes do without (``BENCHMARKS.md``, suction).
+
+    Returns:
+      ``(normals, points)``: each a tuple of three (H, W) float32 planes (x, y, z), camera frame;
+      unit normals towards the camera and points of the smoothed surface in metres.
+    """
+    fx, fy, cx, cy = intrinsics
+    z, zu, zv = smoothed_depth_and_gradients(depth, window)
+    u, v = pixel_grid(*depth.shape)
+    ru, rv = (u - cx) / fx, (v - cy) / fy
+    du = (z / fx + ru * zu, rv * zu, zu)                         # dP/du
+    dv = (ru * zv, z / fy + rv * zv, zv)                         # dP/dv
+    n = (du[1] * dv[2] - du[2] * dv[1], du[2] * dv[0] - du[0] * dv[2], du[0] * dv[1] - du[1] * dv[0])
+    points = (ru * z, rv * z, z)
+    away = n[0] * points[0] + n[1] * points[1] + n[2] * points[2] > 0
+    n = tuple(jnp.where(away, -c, c) for c in n)
+    length = jnp.maximum(jnp.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]), 1e-12)
+    return tuple(c / length for c in n), points
+
+
 def normals_from_depth(depth: jax.Array, intrinsics: jax.Array, window: int = 7):
     """Unit surface normals from a filled depth image, oriented towards the camera.
 
     The surface is ``P(u, v) = z(u, v) * ((u - cx)/fx, (v - cy)/fy, 1)``; its normal is
     ``dP/du x dP/dv`` with the depth derivatives from :func:`smoothed_depth_and_gradients`.
     Normals are flipped so that ``n . P < 0`` (facing the camera at the origin).
+    (:func:`normal_planes` gives the same as planes.)
 
     Args:
       depth: (H, W) float32 depth in metres, without holes (see :func:`inpaint`).
@@ -179,14 +207,5 @@ def normals_from_depth(depth: jax.Array, intrinsics: jax.Array, window: int = 7)
       ``(normals, points)``: (H, W, 3) unit normals and (H, W, 3) points of the smoothed
       surface, camera frame, metres.
     """
-    fx, fy, cx, cy = intrinsics
-    z, zu, zv = smoothed_depth_and_gradients(depth, window)
-    u, v = pixel_grid(*depth.shape)
-    ru, rv = (u - cx) / fx, (v - cy) / fy
-    du = jnp.stack([z / fx + ru * zu, rv * zu, zu], axis=-1)
-    dv = jnp.stack([ru * zv, z / fy + rv * zv, zv], axis=-1)
-    n = jnp.cross(du, dv)
-    points = jnp.stack([ru * z, rv * z, z], axis=-1)
-    n = jnp.where(jnp.sum(n * points, axis=-1, keepdims=True) > 0, -n, n)
-    n = n / jnp.maximum(jnp.linalg.norm(n, axis=-1, keepdims=True), 1e-12)
-    return n, points
+    normals, points = normal_planes(depth, intrinsics, window)
+    return jnp.stack(normals, axis=-1), jnp.stack(points, axis=-1)

@@ -76,13 +76,14 @@ import jax.numpy as jnp
 import numpy as np
 
 from .precision import full_precision
-from .depth import box_mean, inpaint, normals_from_depth, observed_mask, project
+from .depth import box_mean, inpaint, normal_planes, observed_mask, project
 
 __all__ = [
     "SuctionParams",
     "tangent_basis",
     "SuctionResult",
     "quality_map",
+    "quality_of_planes",
     "score_map",
     "centring_region",
     "distance_to_outside",
@@ -166,16 +167,21 @@ def quality_map(normals: jax.Array, observed: jax.Array, c, A: int, T: int) -> j
     Returns:
       (H, W) float32 in [0, 1].
     """
+    return quality_of_planes(tuple(normals[..., i] for i in range(3)), observed, c, A, T)
+
+
+def quality_of_planes(normals: tuple, observed: jax.Array, c, A: int, T: int) -> jax.Array:
+    """:func:`quality_map` of normals given as three (H, W) planes (nx, ny, nz), as
+    :func:`~mjxgrasp.kernels.depth.normal_planes` gives them; the same values."""
     r = A // 2
     obs = observed.astype(jnp.float32)
     offsets = [(dv, du) for dv in range(-r, r + 1) for du in range(-r, r + 1)]
-    planes = [normals[..., i] for i in range(3)]                 # planar layout vectorises
-    planes_at = [_padded_shifts(x, r, 0.0) for x in planes]
+    planes_at = [_padded_shifts(x, r, 0.0) for x in normals]
     obs_at = _padded_shifts(obs, r, 0.0)
     # the A*A consistency flags, packed 32 to a uint32 word: 1/32 of the memory of float maps
     words = [jnp.zeros(obs.shape, jnp.uint32) for _ in range(-(-len(offsets) // 32))]
     for k, (dv, du) in enumerate(offsets):
-        flag = sum(x * x_at(dv, du) for x, x_at in zip(planes, planes_at)) >= c
+        flag = sum(x * x_at(dv, du) for x, x_at in zip(normals, planes_at)) >= c
         words[k // 32] = words[k // 32] | (flag.astype(jnp.uint32) << (k % 32))
     n_observed = sum(obs_at(dv, du) for dv, du in offsets)
 
@@ -473,9 +479,9 @@ def suction_image(depth: jax.Array, intrinsics: jax.Array, mask: jax.Array, para
         observed = observed_mask(depth)
         filled = inpaint(depth)
     with stage("normals"):
-        normals, points = normals_from_depth(filled, intrinsics, normal_window)
+        normals, points = normal_planes(filled, intrinsics, normal_window)      # (H, W) planes x, y, z
     with stage("quality"):
-        q = quality_map(normals, observed, params.c, A, T)
+        q = quality_of_planes(normals, observed, params.c, A, T)
     with stage("density"):
         density = box_mean(observed.astype(jnp.float32), A)
     with stage("score"):
@@ -489,10 +495,10 @@ def suction_image(depth: jax.Array, intrinsics: jax.Array, mask: jax.Array, para
         idx = jnp.minimum(idx, h * w - 1)
         valid = jnp.isfinite(top_score)
         row, col = idx // w, idx % w
-        pos, surface = points[row, col], points[..., 2]
+        pos, surface = jnp.stack([p[row, col] for p in points], axis=-1), points[2]
     with stage("footprint"):
         nrm = jax.vmap(footprint_normal, in_axes=(0, 0, None, None, None))(
-            pos, normals[row, col], surface, intrinsics, params.cup_radius)
+            pos, jnp.stack([n[row, col] for n in normals], axis=-1), surface, intrinsics, params.cup_radius)
 
     if cone is not None:
         valid = valid & (nrm @ cone[:3] >= cone[3])

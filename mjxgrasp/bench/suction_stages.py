@@ -63,7 +63,7 @@ def _measure(depth, intrinsics, mask, params, time_stage) -> None:
     vm = jax.vmap
 
     def quality(n, o):
-        return ks.quality_map(n, o, params.c, A, T)
+        return ks.quality_of_planes(n, o, params.c, A, T)
 
     def density(o):
         return kd.box_mean(o.astype(jnp.float32), A)
@@ -84,14 +84,14 @@ def _measure(depth, intrinsics, mask, params, time_stage) -> None:
 
     observed = vm(kd.observed_mask)(depth)
     filled = time_stage("inpaint", vm(kd.inpaint), depth)
-    normals, points = time_stage("normals", vm(kd.normals_from_depth), filled, intrinsics)
+    normals, points = time_stage("normals", vm(kd.normal_planes), filled, intrinsics)     # (B, H, W) planes
     q = time_stage("quality", vm(quality), normals, observed)
     dens = time_stage("density", vm(density), observed)
     s = time_stage("score", vm(score), q, observed, dens, mask)
     top, idx = time_stage("candidates", vm(candidates), s, q, observed, dens, mask)
     w = depth.shape[2]
-    take = vm(lambda a, i: a[i // w, i % w])
-    pos, surface = take(points, idx), points[..., 2]
+    take = vm(lambda planes, i: jnp.stack([p[i // w, i % w] for p in planes], axis=-1))
+    pos, surface = take(points, idx), points[2]
     nrm = time_stage("footprint", footprint, pos, take(normals, idx), surface, intrinsics, params.cup_radius)
     time_stage("ray check", ray, pos, nrm, surface, dens >= ks.RIM_OBSERVED_FRACTION, intrinsics, params)
     time_stage("prune", vm(prune), pos, jnp.isfinite(top))
