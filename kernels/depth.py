@@ -172,6 +172,11 @@ def normal_planes(depth: jax.Array, intrinsics: jax.Array, window: int = 7):
     compiled heuristic then held two transposes and two copies of whole (H, W, 3) images
     (XLA on a CPU, jax 0.10.2) that the planes do without (``BENCHMARKS.md``, suction).
 
+    Args:
+      depth: (H, W) float32 depth in metres, without holes (see :func:`inpaint`).
+      intrinsics: (4,) ``(fx, fy, cx, cy)``.
+      window: odd patch size of the local plane fit (static).
+
     Returns:
       ``(normals, points)``: each a tuple of three (H, W) float32 planes (x, y, z), camera frame;
       unit normals towards the camera and points of the smoothed surface in metres.

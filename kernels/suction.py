@@ -170,9 +170,18 @@ def quality_map(normals: jax.Array, observed: jax.Array, c, A: int, T: int) -> j
     return quality_of_planes(tuple(normals[..., i] for i in range(3)), observed, c, A, T)
 
 
-def quality_of_planes(normals: tuple, observed: jax.Array, c, A: int, T: int) -> jax.Array:
-    """:func:`quality_map` of normals given as three (H, W) planes (nx, ny, nz), as
-    :func:`~mjxgrasp.kernels.depth.normal_planes` gives them; the same values."""
+def quality_of_planes(normals: tuple[jax.Array, jax.Array, jax.Array], observed: jax.Array, c, A: int,
+                      T: int) -> jax.Array:
+    """:func:`quality_map` of normals given as planes; the same values.
+
+    Args:
+      normals: three (H, W) planes (nx, ny, nz) of unit normals, as
+        :func:`~mjxgrasp.kernels.depth.normal_planes` gives them.
+      observed, c, A, T: as :func:`quality_map`'s.
+
+    Returns:
+      (H, W) float32 in [0, 1].
+    """
     r = A // 2
     obs = observed.astype(jnp.float32)
     offsets = [(dv, du) for dv in range(-r, r + 1) for du in range(-r, r + 1)]

@@ -67,4 +67,4 @@ def test_fixed_rows_take_the_world_engine_s_batch_cap(monkeypatch):
     fixed = rows[-1]
     assert fixed["impl"] == rollout.FIXED_IMPL and fixed["trials"] == 4
     assert fixed["agreement"] == 1.0 and "batches of at most 2" in fixed["note"]
-    assert caps and set(caps) == {2}                  # the first and the timed call, capped
+    assert caps and set(caps) == {2}                  # every call of the two (and their parts' inner calls)

@@ -137,8 +137,8 @@ class TrialConfig:
       fix_neighbours: every trial runs with the objects other than the one it grasps fixed in
         place (:attr:`mjxgrasp.Scene.fixed`; :mod:`mjxgrasp.trials.neighbours`): the grasped
         object is ``object_index``, else the first object the approach ray meets (else the
-        nearest). Neighbours then cost no degrees of freedom and no resting contacts (43 degrees
-        of freedom become 13 on a tray of six objects with the cup). It changes the physics where
+        nearest). Neighbours then cost no degrees of freedom and no resting contacts (45 degrees
+        of freedom become 15 on a tray of six objects with the default cup). It changes the physics where
         the gripper or the grasped object pushes a neighbour, which can then not give way.
         Measured against MuJoCo C on the full model (``BENCHMARKS.md``): the same labels on all
         2,048 suction trials of the standard set, but on 195 of 204 (95.6%) Franka-jaw grasps
