@@ -548,7 +548,7 @@ _BENCH_OPTIONS = (
     ("--baseline-scenes", "baseline_scenes", {"scenes": "baseline_scenes"}),
     ("--prefetch", "prefetch", {"scenes": "prefetch"}),
     ("--scene", "scene", {"render": "scene"}),
-    ("--fix-neighbours", "fix_neighbours", {"rollout": "fix_neighbours"}),
+    ("--fix-neighbours", "fix_neighbours", {"rollout": "fix_neighbours", "scenes": "fix_neighbours"}),
     ("--agreement-trials", "agreement_trials", {"rollout": "agreement_trials"}),
 )
 
@@ -790,7 +790,9 @@ def build_parser() -> argparse.ArgumentParser:
                             "(default on)")
     bench.add_argument("--fix-neighbours", action="store_const", const=True, default=None,
                        help="rollout: also the trials with the neighbours fixed on the world engine (MuJoCo Warp), "
-                            "their labels compared with MuJoCo C's on the full model")
+                            "their labels compared with MuJoCo C's on the full model; scenes: also the row "
+                            "'worlds, fixed', the trays' trials with the neighbours fixed, labels against the "
+                            "per-scene runs on the full model")
     bench.add_argument("--agreement-trials", type=int, default=None,
                        help="rollout: trials whose labels are compared with MuJoCo C's (default 512; at most the "
                             "smallest batch size; C runs at least as many)")

@@ -34,6 +34,21 @@ def test_quick_scenes_benchmark_rows_and_labels():
     assert lines[-1].splitlines()[0].startswith("engine")
 
 
+def test_the_fixed_row_runs_the_trays_parts_with_the_per_scene_labels():
+    """Two products a tray: each tray's trials split by target, the parts of the three trays grouped by
+    structure; the labels those of the per-scene runs on the full model."""
+    rows = scenes.run(batch_sizes=(3,), quick=True, baseline_scenes=3, fix_neighbours=True, out=None)
+    worlds, fixed = rows[-2:]
+    assert (worlds["engine"], fixed["engine"]) == ("worlds", "worlds, fixed")
+    assert fixed["trials"] == worlds["trials"] == rows[0]["trials"] == 3 * 2 * 2
+    assert fixed["agreement"] == worlds["agreement"] == 1.0 and fixed["repeat"] == 1.0
+    assert fixed["groups"] > worlds["groups"]                       # a box free and a cylinder free are two structures
+    assert sum(g["trials"] for g in fixed["group_runs"]) == fixed["trials"]
+    assert "structures_s" in worlds and "structures_s" not in fixed
+    with pytest.raises(ValueError, match=r"^fix_neighbours: expected True or False, got "):
+        scenes.run(batch_sizes=(1,), quick=True, fix_neighbours="yes", out=None)
+
+
 def test_trays_carry_their_candidates_and_copies():
     trays, grasps, scales = scenes.scene_trials(2, candidates=3, copies=2, objects=2)
     assert [len(s.objects) for s in trays] == [2, 2] and trays[0].to_mjcf() != trays[1].to_mjcf()

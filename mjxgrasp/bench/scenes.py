@@ -27,9 +27,14 @@ what a labelling job's preparing thread does for the world engine), their second
   steps (``prefetch``): the first call (compiling) and the second, timed. Each call starts with
   no world set kept (:func:`~mjxgrasp.trials.worlds_engine.forget_world_sets`), so both count
   grouping the scenes and building their world sets, as a job's call on new scenes does;
+* worlds, fixed (with ``fix_neighbours``): the same call with ``TrialConfig.fix_neighbours``:
+  every tray's trials split into their targets' parts (:mod:`mjxgrasp.trials.neighbours`), the
+  parts of all trays grouped by structure and run in shared batches; the parts' trial models
+  compile in the first call (the timed second finds them);
 * labels: the world engine's against the per-scene runs' on the baseline scenes (the same
-  trials), as the fraction of equal labels and reasons; and each engine's second call against
-  its first (``repeat``): MuJoCo Warp's run-to-run repeatability, what the agreement is held to.
+  trials; the per-scene runs are on the full model, the criterion of the fixed neighbours), as
+  the fraction of equal labels and reasons; and each engine's second call against its first
+  (``repeat``): MuJoCo Warp's run-to-run repeatability, what the agreement is held to.
 
 On a CPU-only JAX the default is 2 scenes of 2 candidates and 1 copy (MuJoCo Warp on a CPU runs a
 few trials a second); ``quick``: 3 trays of 2 products, 2 candidates and 1 copy each, in the short
@@ -40,12 +45,13 @@ trials (a smoke run).
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 from typing import Callable, Sequence
 
 import jax
 import numpy as np
 
-from .._checks import int_at_least
+from .._checks import flag, int_at_least
 from . import common
 from .common import Column, cpu_name, device_name, ratio_cell
 
@@ -119,7 +125,8 @@ def _full_batch(grasps, scales, size: int):
 
 
 def run(batch_sizes: Sequence[int] | None = None, quick: bool = False, baseline_scenes: int = 8,
-        max_batch: int | None = None, prefetch: bool = True, out: Callable[[str], object] | None = print) -> list[dict]:
+        max_batch: int | None = None, prefetch: bool = True, fix_neighbours: bool = False,
+        out: Callable[[str], object] | None = print) -> list[dict]:
     """Benchmark trials across scenes; prints a table through ``out`` and returns its rows.
 
     Args:
@@ -130,14 +137,18 @@ def run(batch_sizes: Sequence[int] | None = None, quick: bool = False, baseline_
         default its own, 16,384 on a GPU).
       prefetch: the world engine builds each next world set while the current one steps
         (``run_trials_across(prefetch=)``).
+      fix_neighbours: also the row "worlds, fixed": the trials with the neighbours fixed
+        (``TrialConfig.fix_neighbours``) on the world engine, labels against the per-scene runs
+        on the full model.
       out: a ``print``-like function, or None for silence.
 
     Returns:
-      One dict per row: ``engine`` ("per scene" / "full batch" / "worlds, full batch" / "worlds"),
+      One dict per row: ``engine`` ("per scene" / "full batch" / "worlds, full batch" / "worlds" /
+      "worlds, fixed"),
       ``device``, ``scenes``, ``trials``, ``seconds``, ``trials_per_s``, ``ratio`` (to the per-scene
-      rate), ``share_of_full`` (to the full batch's rate), ``first_call_s``, ``groups`` (worlds:
-      structure groups), ``structures_s`` (worlds only: seconds of compiling the scenes' trial
-      models and grouping them, before the timed calls), ``group_runs`` (worlds only: per structure
+      rate), ``share_of_full`` (to the full batch's rate), ``first_call_s``, ``groups`` (worlds
+      rows: structure groups of the timed call), ``structures_s`` (worlds only: seconds of compiling the scenes' trial
+      models and grouping them, before the timed calls), ``group_runs`` (both worlds rows: per structure
       group of the timed call, its ``scenes``, ``trials``, ``seconds`` of its run and ``waited_s`` for
       its world set, :class:`~mjxgrasp.trials.worlds_runner.GroupRun`), ``agreement`` (worlds:
       fraction of labels and reasons as the per-scene runs' on the baseline scenes; worlds, full
@@ -161,6 +172,7 @@ def run(batch_sizes: Sequence[int] | None = None, quick: bool = False, baseline_
         raise ValueError(f"batch_sizes: expected positive numbers of scenes, got {batch_sizes!r}")
     if max_batch is not None:
         max_batch = int_at_least("max_batch", max_batch, 1)
+    fix_neighbours = flag("fix_neighbours", fix_neighbours)
     baseline_scenes = int_at_least("baseline_scenes", baseline_scenes, 1)
     candidates, copies = (2, 1) if small else (CANDIDATES, COPIES)
     objects, config = (2, _small_config()) if quick else (6, SUCTION_CONFIG)
@@ -191,7 +203,7 @@ def run(batch_sizes: Sequence[int] | None = None, quick: bool = False, baseline_
         scenes, grasps, scales = scene_trials(n, candidates, copies, objects)
         made = time.perf_counter() - t0
         t0 = time.perf_counter()
-        groups = group_by_structure(scenes, cup, trial_config(cup, config))   # compiles each scene's trial model
+        group_by_structure(scenes, cup, trial_config(cup, config))   # compiles each scene's trial model
         structured = time.perf_counter() - t0
         trials = sum(len(g) for g in grasps)
         say(f"  {n} scenes, {trials} trials made in {made:.1f} s; their trial models compiled and grouped in "
@@ -228,28 +240,36 @@ def run(batch_sizes: Sequence[int] | None = None, quick: bool = False, baseline_
                              f"the full batch's on {same}/{compared}"))
         say(f"  the full batch on the world engine: {rows[-1]['trials_per_s']:.1f} trials/s (first call {first:.1f} s)")
 
-        group_runs = []                           # the last call's: the timed one
+        def across(engine, trial, note):
+            """The row of run_trials_across on every scene with ``trial`` (first call and the timed second)."""
+            group_runs = []                       # the last call's: the timed one
 
-        def worlds():
-            forget_world_sets()                   # each call builds its world sets, as a job does
-            group_runs.clear()
-            return run_trials_across(scenes, grasps, cup, config, scales=scales, max_batch_size=max_batch,
-                                     prefetch=prefetch, on_group=group_runs.append)
+            def worlds():
+                forget_world_sets()               # each call builds its world sets, as a job does
+                group_runs.clear()
+                return run_trials_across(scenes, grasps, cup, trial, scales=scales, max_batch_size=max_batch,
+                                         prefetch=prefetch, on_group=group_runs.append)
 
-        first, sec, outs, earlier = timed(worlds)
-        same, compared = _agreement(outs[:k], per_scene)
-        repeat = _agreement(earlier, outs)
-        rows.append(row("worlds", n, trials, sec, first, base_rate, full_rate, groups=len(groups),
-                        agreement=same / compared, repeat=repeat[0] / repeat[1], structures_s=structured,
-                        group_runs=[{"scenes": len(r.scenes), "trials": r.trials, "seconds": r.seconds,
-                                     "waited_s": r.waited} for r in group_runs],
-                        note=f"{len(groups)} structure groups, world sets built {'ahead' if prefetch else 'in turn'} "
-                             f"(scene trial models compiled before, in {structured:.1f} s); labels as per scene on "
-                             f"{same}/{compared}; second call's labels as the first's on {repeat[0]}/{repeat[1]}"))
-        say(f"  {n} scenes: worlds {rows[-1]['trials_per_s']:.1f} trials/s (first call {first:.1f} s) "
-            f"({100 * rows[-1]['share_of_full']:.0f}% of the full batch), labels as per scene on {same}/{compared}")
-        for r in group_runs:
-            say(f"    group {r.index + 1}: {len(r.scenes)} scenes, {r.trials} trials in {r.seconds:.2f} s "
-                f"({r.trials / r.seconds:.1f} trials/s), {r.waited:.2f} s waited for its world set before")
+            first, sec, outs, earlier = timed(worlds)
+            same, compared = _agreement(outs[:k], per_scene)
+            repeat = _agreement(earlier, outs)
+            rows.append(row(engine, n, trials, sec, first, base_rate, full_rate, groups=len(group_runs),
+                            agreement=same / compared, repeat=repeat[0] / repeat[1],
+                            group_runs=[{"scenes": len(r.scenes), "trials": r.trials, "seconds": r.seconds,
+                                         "waited_s": r.waited} for r in group_runs],
+                            note=f"{len(group_runs)} structure groups, world sets built "
+                                 f"{'ahead' if prefetch else 'in turn'} ({note}); labels as per scene on "
+                                 f"{same}/{compared}; second call's labels as the first's on {repeat[0]}/{repeat[1]}"))
+            say(f"  {n} scenes: {engine} {rows[-1]['trials_per_s']:.1f} trials/s (first call {first:.1f} s) "
+                f"({100 * rows[-1]['share_of_full']:.0f}% of the full batch), labels as per scene on {same}/{compared}")
+            for r in group_runs:
+                say(f"    group {r.index + 1}: {len(r.scenes)} scenes, {r.trials} trials in {r.seconds:.2f} s "
+                    f"({r.trials / r.seconds:.1f} trials/s), {r.waited:.2f} s waited for its world set before")
+            return rows[-1]
+
+        across("worlds", config, f"scene trial models compiled before, in {structured:.1f} s")["structures_s"] = structured
+        if fix_neighbours:
+            across("worlds, fixed", replace(config, fix_neighbours=True),
+                   "neighbours fixed: the targets' parts, their trial models compiled in the first call")
     say(format_table(rows))
     return rows
