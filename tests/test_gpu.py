@@ -72,10 +72,13 @@ def test_a_labelling_job_on_mjx_agrees_with_the_c_engine(tmp_path):
 
 
 @pytest.mark.skipif("warp" not in available_impls(), reason="needs warp-lang")
-def test_the_world_engine_on_a_gpu_gives_the_per_scene_labels():
+def test_the_world_engine_on_a_gpu_gives_the_c_labels():
     """Trays of one structure in one MuJoCo Warp batch on the GPU (the trial as one JAX program, its
-    captured step launched from an FFI call) label as each tray's own MJX warp run, up to Warp's
-    run-to-run repeatability; on the last GPU (``jax.default_device``) as on the first."""
+    captured step launched from an FFI call) label as MuJoCo C does on each tray (>= 97% of labels
+    and reasons; the standard set's Warp rows give 99.2%, a fault such as world 0's static poses in
+    every world 46%), and on the last GPU (``jax.default_device``) as on the first. That a world
+    steps as its scene's own MJX run does is tests/test_worlds.py's, on the CPU; C is the reference
+    here so that the test compiles no program per tray."""
     from mjxgrasp.bench.scenes import scene_trials
     from mjxgrasp.trials.protocol import SUCTION_CONFIG
     from mjxgrasp.trials.worlds import group_by_structure
@@ -92,7 +95,7 @@ def test_the_world_engine_on_a_gpu_gives_the_per_scene_labels():
     assert np.mean(np.concatenate([a.label == b.label for a, b in zip(outs, last)])) >= 0.99
     same = total = 0
     for i, out in zip(group, outs):
-        ref = run_trials_mjx(trays[i], grasps[i], cup, SUCTION_CONFIG, scales=scales[i], impl="warp")
+        ref = run_trials(trays[i], grasps[i], cup, SUCTION_CONFIG, scales=scales[i], workers=None)
         same += int(np.sum((out.label == ref.label) & (out.reason == ref.reason)))
         total += len(ref)
-    assert same >= 0.99 * total, (same, total)
+    assert same >= 0.97 * total, (same, total)
