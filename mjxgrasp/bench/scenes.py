@@ -240,8 +240,9 @@ def run(batch_sizes: Sequence[int] | None = None, quick: bool = False, baseline_
                              f"the full batch's on {same}/{compared}"))
         say(f"  the full batch on the world engine: {rows[-1]['trials_per_s']:.1f} trials/s (first call {first:.1f} s)")
 
-        def across(engine, trial, note):
-            """The row of run_trials_across on every scene with ``trial`` (first call and the timed second)."""
+        def across(engine, trial, note, **extra):
+            """The row of run_trials_across on every scene with ``trial`` (first call and the timed
+            second), with the fields ``extra``."""
             group_runs = []                       # the last call's: the timed one
 
             def worlds():
@@ -254,7 +255,7 @@ def run(batch_sizes: Sequence[int] | None = None, quick: bool = False, baseline_
             same, compared = _agreement(outs[:k], per_scene)
             repeat = _agreement(earlier, outs)
             rows.append(row(engine, n, trials, sec, first, base_rate, full_rate, groups=len(group_runs),
-                            agreement=same / compared, repeat=repeat[0] / repeat[1],
+                            agreement=same / compared, repeat=repeat[0] / repeat[1], **extra,
                             group_runs=[{"scenes": len(r.scenes), "trials": r.trials, "seconds": r.seconds,
                                          "waited_s": r.waited} for r in group_runs],
                             note=f"{len(group_runs)} structure groups, world sets built "
@@ -265,9 +266,8 @@ def run(batch_sizes: Sequence[int] | None = None, quick: bool = False, baseline_
             for r in group_runs:
                 say(f"    group {r.index + 1}: {len(r.scenes)} scenes, {r.trials} trials in {r.seconds:.2f} s "
                     f"({r.trials / r.seconds:.1f} trials/s), {r.waited:.2f} s waited for its world set before")
-            return rows[-1]
 
-        across("worlds", config, f"scene trial models compiled before, in {structured:.1f} s")["structures_s"] = structured
+        across("worlds", config, f"scene trial models compiled before, in {structured:.1f} s", structures_s=structured)
         if fix_neighbours:
             across("worlds, fixed", replace(config, fix_neighbours=True),
                    "neighbours fixed: the targets' parts, their trial models compiled in the first call")
