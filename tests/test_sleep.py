@@ -20,8 +20,9 @@ def _sleeping(model, data, body) -> bool:
     return bool(data.tree_asleep[model.body_treeid[body]] >= 0)
 
 
-@pytest.mark.parametrize("changes, on", [({}, True), ({"sleep": False}, False), ({"free_floating": True}, False)])
-def test_sleep_is_on_for_trials_on_a_support_only(small, changes, on):
+@pytest.mark.parametrize("changes, on", [({}, True), ({"sleep": False}, False), ({"free_floating": True}, False),
+                                         ({"fix_neighbours": True}, False)])
+def test_sleep_is_on_for_trials_on_a_support_with_free_neighbours_only(small, changes, on):
     scene, cup, _, _, config = small
     model, names = prepared_model(scene, cup, replace(config, **changes))
     assert bool(model.opt.enableflags & mujoco.mjtEnableBit.mjENBL_SLEEP) is on

@@ -118,10 +118,11 @@ def prepared_model(scene: Scene, gripper, config: TrialConfig):
 
 def prepare(model, names: dict, config: TrialConfig):
     """A compiled trial model set up for ``config``, in place (and returned): its timestep; with
-    ``config.sleep`` (on a support) MuJoCo's sleeping on (``mjENBL_SLEEP``) and the gripper's
-    kinematic tree marked as never sleeping (``mjSLEEP_AUTO_NEVER``, the policy MuJoCo's compiler
-    gives actuated trees: the cup has no actuator, and a wrist waiting at the pre-grasp pose must
-    not fall asleep before its target moves); in free-floating mode a support that collides with
+    ``config.sleep`` (on a support, neighbours not fixed: ``TrialConfig.sleep``) MuJoCo's
+    sleeping on (``mjENBL_SLEEP``) and the gripper's kinematic tree marked as never sleeping
+    (``mjSLEEP_AUTO_NEVER``, the policy MuJoCo's compiler gives actuated trees: the cup has no
+    actuator, and a wrist waiting at the pre-grasp pose must not fall asleep before its target
+    moves); in free-floating mode a support that collides with
     nothing (the world body's geoms lose contype / conaffinity), and no gravity where
     ``config.gravity`` is False."""
     import mujoco
@@ -133,7 +134,7 @@ def prepare(model, names: dict, config: TrialConfig):
         model.geom_conaffinity[static] = 0
         if not config.gravity:
             model.opt.gravity[:] = 0.0
-    elif config.sleep:
+    elif config.sleep and not config.fix_neighbours:
         model.opt.enableflags |= mujoco.mjtEnableBit.mjENBL_SLEEP
         wrist_tree = model.body_treeid[model.body(names["wrist"]).id]
         model.tree_sleep_policy[wrist_tree] = mujoco.mjtSleepPolicy.mjSLEEP_AUTO_NEVER

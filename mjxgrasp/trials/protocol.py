@@ -132,8 +132,8 @@ class TrialConfig:
         5). It changes no physics a trial can see beyond a resting body's creep below the
         tolerance: on the first 128 trials of the standard set MuJoCo C gave the same label with
         and without it (``BENCHMARKS.md``). Off in free-floating mode (nothing rests there: the
-        objects are held, then fall). The MJX engine keeps it on MuJoCo Warp on a GPU only
-        (:mod:`mjxgrasp.trials.mjx_engine`, "sleeping").
+        objects are held, then fall) and with ``fix_neighbours`` (below). The MJX engine keeps
+        it on MuJoCo Warp on a GPU only (:mod:`mjxgrasp.trials.mjx_engine`, "sleeping").
       fix_neighbours: every trial runs with the objects other than the one it grasps fixed in
         place (:attr:`mjxgrasp.Scene.fixed`; :mod:`mjxgrasp.trials.neighbours`): the grasped
         object is ``object_index``, else the first object the approach ray meets (else the
@@ -144,7 +144,11 @@ class TrialConfig:
         2,048 suction trials of the standard set, but on 195 of 204 (95.6%) Franka-jaw grasps
         on box faces of 16 trays, where a finger closing on a small pack meets a neighbour that
         the full model pushes aside. Off by default; for cups, not for jaws in clutter; not with
-        ``free_floating``.
+        ``free_floating``. These trials run without sleeping, whatever ``sleep`` says: only the
+        grasped object could fall asleep, and MuJoCo Warp's sleeping costs its island
+        bookkeeping every step. On an H200, 16,384 standard trials ran 1.16x faster without
+        it, and their labels matched MuJoCo C's on the full model on 99.07% of 2,048 trials.
+        On MuJoCo C the labels of all 2,048 were the full model's, at the same speed (``BENCHMARKS.md``).
     """
 
     timestep: float = 0.002

@@ -19,7 +19,8 @@ triangle list to a quarter octave; a jaw has none); the FFI call acts on the bat
 device for the run (one at a time per device, the thread's JAX device and the Warp device of
 the same card). Same model options as the MJX engine on MuJoCo Warp: Newton, the MJX engine's
 line-search iterations, the solver loop ending once every trial has converged, sleeping on a
-GPU only, the same contact and constraint capacities.
+GPU only (and never with the neighbours fixed, ``TrialConfig.fix_neighbours``), the same contact
+and constraint capacities.
 
 Memory: MuJoCo Warp allocates the batch's model and data itself, beside JAX's pool (which takes
 75% of a GPU by default, ``XLA_PYTHON_CLIENT_MEM_FRACTION``): the rest of the card must hold them.
