@@ -122,9 +122,8 @@ def prepare(model, names: dict, config: TrialConfig):
     sleeping on (``mjENBL_SLEEP``) and the gripper's kinematic tree marked as never sleeping
     (``mjSLEEP_AUTO_NEVER``, the policy MuJoCo's compiler gives actuated trees: the cup has no
     actuator, and a wrist waiting at the pre-grasp pose must not fall asleep before its target
-    moves); in free-floating mode a support that collides with
-    nothing (the world body's geoms lose contype / conaffinity), and no gravity where
-    ``config.gravity`` is False."""
+    moves); in free-floating mode a support that collides with nothing (the world body's geoms
+    lose contype / conaffinity), and no gravity where ``config.gravity`` is False."""
     import mujoco
 
     model.opt.timestep = config.timestep
