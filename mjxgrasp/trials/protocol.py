@@ -142,7 +142,7 @@ class TrialConfig:
         the gripper or the grasped object pushes a neighbour, which can then not give way.
         Measured against MuJoCo C on the full model (``BENCHMARKS.md``): the same labels on all
         2,048 suction trials of the standard set, but on 195 of 204 (95.6%) Franka-jaw grasps
-        on box faces of 16 trays (measured with sleeping on), where a finger closing on a small
+        on box faces of 16 trays (with sleeping and without), where a finger closing on a small
         pack meets a neighbour that the full model pushes aside. Off by default; for cups, not
         for jaws in clutter; not with ``free_floating``. These trials run without sleeping,
         whatever ``sleep`` says: only the grasped object could fall asleep, and MuJoCo Warp's
