@@ -4,7 +4,9 @@ The trials are the **standard set** (:func:`standard_trials`): the suction candi
 default scene (:meth:`mjxgrasp.Scene.packaged_food`, 6 objects, seed 0, on its tray) from the
 heuristic on the overhead camera (dense: no pruning), each with its robustness copies
 (:class:`mjxgrasp.Perturbation` defaults, seed 0) so that any number of distinct trials can be
-drawn, in the default suction trial (``trials.protocol.SUCTION_CONFIG``, 2.31 s of simulated time,
+drawn (a set drawn for n trials holds ceil(n / :data:`BASE_CANDIDATES`) - 1 copies of each
+candidate, so sets drawn for different n share their candidates, not their copies: engines are
+compared on one draw), in the default suction trial (``trials.protocol.SUCTION_CONFIG``, 2.31 s of simulated time,
 1,155 steps of 2 ms). The candidates are computed on the CPU whatever the default JAX device:
 drawn on GPUs the set was not the same from one run to the next (MuJoCo C's label counts of the
 first 512 trials differed by 6 no-contact trials between two H100 runs, under contact rules
@@ -54,7 +56,8 @@ BASE_CANDIDATES = 128
 
 
 def _tiled(scene, cup, base, n: int, config, seed: int):
-    """``n`` trials: ``base`` first, then its perturbed copies, copy-major (all grasps' copy 0, then copy 1, ...)."""
+    """``n`` trials: ``base`` first, then its perturbed copies, copy-major (all grasps' copy 0, then
+    copy 1, ...); ``ceil(n / len(base)) - 1`` copies of each drawn at once, so the copies depend on ``n``."""
     import mjxgrasp as mg
 
     k = max(1, int(np.ceil(n / len(base))) - 1)
@@ -65,7 +68,8 @@ def _tiled(scene, cup, base, n: int, config, seed: int):
 
 
 def standard_trials(n: int, seed: int = 0):
-    """``(scene, cup, grasps, scales, config)`` of the first ``n`` trials of the standard set (module docstring)."""
+    """``(scene, cup, grasps, scales, config)``: ``n`` trials of the standard set drawn for ``n``
+    (module docstring: a prefix of a larger draw shares its candidates, not its copies)."""
     import mjxgrasp as mg
     from ..candidates.suction import scene_suction_grasps
 
