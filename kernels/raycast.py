@@ -199,6 +199,17 @@ def _closest(best, best_id, t, geom_id):
     return jnp.where(closer, t, best), jnp.where(closer, geom_id, best_id)
 
 
+def _times(rows: jax.Array, mat: jax.Array) -> jax.Array:
+    """``rows @ mat`` for (..., 3) rows and a (3, 3) matrix, as three multiply-adds.
+
+    Under ``vmap`` (a batch of trials, each with its own geom frames) a 3x3 product becomes a
+    batched matrix product, which a GPU runs as a GEMM kernel launch of its own: the largest
+    JAX kernel of a trial step was one, launched twice per scanned geom (``BENCHMARKS.md``).
+    The multiply-adds fuse with the intersection tests around them instead.
+    """
+    return rows[..., 0:1] * mat[0] + rows[..., 1:2] * mat[1] + rows[..., 2:3] * mat[2]
+
+
 def cast(origin: jax.Array, dirs: jax.Array, primitives: dict, meshes: MeshGroup | None = None):
     """First hit of every ray among all geoms.
 
@@ -218,7 +229,7 @@ def cast(origin: jax.Array, dirs: jax.Array, primitives: dict, meshes: MeshGroup
     def per_geom(fn):
         def one(carry, geom):
             *shape, pos, mat, gid = geom
-            t = fn(*shape, (origin - pos) @ mat, dirs @ mat)
+            t = fn(*shape, _times(origin - pos, mat), _times(dirs, mat))
             return _closest(*carry, t, gid), None
         return one
 
