@@ -25,6 +25,7 @@ __all__ = [
     "project",
     "smoothed_depth_and_gradients",
     "normal_planes",
+    "planes_at",
     "normals_from_depth",
 ]
 
@@ -193,6 +194,12 @@ def normal_planes(depth: jax.Array, intrinsics: jax.Array, window: int = 7):
     n = tuple(jnp.where(away, -c, c) for c in n)
     length = jnp.maximum(jnp.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]), 1e-12)
     return tuple(c / length for c in n), points
+
+
+def planes_at(planes, row: jax.Array, col: jax.Array) -> jax.Array:
+    """(..., 3) vectors of three (H, W) planes (as :func:`normal_planes` gives them) at the
+    pixels ``(row, col)``, integer arrays of one shape (...)."""
+    return jnp.stack([p[row, col] for p in planes], axis=-1)
 
 
 def normals_from_depth(depth: jax.Array, intrinsics: jax.Array, window: int = 7):

@@ -76,7 +76,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .precision import full_precision
-from .depth import box_mean, inpaint, normal_planes, observed_mask, project
+from .depth import box_mean, inpaint, normal_planes, observed_mask, planes_at, project
 
 __all__ = [
     "SuctionParams",
@@ -504,10 +504,10 @@ def suction_image(depth: jax.Array, intrinsics: jax.Array, mask: jax.Array, para
         idx = jnp.minimum(idx, h * w - 1)
         valid = jnp.isfinite(top_score)
         row, col = idx // w, idx % w
-        pos, surface = jnp.stack([p[row, col] for p in points], axis=-1), points[2]
+        pos, surface = planes_at(points, row, col), points[2]
     with stage("footprint"):
         nrm = jax.vmap(footprint_normal, in_axes=(0, 0, None, None, None))(
-            pos, jnp.stack([n[row, col] for n in normals], axis=-1), surface, intrinsics, params.cup_radius)
+            pos, planes_at(normals, row, col), surface, intrinsics, params.cup_radius)
 
     if cone is not None:
         valid = valid & (nrm @ cone[:3] >= cone[3])

@@ -43,9 +43,21 @@ def test_bad_impl_is_named():
 
 
 def test_small_set_is_copy_major_and_sized():
+    """The set drawn for n (``_tiled``): the 4 candidates with unit scales, then copy 0 of each, then
+    copy 1, ...; the copies are drawn for n (ceil(n / 4) - 1 each), so two draws share the candidates."""
+    _, _, base, base_scales, _ = rollout.small_trials(4)
     scene, cup, grasps, scales, config = rollout.small_trials(10)
+    _, _, larger, _, _ = rollout.small_trials(16)
     assert len(grasps) == 10 and scales.shape == (10, 3)
     assert (scales[:4] == 1).all() and not (scales[4:] == 1).all()   # the 4 base grasps first, then copies
+    np.testing.assert_array_equal(grasps.position[:4], base.position)
+    np.testing.assert_array_equal(larger.position[:4], base.position)
+    np.testing.assert_array_equal(base_scales, np.ones((4, 3)))
+    copy_of = np.arange(10)[4:] % 4                               # rows 4-7: copy 0 of 0-3; rows 8-9: copy 1 of 0-1
+    offset = np.linalg.norm(grasps.position[4:] - base.position[copy_of], axis=1)
+    assert np.all(offset > 0) and np.all(offset < 0.005 * 6)      # a 5 mm Gaussian per axis: within 6 sigma
+    assert np.all(np.abs(scales[4:] - 1.0) <= 0.2 + 1e-12)
+    assert not np.array_equal(larger.position[4:10], grasps.position[4:])   # copies drawn for 16 differ from those for 10
     with pytest.raises(ValueError, match="batch_sizes"):
         rollout.run(batch_sizes=[0], quick=True, out=None)
 
@@ -70,20 +82,3 @@ def test_fixed_rows_take_the_world_engine_s_batch_cap(monkeypatch):
     assert fixed["agreement"] == 1.0 and "batches of at most 2" in fixed["note"]
     assert caps and set(caps) == {2}                  # every call of the two (and their parts' inner calls)
 
-
-def test_a_drawn_set_is_its_candidates_then_their_copies_copy_major():
-    """The set drawn for n (``_tiled``): the 4 candidates with unit scales, then copy 0 of each, then
-    copy 1, ...; the copies are drawn for n (ceil(n / 4) - 1 each), so two draws share the candidates."""
-    _, _, base, base_scales, _ = rollout.small_trials(4)
-    _, _, grasps, scales, _ = rollout.small_trials(10)
-    _, _, larger, _, _ = rollout.small_trials(16)
-    assert len(grasps) == 10 and scales.shape == (10, 3)
-    np.testing.assert_array_equal(grasps.position[:4], base.position)
-    np.testing.assert_array_equal(larger.position[:4], base.position)
-    np.testing.assert_array_equal(scales[:4], np.ones((4, 3)))
-    np.testing.assert_array_equal(base_scales, np.ones((4, 3)))
-    copy_of = np.arange(10)[4:] % 4                               # rows 4-7: copy 0 of 0-3; rows 8-9: copy 1 of 0-1
-    offset = np.linalg.norm(grasps.position[4:] - base.position[copy_of], axis=1)
-    assert np.all(offset > 0) and np.all(offset < 0.005 * 6)      # a 5 mm Gaussian per axis: within 6 sigma
-    assert np.all(np.abs(scales[4:] - 1.0) <= 0.2 + 1e-12) and not np.all(scales[4:] == 1.0)
-    assert not np.array_equal(larger.position[4:10], grasps.position[4:])   # copies drawn for 16 differ from those for 10

@@ -90,7 +90,7 @@ def _measure(depth, intrinsics, mask, params, time_stage) -> None:
     s = time_stage("score", vm(score), q, observed, dens, mask)
     top, idx = time_stage("candidates", vm(candidates), s, q, observed, dens, mask)
     w = depth.shape[2]
-    take = vm(lambda planes, i: jnp.stack([p[i // w, i % w] for p in planes], axis=-1))
+    take = vm(lambda planes, i: kd.planes_at(planes, i // w, i % w))
     pos, surface = take(points, idx), points[2]
     nrm = time_stage("footprint", footprint, pos, take(normals, idx), surface, intrinsics, params.cup_radius)
     time_stage("ray check", ray, pos, nrm, surface, dens >= ks.RIM_OBSERVED_FRACTION, intrinsics, params)
