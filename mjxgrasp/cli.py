@@ -550,6 +550,8 @@ _BENCH_OPTIONS = (
     ("--scene", "scene", {"render": "scene"}),
     ("--fix-neighbours", "fix_neighbours", {"rollout": "fix_neighbours", "scenes": "fix_neighbours"}),
     ("--agreement-trials", "agreement_trials", {"rollout": "agreement_trials"}),
+    ("--ccd-iterations", "ccd_iterations", {"rollout": "ccd_iterations"}),
+    ("--solver-tolerance", "solver_tolerance", {"rollout": "solver_tolerance"}),
 )
 
 
@@ -796,6 +798,12 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--agreement-trials", type=int, default=None,
                        help="rollout: trials whose labels are compared with MuJoCo C's (default 512; at most the "
                             "smallest batch size; C runs at least as many)")
+    bench.add_argument("--ccd-iterations", type=int, default=None,
+                       help="rollout: the convex collision's iteration cap in the rows with the neighbours fixed "
+                            "(TrialConfig.ccd_iterations; default the model's own, 35)")
+    bench.add_argument("--solver-tolerance", type=float, default=None,
+                       help="rollout: the constraint solver's tolerance in the rows with the neighbours fixed "
+                            "(TrialConfig.solver_tolerance; default the model's own, 1e-8)")
     bench.add_argument("--quick", action="store_true", help="few repeats (a smoke run)")
     bench.add_argument("--json", help="also write the rows as JSON")
     bench.set_defaults(func=_cmd_bench)

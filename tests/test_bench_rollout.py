@@ -40,6 +40,8 @@ def test_bad_impl_is_named():
         rollout.run(quick=True, max_batch=1024, out=None)
     with pytest.raises(ValueError, match="^max_batch: expected an integer >= 1, got 0"):
         rollout.run(quick=True, fix_neighbours=True, max_batch=0, out=None)
+    with pytest.raises(ValueError, match="^ccd_iterations, solver_tolerance: expected None without fix_neighbours"):
+        rollout.run(quick=True, ccd_iterations=12, solver_tolerance=1e-5, out=None)
 
 
 def test_small_set_is_copy_major_and_sized():
@@ -62,23 +64,25 @@ def test_small_set_is_copy_major_and_sized():
         rollout.run(batch_sizes=[0], quick=True, out=None)
 
 
-def test_fixed_rows_take_the_world_engine_s_batch_cap(monkeypatch):
-    """``max_batch`` reaches the world engine of the rows with the neighbours fixed, whose labels
-    stay MuJoCo C's on the full model."""
+def test_fixed_rows_take_the_world_engine_s_batch_cap_and_options(monkeypatch):
+    """``max_batch``, ``ccd_iterations`` and ``solver_tolerance`` reach the world engine of the rows
+    with the neighbours fixed, whose labels stay MuJoCo C's on the full model."""
     pytest.importorskip("warp")
     from mjxgrasp.trials import worlds_runner
 
     caps = []
 
     def spy(*args, **kwargs):
-        caps.append(kwargs.get("max_batch_size"))
+        caps.append((kwargs.get("max_batch_size"), args[3].ccd_iterations, args[3].solver_tolerance))
         return run_across(*args, **kwargs)
 
     run_across = worlds_runner.run_trials_across
     monkeypatch.setattr(worlds_runner, "run_trials_across", spy)
-    rows = rollout.run(quick=True, impls=["warp"], fix_neighbours=True, max_batch=2, out=None)
+    rows = rollout.run(quick=True, impls=["warp"], fix_neighbours=True, max_batch=2, ccd_iterations=12,
+                       solver_tolerance=1e-5, out=None)
     fixed = rows[-1]
     assert fixed["impl"] == rollout.FIXED_IMPL and fixed["trials"] == 4
-    assert fixed["agreement"] == 1.0 and "batches of at most 2" in fixed["note"]
-    assert caps and set(caps) == {2}                  # every call of the two (and their parts' inner calls)
+    assert fixed["agreement"] == 1.0
+    assert "batches of at most 2, ccd_iterations 12, solver_tolerance 1e-05" in fixed["note"]
+    assert caps and set(caps) == {(2, 12, 1e-5)}      # every call of the two (and their parts' inner calls)
 

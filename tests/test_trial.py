@@ -83,6 +83,9 @@ def test_gripper_closes_at_the_close_phase():
     (dict(timestep=0.06), "timestep"),                                  # longer than the 50 ms settle phase
     (dict(shake=[("x", "translate", 0.01)]), "shake"),
     (dict(close_time=0.0), "close_time"), (dict(close_time="1 s"), "close_time"),
+    (dict(ccd_iterations=0), "ccd_iterations"), (dict(ccd_iterations=12.5), "ccd_iterations"),
+    (dict(ccd_iterations=True), "ccd_iterations"), (dict(solver_tolerance=0.0), "solver_tolerance"),
+    (dict(solver_tolerance=float("inf")), "solver_tolerance"), (dict(solver_tolerance="1e-6"), "solver_tolerance"),
 ])
 def test_bad_configs_name_the_argument(kwargs, name):
     with pytest.raises(ValueError, match=rf"^{name}: expected"):

@@ -134,7 +134,8 @@ def format_table(rows: Sequence[dict]) -> str:
 
 def run(batch_sizes: Sequence[int] | None = None, c_trials: int | None = None, agreement_trials: int = 512,
         quick: bool = False, impls: Sequence[str] | None = None, fix_neighbours: bool = False,
-        max_batch: int | None = None, out: Callable[[str], object] | None = print) -> list[dict]:
+        max_batch: int | None = None, ccd_iterations: int | None = None, solver_tolerance: float | None = None,
+        out: Callable[[str], object] | None = print) -> list[dict]:
     """Benchmark trials of the standard set; prints a table through ``out`` and returns its rows.
 
     Args:
@@ -153,6 +154,9 @@ def run(batch_sizes: Sequence[int] | None = None, c_trials: int | None = None, a
       max_batch: the world engine's largest device batch in the :data:`FIXED_IMPL` rows
         (``run_trials_across(max_batch_size=)``; default its cap, 16,384 on a GPU); larger batches
         amortise a step's fixed cost where the card's memory holds them. Only with ``fix_neighbours``.
+      ccd_iterations, solver_tolerance: the :data:`FIXED_IMPL` rows' ``TrialConfig.ccd_iterations``
+        and ``solver_tolerance`` (default: the model's own); the labels are still compared with
+        MuJoCo C's on the full model at the model's own options. Only with ``fix_neighbours``.
       out: a ``print``-like function, or None for silence.
 
     Returns:
@@ -184,6 +188,11 @@ def run(batch_sizes: Sequence[int] | None = None, c_trials: int | None = None, a
             raise ValueError(f"max_batch: expected None without fix_neighbours (it sizes the world engine's "
                              f"batches), got {max_batch!r}")
         max_batch = int_at_least("max_batch", max_batch, 1)
+    tuning = {k: v for k, v in (("ccd_iterations", ccd_iterations), ("solver_tolerance", solver_tolerance))
+              if v is not None}
+    if tuning and not fix_neighbours:
+        raise ValueError(f"{', '.join(tuning)}: expected None without fix_neighbours (they tune its rows' trial), "
+                         f"got {tuning!r}")
     if fix_neighbours and "warp" not in available_impls():
         raise ValueError(f"fix_neighbours: expected MuJoCo Warp for the world engine, got {warp_unavailable()}")
     cores = os.cpu_count() or 1
@@ -218,8 +227,9 @@ def run(batch_sizes: Sequence[int] | None = None, c_trials: int | None = None, a
     if fix_neighbours:
         from ..trials.worlds_runner import run_trials_across
 
-        fixed = replace(config, fix_neighbours=True)
+        fixed = replace(config, fix_neighbours=True, **tuning)
         cap = "" if max_batch is None else f", batches of at most {max_batch}"
+        cap += "".join(f", {k} {v:g}" for k, v in tuning.items())
         runners.append((FIXED_IMPL, lambda b: f"the world engine, neighbours fixed{cap}",
                         lambda g, s: run_trials_across([scene], [g], cup, fixed, scales=[s],
                                                        max_batch_size=max_batch)[0]))

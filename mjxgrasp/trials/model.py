@@ -123,10 +123,15 @@ def prepare(model, names: dict, config: TrialConfig):
     (``mjSLEEP_AUTO_NEVER``, the policy MuJoCo's compiler gives actuated trees: the cup has no
     actuator, and a wrist waiting at the pre-grasp pose must not fall asleep before its target
     moves); in free-floating mode a support that collides with nothing (the world body's geoms
-    lose contype / conaffinity), and no gravity where ``config.gravity`` is False."""
+    lose contype / conaffinity), no gravity where ``config.gravity`` is False, and the collision's
+    and the solver's ``config.ccd_iterations`` / ``config.solver_tolerance`` where set."""
     import mujoco
 
     model.opt.timestep = config.timestep
+    if config.ccd_iterations is not None:
+        model.opt.ccd_iterations = config.ccd_iterations
+    if config.solver_tolerance is not None:
+        model.opt.tolerance = config.solver_tolerance
     if config.free_floating:
         static = np.asarray(model.geom_bodyid) == 0
         model.geom_contype[static] = 0

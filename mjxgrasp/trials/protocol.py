@@ -29,7 +29,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._checks import fail, flag, positive_number
+from .._checks import fail, flag, int_at_least, positive_number
 from ..grippers import ParallelJaw, SuctionCup
 
 __all__ = ["ShakeStep", "DEFAULT_SHAKE", "TrialConfig", "DEFAULT_CONFIG", "SUCTION_CONFIG", "SUCTION_PRESS",
@@ -150,6 +150,16 @@ class TrialConfig:
         ran 1.16x faster without it, and their labels matched MuJoCo C's on the full model on
         99.07% of 2,048 trials. On MuJoCo C the labels of all 2,048 were the full model's, at
         the same speed (``BENCHMARKS.md``).
+      ccd_iterations: the convex collision's iteration cap (MuJoCo's ``opt.ccd_iterations``,
+        GJK's and EPA's), an integer >= 1; ``None`` (the default) keeps the model's own (MuJoCo's
+        default, 35). On MuJoCo Warp it also sizes the EPA's scratch per contact.
+      solver_tolerance: the constraint solver's convergence tolerance (MuJoCo's
+        ``opt.tolerance``), > 0; ``None`` (the default) keeps the model's own (1e-8). On MuJoCo
+        Warp a step's solver loop runs until the batch's last trial has converged.
+        Both change the physics in the last digits at most when the solve and the collisions
+        converge well within them. On MuJoCo C's 2,048 standard trials, ``ccd_iterations`` 12
+        gave all 2,048 labels of the default, 6 gave 96.6%; ``solver_tolerance`` 1e-6, 1e-5 and
+        1e-4 gave 99.80%, 99.56% and 99.56% (``BENCHMARKS.md``).
     """
 
     timestep: float = 0.002
@@ -170,6 +180,8 @@ class TrialConfig:
     release: str = "closed"
     gravity: bool = True
     fix_neighbours: bool = False
+    ccd_iterations: int | None = None
+    solver_tolerance: float | None = None
 
     def __post_init__(self):
         for name in ("free_floating", "sleep", "gravity", "fix_neighbours"):
@@ -185,10 +197,13 @@ class TrialConfig:
                      repr(getattr(self, name)))
         for f in fields(self):
             if f.name not in ("shake", "free_floating", "press", "sleep", "close_time", "release", "gravity",
-                              "fix_neighbours"):
+                              "fix_neighbours", "ccd_iterations", "solver_tolerance"):
                 object.__setattr__(self, f.name, positive_number(f.name, getattr(self, f.name)))
-        if self.close_time is not None:
-            object.__setattr__(self, "close_time", positive_number("close_time", self.close_time))
+        for name in ("close_time", "solver_tolerance"):
+            if getattr(self, name) is not None:
+                object.__setattr__(self, name, positive_number(name, getattr(self, name)))
+        if self.ccd_iterations is not None:
+            object.__setattr__(self, "ccd_iterations", int_at_least("ccd_iterations", self.ccd_iterations, 1))
         if self.press is not None and self.press != 0:
             object.__setattr__(self, "press", positive_number("press", self.press))
         try:
