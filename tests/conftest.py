@@ -54,3 +54,12 @@ def box_scene(box):
 @pytest.fixture(scope="session")
 def cup():
     return mg.SuctionCup()
+
+
+@pytest.fixture(scope="session")
+def small_set():
+    """``(scene, cup, grasps, scales, config)``: 4 suction trials of the small set, a box and a can
+    on a table (:func:`mjxgrasp.bench.rollout.small_trials`); read-only."""
+    from mjxgrasp.bench.rollout import small_trials
+
+    return small_trials(4)

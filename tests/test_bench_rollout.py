@@ -85,4 +85,3 @@ def test_fixed_rows_take_the_world_engine_s_batch_cap_and_options(monkeypatch):
     assert fixed["agreement"] == 1.0
     assert "batches of at most 2, ccd_iterations 12, solver_tolerance 1e-05" in fixed["note"]
     assert caps and set(caps) == {(2, 12, 1e-5)}      # every call of the two (and their parts' inner calls)
-

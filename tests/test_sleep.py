@@ -6,14 +6,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjxgrasp.bench.rollout import small_trials
 from mjxgrasp.trials.mujoco_engine import _trajectories, run_trials
 from mjxgrasp.trials.model import TrialLayout, prepared_model
-
-
-@pytest.fixture(scope="module")
-def small():
-    return small_trials(4)
 
 
 def _sleeping(model, data, body) -> bool:
@@ -22,8 +16,8 @@ def _sleeping(model, data, body) -> bool:
 
 @pytest.mark.parametrize("changes, on", [({}, True), ({"sleep": False}, False), ({"free_floating": True}, False),
                                          ({"fix_neighbours": True}, False)])
-def test_sleep_is_on_for_trials_on_a_support_with_free_neighbours_only(small, changes, on):
-    scene, cup, _, _, config = small
+def test_sleep_is_on_for_trials_on_a_support_with_free_neighbours_only(small_set, changes, on):
+    scene, cup, _, _, config = small_set
     model, names = prepared_model(scene, cup, replace(config, **changes))
     assert bool(model.opt.enableflags & mujoco.mjtEnableBit.mjENBL_SLEEP) is on
     if on:
@@ -31,11 +25,11 @@ def test_sleep_is_on_for_trials_on_a_support_with_free_neighbours_only(small, ch
         assert model.tree_sleep_policy[wrist_tree] == mujoco.mjtSleepPolicy.mjSLEEP_AUTO_NEVER
 
 
-def test_resting_objects_sleep_until_the_cup_touches_them(small):
+def test_resting_objects_sleep_until_the_cup_touches_them(small_set):
     """The cup's own trajectory onto the box (grasp 0, the wrist waiting 0.2 s at the pre-grasp
     pose): both objects fall asleep while it waits; pressing the box wakes it, the can it never
     touches sleeps on, the wrist never sleeps."""
-    scene, cup, grasps, _, config = small
+    scene, cup, grasps, _, config = small_set
     config = replace(config, settle_time=0.2)
     model, names = prepared_model(scene, cup, config)
     layout = TrialLayout(model, names, len(scene.objects))
@@ -59,8 +53,8 @@ def test_resting_objects_sleep_until_the_cup_touches_them(small):
     assert np.mean(box_awake) > 0.5
 
 
-def test_labels_and_held_times_are_those_without_sleep(small):
-    scene, cup, grasps, scales, config = small
+def test_labels_and_held_times_are_those_without_sleep(small_set):
+    scene, cup, grasps, scales, config = small_set
     slept = run_trials(scene, grasps, cup, config, scales=scales, workers=1)
     awake = run_trials(scene, grasps, cup, replace(config, sleep=False), scales=scales, workers=1)
     assert slept.names == awake.names

@@ -183,16 +183,14 @@ def run(batch_sizes: Sequence[int] | None = None, c_trials: int | None = None, a
         raise ValueError(f"impls: expected some of {available_impls()} (the MJX implementations installed), "
                          f"got {impls!r}")
     int_at_least("agreement_trials", agreement_trials, 1)
+    fixed_only = {k: v for k, v in (("max_batch", max_batch), ("ccd_iterations", ccd_iterations),
+                                    ("solver_tolerance", solver_tolerance)) if v is not None}
+    tuning = {k: v for k, v in fixed_only.items() if k != "max_batch"}     # TrialConfig fields
+    if fixed_only and not fix_neighbours:
+        raise ValueError(f"{', '.join(fixed_only)}: expected None without fix_neighbours (they set the world "
+                         f"engine's rows), got {fixed_only!r}")
     if max_batch is not None:
-        if not fix_neighbours:
-            raise ValueError(f"max_batch: expected None without fix_neighbours (it sizes the world engine's "
-                             f"batches), got {max_batch!r}")
         max_batch = int_at_least("max_batch", max_batch, 1)
-    tuning = {k: v for k, v in (("ccd_iterations", ccd_iterations), ("solver_tolerance", solver_tolerance))
-              if v is not None}
-    if tuning and not fix_neighbours:
-        raise ValueError(f"{', '.join(tuning)}: expected None without fix_neighbours (they tune its rows' trial), "
-                         f"got {tuning!r}")
     if fix_neighbours and "warp" not in available_impls():
         raise ValueError(f"fix_neighbours: expected MuJoCo Warp for the world engine, got {warp_unavailable()}")
     cores = os.cpu_count() or 1
@@ -200,6 +198,7 @@ def run(batch_sizes: Sequence[int] | None = None, c_trials: int | None = None, a
     n_agree = min(4 if quick else int(agreement_trials), min(sizes))
     make = small_trials if quick else standard_trials
     scene, cup, grasps, scales, config = make(max(sizes + [n_c, n_agree]))
+    fixed = replace(config, fix_neighbours=True, **tuning) if fix_neighbours else None    # checked before any run
     device = device_name()
     import mujoco
 
@@ -227,7 +226,6 @@ def run(batch_sizes: Sequence[int] | None = None, c_trials: int | None = None, a
     if fix_neighbours:
         from ..trials.worlds_runner import run_trials_across
 
-        fixed = replace(config, fix_neighbours=True, **tuning)
         cap = "" if max_batch is None else f", batches of at most {max_batch}"
         cap += "".join(f", {k} {v:g}" for k, v in tuning.items())
         runners.append((FIXED_IMPL, lambda b: f"the world engine, neighbours fixed{cap}",

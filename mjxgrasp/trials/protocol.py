@@ -76,6 +76,13 @@ class Phase:
     NAMES = ("pregrasp", "approach", "close", "lift", "shake", "hold", "done")
 
 
+# TrialConfig's fields by check: True / False; a number > 0 or None; the rest are checked one by
+# one, and every other field is a number > 0.
+_FLAGS = ("free_floating", "sleep", "gravity", "fix_neighbours")
+_OPTIONAL_POSITIVE = ("close_time", "solver_tolerance")
+_NOT_POSITIVE = frozenset({"shake", "press", "release", "ccd_iterations", *_FLAGS, *_OPTIONAL_POSITIVE})
+
+
 @dataclass(frozen=True)
 class TrialConfig:
     """Timings, distances and speeds of a trial (seconds, metres, m/s, m/s^2).
@@ -184,7 +191,7 @@ class TrialConfig:
     solver_tolerance: float | None = None
 
     def __post_init__(self):
-        for name in ("free_floating", "sleep", "gravity", "fix_neighbours"):
+        for name in _FLAGS:
             object.__setattr__(self, name, flag(name, getattr(self, name)))
         if self.fix_neighbours and self.free_floating:
             fail("fix_neighbours", "False with free_floating=True (free-floating objects have no neighbours at rest)",
@@ -196,10 +203,9 @@ class TrialConfig:
                 fail(name, f"{default!r} unless free_floating=True (on a support objects rest and fall)",
                      repr(getattr(self, name)))
         for f in fields(self):
-            if f.name not in ("shake", "free_floating", "press", "sleep", "close_time", "release", "gravity",
-                              "fix_neighbours", "ccd_iterations", "solver_tolerance"):
+            if f.name not in _NOT_POSITIVE:
                 object.__setattr__(self, f.name, positive_number(f.name, getattr(self, f.name)))
-        for name in ("close_time", "solver_tolerance"):
+        for name in _OPTIONAL_POSITIVE:
             if getattr(self, name) is not None:
                 object.__setattr__(self, name, positive_number(name, getattr(self, name)))
         if self.ccd_iterations is not None:
